@@ -1,0 +1,137 @@
+/*
+ * fmu.h -- the contract between the generic FMI layer (fmu_src/fmi/) and a model file
+ * (fmu_src/plant/, fmu_src/controller/).
+ *
+ * The generic layer owns: the FMI 2.0 and FMI 3.0 entry points, the call-sequence state machine,
+ * instance memory, logging, get/set dispatch over the variable table (type, causality,
+ * variability, finiteness and min/max checks), FMU state get/set/serialize, and -- for a clocked
+ * FMU -- the sample clock (FMI 3 Event Mode ticks, or internal sampling at every multiple of T_s
+ * inside doStep when event mode is not used or in the FMI 2.0 build).
+ *
+ * A model file owns only its equations. It reads and writes variables through
+ * inst->s.values[vr] (every variable's current value, indexed by value reference, stored as
+ * double whatever its FMI type) and keeps private state in inst->s.model (ModelData, a
+ * pointer-free struct declared in the model's model_data.h so that an FMU state snapshot is a
+ * plain copy of inst->s).
+ *
+ * Generated per FMU by the builder (robotfmu.fmu_build) from one variable table:
+ *   fmu_vars.h : MODEL_IDENTIFIER_STR, INSTANTIATION_TOKEN, N_JOINTS, N_VARS, MODEL_HAS_CLOCK,
+ *                enum of value references VR_<name> (vr 0 is `time`), and for each per-joint
+ *                family a base macro, e.g. VR_V(j) == VR_V1 + j for j = 0..N_JOINTS-1
+ *                (families are contiguous); extern const VarInfo VAR_TABLE[N_VARS].
+ *   fmu_vars.c : the VarInfo table, start values taken from the robot description.
+ */
+#ifndef ROBOTFMU_FMU_H
+#define ROBOTFMU_FMU_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+typedef enum { ST_OK = 0, ST_WARNING, ST_DISCARD, ST_ERROR, ST_FATAL } Status;
+
+typedef enum {
+    VT_FLOAT64 = 0, /* fmi2Real / fmi3Float64 */
+    VT_INT32,       /* fmi2Integer / fmi3Int32 */
+    VT_BOOLEAN,     /* fmi2Boolean / fmi3Boolean */
+    VT_CLOCK        /* fmi3Clock (FMI 3 only; absent from the FMI 2 XML) */
+} VarType;
+
+typedef enum {
+    CAUS_PARAMETER = 0,
+    CAUS_CALCULATED_PARAMETER,
+    CAUS_INPUT,
+    CAUS_OUTPUT,
+    CAUS_LOCAL,
+    CAUS_INDEPENDENT
+} Causality;
+
+typedef enum { VAR_CONSTANT = 0, VAR_FIXED, VAR_TUNABLE, VAR_DISCRETE, VAR_CONTINUOUS } Variability;
+
+typedef struct {
+    const char *name;
+    VarType type;
+    Causality causality;
+    Variability variability;
+    double start;
+    double min; /* -INFINITY when unbounded */
+    double max; /* +INFINITY when unbounded */
+    bool clocked; /* FMI 3: belongs to the sample clock (get/set only while it is active) */
+} VarInfo;
+
+#include "fmu_vars.h"   /* generated: value references, N_VARS, VAR_TABLE */
+#include "model_data.h" /* per model: typedef struct {...} ModelData; (no pointers) */
+
+typedef enum {
+    MODE_INSTANTIATED = 0,
+    MODE_INITIALIZATION,
+    MODE_EVENT,       /* FMI 3 only */
+    MODE_STEP,        /* FMI 2 "slave initialized" */
+    MODE_TERMINATED,
+    MODE_ERROR
+} Mode;
+
+/* Everything an FMU state snapshot must capture: pointer-free, copied as a whole. */
+typedef struct {
+    Mode mode;
+    double time;
+    double start_time;
+    double values[N_VARS];
+    bool outputs_dirty;   /* an input or parameter changed since outputs were last computed */
+    /* sample clock (used when MODEL_HAS_CLOCK) */
+    int64_t tick;         /* index of the next tick not yet committed; t_k = start_time + k*T_s */
+    bool sample_pending;  /* the tick at `time` is active and not yet committed */
+    bool sample_evaluated;/* model_sample_evaluate ran for the pending tick with current inputs */
+    ModelData model;
+} InstanceState;
+
+typedef struct Instance Instance;
+
+/* Logging: messages name the variable and the value; category "logStatusError" etc. */
+void fmu_log(Instance *inst, Status status, const char *category, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+#define fmu_log_error(inst, ...) fmu_log((inst), ST_ERROR, "logStatusError", __VA_ARGS__)
+#define fmu_log_warning(inst, ...) fmu_log((inst), ST_WARNING, "logStatusWarning", __VA_ARGS__)
+
+/* Accessors for model files. */
+InstanceState *fmu_state(Instance *inst);
+bool fmu_event_mode_used(const Instance *inst); /* FMI 3 eventModeUsed; false for FMI 2 */
+
+/* ---- implemented by each model file -------------------------------------------------------- */
+
+/* values[] already hold the start values (instantiate, reset); reset ModelData. */
+void model_reset(Instance *inst);
+
+/* Exit of Initialization Mode: check cross-field consistency (log and return ST_ERROR with a
+ * message naming variable and value), derive model data from parameters, compute the outputs at
+ * the start time. */
+Status model_initialize(Instance *inst);
+
+/* A tunable parameter was set in Step or Event Mode (already range-checked): re-derive. */
+Status model_parameters_changed(Instance *inst);
+
+/* Extra, model-specific check of a value about to be set (generic checks already passed:
+ * finite, within [min, max], settable in this mode). Return ST_ERROR and log to refuse. */
+Status model_check_value(Instance *inst, int vr, double value);
+
+/* Recompute outputs that depend directly on inputs (called lazily before a get when
+ * outputs_dirty). For a clocked model this is where a pending sample is evaluated. */
+Status model_update_outputs(Instance *inst);
+
+/* Advance the continuous part over [t, t + h] with inputs held (ZOH); set outputs at t + h. */
+Status model_do_step(Instance *inst, double t, double h);
+
+#if MODEL_HAS_CLOCK
+/* Sample period T_s [s] of the input clock (from a parameter; the clock's intervalDecimal). */
+double model_sample_period(const Instance *inst);
+/* Evaluate the clocked outputs for the tick at s.time from the current inputs and the discrete
+ * state. May run more than once per tick (inputs re-set); must not advance the discrete state. */
+Status model_sample_evaluate(Instance *inst);
+/* Commit the tick: advance the discrete state. Called exactly once per tick, after evaluate. */
+Status model_sample_commit(Instance *inst);
+#endif
+
+#endif /* ROBOTFMU_FMU_H */

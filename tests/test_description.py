@@ -1,0 +1,85 @@
+"""Robot descriptions: loading, derived quantities and validation messages."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robotfmu.description import RobotDescriptionError, list_robots, load_robot
+
+ROBOTS = Path(__file__).resolve().parents[1] / "src" / "robotfmu" / "robots"
+
+
+def test_shipped_robots():
+    assert {"puma560", "puma560_akb", "planar2"} <= set(list_robots())
+    assert load_robot("puma560").convention == "standard"
+    assert load_robot("puma560_akb").convention == "modified"
+    assert load_robot("planar2").n == 2
+
+
+def test_puma560_numbers():
+    r = load_robot()  # default
+    assert r.name == "puma560" and r.n == 6
+    # link-side motor inertia G^2 Jm (puma560.md): 0.784, 2.325, 0.577, 0.191, 0.171, 0.194
+    np.testing.assert_allclose(
+        r.reflected_motor_inertia, [0.784, 2.325, 0.577, 0.191, 0.171, 0.194], atol=6e-4
+    )
+    # b = G^2 (Bm + Km Kb / R), joint 2: 107.815^2 * (0.817e-3 + 0.228^2/2.1)
+    assert r.electrical_damping[1] == pytest.approx(107.815**2 * (0.817e-3 + 0.228**2 / 2.1))
+    assert r.alpha[0] == np.pi / 2 and r.alpha[2] == -np.pi / 2
+    np.testing.assert_array_equal(r.pose("qr"), [0, np.pi / 2, -np.pi / 2, 0, 0, 0])
+    assert r.assumed["electrical"] and not r.assumed["links"]
+    assert "ASSUMED" in r.sources["electrical"]
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return p
+
+
+def _mutate(tmp_path, pattern, repl):
+    text = (ROBOTS / "puma560.toml").read_text()
+    new, count = re.subn(pattern, repl, text, count=1, flags=re.M)
+    assert count == 1, pattern
+    return _write(tmp_path, new)
+
+
+@pytest.mark.parametrize(
+    ("pattern", "repl", "message"),
+    [
+        (r"^resistance = .*$", "", r"bad.toml: missing field '\[electrical\] resistance'"),
+        (r"^mass = \[0.0, ", "mass = [", r"\[links\] mass has shape \(5,\).*expected \(6,\)"),
+        (r"^mass = \[0.0, 17.4", "mass = [0.0, -17.4", r"mass\[1\] = -17.4 \(joint 2\)"),
+        (r"^resistance = \[2.1", "resistance = [-2.1", r"resistance\[0\] = -2.1 .*> 0"),
+        (r"^gear_ratio = \[-62.6111", "gear_ratio = [0.0", r"gear_ratio\[0\] = 0.0.*not be zero"),
+        (
+            r"\[0.13, 0.524, 0.539, 0.0, 0.0, 0.0\]",
+            "[0.13, 0.524, 0.539, 0.5, 0.0, 0.0]",
+            r"inertia\[1\] = .*link 2\) is not positive",
+        ),
+        (r"^convention = .*$", 'convention = "craig"', r"convention = 'craig'"),
+        (r"^d = \[0.0, ", "d = ['x', ", r"\[kinematics\] d = .*expected numbers"),
+    ],
+)
+def test_bad_descriptions(tmp_path, pattern, repl, message):
+    path = _mutate(tmp_path, pattern, repl)
+    with pytest.raises(RobotDescriptionError, match=message):
+        load_robot(path)
+
+
+def test_unknown_robot_lists_known():
+    with pytest.raises(RobotDescriptionError, match=r"unknown robot 'puma600'.*puma560"):
+        load_robot("puma600")
+
+
+def test_replace_validates_and_broadcasts():
+    r = load_robot("puma560")
+    r0 = r.replace(back_emf_constant=0.0)
+    np.testing.assert_array_equal(r0.back_emf_constant, np.zeros(6))
+    assert r.back_emf_constant[0] == 0.228  # original untouched
+    with pytest.raises(RobotDescriptionError, match=r"resistance\[0\] = 0.0"):
+        r.replace(resistance=0.0)
+    with pytest.raises(RobotDescriptionError, match="not finite"):
+        r.replace(mass=np.nan)
