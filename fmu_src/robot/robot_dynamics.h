@@ -1,0 +1,117 @@
+/*
+ * robot_dynamics.h -- rigid-body dynamics of a serial revolute chain driven by geared
+ * permanent-magnet DC motors (the seed paper's eq. (1), (2), (13)-(15)).
+ *
+ *   D(q) q'' + h(q, q') = u,                                                  eq. (14)
+ *   D(q)     = A(q) + diag(G^2 Jm)                                             eq. (15)
+ *   h(q, q') = C(q, q') q' + g(q) + diag(G^2 (Bm + Km Kb / R)) q' [+ G Tc(G q')]
+ *   u        = diag(G Km / R) V
+ *
+ * G is the motor:link gear ratio (theta_m = G q; the paper's r is 1/G).  A(q), C, g come from a
+ * recursive Newton-Euler pass (Luh-Walker-Paul, quantities in link frames) over the DH chain,
+ * standard or modified (Craig) convention, joint angle theta_j = q_j + offset_j, gravity given
+ * in the base frame (e.g. [0, 0, -9.81]).  Link inertial data: mass m, centre of mass r in link
+ * frame j, inertia about the COM with axes parallel to frame j.
+ *
+ * The mass matrix A(q) is built column by column from n Newton-Euler passes with q' = 0, g = 0,
+ * q'' = e_j (the kinematics -- rotations, offsets -- are computed once per q and shared).  The
+ * forward dynamics solves D q'' = u - h by an in-place Cholesky factorization.
+ *
+ * Coulomb friction (optional, RobotParams.coulomb_friction): motor-side torque Tc_pos for a
+ * positive motor velocity G q' > 0, Tc_neg (a negative number) for G q' < 0, 0 at rest;
+ * reflected to the link side multiplied by G.  Off by default: the default model is exactly
+ * eq. (13).
+ *
+ * No allocation, no global state: every call works in the caller's RobotWork.  All matrices are
+ * row-major n*n.  C99.
+ */
+#ifndef ROBOTFMU_ROBOT_DYNAMICS_H
+#define ROBOTFMU_ROBOT_DYNAMICS_H
+
+#include <stdbool.h>
+
+#define RB_MAX_JOINTS 8
+
+typedef struct {
+    int n;            /* number of joints, 1..RB_MAX_JOINTS */
+    bool modified_dh; /* false: standard DH (d, a, alpha of row j); true: modified DH (row j holds
+                         d_j, offset_j and a_{j-1}, alpha_{j-1}) */
+    bool coulomb_friction;
+    double gravity[3]; /* gravitational acceleration in the base frame [m/s^2] */
+    /* kinematics [m, rad] */
+    double d[RB_MAX_JOINTS], a[RB_MAX_JOINTS], alpha[RB_MAX_JOINTS], offset[RB_MAX_JOINTS];
+    /* link inertial parameters */
+    double m[RB_MAX_JOINTS];     /* [kg] */
+    double r[RB_MAX_JOINTS][3];  /* centre of mass in link frame [m] */
+    double I[RB_MAX_JOINTS][6];  /* about the COM: Ixx Iyy Izz Ixy Iyz Ixz [kg.m2] */
+    /* drive train (motor side) */
+    double G[RB_MAX_JOINTS];      /* gear ratio motor:link */
+    double Jm[RB_MAX_JOINTS];     /* rotor inertia [kg.m2] */
+    double Bm[RB_MAX_JOINTS];     /* viscous friction [N.m.s/rad] */
+    double Tc_pos[RB_MAX_JOINTS]; /* Coulomb friction, positive motor velocity [N.m] (>= 0) */
+    double Tc_neg[RB_MAX_JOINTS]; /* Coulomb friction, negative motor velocity [N.m] (<= 0) */
+    /* electrical */
+    double Km[RB_MAX_JOINTS];    /* torque constant [N.m/A] */
+    double Kb[RB_MAX_JOINTS];    /* back-EMF constant [V.s/rad] */
+    double R[RB_MAX_JOINTS];     /* armature resistance [Ohm] */
+    double V_max[RB_MAX_JOINTS]; /* amplifier voltage limit [V] */
+} RobotParams;
+
+/* Pre-sized workspace (pointer-free: it may live inside an FMU state snapshot). Its content
+ * between calls carries no information. */
+typedef struct {
+    double Rot[RB_MAX_JOINTS][9]; /* rotation frame j-1 -> j (columns: axes of j in j-1) */
+    double pstar[RB_MAX_JOINTS][3]; /* std DH: O_{j-1} -> O_j in frame j; mod DH: in frame j-1 */
+    double w[RB_MAX_JOINTS][3], wd[RB_MAX_JOINTS][3], vd[RB_MAX_JOINTS][3];
+    double F[RB_MAX_JOINTS][3], N[RB_MAX_JOINTS][3];
+    double zaxis[RB_MAX_JOINTS][3]; /* joint axis of joint j expressed in the frame its moment is
+                                       taken in */
+    double D[RB_MAX_JOINTS * RB_MAX_JOINTS];
+    double h[RB_MAX_JOINTS];
+    double e[RB_MAX_JOINTS];
+    double col[RB_MAX_JOINTS];
+    double qz[RB_MAX_JOINTS];
+} RobotWork;
+
+/* Rigid-arm inverse dynamics with gravity (eq. (2)): tau = A(q) qdd + C(q, qd) qd + g(q).
+ * No motor terms.  qd or qdd may be NULL (= zero). */
+void rb_rne(const RobotParams *p, const double *q, const double *qd, const double *qdd,
+            double *tau, RobotWork *w);
+
+/* Motor-augmented inverse dynamics: u = D(q) qdd + h(q, qd) (eq. (14)) in one Newton-Euler pass. */
+void rb_inverse_dynamics(const RobotParams *p, const double *q, const double *qd,
+                         const double *qdd, double *u, RobotWork *w);
+
+/* D(q) = A(q) + diag(G^2 Jm) (eq. (15)), row-major n*n. D may not alias w->D. */
+void rb_mass_matrix(const RobotParams *p, const double *q, double *D, RobotWork *w);
+
+/* h(q, qd) of eq. (15): C(q, qd) qd + g(q) + diag(G^2 (Bm + Km Kb / R)) qd [+ Coulomb]. */
+void rb_bias(const RobotParams *p, const double *q, const double *qd, double *h, RobotWork *w);
+
+/* Link-side motor friction and electrical damping alone (the part of h added to the rigid
+ * arm's C qd + g): diag(G^2 (Bm + Km Kb / R)) qd [+ G Tc(G qd)]. */
+void rb_motor_damping(const RobotParams *p, const double *qd, double *f);
+
+/* Forward dynamics qdd = D(q)^-1 (u - h(q, qd)) (eq. (14)).  Returns 0 on success, j+1 if the
+ * Cholesky factorization fails at pivot j (D not positive definite, or non-finite). */
+int rb_forward_dynamics(const RobotParams *p, const double *q, const double *qd, const double *u,
+                        double *qdd, RobotWork *w);
+
+/* u = diag(G Km / R) V (eq. (15)).  No saturation here. */
+void rb_input_torque(const RobotParams *p, const double *V, double *u);
+
+/* Motor current i = (V - Kb G qd) / R (eq. (1), inductance neglected). */
+void rb_motor_current(const RobotParams *p, const double *V, const double *qd, double *i);
+
+/* Load torque at the link (eq. (1) multiplied by G): tau_l = G Km i - G^2 (Jm qdd + Bm qd)
+ * [- G Tc(G qd) with Coulomb friction]. */
+void rb_load_torque(const RobotParams *p, const double *i, const double *qd, const double *qdd,
+                    double *tau_l);
+
+/* In-place Cholesky D = L L^T (lower triangle of the row-major n*n A overwritten by L).
+ * Returns 0, or j+1 if pivot j is not positive (or not finite). */
+int rb_cholesky(double *A, int n);
+/* Solve L L^T x = b in place (b overwritten by x) with the factor from rb_cholesky. */
+void rb_cholesky_solve(const double *L, int n, double *b);
+
+#endif /* ROBOTFMU_ROBOT_DYNAMICS_H */
