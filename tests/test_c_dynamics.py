@@ -1,0 +1,244 @@
+"""The C robot dynamics and DOPRI5 integrator (fmu_src/robot, fmu_src/solver) called through ctypes.
+
+Checked against closed forms (planar2), against the same arm written in the other DH convention,
+against the numpy reference model (robotfmu.dynamics) at random states, and against scipy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _robot_clib import build_clib, params_from_description
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+from robotfmu.description import load_robot
+
+ROBOTS = ("puma560", "puma560_akb", "planar2")
+
+
+@pytest.fixture(scope="module")
+def clib(tmp_path_factory):
+    return build_clib(tmp_path_factory.mktemp("c_dynamics"))
+
+
+def random_states(n: int, count: int, seed: int):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        yield rng.uniform(-np.pi, np.pi, n), rng.uniform(-2, 2, n), rng.uniform(-5, 5, n)
+
+
+# -- closed form: planar2 ---------------------------------------------------------------------
+def test_planar2_closed_form(clib):
+    """Two-link planar arm: M, Coriolis and gravity in closed form (link masses at the tips)."""
+    r = load_robot("planar2")
+    p = params_from_description(r)
+    m1, m2 = r.mass
+    l1, l2 = r.a
+    iz1, iz2 = r.inertia[:, 2]
+    g = 9.81
+    for q, qd, qdd in random_states(2, 20, seed=1):
+        c2, s2 = np.cos(q[1]), np.sin(q[1])
+        A = np.array(
+            [
+                [m1 * l1**2 + m2 * (l1**2 + l2**2 + 2 * l1 * l2 * c2) + iz1 + iz2,
+                 m2 * (l2**2 + l1 * l2 * c2) + iz2],
+                [m2 * (l2**2 + l1 * l2 * c2) + iz2, m2 * l2**2 + iz2],
+            ]
+        )  # fmt: skip
+        grav = np.array(
+            [
+                (m1 + m2) * g * l1 * np.cos(q[0]) + m2 * g * l2 * np.cos(q[0] + q[1]),
+                m2 * g * l2 * np.cos(q[0] + q[1]),
+            ]
+        )
+        cor = m2 * l1 * l2 * s2 * np.array([-(2 * qd[0] * qd[1] + qd[1] ** 2), qd[0] ** 2])
+        D = A + np.diag(r.reflected_motor_inertia)
+        np.testing.assert_allclose(clib.mass_matrix(p, q), D, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(clib.rne(p, q, qd, qdd), A @ qdd + cor + grav, atol=1e-12)
+        h = cor + grav + r.electrical_damping * qd
+        np.testing.assert_allclose(clib.bias(p, q, qd), h, atol=1e-12)
+        u = clib.inverse_dynamics(p, q, qd, qdd)
+        np.testing.assert_allclose(u, D @ qdd + h, atol=1e-12)
+        np.testing.assert_allclose(clib.forward_dynamics(p, q, qd, u), qdd, atol=1e-11)
+
+
+# -- the two DH conventions describe the same arm ---------------------------------------------
+def _rx(alpha: float) -> np.ndarray:
+    c, s = np.cos(alpha), np.sin(alpha)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def _as_modified(robot):
+    """The standard-DH consensus PUMA 560 rewritten in modified (Craig) DH: modified frame j is
+    standard frame j-1 turned by theta_j and shifted by d_j, so COM and inertia move by
+    Tx(a_j) Rx(alpha_j)."""
+    n = robot.n
+    a_mod = np.concatenate([[0.0], robot.a[:-1]])
+    alpha_mod = np.concatenate([[0.0], robot.alpha[:-1]])
+    com = np.zeros((n, 3))
+    inertia = np.zeros((n, 6))
+    for j in range(n):
+        R = _rx(robot.alpha[j])
+        com[j] = np.array([robot.a[j], 0, 0]) + R @ robot.com[j]
+        Im = R @ robot.inertia_matrix(j) @ R.T
+        inertia[j] = [Im[0, 0], Im[1, 1], Im[2, 2], Im[0, 1], Im[1, 2], Im[0, 2]]
+    assert robot.a[-1] == 0 and robot.alpha[-1] == 0  # no tail transform to carry
+    return robot.replace(convention="modified", a=a_mod, alpha=alpha_mod, com=com, inertia=inertia)
+
+
+def test_standard_and_modified_dh_agree(clib):
+    std = load_robot("puma560")
+    ps = params_from_description(std)
+    pm = params_from_description(_as_modified(std))
+    assert pm.modified_dh and not ps.modified_dh
+    for q, qd, qdd in random_states(6, 20, seed=2):
+        np.testing.assert_allclose(clib.rne(pm, q, qd, qdd), clib.rne(ps, q, qd, qdd), atol=1e-12)
+        np.testing.assert_allclose(clib.mass_matrix(pm, q), clib.mass_matrix(ps, q), atol=1e-13)
+
+
+# -- structure ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ROBOTS)
+def test_mass_matrix_symmetric_positive_definite_and_inverse(clib, name):
+    r = load_robot(name)
+    p = params_from_description(r)
+    for q, qd, qdd in random_states(r.n, 50, seed=3):
+        D = clib.mass_matrix(p, q)
+        np.testing.assert_array_equal(D, D.T)
+        assert np.linalg.eigvalsh(D).min() > 0
+        # D qdd = rne(qdd) - rne(0): the mass matrix columns are Newton-Euler passes
+        a = clib.rne(p, q, qd, qdd) - clib.rne(p, q, qd, None)
+        np.testing.assert_allclose(D @ qdd - np.diag(r.reflected_motor_inertia) @ qdd, a,
+                                   atol=1e-11 * (1 + np.abs(a).max()))  # fmt: skip
+        u = clib.inverse_dynamics(p, q, qd, qdd)
+        np.testing.assert_allclose(clib.forward_dynamics(p, q, qd, u), qdd, rtol=1e-10, atol=1e-10)
+
+
+def test_joint1_gravity_vanishes(clib):
+    """Gravity is parallel to joint 1's axis on the PUMA: no gravity torque on joint 1."""
+    for name in ("puma560", "puma560_akb"):
+        p = params_from_description(load_robot(name))
+        for q, _, _ in random_states(6, 20, seed=4):
+            assert abs(clib.rne(p, q)[0]) < 1e-13
+
+
+def test_motor_terms_and_coulomb_sign(clib):
+    """eq. (13)-(15): u = G Km/R V, i = (V - Kb G qd)/R, tau_l = G Km i - G^2 (Jm qdd + Bm qd),
+    Coulomb: motor-side Tc+ for G qd > 0, Tc- for G qd < 0, reflected times G."""
+    r = load_robot("puma560")
+    p = params_from_description(r)
+    V = np.array([10.0, -20.0, 5.0, 1.0, -3.0, 40.0])
+    qd = np.array([0.3, -0.2, 0.0, 1.0, -1.0, 0.5])
+    qdd = np.array([1.0, 2.0, -3.0, 0.5, 0.0, -1.0])
+    G, Km, Kb, R = r.gear_ratio, r.torque_constant, r.back_emf_constant, r.resistance
+    np.testing.assert_allclose(clib.input_torque(p, V), G * Km / R * V, rtol=1e-15)
+    i = clib.motor_current(p, V, qd)
+    np.testing.assert_allclose(i, (V - Kb * G * qd) / R, rtol=1e-15)
+    tau = clib.load_torque(p, i, qd, qdd)
+    Jm, Bm = r.motor_inertia, r.viscous_friction
+    np.testing.assert_allclose(tau, G * Km * i - G**2 * (Jm * qdd + Bm * qd), rtol=1e-14)
+    q = r.pose("qn")
+    h0 = clib.bias(p, q, qd)
+    pc = params_from_description(r, coulomb=True)
+    dh = clib.bias(pc, q, qd) - h0
+    wm = G * qd
+    tc = np.where(wm > 0, r.coulomb_friction_pos, np.where(wm < 0, r.coulomb_friction_neg, 0.0))
+    np.testing.assert_allclose(dh, G * tc, atol=1e-12)
+    # friction opposes the joint motion, and is zero at rest (joint 3 here)
+    assert np.all(dh * qd >= 0) and dh[2] == 0
+    tau_c = clib.load_torque(pc, i, qd, qdd)
+    np.testing.assert_allclose(tau - tau_c, G * tc, atol=1e-12)
+
+
+def test_forward_dynamics_reports_singular_mass_matrix(clib):
+    r = load_robot("planar2").replace(mass=0.0, inertia=0.0, motor_inertia=0.0)
+    p = params_from_description(r)
+    with pytest.raises(ArithmeticError, match="pivot 1"):
+        clib.forward_dynamics(p, np.zeros(2), np.zeros(2), np.zeros(2))
+
+
+# -- against the numpy reference model ----------------------------------------------------------
+@pytest.mark.parametrize("name", ROBOTS)
+def test_against_numpy_reference(clib, name):
+    """C and numpy (robotfmu.dynamics, A's independent reference) agree to 1e-12 relative."""
+    from robotfmu import dynamics as dyn
+
+    r = load_robot(name)
+    p = params_from_description(r)
+    pc = params_from_description(r, coulomb=True)
+    rng = np.random.default_rng(6)
+
+    def close(actual, desired):
+        np.testing.assert_allclose(actual, desired, rtol=1e-12, atol=1e-12 * np.abs(desired).max())
+
+    for q, qd, qdd in random_states(r.n, 30, seed=5):
+        close(clib.mass_matrix(p, q), dyn.mass_matrix(r, q))
+        close(clib.bias(p, q, qd), dyn.bias(r, q, qd))
+        close(clib.bias(pc, q, qd), dyn.bias(r, q, qd, coulomb=True))
+        close(clib.rne(p, q, qd, qdd), dyn.rne(r, q, qd, qdd))
+        V = rng.uniform(-60, 60, r.n)  # beyond V_max: saturation is the plant's job, not C's
+        qdd_ref = dyn.forward_dynamics(r, q, qd, V, saturate=False)
+        close(clib.forward_dynamics(p, q, qd, r.input_gain * V), qdd_ref)
+        close(clib.forward_dynamics(pc, q, qd, r.input_gain * V),
+              dyn.forward_dynamics(r, q, qd, V, coulomb=True, saturate=False))  # fmt: skip
+        i = clib.motor_current(p, V, qd)
+        close(i, dyn.motor_current(r, qd, V, saturate=False))
+        close(clib.load_torque(pc, i, qd, qdd),
+              dyn.load_torque(r, qd, qdd, V, coulomb=True, saturate=False))  # fmt: skip
+
+
+# -- DOPRI5 --------------------------------------------------------------------------------------
+OSC = np.array([[0.0, 1.0], [-4.0, -0.4]])  # damped oscillator
+
+
+def test_dopri5_accuracy_and_exact_landing(clib):
+    x0 = np.array([1.0, 0.0])
+    exact = expm(OSC * 3.0) @ x0
+    errs = []
+    for rtol in (1e-4, 1e-7, 1e-10):
+        st, x, h, stats = clib.dp5_linear(OSC, x0, 0.0, 3.0, rtol, rtol * 1e-2, 1.0)
+        assert st == 0 and h > 0
+        errs.append(np.abs(x - exact).max())
+        assert stats[2] == 1 + 1 + 6 * (stats[0] + stats[1])  # f0, initial-step probe, 6/step
+    assert errs[0] > errs[1] > errs[2]
+    assert errs[2] < 1e-9 and errs[0] < 1e-2
+
+
+def test_dopri5_h_max_and_step_memory(clib):
+    x0 = np.array([1.0, 0.0])
+    st, x, h, stats = clib.dp5_linear(OSC, x0, 0.0, 2.0, 1e-3, 1e-5, 0.01)
+    assert st == 0 and stats[0] >= 200 and h <= 0.01
+    # a communication step shorter than the natural step: one step, the step size kept
+    st, x, h2, stats = clib.dp5_linear(OSC, x0, 0.0, 1e-4, 1e-3, 1e-5, 1.0, h0=0.05)
+    assert st == 0 and stats[0] == 1 and h2 == 0.05
+    np.testing.assert_allclose(x, expm(OSC * 1e-4) @ x0, atol=1e-12)
+
+
+def test_dopri5_errors(clib):
+    x0 = np.array([1.0, 0.0])
+    assert clib.dp5_linear(OSC, x0, 0.0, 1.0, 0.0, 1e-6, 1.0)[0] == 2  # DP5_ERR_OPTIONS
+    assert clib.dp5_linear(OSC, x0, 0.0, 1.0, 1e-6, -1.0, 1.0)[0] == 2
+    assert clib.dp5_linear(OSC, x0, 0.0, 1.0, 1e-6, 1e-6, 0.0)[0] == 2
+    assert clib.dp5_linear(OSC, x0, 1.0, 0.0, 1e-6, 1e-6, 1.0)[0] == 2  # backwards
+    assert clib.dp5_linear(OSC, x0, 0.0, 1.0, 1e-6, 1e-6, 1e-3, max_steps=10)[0] == 6
+    # finite-time blow-up: x' = x^2 is not linear; use a violently unstable system instead
+    st = clib.dp5_linear(np.array([[800.0, 0], [0, 800.0]]), x0, 0.0, 10.0, 1e-6, 1e-6, 1.0)[0]
+    assert st in (4, 5, 6)  # non-finite, underflow or too many steps: an error, not garbage
+
+
+def test_robot_simulation_matches_scipy(clib):
+    """C forward dynamics + DOPRI5 vs scipy (DOP853, rtol 1e-12) on the PUMA 560 at constant V."""
+    r = load_robot("puma560")
+    p = params_from_description(r)
+    V = np.array([2.0, -5.0, 3.0, 1.0, -1.0, 0.5])
+    x0 = np.concatenate([r.pose("qn"), np.zeros(6)])
+    out, stats = clib.simulate(p, x0, V, 2.0, 20, rtol=1e-10, atol=1e-12)
+    u = r.input_gain * V
+
+    def f(t, x):
+        return np.concatenate([x[6:], clib.forward_dynamics(p, x[:6], x[6:], u)])
+
+    ref = solve_ivp(f, (0, 2.0), x0, method="DOP853", rtol=1e-12, atol=1e-13,
+                    t_eval=np.linspace(0, 2.0, 21))  # fmt: skip
+    np.testing.assert_allclose(out, ref.y.T, atol=2e-8)
+    assert stats[0] > 10
