@@ -1,0 +1,687 @@
+"""Reference dynamics of an electrically driven serial revolute arm, in numpy.
+
+This is the independent model the C plant and controller FMUs are tested against. It covers
+
+* the rigid arm of the paper's eq. (2), ``A(q) q'' + B(q)[q'q'] + C(q)[q'^2] + g(q) = tau``, by
+  recursive Newton-Euler (:func:`rne`), with :func:`inertia_matrix` A(q), :func:`coriolis`
+  (the vector B[q'q'] + C[q'^2]), :func:`coriolis_matrix` (a Christoffel-symbol matrix C(q, q')
+  with C(q, q') q' equal to that vector) and :func:`gravity_torque` g(q);
+* the motor-augmented model of eq. (13)-(15), ``D(q) q'' + h(q, q') = u``:
+  :func:`mass_matrix` D(q) = A(q) + diag(G^2 Jm), :func:`bias` h(q, q'), :func:`input_torque`
+  u = diag(G Km / R) V, :func:`forward_dynamics`, :func:`inverse_dynamics_voltage`,
+  :func:`motor_current`, :func:`load_torque`;
+* energies, forward kinematics, a state-space right-hand side and a scipy simulation
+  (:func:`rhs`, :func:`simulate`, :func:`simulate_zoh`), and :func:`standard_to_modified`.
+
+Conventions (see :mod:`robotfmu.description`)
+-------------------------------------------
+* Joint angle theta_j = q_j + offset_j.  Standard DH: ``A_j = Rz(theta) Tz(d) Tx(a) Rx(alpha)``,
+  link frame j sits at the distal end of link j and joint j turns about z_{j-1}.  Modified (Craig)
+  DH: ``A_j = Rx(alpha_{j-1}) Tx(a_{j-1}) Rz(theta) Tz(d)`` (row j stores a_{j-1}, alpha_{j-1}),
+  frame j sits at joint j and joint j turns about z_j.  In both, link j's COM ``com[j]`` and its
+  inertia about the COM are given in frame j.
+* Gear ratio G is motor:link (theta_m = G q); the paper's r is 1/G.  Motor-side Jm, Bm, Tc+/Tc-.
+* ``robot.gravity`` is the gravitational acceleration vector in the base frame, e.g. [0, 0, -9.81].
+* Coulomb friction (off by default, so the default model is exactly eq. (13)): the friction torque
+  on motor shaft j is Tc+_j for positive motor velocity G_j q'_j, Tc-_j (<= 0) for negative and 0
+  at exactly zero; the link side sees it multiplied by G_j (see :func:`coulomb_torque`).
+* Voltages are saturated at +/-V_max by default (``saturate=True``): the amplifier of the plant
+  limits them.  :func:`inverse_dynamics_voltage` returns the unsaturated voltage.
+
+Every function accepts a single state (arrays of length n) and, unless noted, a batch of states
+(arrays of shape (..., n)); bad input raises ValueError naming the argument.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+import scipy.integrate
+import scipy.linalg
+
+from robotfmu.description import RobotDescription
+
+__all__ = [
+    "link_transforms",
+    "fkine",
+    "rne",
+    "inertia_matrix",
+    "mass_matrix",
+    "mass_matrix_derivatives",
+    "coriolis",
+    "coriolis_matrix",
+    "gravity_torque",
+    "coulomb_torque",
+    "bias",
+    "applied_voltage",
+    "input_torque",
+    "forward_dynamics",
+    "inverse_dynamics_voltage",
+    "motor_current",
+    "load_torque",
+    "kinetic_energy",
+    "potential_energy",
+    "rhs",
+    "state_derivative",
+    "simulate",
+    "simulate_zoh",
+    "standard_to_modified",
+    "standard_to_modified_tool",
+]
+
+VoltageInput = np.ndarray | Callable[[float, np.ndarray], np.ndarray]
+
+
+# -- input checking -------------------------------------------------------------------------------
+def _check_robot(robot) -> RobotDescription:
+    if not isinstance(robot, RobotDescription):
+        raise TypeError(
+            "robot must be a RobotDescription (use robotfmu.load_robot), "
+            f"got {type(robot).__name__}"
+        )
+    return robot
+
+
+def _joint_array(robot: RobotDescription, name: str, value, batch: bool = True) -> np.ndarray:
+    """``value`` as a float array of shape (..., n); ValueError naming ``name`` otherwise."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} = {value!r}: expected {robot.n} numbers (one per joint)"
+        ) from None
+    n = robot.n
+    if arr.ndim == 0 or arr.shape[-1] != n or (not batch and arr.ndim != 1):
+        want = f"({n},)" if not batch else f"({n},) or (..., {n})"
+        raise ValueError(
+            f"{name} has shape {arr.shape}, expected {want}: robot {robot.name!r} has {n} joints"
+        )
+    if not np.all(np.isfinite(arr)):
+        idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise ValueError(f"{name}{list(idx)} = {arr[idx]}: not finite (NaN or Inf)")
+    return arr
+
+
+def _gravity_vector(robot: RobotDescription, gravity) -> np.ndarray:
+    if gravity is True:
+        return robot.gravity.astype(float)
+    if gravity is False or gravity is None:
+        return np.zeros(3)
+    g = np.asarray(gravity, dtype=float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)):
+        raise ValueError(f"gravity = {gravity!r}: expected True, False or 3 finite numbers [m/s^2]")
+    return g
+
+
+# -- kinematics -----------------------------------------------------------------------------------
+def _link_frames(robot: RobotDescription, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (..., n+1, 3, 3) and origins (..., n+1, 3) of frames 0..n in the base frame.
+
+    Works for complex q too (complex-step derivatives, :func:`mass_matrix_derivatives`).
+    """
+    n = robot.n
+    theta = q + robot.offset
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(robot.alpha), np.sin(robot.alpha)
+    batch = theta.shape[:-1]
+    dtype = np.result_type(theta, float)
+    R = np.zeros((*batch, n + 1, 3, 3), dtype=dtype)
+    p = np.zeros((*batch, n + 1, 3), dtype=dtype)
+    R[..., 0, :, :] = np.eye(3)
+    one = np.ones_like(ct[..., 0])
+    zero = np.zeros_like(ct[..., 0])
+    for j in range(n):
+        c, s = ct[..., j], st[..., j]
+        if robot.modified_dh:
+            # Rx(alpha) Rz(theta); origin Rx(alpha) Tx(a) applied to Tz(d)
+            rot = np.stack(
+                [
+                    np.stack([c, -s, zero], -1),
+                    np.stack([ca[j] * s, ca[j] * c, -sa[j] * one], -1),
+                    np.stack([sa[j] * s, sa[j] * c, ca[j] * one], -1),
+                ],
+                -2,
+            )
+            trans = np.stack(
+                [robot.a[j] * one, -sa[j] * robot.d[j] * one, ca[j] * robot.d[j] * one], -1
+            )
+        else:
+            # Rz(theta) Rx(alpha); origin [a cos(theta), a sin(theta), d]
+            rot = np.stack(
+                [
+                    np.stack([c, -s * ca[j], s * sa[j]], -1),
+                    np.stack([s, c * ca[j], -c * sa[j]], -1),
+                    np.stack([zero, sa[j] * one, ca[j] * one], -1),
+                ],
+                -2,
+            )
+            trans = np.stack([robot.a[j] * c, robot.a[j] * s, robot.d[j] * one], -1)
+        Rp = R[..., j, :, :]
+        R[..., j + 1, :, :] = Rp @ rot
+        p[..., j + 1, :] = p[..., j, :] + np.einsum("...ik,...k->...i", Rp, trans)
+    return R, p
+
+
+def link_transforms(robot: RobotDescription, q) -> np.ndarray:
+    """Homogeneous transforms (..., n+1, 4, 4) of DH frames 0..n in the base frame (T[0] = I).
+
+    q: joint angles [rad], shape (n,) or (..., n).
+    """
+    robot = _check_robot(robot)
+    q = _joint_array(robot, "q", q)
+    R, p = _link_frames(robot, q)
+    T = np.zeros((*R.shape[:-2], 4, 4))
+    T[..., :3, :3] = R
+    T[..., :3, 3] = p
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def fkine(robot: RobotDescription, q) -> np.ndarray:
+    """Pose (..., 4, 4) of the last DH frame n in the base frame (no tool transform)."""
+    return link_transforms(robot, q)[..., -1, :, :]
+
+
+def _kinematics(robot: RobotDescription, q: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-link geometry in the base frame, shapes (..., n, 3) / (..., n, 3, 3):
+
+    k: joint-axis unit vector; o: a point on the joint axis fixed in link j-1 (and j);
+    c: centre of mass; I: inertia about the COM (base-frame axes).
+    """
+    R, p = _link_frames(robot, q)
+    if robot.modified_dh:
+        k = R[..., 1:, :, 2]
+        o = p[..., 1:, :]
+    else:
+        k = R[..., :-1, :, 2]
+        o = p[..., :-1, :]
+    Rl = R[..., 1:, :, :]
+    c = p[..., 1:, :] + np.einsum("...jik,jk->...ji", Rl, robot.com)
+    Ic = np.array([robot.inertia_matrix(j) for j in range(robot.n)])
+    Iw = np.einsum("...jik,jkl,...jml->...jim", Rl, Ic, Rl)
+    return {"k": k, "o": o, "c": c, "I": Iw}
+
+
+_I1 = [1, 2, 0]
+_I2 = [2, 0, 1]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product on the last axis with broadcasting (also for complex arrays)."""
+    return a[..., _I1] * b[..., _I2] - a[..., _I2] * b[..., _I1]
+
+
+def _rne_core(
+    robot: RobotDescription, kin: dict, qd: np.ndarray, qdd: np.ndarray, g: np.ndarray
+) -> np.ndarray:
+    """Newton-Euler in base-frame coordinates; kin arrays broadcast against qd, qdd (..., n).
+
+    Forward: angular velocity/acceleration of each link and the acceleration of its COM, with the
+    base accelerating at -g (gravity).  Backward: force f_j and moment n_j (about the joint point
+    o_j) that link j-1 exerts on link j; tau_j = k_j . n_j.
+    """
+    n = robot.n
+    k, o, c, Iw = kin["k"], kin["o"], kin["c"], kin["I"]
+    shape = np.broadcast_shapes(k.shape[:-2], qd.shape[:-1], qdd.shape[:-1])
+    dtype = np.result_type(k, qd, qdd)
+    w = np.zeros((*shape, 3), dtype=dtype)
+    wd = np.zeros((*shape, 3), dtype=dtype)
+    shape = np.broadcast_shapes(shape, np.shape(g)[:-1])
+    acc = np.broadcast_to(-g, (*shape, 3)).astype(dtype)  # acceleration of point o_prev
+    o_prev = np.zeros((*k.shape[:-2], 3), dtype=k.dtype)  # base origin
+    F, N, S = [], [], []
+    for j in range(n):
+        kj, oj = k[..., j, :], o[..., j, :]
+        r = oj - o_prev
+        acc = acc + _cross(wd, r) + _cross(w, _cross(w, r))  # o_j is fixed in link j-1
+        w_new = w + qd[..., j, None] * kj
+        wd = wd + qdd[..., j, None] * kj + qd[..., j, None] * _cross(w, kj)
+        w = w_new
+        s = c[..., j, :] - oj
+        ac = acc + _cross(wd, s) + _cross(w, _cross(w, s))
+        Ij = Iw[..., j, :, :]
+        F.append(robot.mass[j] * ac)
+        N.append(
+            np.einsum("...ik,...k->...i", Ij, wd) + _cross(w, np.einsum("...ik,...k->...i", Ij, w))
+        )
+        S.append(s)
+        o_prev = oj
+    tau = np.zeros((*shape, n), dtype=dtype)
+    f = np.zeros((*shape, 3), dtype=dtype)
+    mom = np.zeros((*shape, 3), dtype=dtype)
+    for j in reversed(range(n)):
+        if j < n - 1:
+            mom = mom + _cross(o[..., j + 1, :] - o[..., j, :], f)
+        mom = mom + N[j] + _cross(S[j], F[j])
+        f = f + F[j]
+        tau[..., j] = np.sum(k[..., j, :] * mom, axis=-1)
+    return tau
+
+
+def rne(robot: RobotDescription, q, qd, qdd, gravity: bool | np.ndarray = True) -> np.ndarray:
+    """Rigid-arm joint torques tau [N.m] of eq. (2), by recursive Newton-Euler.
+
+    tau = A(q) qdd + B(q)[qd qd] + C(q)[qd^2] + g(q); no motor inertia, friction or damping.
+    q [rad], qd [rad/s], qdd [rad/s^2]: shape (n,) or broadcastable (..., n).
+    gravity: True (``robot.gravity``), False (none) or a 3-vector [m/s^2] in the base frame.
+    """
+    robot = _check_robot(robot)
+    q = _joint_array(robot, "q", q)
+    qd = _joint_array(robot, "qd", qd)
+    qdd = _joint_array(robot, "qdd", qdd)
+    g = _gravity_vector(robot, gravity)
+    return _rne_core(robot, _kinematics(robot, q), qd, qdd, g)
+
+
+# -- matrices of eq. (2) and (15) -----------------------------------------------------------------
+def _inertia(robot: RobotDescription, q: np.ndarray) -> np.ndarray:
+    """A(q) for real or complex q (..., n): one batched RNE with qdd = e_i, qd = 0, g = 0."""
+    n = robot.n
+    kin = _kinematics(robot, q)
+    # a new batch axis (the column index i) in front of the joint axis
+    kin = {key: np.expand_dims(v, -3 if key != "I" else -4) for key, v in kin.items()}
+    tau = _rne_core(robot, kin, np.zeros(n), np.eye(n), np.zeros(3))  # (..., column, row)
+    A = np.swapaxes(tau, -1, -2)
+    return 0.5 * (A + np.swapaxes(A, -1, -2))
+
+
+def inertia_matrix(robot: RobotDescription, q) -> np.ndarray:
+    """Rigid-arm inertia matrix A(q) of eq. (2) [kg.m^2], shape (..., n, n), symmetric.
+
+    Column i is the RNE torque for qdd = e_i with qd = 0 and no gravity.
+    """
+    robot = _check_robot(robot)
+    return _inertia(robot, _joint_array(robot, "q", q))
+
+
+def mass_matrix(robot: RobotDescription, q) -> np.ndarray:
+    """D(q) = A(q) + diag(G^2 Jm) of eq. (15) (paper: A + r^-1 Jm r^-1) [kg.m^2], (..., n, n)."""
+    robot = _check_robot(robot)
+    return _inertia(robot, _joint_array(robot, "q", q)) + np.diag(robot.reflected_motor_inertia)
+
+
+def mass_matrix_derivatives(robot: RobotDescription, q) -> np.ndarray:
+    """dD/dq_i, shape (..., n, n, n) with [..., i, k, j] = dD_kj/dq_i (equal to dA/dq_i).
+
+    Computed by the complex-step method, D(q + i h e_i) with h = 1e-30: exact to rounding (no
+    truncation error, no subtractive cancellation), since the Newton-Euler code is analytic in q.
+    """
+    robot = _check_robot(robot)
+    q = _joint_array(robot, "q", q)
+    h = 1e-30
+    qc = q[..., None, :] + 1j * h * np.eye(robot.n)  # (..., i, n)
+    return _inertia(robot, qc).imag / h
+
+
+def coriolis_matrix(robot: RobotDescription, q, qd) -> np.ndarray:
+    """Coriolis/centrifugal matrix C(q, qd) from the Christoffel symbols of D(q), (..., n, n).
+
+    C_kj = sum_i c_ijk qd_i, c_ijk = (dD_kj/dq_i + dD_ki/dq_j - dD_ij/dq_k) / 2, with the
+    derivatives from :func:`mass_matrix_derivatives` (complex step, exact to rounding).  Then
+    C qd equals :func:`coriolis` (the term B(q)[qd qd] + C(q)[qd^2] of eq. (2)) and
+    dD/dt - 2C is skew-symmetric.
+    """
+    robot = _check_robot(robot)
+    qd = _joint_array(robot, "qd", qd)
+    dD = mass_matrix_derivatives(robot, q)
+    t1 = np.einsum("...ikj,...i->...kj", dD, qd)
+    t2 = np.einsum("...jki,...i->...kj", dD, qd)
+    t3 = np.einsum("...kij,...i->...kj", dD, qd)
+    return 0.5 * (t1 + t2 - t3)
+
+
+def coriolis(robot: RobotDescription, q, qd) -> np.ndarray:
+    """Coriolis/centrifugal torques B(q)[qd qd] + C(q)[qd^2] of eq. (2) [N.m].
+
+    RNE with qdd = 0 and gravity off.
+    """
+    robot = _check_robot(robot)
+    qd = _joint_array(robot, "qd", qd)
+    return rne(robot, q, qd, np.zeros(robot.n), gravity=False)
+
+
+def gravity_torque(robot: RobotDescription, q) -> np.ndarray:
+    """Gravity torques g(q) of eq. (2) (G(q) in eq. (13)) [N.m]: RNE with qd = qdd = 0."""
+    robot = _check_robot(robot)
+    z = np.zeros(robot.n)
+    return rne(robot, q, z, z, gravity=True)
+
+
+def coulomb_torque(robot: RobotDescription, qd) -> np.ndarray:
+    """Link-side Coulomb friction torque G * Tc(G qd) [N.m] (optional term of h, eq. (15)).
+
+    Tc(w_m) is the motor-shaft friction: Tc+ for w_m > 0, Tc- (<= 0) for w_m < 0, 0 at w_m = 0,
+    with w_m = G qd the motor velocity; it always opposes the motion.
+    """
+    robot = _check_robot(robot)
+    qd = _joint_array(robot, "qd", qd)
+    wm = robot.gear_ratio * qd
+    tc = np.where(
+        wm > 0, robot.coulomb_friction_pos, np.where(wm < 0, robot.coulomb_friction_neg, 0.0)
+    )
+    return robot.gear_ratio * tc
+
+
+def bias(robot: RobotDescription, q, qd, coulomb: bool = False) -> np.ndarray:
+    """h(q, qd) of eq. (15) [N.m]: Coriolis/centrifugal + gravity + diag(G^2 (Bm + Km Kb/R)) qd,
+
+    plus the link-side Coulomb friction :func:`coulomb_torque` if ``coulomb`` (default off, so
+    the default is exactly eq. (13)).
+    """
+    robot = _check_robot(robot)
+    qd = _joint_array(robot, "qd", qd)
+    h = rne(robot, q, qd, np.zeros(robot.n), gravity=True) + robot.electrical_damping * qd
+    if coulomb:
+        h = h + coulomb_torque(robot, qd)
+    return h
+
+
+# -- the motor (eq. 1, 13-15) ---------------------------------------------------------------------
+def applied_voltage(robot: RobotDescription, V, saturate: bool = True) -> np.ndarray:
+    """Motor voltages [V] after the amplifier: clipped to +/-V_max if ``saturate``."""
+    robot = _check_robot(robot)
+    V = _joint_array(robot, "V", V)
+    return np.clip(V, -robot.voltage_limit, robot.voltage_limit) if saturate else V
+
+
+def input_torque(robot: RobotDescription, V, saturate: bool = True) -> np.ndarray:
+    """u = diag(G Km / R) V of eq. (15) (paper: r^-1 Km R^-1 V) [N.m]; V [V] saturated if asked."""
+    return robot.input_gain * applied_voltage(robot, V, saturate)
+
+
+def forward_dynamics(
+    robot: RobotDescription, q, qd, V, coulomb: bool = False, saturate: bool = True
+) -> np.ndarray:
+    """Joint accelerations qdd = D(q)^-1 (u - h(q, qd)) [rad/s^2] (eq. (14), (17)), by Cholesky.
+
+    Single state only: q, qd, V of shape (n,).  Raises ValueError if D(q) is not positive
+    definite (impossible for a valid description).
+    """
+    robot = _check_robot(robot)
+    q = _joint_array(robot, "q", q, batch=False)
+    qd = _joint_array(robot, "qd", qd, batch=False)
+    u = input_torque(robot, _joint_array(robot, "V", V, batch=False), saturate)
+    return _forward(robot, q, qd, u, coulomb)
+
+
+def _forward(robot, q, qd, u, coulomb):
+    """qdd = D^-1 (u - h); D and h from one batched Newton-Euler pass (n + 1 columns)."""
+    n = robot.n
+    kin = {
+        key: np.expand_dims(v, -3 if key != "I" else -4) for key, v in _kinematics(robot, q).items()
+    }
+    qd_b = np.zeros((n + 1, n))
+    qd_b[n] = qd
+    qdd_b = np.zeros((n + 1, n))
+    qdd_b[:n] = np.eye(n)
+    g_b = np.zeros((n + 1, 3))
+    g_b[n] = robot.gravity
+    tau = _rne_core(robot, kin, qd_b, qdd_b, g_b)
+    A = tau[:n].T
+    D = 0.5 * (A + A.T) + np.diag(robot.reflected_motor_inertia)
+    h = tau[n] + robot.electrical_damping * qd
+    if coulomb:
+        h = h + coulomb_torque(robot, qd)
+    try:
+        factor = scipy.linalg.cho_factor(D)
+    except np.linalg.LinAlgError:
+        raise ValueError(
+            f"mass matrix D(q) of robot {robot.name!r} is not positive definite at q = {q.tolist()}"
+        ) from None
+    return scipy.linalg.cho_solve(factor, u - h)
+
+
+def inverse_dynamics_voltage(
+    robot: RobotDescription, q, qd, qdd, coulomb: bool = False
+) -> np.ndarray:
+    """Voltages V [V] that produce qdd (computed torque): V = (D qdd + h) R / (G Km), eq. (14)-(15).
+
+    Not saturated: compare with ``robot.voltage_limit`` yourself.
+    """
+    robot = _check_robot(robot)
+    qd = _joint_array(robot, "qd", qd)
+    qdd = _joint_array(robot, "qdd", qdd)
+    tau = (
+        rne(robot, q, qd, qdd, gravity=True)
+        + robot.reflected_motor_inertia * qdd
+        + robot.electrical_damping * qd
+    )
+    if coulomb:
+        tau = tau + coulomb_torque(robot, qd)
+    return tau / robot.input_gain
+
+
+def motor_current(robot: RobotDescription, qd, V, saturate: bool = True) -> np.ndarray:
+    """Armature current i = (V - Kb G qd) / R [A] (inductance neglected, as in the paper)."""
+    robot = _check_robot(robot)
+    qd = _joint_array(robot, "qd", qd)
+    V = applied_voltage(robot, V, saturate)
+    return (V - robot.back_emf_constant * robot.gear_ratio * qd) / robot.resistance
+
+
+def load_torque(
+    robot: RobotDescription, qd, qdd, V, coulomb: bool = False, saturate: bool = True
+) -> np.ndarray:
+    """Link-side load torque tau_l = G Km i - G^2 (Jm qdd + Bm qd) [- G Tc] [N.m], per joint.
+
+    This is eq. (1) solved for tau_l and referred to the link (r = 1/G): the torque the gear
+    delivers to the arm; along a solution it equals :func:`rne` (the rigid-arm torque of eq. (2)).
+    """
+    robot = _check_robot(robot)
+    qd = _joint_array(robot, "qd", qd)
+    qdd = _joint_array(robot, "qdd", qdd)
+    G = robot.gear_ratio
+    tau = G * robot.torque_constant * motor_current(robot, qd, V, saturate) - G**2 * (
+        robot.motor_inertia * qdd + robot.viscous_friction * qd
+    )
+    if coulomb:
+        tau = tau - coulomb_torque(robot, qd)
+    return tau
+
+
+# -- energies -------------------------------------------------------------------------------------
+def kinetic_energy(robot: RobotDescription, q, qd) -> np.ndarray:
+    """Kinetic energy [J] of links and rotors: sum of m v_c^2/2 + w^T I w/2 + G^2 Jm qd^2/2.
+
+    Computed from the link velocities (independently of the mass matrix); equals qd^T D qd / 2.
+    Rotor spin is taken about the joint axis only (the model of eq. (13)).
+    """
+    robot = _check_robot(robot)
+    q = _joint_array(robot, "q", q)
+    qd = _joint_array(robot, "qd", qd)
+    kin = _kinematics(robot, q)
+    k, o, c, Iw = kin["k"], kin["o"], kin["c"], kin["I"]
+    shape = np.broadcast_shapes(q.shape[:-1], qd.shape[:-1])
+    w = np.zeros((*shape, 3))
+    v = np.zeros((*shape, 3))  # velocity of o_prev
+    o_prev = np.zeros((*q.shape[:-1], 3))
+    ke = 0.5 * np.sum(robot.reflected_motor_inertia * qd**2, axis=-1)
+    for j in range(robot.n):
+        v = v + _cross(w, o[..., j, :] - o_prev)
+        w = w + qd[..., j, None] * k[..., j, :]
+        vc = v + _cross(w, c[..., j, :] - o[..., j, :])
+        Iww = np.einsum("...ik,...k->...i", Iw[..., j, :, :], w)
+        ke = ke + 0.5 * robot.mass[j] * np.sum(vc**2, -1) + 0.5 * np.sum(w * Iww, -1)
+        o_prev = o[..., j, :]
+    return ke
+
+
+def potential_energy(robot: RobotDescription, q) -> np.ndarray:
+    """Gravitational potential energy [J]: -sum_j m_j gravity . c_j (zero at the base origin)."""
+    robot = _check_robot(robot)
+    c = _kinematics(robot, _joint_array(robot, "q", q))["c"]
+    return -np.einsum("j,...ji,i->...", robot.mass, c, robot.gravity)
+
+
+# -- state space and simulation (eq. 16-17) -------------------------------------------------------
+def rhs(
+    t: float,
+    x,
+    robot: RobotDescription,
+    V: VoltageInput,
+    coulomb: bool = False,
+    saturate: bool = True,
+) -> np.ndarray:
+    """State derivative [qd, qdd] for x = [q, qd] (eq. (16)-(17)); signature for solve_ivp.
+
+    V: voltages [V], an array (n,) (held constant) or a callable ``V(t, x) -> (n,)``.
+    """
+    n = robot.n
+    x = np.asarray(x, dtype=float)
+    if x.shape != (2 * n,):
+        raise ValueError(f"x has shape {x.shape}, expected ({2 * n},) = [q, qd]")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"x = {x.tolist()}: not finite (NaN or Inf) at t = {t}")
+    Vt = V(t, x) if callable(V) else V
+    u = input_torque(robot, Vt, saturate)
+    return np.concatenate([x[n:], _forward(robot, x[:n], x[n:], u, coulomb)])
+
+
+def state_derivative(
+    robot: RobotDescription, V: VoltageInput, coulomb: bool = False, saturate: bool = True
+) -> Callable[[float, np.ndarray], np.ndarray]:
+    """``f(t, x)`` = :func:`rhs` with the robot and voltages bound (for scipy's solve_ivp)."""
+    robot = _check_robot(robot)
+    if not callable(V):
+        V = _joint_array(robot, "V", V, batch=False)
+
+    def f(t: float, x: np.ndarray) -> np.ndarray:
+        return rhs(t, x, robot, V, coulomb, saturate)
+
+    return f
+
+
+def _x0(robot: RobotDescription, x0) -> np.ndarray:
+    n = robot.n
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (2 * n,):
+        raise ValueError(f"x0 has shape {x0.shape}, expected ({2 * n},) = [q, qd] of {n} joints")
+    if not np.all(np.isfinite(x0)):
+        raise ValueError(f"x0 = {x0.tolist()}: not finite (NaN or Inf)")
+    return x0
+
+
+def simulate(
+    robot: RobotDescription,
+    t_span: tuple[float, float],
+    x0,
+    V: VoltageInput,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    t_eval=None,
+    coulomb: bool = False,
+    saturate: bool = True,
+    method: str = "DOP853",
+    max_step: float = np.inf,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate eq. (17) with scipy's solve_ivp (DOP853 by default) from x0 = [q0, qd0].
+
+    V: constant voltages (n,) [V] or a callable ``V(t, x)``.  Returns ``(t, x)`` with t of shape
+    (N,) and x of shape (N, 2n) (time along the first axis).  Raises RuntimeError if the
+    integrator fails.
+    """
+    robot = _check_robot(robot)
+    x0 = _x0(robot, x0)
+    f = state_derivative(robot, V, coulomb, saturate)
+    sol = scipy.integrate.solve_ivp(
+        f, t_span, x0, method=method, rtol=rtol, atol=atol, t_eval=t_eval, max_step=max_step
+    )
+    if not sol.success:
+        raise RuntimeError(f"simulate: solve_ivp failed: {sol.message}")
+    return sol.t, sol.y.T
+
+
+def simulate_zoh(
+    robot: RobotDescription,
+    t_points,
+    x0,
+    V_steps,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    coulomb: bool = False,
+    saturate: bool = True,
+    method: str = "DOP853",
+) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold run: V_steps[k] (shape (K-1, n)) held on [t_points[k], t_points[k+1]].
+
+    The integrator restarts at every communication point (like a co-simulation master stepping
+    the plant FMU).  Returns ``(t_points, x)`` with x of shape (K, 2n): the state at each point.
+    """
+    robot = _check_robot(robot)
+    t_points = np.asarray(t_points, dtype=float)
+    if t_points.ndim != 1 or t_points.size < 2 or np.any(np.diff(t_points) <= 0):
+        raise ValueError("t_points must be an increasing 1-D array with at least 2 entries")
+    V_steps = np.asarray(V_steps, dtype=float)
+    if V_steps.shape != (t_points.size - 1, robot.n):
+        raise ValueError(
+            f"V_steps has shape {V_steps.shape}, expected ({t_points.size - 1}, {robot.n})"
+        )
+    x = np.empty((t_points.size, 2 * robot.n))
+    x[0] = _x0(robot, x0)
+    for k in range(t_points.size - 1):
+        _, xs = simulate(
+            robot,
+            (t_points[k], t_points[k + 1]),
+            x[k],
+            V_steps[k],
+            rtol=rtol,
+            atol=atol,
+            coulomb=coulomb,
+            saturate=saturate,
+            method=method,
+        )
+        x[k + 1] = xs[-1]
+    return t_points, x
+
+
+# -- convention change ----------------------------------------------------------------------------
+def _rotx(alpha: float) -> np.ndarray:
+    c, s = np.cos(alpha), np.sin(alpha)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def standard_to_modified(robot: RobotDescription) -> RobotDescription:
+    """The same physical arm described in modified (Craig) DH.
+
+    Regrouping the standard product prod_j Rz(theta_j) Tz(d_j) Tx(a_j) Rx(alpha_j) gives modified
+    row j = (a_{j-1}, alpha_{j-1}) of standard row j-1 (zero for j = 1) with d_j, theta_j, and a
+    fixed tool Tx(a_n) Rx(alpha_n) (:func:`standard_to_modified_tool`, not part of the
+    description).  Standard frame j = modified frame j * Tx(a_j) Rx(alpha_j), both fixed to link j,
+    so EVERY link's COM and inertia are re-expressed: c_M = Rx(alpha_j) c_S + [a_j, 0, 0],
+    I_M = Rx(alpha_j) I_S Rx(alpha_j)^T.
+    """
+    robot = _check_robot(robot)
+    if robot.modified_dh:
+        raise ValueError(f"robot {robot.name!r} is already in modified DH")
+    n = robot.n
+    com = np.empty((n, 3))
+    inertia = np.empty((n, 6))
+    for j in range(n):
+        Rx = _rotx(robot.alpha[j])
+        com[j] = Rx @ robot.com[j] + np.array([robot.a[j], 0.0, 0.0])
+        Im = Rx @ robot.inertia_matrix(j) @ Rx.T
+        inertia[j] = [Im[0, 0], Im[1, 1], Im[2, 2], Im[0, 1], Im[1, 2], Im[0, 2]]
+    a = np.concatenate([[0.0], robot.a[:-1]])
+    alpha = np.concatenate([[0.0], robot.alpha[:-1]])
+    return dataclasses.replace(
+        robot,
+        name=f"{robot.name}_mdh",
+        title=f"{robot.title} (rewritten in modified DH)",
+        convention="modified",
+        a=a,
+        alpha=alpha,
+        com=com,
+        inertia=inertia,
+        origin=f"standard_to_modified({robot.origin})",
+    )
+
+
+def standard_to_modified_tool(robot: RobotDescription) -> np.ndarray:
+    """Fixed 4x4 transform Tx(a_n) Rx(alpha_n): standard frame n = modified frame n * tool."""
+    robot = _check_robot(robot)
+    T = np.eye(4)
+    T[:3, :3] = _rotx(robot.alpha[-1])
+    T[0, 3] = robot.a[-1]
+    return T

@@ -1,0 +1,400 @@
+"""Reference dynamics (robotfmu.dynamics): closed forms, physics identities, conventions, errors."""
+
+import numpy as np
+import pytest
+
+from robotfmu import dynamics as dy
+from robotfmu import load_robot
+from robotfmu.description import RobotDescription
+
+
+@pytest.fixture(scope="module")
+def planar2() -> RobotDescription:
+    return load_robot("planar2")
+
+
+@pytest.fixture(scope="module", params=["puma560", "puma560_akb"])
+def puma(request) -> RobotDescription:
+    return load_robot(request.param)
+
+
+def random_poses(robot: RobotDescription, count: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.uniform(robot.q_min, robot.q_max, size=(count, robot.n))
+
+
+# -- planar2 against the textbook closed form -----------------------------------------------------
+def planar2_closed_form(robot, q, qd):
+    """Two-link planar arm, point masses m1, m2 at the link tips plus Izz about each COM,
+    joints about z, gravity g along -y (Spong & Vidyasagar sec. 6.4 with l_c = l)."""
+    l1, l2 = robot.a
+    m1, m2 = robot.mass
+    iz1, iz2 = robot.inertia[:, 2]
+    g = -robot.gravity[1]
+    c1, c2, c12 = np.cos(q[0]), np.cos(q[1]), np.cos(q[0] + q[1])
+    s2 = np.sin(q[1])
+    A = np.array(
+        [
+            [
+                m1 * l1**2 + m2 * (l1**2 + l2**2 + 2 * l1 * l2 * c2) + iz1 + iz2,
+                m2 * (l2**2 + l1 * l2 * c2) + iz2,
+            ],
+            [m2 * (l2**2 + l1 * l2 * c2) + iz2, m2 * l2**2 + iz2],
+        ]
+    )
+    D = A + np.diag(robot.gear_ratio**2 * robot.motor_inertia)
+    hh = m2 * l1 * l2 * s2
+    C = np.array([[-hh * qd[1], -hh * (qd[0] + qd[1])], [hh * qd[0], 0.0]])
+    cor = np.array([-hh * (2 * qd[0] * qd[1] + qd[1] ** 2), hh * qd[0] ** 2])
+    grav = np.array([g * ((m1 + m2) * l1 * c1 + m2 * l2 * c12), g * m2 * l2 * c12])
+    damping = robot.gear_ratio**2 * (
+        robot.viscous_friction + robot.torque_constant * robot.back_emf_constant / robot.resistance
+    )
+    return A, D, C, cor, grav, damping
+
+
+def test_planar2_closed_form(planar2):
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        q = rng.uniform(-np.pi, np.pi, 2)
+        qd = rng.uniform(-3, 3, 2)
+        qdd = rng.uniform(-5, 5, 2)
+        A, D, C, cor, grav, damping = planar2_closed_form(planar2, q, qd)
+        np.testing.assert_allclose(dy.inertia_matrix(planar2, q), A, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(dy.mass_matrix(planar2, q), D, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(dy.coriolis_matrix(planar2, q, qd), C, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(dy.coriolis(planar2, q, qd), cor, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(dy.gravity_torque(planar2, q), grav, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            dy.rne(planar2, q, qd, qdd), A @ qdd + cor + grav, rtol=0, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            dy.bias(planar2, q, qd), cor + grav + damping * qd, rtol=0, atol=1e-12
+        )
+        # energies: point masses at the tips, PE = g * (height of each mass)
+        ke = 0.5 * qd @ D @ qd
+        assert dy.kinetic_energy(planar2, q, qd) == pytest.approx(ke, rel=1e-13)
+        l1, l2 = planar2.a
+        y1 = l1 * np.sin(q[0])
+        y2 = y1 + l2 * np.sin(q[0] + q[1])
+        pe = 9.81 * (planar2.mass[0] * y1 + planar2.mass[1] * y2)
+        assert dy.potential_energy(planar2, q) == pytest.approx(pe, rel=1e-13, abs=1e-13)
+
+
+def test_planar2_fkine(planar2):
+    q = np.array([0.3, -1.1])
+    T = dy.fkine(planar2, q)
+    np.testing.assert_allclose(
+        T[:2, 3],
+        [np.cos(0.3) + 0.8 * np.cos(-0.8), np.sin(0.3) + 0.8 * np.sin(-0.8)],
+        atol=1e-15,
+    )
+    assert T[2, 3] == 0.0
+    np.testing.assert_allclose(
+        T[:2, :2], [[np.cos(-0.8), -np.sin(-0.8)], [np.sin(-0.8), np.cos(-0.8)]]
+    )
+
+
+# -- PUMA 560: known values of the consensus model ------------------------------------------------
+def test_puma560_reference_values():
+    """Values printed by the Robotics Toolbox for the same consensus model (p560.inertia(qn),
+    p560.gravload(qz), p560.gravload(qn)), which includes G^2 Jm in its inertia matrix."""
+    r = load_robot("puma560")
+    D = dy.mass_matrix(r, r.pose("qn"))
+    np.testing.assert_allclose(
+        np.diag(D), [3.6594, 4.4137, 0.9378, 0.1925, 0.1713, 0.1941], atol=6e-5
+    )
+    assert D[0, 1] == pytest.approx(-0.4044, abs=6e-5)
+    assert D[1, 2] == pytest.approx(0.3509, abs=6e-5)
+    np.testing.assert_allclose(
+        dy.gravity_torque(r, r.pose("qz")), [0, 37.4837, 0.2489, 0, 0, 0], atol=6e-5
+    )
+    np.testing.assert_allclose(
+        dy.gravity_torque(r, r.pose("qn")), [0, 31.6399, 6.0351, 0, 0.0283, 0], atol=6e-5
+    )
+
+
+# -- PUMA 560, both descriptions ------------------------------------------------------------------
+def test_mass_matrix_spd_1000_poses(puma):
+    q = random_poses(puma, 1000, seed=2)
+    D = dy.mass_matrix(puma, q)
+    assert D.shape == (1000, 6, 6)
+    np.testing.assert_allclose(D, np.swapaxes(D, -1, -2), rtol=0, atol=1e-14)
+    eig = np.linalg.eigvalsh(D)
+    # A(q) is positive semi-definite, so D = A + diag(G^2 Jm) >= min(G^2 Jm) > 0
+    assert eig.min() >= puma.reflected_motor_inertia.min() * (1 - 1e-12)
+    assert np.linalg.eigvalsh(dy.inertia_matrix(puma, q)).min() > -1e-12
+    # batched and single evaluation agree
+    np.testing.assert_allclose(D[17], dy.mass_matrix(puma, q[17]), rtol=0, atol=1e-15)
+
+
+def test_coriolis_matrix_times_qd_is_rne_coriolis(puma):
+    rng = np.random.default_rng(3)
+    q = random_poses(puma, 20, seed=3)
+    qd = rng.uniform(-2, 2, q.shape)
+    C = dy.coriolis_matrix(puma, q, qd)
+    np.testing.assert_allclose(
+        np.einsum("...ij,...j->...i", C, qd), dy.coriolis(puma, q, qd), rtol=0, atol=1e-12
+    )
+
+
+def test_Ddot_minus_2C_is_skew(puma):
+    """dD/dt by central differences along qd; dD/dt - 2C(q, qd) must be skew-symmetric."""
+    rng = np.random.default_rng(40)
+    eps = 1e-6
+    sizes = []
+    for q in random_poses(puma, 5, seed=4):
+        qd = rng.uniform(-2, 2, 6)
+        Ddot = (dy.mass_matrix(puma, q + eps * qd) - dy.mass_matrix(puma, q - eps * qd)) / (2 * eps)
+        N = Ddot - 2 * dy.coriolis_matrix(puma, q, qd)
+        np.testing.assert_allclose(N + N.T, 0, atol=1e-8)
+        sizes.append((np.abs(Ddot).max(), np.abs(N).max()))
+    # not vacuous: dD/dt and dD/dt - 2C are far from zero
+    assert max(s[0] for s in sizes) > 0.5 and max(s[1] for s in sizes) > 0.1
+
+
+def test_complex_step_derivative_matches_finite_difference(puma):
+    q = random_poses(puma, 1, seed=5)[0]
+    dD = dy.mass_matrix_derivatives(puma, q)
+    for i in range(6):
+        e = np.zeros(6)
+        e[i] = 1e-6
+        fd = (dy.mass_matrix(puma, q + e) - dy.mass_matrix(puma, q - e)) / 2e-6
+        np.testing.assert_allclose(dD[i], fd, atol=1e-8)
+
+
+def test_gravity_joint1_vanishes(puma):
+    q = random_poses(puma, 1000, seed=6)
+    g = dy.gravity_torque(puma, q)
+    assert np.abs(g[:, 0]).max() < 1e-12
+    assert np.abs(g[:, 1]).max() > 10  # shoulder carries the arm
+
+
+def test_kinetic_energy_from_link_velocities_equals_quadratic_form(puma):
+    rng = np.random.default_rng(7)
+    q = random_poses(puma, 50, seed=7)
+    qd = rng.uniform(-2, 2, q.shape)
+    ke = dy.kinetic_energy(puma, q, qd)
+    quad = 0.5 * np.einsum("...i,...ij,...j->...", qd, dy.mass_matrix(puma, q), qd)
+    np.testing.assert_allclose(ke, quad, rtol=1e-13)
+
+
+def test_work_energy_balance(puma):
+    """V = 0, Bm = 0, Kb = 0: no damping, no input: KE + PE is conserved (eq. (13))."""
+    r = puma.replace(viscous_friction=0.0, back_emf_constant=0.0)
+    q0 = r.pose("qn")
+    qd0 = np.array([0.5, -0.4, 0.8, 1.0, -1.2, 2.0])
+    t_eval = np.linspace(0, 1.0, 11)
+    t, x = dy.simulate(
+        r, (0.0, 1.0), np.concatenate([q0, qd0]), np.zeros(6), rtol=1e-12, atol=1e-12, t_eval=t_eval
+    )
+    q, qd = x[:, :6], x[:, 6:]
+    ke = 0.5 * np.einsum("ti,tij,tj->t", qd, dy.mass_matrix(r, q), qd)
+    pe = dy.potential_energy(r, q)
+    E = ke + pe
+    assert np.ptp(pe) > 1.0  # the arm really moves (PE swings by more than 1 J)
+    drift = np.abs(E - E[0]).max() / max(np.abs(E[0]), np.ptp(pe))
+    assert drift < 1e-8
+
+
+def test_energy_dissipated_with_damping(puma):
+    """With back-EMF and viscous damping on, V = 0: energy decreases by int qd^T b qd dt."""
+    q0 = puma.pose("qn")
+    qd0 = np.array([0.5, -0.4, 0.8, 1.0, -1.2, 2.0])
+    t, x = dy.simulate(
+        puma,
+        (0.0, 0.05),
+        np.concatenate([q0, qd0]),
+        np.zeros(6),
+        rtol=1e-11,
+        atol=1e-11,
+        t_eval=np.linspace(0, 0.05, 401),
+    )
+    q, qd = x[:, :6], x[:, 6:]
+    E = dy.kinetic_energy(puma, q, qd) + dy.potential_energy(puma, q)
+    power = np.sum(puma.electrical_damping * qd**2, axis=1)
+    from scipy.integrate import simpson
+
+    assert E[0] - E[-1] == pytest.approx(simpson(power, x=t), rel=1e-6)
+
+
+# -- standard vs modified DH ----------------------------------------------------------------------
+def test_standard_to_modified_same_torques():
+    std = load_robot("puma560")
+    mod = dy.standard_to_modified(std)
+    assert mod.convention == "modified"
+    rng = np.random.default_rng(8)
+    q = random_poses(std, 200, seed=8)
+    qd = rng.uniform(-2, 2, q.shape)
+    qdd = rng.uniform(-5, 5, q.shape)
+    t_std = dy.rne(std, q, qd, qdd)
+    assert np.abs(t_std).max() > 10
+    np.testing.assert_allclose(dy.rne(mod, q, qd, qdd), t_std, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(dy.mass_matrix(mod, q), dy.mass_matrix(std, q), rtol=0, atol=1e-10)
+    # kinematics: standard frame n = modified frame n * tool
+    tool = dy.standard_to_modified_tool(std)
+    np.testing.assert_allclose(dy.fkine(mod, q) @ tool, dy.fkine(std, q), atol=1e-14)
+
+
+def test_standard_to_modified_general_chain():
+    """A random chain with offsets, products of inertia and a nonzero last a_n, alpha_n."""
+    base = load_robot("puma560")
+    rng = np.random.default_rng(9)
+    n = base.n
+    inertia = []
+    for _ in range(n):
+        M = rng.normal(size=(3, 3))
+        J = M @ M.T * 0.1 + 0.01 * np.eye(3)
+        inertia.append([J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[1, 2], J[0, 2]])
+    std = base.replace(
+        d=rng.uniform(-0.3, 0.3, n),
+        a=rng.uniform(-0.5, 0.5, n),
+        alpha=rng.uniform(-np.pi, np.pi, n),
+        offset=rng.uniform(-1, 1, n),
+        mass=rng.uniform(0.5, 5, n),
+        com=rng.uniform(-0.2, 0.2, (n, 3)),
+        inertia=np.array(inertia),
+        gravity=np.array([1.0, -2.0, -9.0]),
+    )
+    mod = dy.standard_to_modified(std)
+    q = random_poses(std, 50, seed=10)
+    qd = rng.uniform(-2, 2, q.shape)
+    qdd = rng.uniform(-5, 5, q.shape)
+    np.testing.assert_allclose(dy.rne(mod, q, qd, qdd), dy.rne(std, q, qd, qdd), atol=1e-10)
+    np.testing.assert_allclose(
+        dy.kinetic_energy(mod, q, qd), dy.kinetic_energy(std, q, qd), rtol=1e-12
+    )
+    np.testing.assert_allclose(dy.potential_energy(mod, q), dy.potential_energy(std, q), atol=1e-12)
+    tool = dy.standard_to_modified_tool(std)
+    np.testing.assert_allclose(dy.fkine(mod, q) @ tool, dy.fkine(std, q), atol=1e-14)
+    # a general chain: gravity on joint 1 no longer vanishes, and Ddot - 2C is still skew
+    q0, qd0 = q[0], qd[0]
+    eps = 1e-6
+    Ddot = (dy.mass_matrix(mod, q0 + eps * qd0) - dy.mass_matrix(mod, q0 - eps * qd0)) / (2 * eps)
+    N = Ddot - 2 * dy.coriolis_matrix(mod, q0, qd0)
+    np.testing.assert_allclose(N + N.T, 0, atol=1e-7)
+
+
+def test_standard_to_modified_rejects_modified():
+    with pytest.raises(ValueError, match="already in modified DH"):
+        dy.standard_to_modified(load_robot("puma560_akb"))
+
+
+# -- motor model, eq. (1), (13)-(15) --------------------------------------------------------------
+def test_forward_inverse_dynamics_are_inverse(puma):
+    rng = np.random.default_rng(11)
+    for q in random_poses(puma, 10, seed=11):
+        qd = rng.uniform(-1, 1, 6)
+        qdd = rng.uniform(-3, 3, 6)
+        V = dy.inverse_dynamics_voltage(puma, q, qd, qdd)
+        np.testing.assert_allclose(
+            dy.forward_dynamics(puma, q, qd, V, saturate=False), qdd, rtol=0, atol=1e-10
+        )
+        V2 = rng.uniform(-30, 30, 6)
+        qdd2 = dy.forward_dynamics(puma, q, qd, V2)
+        np.testing.assert_allclose(dy.inverse_dynamics_voltage(puma, q, qd, qdd2), V2, atol=1e-10)
+        # with Coulomb friction on
+        qdd3 = dy.forward_dynamics(puma, q, qd, V2, coulomb=True)
+        np.testing.assert_allclose(
+            dy.inverse_dynamics_voltage(puma, q, qd, qdd3, coulomb=True), V2, atol=1e-10
+        )
+
+
+def test_motor_equation_1_and_load_torque(puma):
+    """Along the motor-augmented model, eq. (1) holds per joint with r = 1/G and theta_m = G q,
+    and the load torque is the rigid-arm torque of eq. (2)."""
+    rng = np.random.default_rng(12)
+    for coulomb in (False, True):
+        for q in random_poses(puma, 5, seed=12):
+            qd = rng.uniform(-1, 1, 6)
+            V = rng.uniform(-30, 30, 6)
+            qdd = dy.forward_dynamics(puma, q, qd, V, coulomb=coulomb)
+            tau_l = dy.load_torque(puma, qd, qdd, V, coulomb=coulomb)
+            np.testing.assert_allclose(tau_l, dy.rne(puma, q, qd, qdd), atol=1e-10)
+            G, Jm, Bm = puma.gear_ratio, puma.motor_inertia, puma.viscous_friction
+            Km, Kb, R = puma.torque_constant, puma.back_emf_constant, puma.resistance
+            lhs = Jm * G * qdd + (Bm + Km * Kb / R) * G * qd
+            rhs = Km / R * V - tau_l / G
+            if coulomb:
+                lhs = lhs + dy.coulomb_torque(puma, qd) / G
+            np.testing.assert_allclose(lhs, rhs, rtol=1e-10, atol=1e-12)
+            i = dy.motor_current(puma, qd, V)
+            np.testing.assert_allclose(i, (V - Kb * G * qd) / R, rtol=1e-14)
+            np.testing.assert_allclose(dy.input_torque(puma, V), G * Km / R * V, rtol=1e-14)
+
+
+def test_coulomb_torque_signs():
+    r = load_robot("puma560")
+    qd = np.array([1.0, 1.0, -1.0, 0.0, -2.0, 3.0])
+    tc = dy.coulomb_torque(r, qd)
+    G = r.gear_ratio
+    # motor velocity G qd: joint1 G<0, qd>0 -> negative -> Tc-; joint 4 at rest -> 0
+    expect = G * np.array(
+        [
+            r.coulomb_friction_neg[0],
+            r.coulomb_friction_pos[1],
+            r.coulomb_friction_pos[2],
+            0.0,
+            r.coulomb_friction_neg[4],
+            r.coulomb_friction_pos[5],
+        ]
+    )
+    np.testing.assert_allclose(tc, expect, rtol=1e-15)
+    assert np.all(tc * qd >= 0)  # dissipative: friction in h opposes the motion
+    q = r.pose("qn")
+    np.testing.assert_allclose(dy.bias(r, q, qd, coulomb=True) - dy.bias(r, q, qd), tc, atol=1e-12)
+
+
+def test_voltage_saturation():
+    r = load_robot("puma560")
+    V = np.array([100.0, -100.0, 10.0, 0.0, 39.0, -41.0])
+    np.testing.assert_allclose(
+        dy.input_torque(r, V), r.input_gain * np.array([40, -40, 10, 0, 39, -40]), rtol=1e-15
+    )
+    np.testing.assert_allclose(dy.input_torque(r, V, saturate=False), r.input_gain * V)
+
+
+def test_simulate_zoh_matches_piecewise_simulate():
+    r = load_robot("planar2")
+    x0 = np.array([0.2, -0.3, 0.0, 0.1])
+    tp = np.array([0.0, 0.01, 0.02, 0.03])
+    Vs = np.array([[1.0, -2.0], [3.0, 0.5], [-1.0, 1.0]])
+    t, x = dy.simulate_zoh(r, tp, x0, Vs)
+    assert x.shape == (4, 4)
+    xk = x0
+    for k in range(3):
+        _, xs = dy.simulate(r, (tp[k], tp[k + 1]), xk, Vs[k])
+        xk = xs[-1]
+        np.testing.assert_allclose(x[k + 1], xk, rtol=1e-14, atol=1e-14)
+    # first step against a short Taylor check: x(t) ~ x0 + f(x0) t for tiny t
+    f = dy.rhs(0.0, x0, r, Vs[0])
+    _, xs = dy.simulate(r, (0.0, 1e-6), x0, Vs[0], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(xs[-1], x0 + f * 1e-6, atol=1e-10)
+
+
+# -- bad input ------------------------------------------------------------------------------------
+def test_bad_input_messages(planar2):
+    r = load_robot("puma560")
+    q, qd = np.zeros(6), np.zeros(6)
+    with pytest.raises(ValueError, match=r"q has shape \(5,\).*6 joints"):
+        dy.mass_matrix(r, np.zeros(5))
+    with pytest.raises(ValueError, match=r"qd\[2\] = nan: not finite"):
+        dy.rne(r, q, [0, 0, np.nan, 0, 0, 0], q)
+    with pytest.raises(ValueError, match=r"q\[0\] = inf"):
+        dy.gravity_torque(r, [np.inf, 0, 0, 0, 0, 0])
+    with pytest.raises(ValueError, match=r"V\[1\] = nan"):
+        dy.forward_dynamics(r, q, qd, [0, np.nan, 0, 0, 0, 0])
+    with pytest.raises(ValueError, match=r"qdd has shape \(7,\)"):
+        dy.inverse_dynamics_voltage(r, q, qd, np.zeros(7))
+    with pytest.raises(ValueError, match=r"x0 = .*not finite"):
+        dy.simulate(planar2, (0, 1), [0, np.nan, 0, 0], np.zeros(2))
+    with pytest.raises(ValueError, match=r"x0 has shape \(3,\)"):
+        dy.simulate(planar2, (0, 1), [0, 0, 0], np.zeros(2))
+    with pytest.raises(ValueError, match=r"x = .*not finite"):
+        dy.rhs(0.0, [np.nan, 0, 0, 0], planar2, np.zeros(2))
+    with pytest.raises(ValueError, match="gravity"):
+        dy.rne(r, q, q, q, gravity=[0, 0])
+    with pytest.raises(TypeError, match="RobotDescription"):
+        dy.mass_matrix("puma560", q)
+    with pytest.raises(ValueError, match=r"V_steps has shape"):
+        dy.simulate_zoh(planar2, [0, 0.1, 0.2], np.zeros(4), np.zeros((3, 2)))
