@@ -1,0 +1,40 @@
+/*
+ * model_data.h -- private, pointer-free state of the plant FMU (see fmu_src/fmi/fmu.h).
+ *
+ * An FMU state snapshot is a plain copy of InstanceState, which embeds this struct: the
+ * continuous state x = [q, q'], the integrator's step size and controller memory (so a run
+ * continued from a restored snapshot takes the very same steps), and the parameters derived at
+ * initialization.  Work arrays are scratch (they carry no information between calls).
+ */
+#ifndef ROBOTFMU_PLANT_MODEL_DATA_H
+#define ROBOTFMU_PLANT_MODEL_DATA_H
+
+#include <stdbool.h>
+
+#include "dopri5.h"
+#include "robot_dynamics.h"
+
+typedef struct {
+    /* derived from parameters (model_initialize / model_parameters_changed) */
+    RobotParams p;
+    Dp5Options ode_opt; /* rtol, atol, h_max */
+    int enc_counts;     /* encoder counts per motor revolution, 0 = ideal */
+
+    /* continuous state and integrator memory */
+    double x[2 * RB_MAX_JOINTS]; /* [q (rad), q' (rad/s)] */
+    Dp5State ode;                /* next step size, PI memory, statistics */
+
+    /* input held over the current communication step (ZOH), after the amplifier */
+    double V_applied[RB_MAX_JOINTS]; /* saturated voltage [V] */
+    double u[RB_MAX_JOINTS];         /* diag(G Km / R) V_applied [N.m] */
+
+    /* scratch */
+    int rhs_fail;         /* pivot (j+1) of the last failed Cholesky in the RHS, 0 if none */
+    double qdd[RB_MAX_JOINTS];
+    double i[RB_MAX_JOINTS];
+    double D[RB_MAX_JOINTS * RB_MAX_JOINTS];
+    RobotWork work;
+    Dp5Work ode_work;
+} ModelData;
+
+#endif /* ROBOTFMU_PLANT_MODEL_DATA_H */

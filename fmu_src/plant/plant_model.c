@@ -1,0 +1,241 @@
+/*
+ * plant_model.c -- the PUMA 560 (any serial revolute chain) with geared PM DC motors as a model
+ * file of the generic FMI layer (fmu_src/fmi/fmu.h): the seed paper's eq. (1), (2), (13)-(15).
+ *
+ *   state        x = [q, q'] (rad, rad/s), from q_start{j}, qd_start{j} at initialization;
+ *   input        V{j} [V], held over each communication step (zero-order hold), clipped at the
+ *                amplifier to [-V_max{j}, V_max{j}];
+ *   dynamics     D(q) q'' + h(q, q') = u,  u = diag(G Km / R) V   (eq. (14)-(15), robot_dynamics.c)
+ *                integrated by DOPRI5 (dopri5.c) with rtol, atol and h_max, exactly to the end of
+ *                every communication step; the step size is kept across steps (in ModelData);
+ *   outputs      q{j}, qd{j};  motor current i{j} = (V - Kb G q') / R;  load torque
+ *                tau{j} = G Km i - G^2 (Jm q'' + Bm q') [- G Tc] (eq. (1) at the link);
+ *                q_enc{j} = round(G q N / 2 pi) 2 pi / (G N), N = enc_counts counts per motor
+ *                revolution (N = 0: q_enc = q).  i and tau depend directly on V (and q'' on
+ *                the current input): they are recomputed whenever an input is set.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "dopri5.h"
+#include "fmu.h"
+#include "robot_dynamics.h"
+#include "robot_fmu_params.h"
+
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+
+#if N_JOINTS > RB_MAX_JOINTS || 2 * N_JOINTS > DP5_MAX_DIM
+#error "too many joints for RB_MAX_JOINTS / DP5_MAX_DIM"
+#endif
+
+#define VAL(s, vr) ((s)->values[(vr)])
+#define NAME(vr) (VAR_TABLE[(vr)].name)
+
+static bool in_family(int vr, int base) { return vr >= base && vr < base + N_JOINTS; }
+
+/* x' = [q', D^-1 (u - h)] with u held in the model data */
+static int plant_rhs(double t, const double *x, double *dx, void *ctx)
+{
+    ModelData *md = (ModelData *)ctx;
+    (void)t;
+    memcpy(dx, x + N_JOINTS, N_JOINTS * sizeof(double));
+    int rc = rb_forward_dynamics(&md->p, x, x + N_JOINTS, md->u, dx + N_JOINTS, &md->work);
+    if (rc) md->rhs_fail = rc;
+    return rc;
+}
+
+/* amplifier: V_applied = clip(V, -V_max, V_max); u = diag(G Km / R) V_applied */
+static void hold_inputs(InstanceState *s)
+{
+    ModelData *md = &s->model;
+    for (int j = 0; j < N_JOINTS; j++) {
+        double v = VAL(s, VR_V(j)), lim = md->p.V_max[j];
+        md->V_applied[j] = v > lim ? lim : (v < -lim ? -lim : v);
+    }
+    rb_input_torque(&md->p, md->V_applied, md->u);
+}
+
+static double encoder(double q, double G, int counts)
+{
+    if (counts == 0) return q;
+    const double per_rad = G * (double)counts / (2.0 * M_PI); /* counts per link radian */
+    return round(q * per_rad) / per_rad;
+}
+
+/* outputs at the current time from x and the current inputs */
+static Status compute_outputs(Instance *inst)
+{
+    InstanceState *s = fmu_state(inst);
+    ModelData *md = &s->model;
+    const double *q = md->x, *qd = md->x + N_JOINTS;
+    double tau[RB_MAX_JOINTS];
+    hold_inputs(s);
+    int rc = rb_forward_dynamics(&md->p, q, qd, md->u, md->qdd, &md->work);
+    if (rc) {
+        fmu_log_error(inst, "t = %.17g: mass matrix D(q) not positive definite at joint %d "
+                      "(q%d = %g): cannot compute the outputs", s->time, rc, rc, q[rc - 1]);
+        return ST_ERROR;
+    }
+    rb_motor_current(&md->p, md->V_applied, qd, md->i);
+    rb_load_torque(&md->p, md->i, qd, md->qdd, tau);
+    for (int j = 0; j < N_JOINTS; j++) {
+        VAL(s, VR_q(j)) = q[j];
+        VAL(s, VR_qd(j)) = qd[j];
+        VAL(s, VR_i(j)) = md->i[j];
+        VAL(s, VR_tau(j)) = tau[j];
+        VAL(s, VR_q_enc(j)) = encoder(q[j], md->p.G[j], md->enc_counts);
+    }
+    return ST_OK;
+}
+
+/* Parameters -> model data, with the checks that need more than a per-variable range. */
+static Status derive(Instance *inst)
+{
+    InstanceState *s = fmu_state(inst);
+    ModelData *md = &s->model;
+    char msg[320];
+    RobotParams p;
+    rb_params_from_values(&p, s->values);
+    if (rb_params_check(&p, msg, sizeof msg) != 0) {
+        fmu_log_error(inst, "%s", msg);
+        return ST_ERROR;
+    }
+    const int tol_vr[3] = {VR_rtol, VR_atol, VR_h_max};
+    for (int k = 0; k < 3; k++) {
+        double v = VAL(s, tol_vr[k]);
+        if (!(v > 0.0) || !isfinite(v)) {
+            fmu_log_error(inst, "%s = %g: integrator %s must be finite and > 0", NAME(tol_vr[k]), v,
+                          k == 2 ? "maximum step [s]" : "tolerance");
+            return ST_ERROR;
+        }
+    }
+    if (VAL(s, VR_rtol) < 1e-14) {
+        fmu_log_error(inst, "rtol = %g: below 1e-14 the integrator cannot meet it in double "
+                      "precision", VAL(s, VR_rtol));
+        return ST_ERROR;
+    }
+    double enc = VAL(s, VR_enc_counts);
+    if (!(enc >= 0.0) || enc != floor(enc) || enc > 2147483647.0) {
+        fmu_log_error(inst, "enc_counts = %g: must be a whole number of counts per motor "
+                      "revolution >= 0 (0 = ideal encoder)", enc);
+        return ST_ERROR;
+    }
+    md->p = p;
+    md->ode_opt.rtol = VAL(s, VR_rtol);
+    md->ode_opt.atol = VAL(s, VR_atol);
+    md->ode_opt.h_max = VAL(s, VR_h_max);
+    md->ode_opt.max_steps = 100000;
+    md->enc_counts = (int)enc;
+    return ST_OK;
+}
+
+static Status check_mass_matrix(Instance *inst, const double *q, const char *where)
+{
+    ModelData *md = &fmu_state(inst)->model;
+    rb_mass_matrix(&md->p, q, md->D, &md->work);
+    int rc = rb_cholesky(md->D, N_JOINTS);
+    if (rc) {
+        int j = rc - 1;
+        fmu_log_error(inst, "mass matrix D(q) at %s is not positive definite (pivot of joint "
+                      "%d): check %s = %g, %s = %g, %s = %g, %s = %g (link and motor inertia)",
+                      where, rc, NAME(VR_m(j)), md->p.m[j], NAME(VR_Izz(j)), md->p.I[j][2],
+                      NAME(VR_Jm(j)), md->p.Jm[j], NAME(VR_G(j)), md->p.G[j]);
+        return ST_ERROR;
+    }
+    return ST_OK;
+}
+
+void model_reset(Instance *inst)
+{
+    ModelData *md = &fmu_state(inst)->model;
+    memset(md, 0, sizeof *md);
+    dp5_reset(&md->ode);
+}
+
+Status model_initialize(Instance *inst)
+{
+    InstanceState *s = fmu_state(inst);
+    ModelData *md = &s->model;
+    Status st = derive(inst);
+    if (st != ST_OK) return st;
+    for (int j = 0; j < N_JOINTS; j++) {
+        md->x[j] = VAL(s, VR_q_start(j));
+        md->x[N_JOINTS + j] = VAL(s, VR_qd_start(j));
+    }
+    st = check_mass_matrix(inst, md->x, "q_start");
+    if (st != ST_OK) return st;
+    dp5_reset(&md->ode);
+    md->rhs_fail = 0;
+    return compute_outputs(inst);
+}
+
+Status model_parameters_changed(Instance *inst)
+{
+    Status st = derive(inst);
+    if (st != ST_OK) return st;
+    st = check_mass_matrix(inst, fmu_state(inst)->model.x, "the current q");
+    if (st != ST_OK) return st;
+    return compute_outputs(inst);
+}
+
+Status model_check_value(Instance *inst, int vr, double value)
+{
+    const char *rule = NULL;
+    if (in_family(vr, VR_R(0)) && !(value > 0.0))
+        rule = "an armature resistance must be > 0 Ohm";
+    else if (in_family(vr, VR_Km(0)) && !(value > 0.0))
+        rule = "a torque constant must be > 0 N.m/A";
+    else if (in_family(vr, VR_G(0)) && value == 0.0)
+        rule = "a gear ratio must not be zero";
+    else if (in_family(vr, VR_V_max(0)) && !(value > 0.0))
+        rule = "a voltage limit must be > 0 V";
+    else if ((in_family(vr, VR_m(0)) || in_family(vr, VR_Jm(0)) || in_family(vr, VR_Bm(0))
+              || in_family(vr, VR_Kb(0)) || in_family(vr, VR_Tc_pos(0)))
+             && value < 0.0)
+        rule = "must be >= 0";
+    else if (in_family(vr, VR_Tc_neg(0)) && value > 0.0)
+        rule = "must be <= 0 (friction torque for negative motor velocity)";
+    else if ((vr == VR_rtol || vr == VR_atol || vr == VR_h_max) && !(value > 0.0))
+        rule = vr == VR_h_max ? "the maximum integrator step must be > 0 s"
+                              : "an integrator tolerance must be > 0";
+    else if (vr == VR_enc_counts && value < 0.0)
+        rule = "counts per motor revolution must be >= 0 (0 = ideal encoder)";
+    if (rule) {
+        fmu_log_error(inst, "%s = %g: %s", NAME(vr), value, rule);
+        return ST_ERROR;
+    }
+    return ST_OK;
+}
+
+Status model_update_outputs(Instance *inst) { return compute_outputs(inst); }
+
+Status model_do_step(Instance *inst, double t, double h)
+{
+    InstanceState *s = fmu_state(inst);
+    ModelData *md = &s->model;
+    double t_reached = t;
+    hold_inputs(s);
+    md->rhs_fail = 0;
+    /* allow for the steps h_max imposes, plus adaptivity */
+    double need = ceil(h / md->ode_opt.h_max);
+    md->ode_opt.max_steps = need < 1e7 ? 100000 + 2 * (long)need : 20000000L;
+    Dp5Status rc = dp5_integrate(plant_rhs, md, 2 * N_JOINTS, t, t + h, md->x, &md->ode_opt,
+                                 &md->ode, &md->ode_work, &t_reached);
+    if (rc != DP5_OK) {
+        if (rc == DP5_ERR_RHS && md->rhs_fail) {
+            int j = md->rhs_fail - 1;
+            fmu_log_error(inst, "doStep [%.17g, %.17g]: integration failed at t = %.17g: mass "
+                          "matrix D(q) not positive definite at joint %d (q%d = %g)", t, t + h,
+                          t_reached, j + 1, j + 1, md->x[j]);
+        } else {
+            fmu_log_error(inst, "doStep [%.17g, %.17g]: integration failed at t = %.17g: %s "
+                          "(rtol = %g, atol = %g, h_max = %g, last step size %g)", t, t + h,
+                          t_reached, dp5_status_string(rc), md->ode_opt.rtol, md->ode_opt.atol,
+                          md->ode_opt.h_max, md->ode.h);
+        }
+        return ST_ERROR;
+    }
+    return compute_outputs(inst);
+}
