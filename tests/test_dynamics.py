@@ -170,6 +170,17 @@ def test_gravity_joint1_vanishes(puma):
     assert np.abs(g[:, 1]).max() > 10  # shoulder carries the arm
 
 
+def test_gravity_torque_is_gradient_of_potential_energy(puma):
+    """g(q) = dPE/dq (eq. (2)); PE from the COM heights, independent of Newton-Euler."""
+    for q in random_poses(puma, 5, seed=13):
+        grad = np.empty(6)
+        for i in range(6):
+            e = np.zeros(6)
+            e[i] = 1e-6
+            grad[i] = (dy.potential_energy(puma, q + e) - dy.potential_energy(puma, q - e)) / 2e-6
+        np.testing.assert_allclose(dy.gravity_torque(puma, q), grad, atol=1e-7)
+
+
 def test_kinetic_energy_from_link_velocities_equals_quadratic_form(puma):
     rng = np.random.default_rng(7)
     q = random_poses(puma, 50, seed=7)

@@ -14,7 +14,7 @@ This is the independent model the C plant and controller FMUs are tested against
   (:func:`rhs`, :func:`simulate`, :func:`simulate_zoh`), and :func:`standard_to_modified`.
 
 Conventions (see :mod:`robotfmu.description`)
--------------------------------------------
+---------------------------------------------
 * Joint angle theta_j = q_j + offset_j.  Standard DH: ``A_j = Rz(theta) Tz(d) Tx(a) Rx(alpha)``,
   link frame j sits at the distal end of link j and joint j turns about z_{j-1}.  Modified (Craig)
   DH: ``A_j = Rx(alpha_{j-1}) Tx(a_{j-1}) Rz(theta) Tz(d)`` (row j stores a_{j-1}, alpha_{j-1}),
@@ -105,10 +105,8 @@ def _joint_array(robot: RobotDescription, name: str, value, batch: bool = True) 
 
 
 def _gravity_vector(robot: RobotDescription, gravity) -> np.ndarray:
-    if gravity is True:
-        return robot.gravity.astype(float)
-    if gravity is False or gravity is None:
-        return np.zeros(3)
+    if gravity is None or isinstance(gravity, bool | np.bool_):
+        return robot.gravity.astype(float) if gravity else np.zeros(3)
     g = np.asarray(gravity, dtype=float)
     if g.shape != (3,) or not np.all(np.isfinite(g)):
         raise ValueError(f"gravity = {gravity!r}: expected True, False or 3 finite numbers [m/s^2]")
@@ -123,44 +121,34 @@ def _link_frames(robot: RobotDescription, q: np.ndarray) -> tuple[np.ndarray, np
     """
     n = robot.n
     theta = q + robot.offset
-    ct, st = np.cos(theta), np.sin(theta)
+    c, s = np.cos(theta), np.sin(theta)
     ca, sa = np.cos(robot.alpha), np.sin(robot.alpha)
+    a, d = robot.a, robot.d
     batch = theta.shape[:-1]
     dtype = np.result_type(theta, float)
-    R = np.zeros((*batch, n + 1, 3, 3), dtype=dtype)
-    p = np.zeros((*batch, n + 1, 3), dtype=dtype)
+    rot = np.zeros((*batch, n, 3, 3), dtype=dtype)  # rotation of A_j
+    trans = np.zeros((*batch, n, 3), dtype=dtype)  # origin of frame j in frame j-1
+    if robot.modified_dh:
+        # A_j = Rx(alpha) Tx(a) Rz(theta) Tz(d): rotation Rx(alpha) Rz(theta)
+        rot[..., 0, 0], rot[..., 0, 1] = c, -s
+        rot[..., 1, 0], rot[..., 1, 1], rot[..., 1, 2] = ca * s, ca * c, -sa
+        rot[..., 2, 0], rot[..., 2, 1], rot[..., 2, 2] = sa * s, sa * c, ca
+        trans[..., 0], trans[..., 1], trans[..., 2] = a, -sa * d, ca * d
+    else:
+        # A_j = Rz(theta) Tz(d) Tx(a) Rx(alpha): rotation Rz(theta) Rx(alpha)
+        rot[..., 0, 0], rot[..., 0, 1], rot[..., 0, 2] = c, -s * ca, s * sa
+        rot[..., 1, 0], rot[..., 1, 1], rot[..., 1, 2] = s, c * ca, -c * sa
+        rot[..., 2, 1], rot[..., 2, 2] = sa, ca
+        trans[..., 0], trans[..., 1], trans[..., 2] = a * c, a * s, d
+    R = np.empty((*batch, n + 1, 3, 3), dtype=dtype)
+    p = np.empty((*batch, n + 1, 3), dtype=dtype)
     R[..., 0, :, :] = np.eye(3)
-    one = np.ones_like(ct[..., 0])
-    zero = np.zeros_like(ct[..., 0])
+    p[..., 0, :] = 0.0
     for j in range(n):
-        c, s = ct[..., j], st[..., j]
-        if robot.modified_dh:
-            # Rx(alpha) Rz(theta); origin Rx(alpha) Tx(a) applied to Tz(d)
-            rot = np.stack(
-                [
-                    np.stack([c, -s, zero], -1),
-                    np.stack([ca[j] * s, ca[j] * c, -sa[j] * one], -1),
-                    np.stack([sa[j] * s, sa[j] * c, ca[j] * one], -1),
-                ],
-                -2,
-            )
-            trans = np.stack(
-                [robot.a[j] * one, -sa[j] * robot.d[j] * one, ca[j] * robot.d[j] * one], -1
-            )
-        else:
-            # Rz(theta) Rx(alpha); origin [a cos(theta), a sin(theta), d]
-            rot = np.stack(
-                [
-                    np.stack([c, -s * ca[j], s * sa[j]], -1),
-                    np.stack([s, c * ca[j], -c * sa[j]], -1),
-                    np.stack([zero, sa[j] * one, ca[j] * one], -1),
-                ],
-                -2,
-            )
-            trans = np.stack([robot.a[j] * c, robot.a[j] * s, robot.d[j] * one], -1)
-        Rp = R[..., j, :, :]
-        R[..., j + 1, :, :] = Rp @ rot
-        p[..., j + 1, :] = p[..., j, :] + np.einsum("...ik,...k->...i", Rp, trans)
+        R[..., j + 1, :, :] = R[..., j, :, :] @ rot[..., j, :, :]
+        p[..., j + 1, :] = p[..., j, :] + np.einsum(
+            "...ik,...k->...i", R[..., j, :, :], trans[..., j, :]
+        )
     return R, p
 
 
@@ -213,51 +201,48 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., _I1] * b[..., _I2] - a[..., _I2] * b[..., _I1]
 
 
+def _shift(x: np.ndarray) -> np.ndarray:
+    """Values of the previous link along axis -2 (zero for the base): x_{j-1}."""
+    pad = np.zeros_like(x[..., :1, :])
+    return np.concatenate([pad, x[..., :-1, :]], axis=-2)
+
+
+def _revcumsum(x: np.ndarray) -> np.ndarray:
+    """sum_{i >= j} x_i along axis -2 (outward-to-inward accumulation)."""
+    return np.flip(np.cumsum(np.flip(x, -2), axis=-2), -2)
+
+
 def _rne_core(
     robot: RobotDescription, kin: dict, qd: np.ndarray, qdd: np.ndarray, g: np.ndarray
 ) -> np.ndarray:
     """Newton-Euler in base-frame coordinates; kin arrays broadcast against qd, qdd (..., n).
 
-    Forward: angular velocity/acceleration of each link and the acceleration of its COM, with the
-    base accelerating at -g (gravity).  Backward: force f_j and moment n_j (about the joint point
-    o_j) that link j-1 exerts on link j; tau_j = k_j . n_j.
+    All vectors are in base-frame coordinates, so both recursions are cumulative sums over the
+    links (no Python loop over joints).  Forward: angular velocity w_j, angular acceleration wd_j,
+    acceleration of the joint point o_j (fixed in link j-1) and of the COM c_j, with the base
+    accelerating at -g (gravity).  Backward: the force and the moment about o_j that link j-1
+    exerts on link j balance the inertial wrenches of links j..n:
+    n_j = sum_{i>=j} [I_i wd_i + w_i x I_i w_i + (c_i - o_j) x m_i a_ci];  tau_j = k_j . n_j.
+    g has shape (3,) or (..., 3) (a per-batch gravity).
     """
-    n = robot.n
     k, o, c, Iw = kin["k"], kin["o"], kin["c"], kin["I"]
-    shape = np.broadcast_shapes(k.shape[:-2], qd.shape[:-1], qdd.shape[:-1])
-    dtype = np.result_type(k, qd, qdd)
-    w = np.zeros((*shape, 3), dtype=dtype)
-    wd = np.zeros((*shape, 3), dtype=dtype)
-    shape = np.broadcast_shapes(shape, np.shape(g)[:-1])
-    acc = np.broadcast_to(-g, (*shape, 3)).astype(dtype)  # acceleration of point o_prev
-    o_prev = np.zeros((*k.shape[:-2], 3), dtype=k.dtype)  # base origin
-    F, N, S = [], [], []
-    for j in range(n):
-        kj, oj = k[..., j, :], o[..., j, :]
-        r = oj - o_prev
-        acc = acc + _cross(wd, r) + _cross(w, _cross(w, r))  # o_j is fixed in link j-1
-        w_new = w + qd[..., j, None] * kj
-        wd = wd + qdd[..., j, None] * kj + qd[..., j, None] * _cross(w, kj)
-        w = w_new
-        s = c[..., j, :] - oj
-        ac = acc + _cross(wd, s) + _cross(w, _cross(w, s))
-        Ij = Iw[..., j, :, :]
-        F.append(robot.mass[j] * ac)
-        N.append(
-            np.einsum("...ik,...k->...i", Ij, wd) + _cross(w, np.einsum("...ik,...k->...i", Ij, w))
-        )
-        S.append(s)
-        o_prev = oj
-    tau = np.zeros((*shape, n), dtype=dtype)
-    f = np.zeros((*shape, 3), dtype=dtype)
-    mom = np.zeros((*shape, 3), dtype=dtype)
-    for j in reversed(range(n)):
-        if j < n - 1:
-            mom = mom + _cross(o[..., j + 1, :] - o[..., j, :], f)
-        mom = mom + N[j] + _cross(S[j], F[j])
-        f = f + F[j]
-        tau[..., j] = np.sum(k[..., j, :] * mom, axis=-1)
-    return tau
+    qd_k = qd[..., None] * k
+    w = np.cumsum(qd_k, axis=-2)
+    w_prev = w - qd_k
+    wd = np.cumsum(qdd[..., None] * k + _cross(w_prev, qd_k), axis=-2)
+    wd_prev = _shift(wd)
+    r = o - _shift(o)  # o_j - o_{j-1}, with o_0 = base origin
+    acc_o = np.cumsum(_cross(wd_prev, r) + _cross(w_prev, _cross(w_prev, r)), axis=-2)
+    acc_o = acc_o - np.asarray(g)[..., None, :]
+    s = c - o
+    ac = acc_o + _cross(wd, s) + _cross(w, _cross(w, s))
+    F = robot.mass[:, None] * ac
+    Iw_w = np.einsum("...ik,...k->...i", Iw, w)
+    N = np.einsum("...ik,...k->...i", Iw, wd) + _cross(w, Iw_w)
+    f_out = _revcumsum(F)
+    n_c = _revcumsum(N + _cross(c, F))  # moments about the base origin
+    mom = n_c - _cross(o, f_out)  # ... moved to o_j
+    return np.sum(k * mom, axis=-1)
 
 
 def rne(robot: RobotDescription, q, qd, qdd, gravity: bool | np.ndarray = True) -> np.ndarray:
@@ -388,7 +373,8 @@ def applied_voltage(robot: RobotDescription, V, saturate: bool = True) -> np.nda
 
 def input_torque(robot: RobotDescription, V, saturate: bool = True) -> np.ndarray:
     """u = diag(G Km / R) V of eq. (15) (paper: r^-1 Km R^-1 V) [N.m]; V [V] saturated if asked."""
-    return robot.input_gain * applied_voltage(robot, V, saturate)
+    V = applied_voltage(robot, V, saturate)
+    return robot.input_gain * V
 
 
 def forward_dynamics(
