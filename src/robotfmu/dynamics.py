@@ -514,7 +514,7 @@ def rhs(
 
     V: voltages [V], an array (n,) (held constant) or a callable ``V(t, x) -> (n,)``.
     """
-    n = robot.n
+    n = _check_robot(robot).n
     x = np.asarray(x, dtype=float)
     if x.shape != (2 * n,):
         raise ValueError(f"x has shape {x.shape}, expected ({2 * n},) = [q, qd]")
@@ -649,6 +649,9 @@ def standard_to_modified(robot: RobotDescription) -> RobotDescription:
         com[j] = Rx @ robot.com[j] + np.array([robot.a[j], 0.0, 0.0])
         Im = Rx @ robot.inertia_matrix(j) @ Rx.T
         inertia[j] = [Im[0, 0], Im[1, 1], Im[2, 2], Im[0, 1], Im[1, 2], Im[0, 2]]
+    # drop rounding residue such as 0.35 * cos(pi/2) = 2e-17 (keeps printed parameters clean)
+    com[np.abs(com) < 1e-15 * max(1.0, np.abs(com).max())] = 0.0
+    inertia[np.abs(inertia) < 1e-15 * max(1e-300, np.abs(inertia).max())] = 0.0
     a = np.concatenate([[0.0], robot.a[:-1]])
     alpha = np.concatenate([[0.0], robot.alpha[:-1]])
     return dataclasses.replace(
