@@ -6,7 +6,7 @@
 #include <math.h>
 #include <stdio.h>
 
-#include "fmu_vars.h"
+#include "fmu.h" /* the generated fmu_vars.h: VR_<name>, VR_<family>(j), N_JOINTS */
 
 #if N_JOINTS > RB_MAX_JOINTS
 #error "N_JOINTS exceeds RB_MAX_JOINTS"
