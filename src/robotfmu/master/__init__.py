@@ -1,0 +1,31 @@
+"""Co-simulation master: FMI 2.0 / 3.0 Co-Simulation FMUs, ZOH exchange, clocked FMI 3 FMUs.
+
+``CoSimulation`` (add_fmu / connect / connect_by_name / run) and the one-call ``cosimulate``;
+results as :class:`Result`. See :mod:`robotfmu.master.cosim` for the step algorithm and
+:mod:`robotfmu.master.graph` for the evaluation order and algebraic-loop detection.
+"""
+
+from .cosim import CoSimulation, CoSimulationWarning, cosimulate
+from .graph import (
+    Action,
+    AlgebraicLoopError,
+    ConfigurationError,
+    CoSimulationError,
+    FMUInterface,
+    build_schedule,
+)
+from .result import LogRecord, Result
+
+__all__ = [
+    "Action",
+    "AlgebraicLoopError",
+    "ConfigurationError",
+    "CoSimulation",
+    "CoSimulationError",
+    "CoSimulationWarning",
+    "FMUInterface",
+    "LogRecord",
+    "Result",
+    "build_schedule",
+    "cosimulate",
+]

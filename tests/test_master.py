@@ -1,0 +1,375 @@
+"""Co-simulation master: evaluation order, loops, tick counting, results, errors.
+
+Part 1 needs no FMU binary: the scheduler is pure Python, and the run loop is exercised with
+Python stand-ins for the shared libraries (tests/master_fakes.py; real modelDescription.xml).
+Part 2 runs the project's FMUs (skipped until they build).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from master_fakes import FakeBase, fake_factory, write_fakes
+
+from robotfmu.master import (
+    AlgebraicLoopError,
+    ConfigurationError,
+    CoSimulation,
+    CoSimulationError,
+    CoSimulationWarning,
+    FMUInterface,
+    Result,
+    build_schedule,
+    cosimulate,
+)
+from robotfmu.master import cosim as cosim_module
+from robotfmu.master.graph import (
+    tick_due,
+    ticks_per_interval,
+    unconnected_inputs,
+    unknown_name_message,
+)
+
+# ------------------------------------------------------------------------------------------
+# pure Python: graph ordering, loops, names, tick arithmetic
+# ------------------------------------------------------------------------------------------
+
+
+def _plant_controller(plant_feedthrough: bool = True):
+    n = 2
+    plant = FMUInterface(
+        "plant",
+        inputs=[f"V{j}" for j in range(1, n + 1)],
+        outputs=[f"q{j}" for j in range(1, n + 1)] + [f"i{j}" for j in range(1, n + 1)],
+    )
+    for j in range(1, n + 1):
+        plant.dependencies[f"q{j}"] = []
+        plant.dependencies[f"i{j}"] = [f"V{j}"] if plant_feedthrough else []
+    ctrl = FMUInterface(
+        "controller",
+        inputs=[f"q{j}" for j in range(1, n + 1)],
+        outputs=[f"V{j}" for j in range(1, n + 1)],
+        clocks=["sample"],
+    )
+    for j in range(1, n + 1):
+        ctrl.clock_of[f"q{j}"] = ctrl.clock_of[f"V{j}"] = "sample"
+        ctrl.dependencies[f"V{j}"] = [f"q{j}"]
+    conns = [("plant", f"q{j}", "controller", f"q{j}") for j in range(1, n + 1)]
+    conns += [("controller", f"V{j}", "plant", f"V{j}") for j in range(1, n + 1)]
+    return {"plant": plant, "controller": ctrl}, conns
+
+
+def test_schedule_plant_outputs_before_tick_before_plant_inputs():
+    itfs, conns = _plant_controller()
+    acts = build_schedule(itfs, conns)
+    steps = [(a.kind, a.fmu, a.names) for a in acts]
+    i_get_q = steps.index(("get", "plant", ("q1", "q2")))
+    i_tick = steps.index(("tick", "controller", ("sample",)))
+    i_get_v = steps.index(("get", "controller", ("V1", "V2")))
+    i_set_v = steps.index(("set", "plant", ("V1", "V2")))
+    i_get_i = steps.index(("get", "plant", ("i1", "i2")))  # feedthrough i <- V: after set V
+    assert i_get_q < i_tick < i_get_v < i_set_v < i_get_i
+    # every output read once, every connected non-clocked input written once
+    gets = [n for k, _, ns in steps if k == "get" for n in ns]
+    assert sorted(gets) == ["V1", "V2", "i1", "i2", "q1", "q2"]
+    assert len(acts) == 5  # batched: one call per FMU and stage
+
+
+def test_algebraic_loop_two_controllers_reports_names():
+    _, _ = _plant_controller()
+    a = FMUInterface("c1", inputs=["q1"], outputs=["V1"], clocks=["sample"])
+    b = FMUInterface("c2", inputs=["q1"], outputs=["V1"], clocks=["sample"])
+    for f in (a, b):
+        f.clock_of.update(q1="sample", V1="sample")
+        f.dependencies["V1"] = ["q1"]
+    conns = [("c1", "V1", "c2", "q1"), ("c2", "V1", "c1", "q1")]
+    with pytest.raises(AlgebraicLoopError) as exc:
+        build_schedule({"c1": a, "c2": b}, conns)
+    msg = str(exc.value)
+    assert "algebraic loop" in msg
+    for name in ("c1.V1", "c2.V1", "c1.sample (clock tick)", "c2.sample (clock tick)"):
+        assert name in exc.value.cycle and name in msg
+    assert exc.value.cycle[0] == exc.value.cycle[-1]
+
+
+def test_algebraic_loop_from_plant_feedthrough():
+    # unclocked controller whose V depends on the plant current i, which depends on V
+    plant = FMUInterface("plant", inputs=["V1"], outputs=["q1", "i1"])
+    plant.dependencies.update(q1=[], i1=["V1"])
+    ctrl = FMUInterface("ctrl", inputs=["i1"], outputs=["V1"])
+    ctrl.dependencies["V1"] = ["i1"]
+    conns = [("plant", "i1", "ctrl", "i1"), ("ctrl", "V1", "plant", "V1")]
+    with pytest.raises(AlgebraicLoopError, match=r"plant\.i1.*ctrl\.V1|ctrl\.V1.*plant\.i1"):
+        build_schedule({"plant": plant, "ctrl": ctrl}, conns)
+    # the same wiring through the state q (no feedthrough) is not a loop
+    ctrl2 = FMUInterface("ctrl", inputs=["q1"], outputs=["V1"])
+    ctrl2.dependencies["V1"] = ["q1"]
+    acts = build_schedule(
+        {"plant": plant, "ctrl": ctrl2},
+        [("plant", "q1", "ctrl", "q1"), ("ctrl", "V1", "plant", "V1")],
+    )
+    assert [a.kind for a in acts][:1] == ["get"]
+
+
+def test_undeclared_dependencies_mean_all_inputs():
+    f = FMUInterface("f", inputs=["a", "b"], outputs=["y"])  # no ModelStructure entry
+    g = FMUInterface("g", inputs=["y"], outputs=["z"])
+    assert f.output_depends_on("y") == ["a", "b"]
+    with pytest.raises(AlgebraicLoopError):
+        build_schedule({"f": f, "g": g}, [("f", "y", "g", "y"), ("g", "z", "f", "b")])
+    g.dependencies["z"] = []  # declared: z does not depend on y -> no loop
+    build_schedule({"f": f, "g": g}, [("f", "y", "g", "y"), ("g", "z", "f", "b")])
+
+
+def test_unconnected_inputs():
+    itfs, conns = _plant_controller()
+    assert unconnected_inputs(itfs, conns) == []
+    assert unconnected_inputs(itfs, conns[1:]) == ["controller.q1"]
+    assert unconnected_inputs(itfs, conns[1:], {"controller": ["q1"]}) == []
+
+
+def test_tick_arithmetic_is_integer():
+    assert ticks_per_interval(0.01, 0.001) == 10  # 9.999999999999998 in floats
+    assert ticks_per_interval(0.01, 0.01) == 1
+    assert ticks_per_interval(10.0, 0.01) == 1000
+    with pytest.raises(ConfigurationError, match="not an integer multiple.*0.01"):
+        ticks_per_interval(0.015, 0.01)
+    with pytest.raises(ConfigurationError, match="not an integer multiple"):
+        ticks_per_interval(0.005, 0.01)  # faster than the communication step
+    assert sum(tick_due(k, 3) for k in range(1001)) == 334  # k = 0, 3, ..., 999
+    assert [k for k in range(10) if tick_due(k, 4, 1)] == [1, 5, 9]
+    # why integers: summing 0.01 a thousand times misses 10.0
+    t = 0.0
+    for _ in range(1000):
+        t += 0.01
+    assert t != 10.0 and 0.0 + 1000 * 0.01 == 10.0
+    assert CoSimulation(step_size=0.01, stop_time=10.0).n_ticks == 1001
+    assert CoSimulation(step_size=0.001, stop_time=0.3).n_ticks == 301
+    with pytest.raises(ConfigurationError, match="simulated time span"):
+        CoSimulation(step_size=0.01, stop_time=10.005)
+
+
+def test_unknown_name_message_lists_closest():
+    msg = unknown_name_message("output", "q_1", ["q1", "q2", "qd1", "tau1"], where="FMU 'plant'")
+    assert msg.startswith("unknown output 'q_1' in FMU 'plant'; closest names: q1")
+    assert "tau1" not in msg
+
+
+def test_result_csv_structured(tmp_path):
+    t = np.arange(5) * 0.01
+    r = Result(
+        time=t,
+        values={"plant.q1": np.sin(t), "ctrl.n": np.arange(5, dtype=np.int64)},
+        step_size=0.01,
+        start_time=0.0,
+        stop_time=0.04,
+        n_ticks=5,
+    )
+    assert r["time"] is t and len(r) == 5 and "plant.q1" in r
+    with pytest.raises(KeyError, match="closest names: plant.q1"):
+        r["plant.q2"]
+    s = r.to_structured()
+    assert s.dtype.names == ("time", "plant.q1", "ctrl.n")
+    np.testing.assert_array_equal(s["plant.q1"], np.sin(t))
+    r.to_csv(tmp_path / "r.csv")
+    back = Result.from_csv(tmp_path / "r.csv")
+    np.testing.assert_array_equal(back["plant.q1"], np.sin(t))  # %.17g round-trips exactly
+    np.testing.assert_array_equal(back.time, t)
+    from fmpy.util import write_csv
+
+    write_csv(tmp_path / "fmpy.csv", s)  # fmpy accepts the structured form
+    assert (tmp_path / "fmpy.csv").read_text().splitlines()[0] == '"time","plant.q1","ctrl.n"'
+
+
+# ------------------------------------------------------------------------------------------
+# the run loop on Python stand-ins (real XML, fake binaries)
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def fakes(tmp_path, monkeypatch):
+    monkeypatch.setattr(cosim_module, "FMU2Slave", fake_factory)
+    monkeypatch.setattr(cosim_module, "FMU3Slave", fake_factory)
+    FakeBase.created.clear()
+    FakeBase.calls.clear()
+    return write_fakes(tmp_path, interval=0.02)
+
+
+def _loop(fakes, h=0.01, stop=0.1, gain=2.0, x0=1.0, plant="integrator", w=None, **kw):
+    sim = CoSimulation(step_size=h, stop_time=stop)
+    sim.add_fmu("plant", fakes[plant], start_values={"x0": x0} | ({} if w is None else {"w": w}))
+    sim.add_fmu("ctrl", fakes["sampler"], start_values={"gain": gain}, **kw)
+    sim.connect("plant.x", "ctrl.e")
+    sim.connect("ctrl.v", "plant.u")
+    return sim
+
+
+@pytest.mark.parametrize("plant", ["integrator", "integrator2"])
+def test_clocked_loop_exact_zoh(fakes, plant):
+    """Clock interval 2 T_s: v = -g x_k at even k, held; x_{k+1} = x_k + T_s v_k exactly."""
+    sim = _loop(fakes, plant=plant)
+    with pytest.warns(CoSimulationWarning, match="plant.w"):
+        res = sim.run()
+    h, g = 0.01, 2.0
+    x, v, xs, vs = 1.0, 0.0, [], []
+    for k in range(11):
+        if k % 2 == 0:
+            v = -g * x
+        xs.append(x)
+        vs.append(v)
+        x = x + h * v
+    np.testing.assert_allclose(res["plant.x"], xs, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(res["ctrl.v"], vs, rtol=0, atol=1e-15)
+    # y = 2u is read after u is set in the same tick (feedthrough ordering)
+    np.testing.assert_allclose(res["plant.y"], 2 * np.array(vs), rtol=0, atol=1e-15)
+    assert res.n_ticks == 11 and len(res) == 11
+    np.testing.assert_array_equal(res.time, np.arange(11) * 0.01)
+    assert res.clock_ticks == {"ctrl.tick": 6}
+    assert res["ctrl.count"][-1] == 6
+    assert all(f.freed for f in FakeBase.created) and sim.active_instances == []
+
+
+def test_clock_call_sequence(fakes):
+    sim = _loop(fakes, stop=0.03)
+    with pytest.warns(CoSimulationWarning):
+        sim.run()
+    seq = [f for n, f in FakeBase.calls if n == "ctrl"]
+    i0 = seq.index("exitInitializationMode")
+    # k = 0: already in Event Mode -> no enterEventMode before the first setClock
+    tick = ["setClock", "set", "get", "get", "updateDiscreteStates", "enterStepMode"]
+    # (set clocked input e; get clocked output v and count, which depends on the clock)
+    assert seq[i0 + 1 : i0 + 7] == tick
+    # k = 1: no tick; k = 2: tick; k = 3: no tick
+    rest = seq[i0 + 7 :]
+    assert rest == ["doStep", "get", "doStep", "enterEventMode", *tick, "doStep", "get"] + [
+        "terminate",
+        "freeInstance",
+    ]
+
+
+def test_clock_interval_override_and_errors(fakes):
+    sim = _loop(fakes, clock_intervals={"tick": 0.03})
+    with pytest.warns(CoSimulationWarning):
+        res = sim.run()
+    assert res.clock_ticks["ctrl.tick"] == 4  # k = 0, 3, 6, 9
+    assert [f.interval for f in FakeBase.created if f.name == "ctrl"] == [0.03]
+    with pytest.raises(ConfigurationError, match=r"ctrl.tick interval 0.02 s is not an integer"):
+        _loop(fakes, h=0.008, stop=0.08).run()
+    with pytest.raises(ConfigurationError, match="unknown input clock 'tik'.*closest names: tick"):
+        _loop(fakes, clock_intervals={"tik": 0.03})
+
+
+def test_missing_names_list_closest(fakes):
+    sim = CoSimulation(step_size=0.01, stop_time=0.1)
+    sim.add_fmu("plant", fakes["integrator"])
+    sim.add_fmu("ctrl", fakes["sampler"])
+    with pytest.raises(ConfigurationError, match="unknown output 'xx' in FMU 'plant'.*x"):
+        sim.connect("plant.xx", "ctrl.e")
+    with pytest.raises(
+        ConfigurationError, match="unknown FMU instance 'plnt'.*closest names: plant"
+    ):
+        sim.connect("plnt.x", "ctrl.e")
+    with pytest.raises(ConfigurationError, match="causality is 'parameter'"):
+        sim.connect("plant.x", "ctrl.gain")
+    with pytest.raises(ConfigurationError, match="closest names: gain"):
+        sim.add_fmu("c2", fakes["sampler"], start_values={"gian": 1.0})
+    with pytest.raises(ConfigurationError, match="'instance.variable'"):
+        sim.connect("x", "ctrl.e")
+    sim.connect("plant.x", "ctrl.e")
+    with pytest.raises(ConfigurationError, match="already connected"):
+        sim.connect("plant.y", "ctrl.e")
+    with pytest.raises(ConfigurationError, match="unknown variable 'xq'.*closest names: x, x0"):
+        sim.run(record=["plant.xq"])
+
+
+def test_connect_by_name_and_cosimulate(fakes):
+    sim = CoSimulation(step_size=0.01, stop_time=0.1)
+    sim.add_fmu("plant", fakes["integrator"], start_values={"x0": 1.0})
+    sim.add_fmu("ctrl", fakes["sampler"], start_values={"gain": 2.0})
+    assert sim.connect_by_name("plant", "ctrl", name_map={"x": "e"}) == [("plant.x", "ctrl.e")]
+    assert sim.connect_by_name("ctrl", "plant", name_map={"v": "u"}) == [("ctrl.v", "plant.u")]
+    with pytest.raises(ConfigurationError, match="no output of 'plant' matches"):
+        sim.connect_by_name("plant", "plant")
+    with pytest.raises(ConfigurationError, match="plant.w"):
+        sim.run(strict=True)
+    res = cosimulate(
+        {"plant": fakes["integrator"], "ctrl": fakes["sampler"]},
+        {"plant.x": "ctrl.e", "ctrl.v": ["plant.u"]},
+        step_size=0.01,
+        stop_time=0.1,
+        start_values={"plant": {"x0": 1.0, "w": 0.0}, "ctrl": {"gain": 2.0}},
+        record=["plant.x", "ctrl.gain", "plant.u"],
+        strict=True,
+    )
+    assert res.names == ["plant.x", "ctrl.gain", "plant.u"]
+    assert np.all(res["ctrl.gain"] == 2.0)
+    np.testing.assert_allclose(res["plant.u"][:3], [-2.0, -2.0, -2.0 * 0.96])
+
+
+def test_fmu_error_names_instance_function_time_log(fakes):
+    sim = _loop(fakes, gain=math.nan, w=0.0)
+    with pytest.raises(CoSimulationError) as exc:
+        sim.run(strict=False)
+    e = exc.value
+    assert e.instance == "ctrl" and e.function == "fmi3SetFloat64" and e.time == 0.0
+    assert "gain = nan is not finite" in str(e) and "FMU instance 'ctrl'" in str(e)
+    assert "status 3 (ERROR)" in str(e) and e.log == [
+        "[ERROR] logStatusError gain = nan is not finite"
+    ]
+    assert all(f.freed for f in FakeBase.created) and sim.active_instances == []
+    # a failing doStep: time of the step that failed; the failed FMU is not terminated
+    FakeBase.created.clear()
+    with pytest.raises(CoSimulationError) as exc:
+        cosimulate(
+            {"plant": fakes["integrator2"]},
+            [],
+            step_size=0.01,
+            stop_time=1.0,
+            start_values={"plant": {"x_max": 0.0305, "u": 1.0, "w": 0.0}},
+        )
+    e = exc.value
+    assert e.instance == "plant" and e.function == "fmi2DoStep"
+    assert e.time == pytest.approx(0.03) and "tick k = 3" in str(e)
+    assert all(f.freed for f in FakeBase.created)
+    assert not any(f.terminated for f in FakeBase.created)
+
+
+def test_step_callback_counts_and_stops(fakes):
+    seen = []
+    sim = _loop(fakes, stop=1.0)
+    with pytest.warns(CoSimulationWarning):
+        res = sim.run(step_callback=lambda k, t: seen.append((k, t)), record_every=10)
+    assert [k for k, _ in seen] == list(range(101))
+    assert all(t == k * 0.01 for k, t in seen)
+    assert res.n_ticks == 101 and len(res) == 11
+    sim = _loop(fakes, stop=1.0, w=0.0)
+    with pytest.warns(CoSimulationWarning, match="stopped early by step_callback"):
+        res = sim.run(step_callback=lambda k, t: k < 4)
+    assert res.n_ticks == 5 and res.terminated_by.startswith("step_callback")
+
+
+def test_algebraic_loop_from_xml(fakes):
+    sim = CoSimulation(step_size=0.01, stop_time=0.1)
+    sim.add_fmu("a", fakes["sampler"])
+    sim.add_fmu("b", fakes["sampler"])
+    sim.connect("a.v", "b.e")
+    sim.connect("b.v", "a.e")
+    with pytest.raises(AlgebraicLoopError, match=r"a\.v.*b\.v|b\.v.*a\.v"):
+        sim.run()
+    sim = CoSimulation(step_size=0.01, stop_time=0.1)
+    sim.add_fmu("p", fakes["integrator2"])
+    sim.add_fmu("q", fakes["integrator2"])
+    sim.connect_all([("p.y", "q.u"), ("q.y", "p.u")])  # y depends on u (ModelStructure)
+    with pytest.raises(AlgebraicLoopError) as exc:
+        sim.schedule()
+    assert set(exc.value.cycle) == {"p.y", "q.u", "q.y", "p.u"}
+
+
+def test_fmi_call_logger(fakes):
+    sim = _loop(fakes, stop=0.02)
+    with pytest.warns(CoSimulationWarning):
+        res = sim.run(fmi_call_logger=True)
+    # the fakes do not call the logger themselves; real FMUs do (see part 2)
+    assert res.fmi_calls == []
