@@ -14,12 +14,19 @@
  * pointer-free struct declared in the model's model_data.h so that an FMU state snapshot is a
  * plain copy of inst->s).
  *
- * Generated per FMU by the builder (robotfmu.fmu_build) from one variable table:
+ * Generated per FMU by the builder (robotfmu.builder) from one variable table:
  *   fmu_vars.h : MODEL_IDENTIFIER_STR, INSTANTIATION_TOKEN, N_JOINTS, N_VARS, MODEL_HAS_CLOCK,
  *                enum of value references VR_<name> (vr 0 is `time`), and for each per-joint
  *                family a base macro, e.g. VR_V(j) == VR_V1 + j for j = 0..N_JOINTS-1
- *                (families are contiguous); extern const VarInfo VAR_TABLE[N_VARS].
+ *                (families are contiguous), N_<family> (its length); for a clocked FMU
+ *                CLOCK_VR (vr of the clock `sample`) and CLOCK_PERIOD_VR (vr of the Float64
+ *                parameter holding T_s, set by fmi3SetIntervalDecimal). fmu_vars.h includes
+ *                nothing and may be included on its own; fmu.h declares VAR_TABLE.
  *   fmu_vars.c : the VarInfo table, start values taken from the robot description.
+ *
+ * Sources are shipped flat in the FMU's sources/ directory (fmpy compile builds them with
+ * sources/ as the only include directory): include project headers by base name
+ * ("robot_dynamics.h", never "../robot/robot_dynamics.h"), and keep base names unique.
  */
 #ifndef ROBOTFMU_FMU_H
 #define ROBOTFMU_FMU_H
@@ -59,8 +66,10 @@ typedef struct {
     bool clocked; /* FMI 3: belongs to the sample clock (get/set only while it is active) */
 } VarInfo;
 
-#include "fmu_vars.h"   /* generated: value references, N_VARS, VAR_TABLE */
+#include "fmu_vars.h"   /* generated: value references, N_VARS (standalone header) */
 #include "model_data.h" /* per model: typedef struct {...} ModelData; (no pointers) */
+
+extern const VarInfo VAR_TABLE[N_VARS]; /* generated fmu_vars.c, indexed by value reference */
 
 typedef enum {
     MODE_INSTANTIATED = 0,
@@ -107,7 +116,8 @@ void model_reset(Instance *inst);
 
 /* Exit of Initialization Mode: check cross-field consistency (log and return ST_ERROR with a
  * message naming variable and value), derive model data from parameters, compute the outputs at
- * the start time. */
+ * the start time. Must be idempotent: the layer also calls it when an output is read in
+ * Initialization Mode (after parameters changed), and again at exit. */
 Status model_initialize(Instance *inst);
 
 /* A tunable parameter was set in Step or Event Mode (already range-checked): re-derive. */
@@ -117,8 +127,10 @@ Status model_parameters_changed(Instance *inst);
  * finite, within [min, max], settable in this mode). Return ST_ERROR and log to refuse. */
 Status model_check_value(Instance *inst, int vr, double value);
 
-/* Recompute outputs that depend directly on inputs (called lazily before a get when
- * outputs_dirty). For a clocked model this is where a pending sample is evaluated. */
+/* Recompute outputs that depend directly on inputs (called lazily before a get of an output in
+ * Step or Event Mode when outputs_dirty, i.e. an input or parameter was set since). A pending
+ * sample is evaluated by the layer itself (model_sample_evaluate, right after this call), so a
+ * clocked model need not do it here. */
 Status model_update_outputs(Instance *inst);
 
 /* Advance the continuous part over [t, t + h] with inputs held (ZOH); set outputs at t + h. */

@@ -1,0 +1,960 @@
+/*
+ * fmu_core.c -- the generic FMI layer shared by every FMU of the project and by both FMI
+ * versions: instance memory, the call-sequence state machine, logging, get/set dispatch over
+ * VAR_TABLE (type, causality, variability, mode, finiteness and min/max checks), FMU state
+ * snapshots and serialization, and the sample-clock scheduling.
+ *
+ * Error policy: a rejected call (bad argument, illegal call sequence, bad value) logs a message
+ * naming the function, the variable and the value, returns ST_ERROR and leaves the instance as it
+ * was (nothing of a rejected set is applied). A failure reported by the model (ST_ERROR or worse
+ * from a model_* function) puts the instance in MODE_ERROR: only get, get/set FMU state, reset
+ * and free are then allowed.
+ *
+ * ---- Sample clock semantics (compiled when MODEL_HAS_CLOCK) --------------------------------
+ * Ticks are t_k = start_time + k * T_s for integer k >= 0, T_s = model_sample_period(); the
+ * integer s.tick is the index of the next tick not yet committed. A tick is "pending"
+ * (s.sample_pending) when the instance sits at t_k and tick k has not been committed. Per tick
+ * the model sees: any number of model_sample_evaluate calls (outputs from the current inputs and
+ * the discrete state; s.sample_evaluated tells whether the current inputs were evaluated), then
+ * exactly one model_sample_commit (advance the discrete state).
+ *
+ * (a) FMI 3 with eventModeUsed = true (clock-aware importer): after fmi3ExitInitializationMode
+ *     the FMU is in Event Mode at t_0. fmi3SetClock(sample, true), allowed only in Event Mode,
+ *     activates the tick at the current time (k = round((time - start_time) / T_s); a time off
+ *     the tick grid by more than 1e-9 T_s is an error): the tick is pending. Clocked variables
+ *     may be got/set only while the clock is active (else error). Getting an output while the
+ *     tick is pending and not evaluated for the current inputs calls model_sample_evaluate.
+ *     fmi3UpdateDiscreteStates commits the pending tick (evaluating first if the inputs changed
+ *     since), deactivates the clock and sets tick = k + 1. fmi3SetClock(sample, false) drops an
+ *     uncommitted tick. fmi3EnterStepMode with the clock still active is an error. fmi3DoStep
+ *     never samples: if a tick lies strictly inside (t, t + h) (beyond 1e-9 T_s) and
+ *     earlyReturnAllowed, it returns early at the tick (earlyReturn, eventHandlingNeeded,
+ *     lastSuccessfulTime = t_k); without earlyReturnAllowed it steps over the tick and logs a
+ *     warning (status Warning).
+ * (b) FMI 3 with eventModeUsed = false, and every FMI 2 instance (internal sampling): after
+ *     exitInitializationMode the tick at t_0 is pending. An output get evaluates it lazily.
+ *     fmi*DoStep(t, h) first commits a pending tick (evaluating it if needed), then for every
+ *     tick t_k strictly inside (t, t + h) -- more than 1e-9 T_s from both ends -- advances the
+ *     continuous part to t_k (model_do_step), evaluates with the held inputs and commits; then
+ *     steps to t + h. A tick within 1e-9 T_s of t + h is left pending at t + h, to be evaluated
+ *     by the next get (with the inputs set then) and committed by the next doStep. So a master
+ *     that sets inputs at t, reads outputs and steps gets exactly the clock-driven behaviour of
+ *     (a), whatever its communication step.
+ * --------------------------------------------------------------------------------------------
+ */
+#include "fmu_core.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define TIME_TOL(t) (1e-9 * (fabs(t) > 1.0 ? fabs(t) : 1.0))
+
+/* ---- accessors ---------------------------------------------------------------------------- */
+InstanceState *fmu_state(Instance *inst) { return &inst->s; }
+
+bool fmu_event_mode_used(const Instance *inst) { return inst->event_mode_used; }
+
+const char *fmu_mode_name(const Instance *inst, Mode mode) {
+    switch (mode) {
+        case MODE_INSTANTIATED: return "Instantiated";
+        case MODE_INITIALIZATION: return "Initialization";
+        case MODE_EVENT: return "Event";
+        case MODE_STEP: return inst->fmi_version == 2 ? "Slave Initialized (step)" : "Step";
+        case MODE_TERMINATED: return "Terminated";
+        case MODE_ERROR: return "Error";
+    }
+    return "unknown";
+}
+
+const char *fmu_type_name(const Instance *inst, VarType type) {
+    bool v2 = inst->fmi_version == 2;
+    switch (type) {
+        case VT_FLOAT64: return v2 ? "Real" : "Float64";
+        case VT_INT32: return v2 ? "Integer" : "Int32";
+        case VT_BOOLEAN: return "Boolean";
+        case VT_CLOCK: return "Clock";
+    }
+    return "unknown";
+}
+
+static const char *causality_name(Causality c) {
+    switch (c) {
+        case CAUS_PARAMETER: return "parameter";
+        case CAUS_CALCULATED_PARAMETER: return "calculatedParameter";
+        case CAUS_INPUT: return "input";
+        case CAUS_OUTPUT: return "output";
+        case CAUS_LOCAL: return "local";
+        case CAUS_INDEPENDENT: return "independent";
+    }
+    return "unknown";
+}
+
+static const char *variability_name(Variability v) {
+    switch (v) {
+        case VAR_CONSTANT: return "constant";
+        case VAR_FIXED: return "fixed";
+        case VAR_TUNABLE: return "tunable";
+        case VAR_DISCRETE: return "discrete";
+        case VAR_CONTINUOUS: return "continuous";
+    }
+    return "unknown";
+}
+
+/* ---- logging ------------------------------------------------------------------------------ */
+void fmu_log(Instance *inst, Status status, const char *category, const char *fmt, ...) {
+    char buf[1024];
+    va_list ap;
+    if (!inst || !inst->sink) return;
+    if (status == ST_OK && !inst->logging_on) return;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    inst->sink(inst, status, category, buf);
+}
+
+static void mode_list(const Instance *inst, unsigned allowed, char *buf, size_t n) {
+    size_t used = 0;
+    int m;
+    buf[0] = '\0';
+    for (m = MODE_INSTANTIATED; m <= MODE_ERROR; ++m) {
+        if (allowed & (1u << m)) {
+            int k = snprintf(buf + used, n - used, "%s%s", used ? ", " : "",
+                             fmu_mode_name(inst, (Mode)m));
+            if (k < 0 || (size_t)k >= n - used) break;
+            used += (size_t)k;
+        }
+    }
+}
+
+Status fmu_check_mode(Instance *inst, const char *fn, unsigned allowed) {
+    char list[160];
+    if (allowed & (1u << inst->s.mode)) return ST_OK;
+    mode_list(inst, allowed, list, sizeof list);
+    fmu_log_error(inst, "%s called in %s mode; allowed only in %s mode", fn,
+                  fmu_mode_name(inst, inst->s.mode), list);
+    return ST_ERROR;
+}
+
+Status fmu_unsupported(Instance *inst, const char *fn, const char *why) {
+    fmu_log_error(inst, "%s is not supported by this FMU (%s)", fn, why);
+    return ST_ERROR;
+}
+
+/* A model function failed: the instance goes to Error mode. */
+static Status model_result(Instance *inst, Status st) {
+    if (st >= ST_ERROR) inst->s.mode = MODE_ERROR;
+    return st;
+}
+
+static Status worst(Status a, Status b) { return a > b ? a : b; }
+
+/* ---- instance lifecycle ------------------------------------------------------------------- */
+static void load_start_values(Instance *inst) {
+    int vr;
+    InstanceState *s = &inst->s;
+    memset(s, 0, sizeof *s);
+    for (vr = 0; vr < N_VARS; ++vr) s->values[vr] = VAR_TABLE[vr].start;
+    s->mode = MODE_INSTANTIATED;
+    s->time = 0.0;
+    s->start_time = 0.0;
+    s->outputs_dirty = true;
+    s->tick = 0;
+    s->sample_pending = false;
+    s->sample_evaluated = false;
+    model_reset(inst);
+}
+
+static char *copy_string(const char *src) {
+    size_t n = strlen(src ? src : "") + 1;
+    char *dst = (char *)malloc(n);
+    if (dst) memcpy(dst, src ? src : "", n);
+    return dst;
+}
+
+Instance *fmu_instantiate(int fmi_version, const char *instance_name, const char *token,
+                          void *env, GenericFn log_cb, LogSink sink, bool logging_on,
+                          bool event_mode_used, bool early_return_allowed) {
+    Instance tmp;
+    Instance *inst;
+    /* a stack instance only to deliver an error message before allocation */
+    memset(&tmp, 0, sizeof tmp);
+    tmp.fmi_version = fmi_version;
+    tmp.instance_name = (char *)(instance_name ? instance_name : "");
+    tmp.env = env;
+    tmp.log_cb = log_cb;
+    tmp.sink = sink;
+    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
+        fmu_log_error(&tmp,
+                      "instantiate: instantiation token/GUID '%s' does not match this FMU's '%s' "
+                      "(modelDescription.xml and binary of different builds?)",
+                      token ? token : "(null)", INSTANTIATION_TOKEN);
+        return NULL;
+    }
+    inst = (Instance *)calloc(1, sizeof *inst);
+    if (!inst) {
+        fmu_log_error(&tmp, "instantiate: out of memory (%lu bytes)",
+                      (unsigned long)sizeof *inst);
+        return NULL;
+    }
+    inst->fmi_version = fmi_version;
+    inst->instance_name = copy_string(instance_name);
+    if (!inst->instance_name) {
+        free(inst);
+        fmu_log_error(&tmp, "instantiate: out of memory");
+        return NULL;
+    }
+    inst->env = env;
+    inst->log_cb = log_cb;
+    inst->sink = sink;
+    inst->logging_on = logging_on;
+    inst->event_mode_used = event_mode_used;
+    inst->early_return_allowed = early_return_allowed;
+    load_start_values(inst);
+    return inst;
+}
+
+void fmu_free(Instance *inst) {
+    if (!inst) return;
+    free(inst->instance_name);
+    free(inst);
+}
+
+Status fmu_reset(Instance *inst, const char *fn) {
+    (void)fn;
+    load_start_values(inst);
+    inst->stop_time_defined = false;
+    inst->stop_time = 0.0;
+    return ST_OK;
+}
+
+/* ---- clock helpers ------------------------------------------------------------------------ */
+#if MODEL_HAS_CLOCK
+static double tick_time(const Instance *inst, int64_t k) {
+    return inst->s.start_time + (double)k * model_sample_period(inst);
+}
+
+static Status evaluate_pending(Instance *inst) {
+    Status st;
+    if (!inst->s.sample_pending || inst->s.sample_evaluated) return ST_OK;
+    st = model_result(inst, model_sample_evaluate(inst));
+    if (st < ST_ERROR) inst->s.sample_evaluated = true;
+    return st;
+}
+
+static Status commit_pending(Instance *inst) {
+    Status st = evaluate_pending(inst);
+    if (st >= ST_ERROR) return st;
+    st = worst(st, model_result(inst, model_sample_commit(inst)));
+    if (st >= ST_ERROR) return st;
+    inst->s.sample_pending = false;
+    inst->s.sample_evaluated = false;
+    inst->s.tick += 1;
+    return st;
+}
+
+static bool period_ok(Instance *inst, const char *fn, double *ts) {
+    *ts = model_sample_period(inst);
+    if (!(*ts > 0.0) || !isfinite(*ts)) {
+        fmu_log_error(inst, "%s: sample period T_s = %.17g s of clock 'sample' must be finite and > 0",
+                      fn, *ts);
+        return false;
+    }
+    return true;
+}
+#endif
+
+/* ---- mode transitions --------------------------------------------------------------------- */
+Status fmu_enter_initialization(Instance *inst, const char *fn, double start_time,
+                                bool stop_time_defined, double stop_time) {
+    if (fmu_check_mode(inst, fn, M_INST) != ST_OK) return ST_ERROR;
+    if (!isfinite(start_time)) {
+        fmu_log_error(inst, "%s: startTime = %g is not finite", fn, start_time);
+        return ST_ERROR;
+    }
+    if (stop_time_defined && !(stop_time >= start_time)) {
+        fmu_log_error(inst, "%s: stopTime = %.17g is before startTime = %.17g", fn, stop_time,
+                      start_time);
+        return ST_ERROR;
+    }
+    inst->s.start_time = start_time;
+    inst->s.time = start_time;
+    inst->s.values[0] = start_time;
+    inst->stop_time_defined = stop_time_defined;
+    inst->stop_time = stop_time;
+    inst->s.mode = MODE_INITIALIZATION;
+    inst->s.outputs_dirty = true;
+    return ST_OK;
+}
+
+Status fmu_exit_initialization(Instance *inst, const char *fn) {
+    Status st;
+    if (fmu_check_mode(inst, fn, M_INIT) != ST_OK) return ST_ERROR;
+    st = model_result(inst, model_initialize(inst));
+    if (st >= ST_ERROR) {
+        fmu_log_error(inst, "%s: model initialization failed at t = %.17g (see the message above)",
+                      fn, inst->s.time);
+        return st;
+    }
+    inst->s.outputs_dirty = false;
+#if MODEL_HAS_CLOCK
+    {
+        double ts;
+        if (!period_ok(inst, fn, &ts)) {
+            inst->s.mode = MODE_ERROR;
+            return ST_ERROR;
+        }
+        inst->s.tick = 0;
+        inst->s.sample_evaluated = false;
+        /* internal sampling: the tick at t_0 is pending; event mode: wait for fmi3SetClock */
+        inst->s.sample_pending = !inst->event_mode_used;
+    }
+#endif
+    inst->s.mode = inst->event_mode_used ? MODE_EVENT : MODE_STEP;
+    return st;
+}
+
+Status fmu_enter_event_mode(Instance *inst, const char *fn) {
+    if (fmu_check_mode(inst, fn, M_STEP) != ST_OK) return ST_ERROR;
+    if (!inst->event_mode_used) {
+        fmu_log_error(inst, "%s: the instance was created with eventModeUsed = false", fn);
+        return ST_ERROR;
+    }
+    inst->s.mode = MODE_EVENT;
+    return ST_OK;
+}
+
+Status fmu_enter_step_mode(Instance *inst, const char *fn) {
+    if (fmu_check_mode(inst, fn, M_EVENT) != ST_OK) return ST_ERROR;
+#if MODEL_HAS_CLOCK
+    if (inst->s.sample_pending) {
+        fmu_log_error(inst,
+                      "%s: clock 'sample' is still active at t = %.17g; call "
+                      "fmi3UpdateDiscreteStates first (it commits the tick and deactivates the "
+                      "clock)",
+                      fn, inst->s.time);
+        return ST_ERROR;
+    }
+#endif
+    inst->s.mode = MODE_STEP;
+    return ST_OK;
+}
+
+Status fmu_terminate(Instance *inst, const char *fn) {
+    if (fmu_check_mode(inst, fn, M_STEP | M_EVENT | M_INIT) != ST_OK) return ST_ERROR;
+    inst->s.mode = MODE_TERMINATED;
+    return ST_OK;
+}
+
+Status fmu_update_discrete_states(Instance *inst, const char *fn, bool *values_changed) {
+    Status st = ST_OK;
+    *values_changed = false;
+    if (fmu_check_mode(inst, fn, M_EVENT) != ST_OK) return ST_ERROR;
+#if MODEL_HAS_CLOCK
+    if (inst->s.sample_pending) {
+        st = commit_pending(inst);
+        if (st >= ST_ERROR) return st;
+        *values_changed = true;
+    }
+#endif
+    if (inst->s.outputs_dirty) {
+        st = worst(st, model_result(inst, model_update_outputs(inst)));
+        if (st >= ST_ERROR) return st;
+        inst->s.outputs_dirty = false;
+    }
+    return st;
+}
+
+/* ---- doStep ------------------------------------------------------------------------------- */
+static Status advance(Instance *inst, double t_to) {
+    double t = inst->s.time;
+    Status st = ST_OK;
+    if (t_to > t) {
+        st = model_result(inst, model_do_step(inst, t, t_to - t));
+        if (st >= ST_ERROR) return st;
+    }
+    inst->s.time = t_to;
+    inst->s.values[0] = t_to;
+    inst->s.outputs_dirty = false;
+    return st;
+}
+
+Status fmu_do_step(Instance *inst, const char *fn, double t, double h, bool *event_needed,
+                   bool *early_return, double *last_successful_time) {
+    Status st = ST_OK;
+    double t_end;
+    *event_needed = false;
+    *early_return = false;
+    *last_successful_time = inst->s.time;
+    if (fmu_check_mode(inst, fn, M_STEP) != ST_OK) return ST_ERROR;
+    if (!isfinite(t)) {
+        fmu_log_error(inst, "%s: currentCommunicationPoint = %g is not finite", fn, t);
+        return ST_ERROR;
+    }
+    if (!(h > 0.0) || !isfinite(h)) {
+        fmu_log_error(inst, "%s: communicationStepSize = %g at t = %.17g: must be finite and > 0",
+                      fn, h, t);
+        return ST_ERROR;
+    }
+    if (fabs(t - inst->s.time) > TIME_TOL(inst->s.time)) {
+        fmu_log_error(inst,
+                      "%s: currentCommunicationPoint = %.17g differs from the FMU's time %.17g "
+                      "(communication points must be contiguous and monotonic; restore an FMU "
+                      "state to go back)",
+                      fn, t, inst->s.time);
+        return ST_ERROR;
+    }
+    inst->s.time = t; /* adopt the master's value (within the tolerance) */
+    t_end = t + h;
+    if (inst->stop_time_defined && t_end > inst->stop_time + TIME_TOL(inst->stop_time)) {
+        fmu_log_warning(inst, "%s: t + h = %.17g is beyond stopTime = %.17g", fn, t_end,
+                        inst->stop_time);
+        st = ST_WARNING;
+    }
+    if (inst->s.outputs_dirty) {
+        /* inputs changed since the outputs at t were computed: nothing to do for the continuous
+         * part (model_do_step reads the inputs), outputs at t + h are set by the step */
+        inst->s.outputs_dirty = false;
+    }
+#if MODEL_HAS_CLOCK
+    {
+        double ts, eps;
+        int64_t k;
+        if (!period_ok(inst, fn, &ts)) return ST_ERROR;
+        eps = 1e-9 * ts;
+        if (inst->event_mode_used) {
+            /* first tick strictly after t */
+            k = (int64_t)floor((t - inst->s.start_time) / ts + 1e-9) + 1;
+            if (k < 0) k = 0;
+            if (tick_time(inst, k) < t_end - eps) {
+                double tk = tick_time(inst, k);
+                if (inst->early_return_allowed) {
+                    st = worst(st, advance(inst, tk));
+                    if (st >= ST_ERROR) return st;
+                    *event_needed = true;
+                    *early_return = true;
+                    *last_successful_time = tk;
+                    return st;
+                }
+                fmu_log_warning(inst,
+                                "%s(%.17g, %.17g) steps over the tick of clock 'sample' at t = "
+                                "%.17g: the tick is missed (use earlyReturnAllowed or a step "
+                                "that ends at the tick)",
+                                fn, t, h, tk);
+                st = worst(st, ST_WARNING);
+            }
+        } else {
+            if (inst->s.sample_pending) {
+                st = worst(st, commit_pending(inst));
+                if (st >= ST_ERROR) return st;
+            }
+            /* s.tick is the next tick not committed; skip ticks already behind (defensive) */
+            while (tick_time(inst, inst->s.tick) <= t + eps) inst->s.tick += 1;
+            while (tick_time(inst, inst->s.tick) < t_end - eps) {
+                st = worst(st, advance(inst, tick_time(inst, inst->s.tick)));
+                if (st >= ST_ERROR) return st;
+                inst->s.sample_pending = true;
+                inst->s.sample_evaluated = false;
+                st = worst(st, commit_pending(inst));
+                if (st >= ST_ERROR) return st;
+            }
+        }
+        st = worst(st, advance(inst, t_end));
+        if (st >= ST_ERROR) return st;
+        if (!inst->event_mode_used && tick_time(inst, inst->s.tick) <= t_end + eps) {
+            inst->s.sample_pending = true;
+            inst->s.sample_evaluated = false;
+        }
+    }
+#else
+    st = worst(st, advance(inst, t_end));
+    if (st >= ST_ERROR) return st;
+#endif
+    *last_successful_time = inst->s.time;
+    return st;
+}
+
+/* ---- get / set ---------------------------------------------------------------------------- */
+static Status check_vr(Instance *inst, const char *fn, uint32_t vr, VarType type) {
+    const VarInfo *v;
+    if (vr >= (uint32_t)N_VARS) {
+        fmu_log_error(inst, "%s: value reference %lu does not exist (this FMU has %d variables)",
+                      fn, (unsigned long)vr, N_VARS);
+        return ST_ERROR;
+    }
+    v = &VAR_TABLE[vr];
+    if (v->type != type || (inst->fmi_version == 2 && v->type == VT_CLOCK)) {
+        fmu_log_error(inst, "%s: variable '%s' (vr %lu) is of type %s, not %s", fn, v->name,
+                      (unsigned long)vr, fmu_type_name(inst, v->type), fmu_type_name(inst, type));
+        return ST_ERROR;
+    }
+    return ST_OK;
+}
+
+#if MODEL_HAS_CLOCK
+static bool clock_rule_applies(const Instance *inst, const VarInfo *v) {
+    return v->clocked && inst->fmi_version == 3 && inst->event_mode_used;
+}
+#endif
+
+Status fmu_get_begin(Instance *inst, const char *fn, const uint32_t *vr, size_t nvr,
+                     VarType type) {
+    size_t i;
+    bool wants_outputs = false;
+    Status st = ST_OK;
+    (void)type;
+    if (nvr > 0 && !vr) {
+        fmu_log_error(inst, "%s: valueReferences is NULL with %lu values", fn,
+                      (unsigned long)nvr);
+        return ST_ERROR;
+    }
+    if (fmu_check_mode(inst, fn, M_INIT | M_EVENT | M_STEP | M_TERM | M_ERR) != ST_OK)
+        return ST_ERROR;
+    for (i = 0; i < nvr; ++i) {
+        if (vr[i] < (uint32_t)N_VARS) {
+            Causality c = VAR_TABLE[vr[i]].causality;
+            if (c == CAUS_OUTPUT || c == CAUS_LOCAL || c == CAUS_CALCULATED_PARAMETER)
+                wants_outputs = true;
+        }
+    }
+    inst->s.values[0] = inst->s.time;
+    if (!wants_outputs || inst->s.mode == MODE_TERMINATED || inst->s.mode == MODE_ERROR)
+        return ST_OK;
+    if (inst->s.mode == MODE_INITIALIZATION) {
+        if (inst->s.outputs_dirty) {
+            st = model_initialize(inst); /* idempotent: initial outputs from the parameters */
+            if (st >= ST_ERROR) return st;
+            inst->s.outputs_dirty = false;
+        }
+        return st;
+    }
+    if (inst->s.outputs_dirty) {
+        st = model_result(inst, model_update_outputs(inst));
+        if (st >= ST_ERROR) return st;
+        inst->s.outputs_dirty = false;
+    }
+#if MODEL_HAS_CLOCK
+    st = worst(st, evaluate_pending(inst));
+#endif
+    return st;
+}
+
+Status fmu_get_one(Instance *inst, const char *fn, uint32_t vr, VarType type, double *value) {
+    if (check_vr(inst, fn, vr, type) != ST_OK) return ST_ERROR;
+#if MODEL_HAS_CLOCK
+    if (clock_rule_applies(inst, &VAR_TABLE[vr]) && !inst->s.sample_pending &&
+        inst->s.mode != MODE_INITIALIZATION) {
+        fmu_log_error(inst,
+                      "%s: clocked variable '%s' can be read only while clock 'sample' is active "
+                      "(the clock is inactive at t = %.17g in %s mode)",
+                      fn, VAR_TABLE[vr].name, inst->s.time, fmu_mode_name(inst, inst->s.mode));
+        return ST_ERROR;
+    }
+#endif
+    *value = inst->s.values[vr];
+    return ST_OK;
+}
+
+Status fmu_set_check(Instance *inst, const char *fn, uint32_t vr, VarType type, double value) {
+    const VarInfo *v;
+    Mode m = inst->s.mode;
+    bool ok;
+    if (check_vr(inst, fn, vr, type) != ST_OK) return ST_ERROR;
+    v = &VAR_TABLE[vr];
+    if (v->causality == CAUS_INPUT) {
+        ok = (m == MODE_INSTANTIATED || m == MODE_INITIALIZATION || m == MODE_STEP ||
+              m == MODE_EVENT);
+    } else if (v->causality == CAUS_PARAMETER && v->variability == VAR_FIXED) {
+        ok = (m == MODE_INSTANTIATED || m == MODE_INITIALIZATION);
+    } else if (v->causality == CAUS_PARAMETER && v->variability == VAR_TUNABLE) {
+        ok = (m == MODE_INSTANTIATED || m == MODE_INITIALIZATION || m == MODE_STEP ||
+              m == MODE_EVENT);
+    } else {
+        fmu_log_error(inst, "%s: variable '%s' (vr %lu) is a %s %s and cannot be set", fn,
+                      v->name, (unsigned long)vr, variability_name(v->variability),
+                      causality_name(v->causality));
+        return ST_ERROR;
+    }
+    if (!ok) {
+        fmu_log_error(inst, "%s: %s %s '%s' cannot be set in %s mode%s", fn,
+                      variability_name(v->variability), causality_name(v->causality), v->name,
+                      fmu_mode_name(inst, m),
+                      (v->causality == CAUS_PARAMETER && v->variability == VAR_FIXED)
+                          ? " (a fixed parameter is settable only before the end of "
+                            "Initialization mode)"
+                          : "");
+        return ST_ERROR;
+    }
+#if MODEL_HAS_CLOCK
+    if (clock_rule_applies(inst, v) && (m == MODE_STEP || m == MODE_EVENT) &&
+        !inst->s.sample_pending) {
+        fmu_log_error(inst,
+                      "%s: clocked variable '%s' can be set only while clock 'sample' is active "
+                      "(the clock is inactive at t = %.17g in %s mode)",
+                      fn, v->name, inst->s.time, fmu_mode_name(inst, m));
+        return ST_ERROR;
+    }
+#endif
+    if (type == VT_FLOAT64 && !isfinite(value)) {
+        fmu_log_error(inst, "%s: %s = %g is not a finite number (t = %.17g)", fn, v->name, value,
+                      inst->s.time);
+        return ST_ERROR;
+    }
+    if (value < v->min) {
+        fmu_log_error(inst, "%s: %s = %.17g is below its minimum %.17g", fn, v->name, value,
+                      v->min);
+        return ST_ERROR;
+    }
+    if (value > v->max) {
+        fmu_log_error(inst, "%s: %s = %.17g is above its maximum %.17g", fn, v->name, value,
+                      v->max);
+        return ST_ERROR;
+    }
+    return model_check_value(inst, (int)vr, value) >= ST_ERROR ? ST_ERROR : ST_OK;
+}
+
+void fmu_set_apply(Instance *inst, uint32_t vr, double value) {
+    inst->s.values[vr] = value;
+    inst->s.outputs_dirty = true;
+    inst->s.sample_evaluated = false;
+}
+
+Status fmu_set_end(Instance *inst, const char *fn, const uint32_t *vr, size_t nvr) {
+    size_t i;
+    (void)fn;
+    if (inst->s.mode != MODE_STEP && inst->s.mode != MODE_EVENT) return ST_OK;
+    for (i = 0; i < nvr; ++i) {
+        if (VAR_TABLE[vr[i]].causality == CAUS_PARAMETER)
+            return model_result(inst, model_parameters_changed(inst));
+    }
+    return ST_OK;
+}
+
+Status fmu_check_array(Instance *inst, const char *fn, const void *vr, size_t nvr,
+                       const void *values, size_t nvalues) {
+    if (nvr > 0 && (!vr || !values)) {
+        fmu_log_error(inst, "%s: NULL array argument with %lu value references", fn,
+                      (unsigned long)nvr);
+        return ST_ERROR;
+    }
+    if (nvalues != nvr) {
+        fmu_log_error(inst,
+                      "%s: nValues = %lu differs from nValueReferences = %lu (this FMU has "
+                      "scalar variables only)",
+                      fn, (unsigned long)nvalues, (unsigned long)nvr);
+        return ST_ERROR;
+    }
+    return ST_OK;
+}
+
+/* ---- clock API (FMI 3) -------------------------------------------------------------------- */
+static Status check_clock_vr(Instance *inst, const char *fn, const uint32_t *vr, size_t nvr) {
+    size_t i;
+    if (nvr > 0 && !vr) {
+        fmu_log_error(inst, "%s: valueReferences is NULL", fn);
+        return ST_ERROR;
+    }
+    for (i = 0; i < nvr; ++i) {
+        if (vr[i] >= (uint32_t)N_VARS || VAR_TABLE[vr[i]].type != VT_CLOCK) {
+            fmu_log_error(inst, "%s: value reference %lu%s%s%s is not a clock", fn,
+                          (unsigned long)vr[i], vr[i] < (uint32_t)N_VARS ? " ('" : "",
+                          vr[i] < (uint32_t)N_VARS ? VAR_TABLE[vr[i]].name : "",
+                          vr[i] < (uint32_t)N_VARS ? "')" : "");
+            return ST_ERROR;
+        }
+    }
+    return ST_OK;
+}
+
+Status fmu_set_clock(Instance *inst, const char *fn, const uint32_t *vr, size_t nvr,
+                     const bool *values) {
+    if (check_clock_vr(inst, fn, vr, nvr) != ST_OK) return ST_ERROR;
+#if MODEL_HAS_CLOCK
+    {
+        size_t i;
+        double ts;
+        if (fmu_check_mode(inst, fn, M_EVENT) != ST_OK) return ST_ERROR;
+        if (!values) return fmu_check_array(inst, fn, vr, nvr, values, nvr);
+        if (!period_ok(inst, fn, &ts)) return ST_ERROR;
+        for (i = 0; i < nvr; ++i) {
+            if (values[i]) {
+                double x = (inst->s.time - inst->s.start_time) / ts;
+                double kf = floor(x + 0.5);
+                int64_t k = (int64_t)kf;
+                if (fabs(inst->s.time - tick_time(inst, k)) > 1e-9 * ts || k < 0) {
+                    fmu_log_error(inst,
+                                  "%s: clock 'sample' activated at t = %.17g, which is not a "
+                                  "tick t_k = %.17g + k*%.17g (nearest: %.17g)",
+                                  fn, inst->s.time, inst->s.start_time, ts,
+                                  tick_time(inst, k < 0 ? 0 : k));
+                    return ST_ERROR;
+                }
+                if (!inst->s.sample_pending || inst->s.tick != k) {
+                    inst->s.tick = k;
+                    inst->s.sample_pending = true;
+                    inst->s.sample_evaluated = false;
+                }
+            } else {
+                inst->s.sample_pending = false;
+                inst->s.sample_evaluated = false;
+            }
+        }
+        return ST_OK;
+    }
+#else
+    (void)values;
+    return ST_ERROR;
+#endif
+}
+
+Status fmu_get_clock(Instance *inst, const char *fn, const uint32_t *vr, size_t nvr,
+                     bool *values) {
+    size_t i;
+    if (check_clock_vr(inst, fn, vr, nvr) != ST_OK) return ST_ERROR;
+    if (fmu_check_mode(inst, fn, M_EVENT | M_STEP | M_INIT) != ST_OK) return ST_ERROR;
+    if (nvr > 0 && !values) return fmu_check_array(inst, fn, vr, nvr, values, nvr + 1);
+    for (i = 0; i < nvr; ++i) values[i] = inst->s.sample_pending;
+    return ST_OK;
+}
+
+Status fmu_get_interval(Instance *inst, const char *fn, const uint32_t *vr, size_t nvr,
+                        double *intervals, bool *unchanged) {
+    if (check_clock_vr(inst, fn, vr, nvr) != ST_OK) return ST_ERROR;
+    if (fmu_check_mode(inst, fn, M_INIT | M_EVENT | M_STEP) != ST_OK) return ST_ERROR;
+#if MODEL_HAS_CLOCK
+    {
+        size_t i;
+        if (nvr > 0 && (!intervals || !unchanged))
+            return fmu_check_array(inst, fn, vr, nvr, NULL, nvr);
+        for (i = 0; i < nvr; ++i) {
+            intervals[i] = model_sample_period(inst);
+            unchanged[i] = true;
+        }
+    }
+#else
+    (void)intervals;
+    (void)unchanged;
+#endif
+    return ST_OK;
+}
+
+Status fmu_get_shift(Instance *inst, const char *fn, const uint32_t *vr, size_t nvr,
+                     double *shifts) {
+    size_t i;
+    if (check_clock_vr(inst, fn, vr, nvr) != ST_OK) return ST_ERROR;
+    if (fmu_check_mode(inst, fn, M_INIT | M_EVENT | M_STEP) != ST_OK) return ST_ERROR;
+    if (nvr > 0 && !shifts) return fmu_check_array(inst, fn, vr, nvr, NULL, nvr);
+    for (i = 0; i < nvr; ++i) shifts[i] = 0.0;
+    return ST_OK;
+}
+
+Status fmu_set_interval(Instance *inst, const char *fn, const uint32_t *vr, size_t nvr,
+                        const double *intervals) {
+    if (check_clock_vr(inst, fn, vr, nvr) != ST_OK) return ST_ERROR;
+    if (fmu_check_mode(inst, fn, M_INST | M_INIT) != ST_OK) return ST_ERROR;
+#if MODEL_HAS_CLOCK && defined(CLOCK_PERIOD_VR)
+    {
+        size_t i;
+        if (nvr > 0 && !intervals) return fmu_check_array(inst, fn, vr, nvr, NULL, nvr + 1);
+        for (i = 0; i < nvr; ++i) {
+            if (!(intervals[i] > 0.0) || !isfinite(intervals[i])) {
+                fmu_log_error(inst, "%s: interval of clock 'sample' = %g s must be finite and > 0",
+                              fn, intervals[i]);
+                return ST_ERROR;
+            }
+            if (fmu_set_check(inst, fn, CLOCK_PERIOD_VR, VAR_TABLE[CLOCK_PERIOD_VR].type,
+                              intervals[i]) != ST_OK)
+                return ST_ERROR;
+        }
+        for (i = 0; i < nvr; ++i) fmu_set_apply(inst, CLOCK_PERIOD_VR, intervals[i]);
+        return ST_OK;
+    }
+#else
+    (void)intervals;
+    return fmu_unsupported(inst, fn, "the clock interval is not settable");
+#endif
+}
+
+/* ---- FMU state ---------------------------------------------------------------------------- */
+#define STATE_MAGIC 0x52464D55u /* "RFMU" */
+#define SERIAL_MAGIC "robotfmu-state\n"
+#define SERIAL_VERSION 1u
+
+typedef struct {
+    uint32_t magic;
+    InstanceState s;
+} Snapshot;
+
+/* serialized layout: SERIAL_MAGIC (16 bytes incl. NUL), uint32 version, uint32 token length,
+ * uint64 state size, token bytes, InstanceState bytes */
+#define SERIAL_HEADER (16u + 4u + 4u + 8u)
+
+static size_t serial_size(void) {
+    return SERIAL_HEADER + strlen(INSTANTIATION_TOKEN) + sizeof(InstanceState);
+}
+
+Status fmu_get_fmu_state(Instance *inst, const char *fn, void **state) {
+    Snapshot *snap;
+    if (!state) {
+        fmu_log_error(inst, "%s: FMUState pointer is NULL", fn);
+        return ST_ERROR;
+    }
+    if (fmu_check_mode(inst, fn, M_ANY) != ST_OK) return ST_ERROR;
+    snap = (Snapshot *)*state;
+    if (snap && snap->magic != STATE_MAGIC) {
+        fmu_log_error(inst, "%s: *FMUState is not NULL and not a state of this FMU", fn);
+        return ST_ERROR;
+    }
+    if (!snap) {
+        snap = (Snapshot *)malloc(sizeof *snap);
+        if (!snap) {
+            fmu_log_error(inst, "%s: out of memory", fn);
+            return ST_ERROR;
+        }
+        snap->magic = STATE_MAGIC;
+    }
+    memcpy(&snap->s, &inst->s, sizeof inst->s);
+    *state = snap;
+    return ST_OK;
+}
+
+Status fmu_set_fmu_state(Instance *inst, const char *fn, const void *state) {
+    const Snapshot *snap = (const Snapshot *)state;
+    if (fmu_check_mode(inst, fn, M_INST | M_INIT | M_EVENT | M_STEP | M_TERM | M_ERR) != ST_OK)
+        return ST_ERROR;
+    if (!snap || snap->magic != STATE_MAGIC) {
+        fmu_log_error(inst, "%s: FMUState is %s", fn,
+                      snap ? "not a state of this FMU" : "NULL");
+        return ST_ERROR;
+    }
+    memcpy(&inst->s, &snap->s, sizeof inst->s);
+    return ST_OK;
+}
+
+Status fmu_free_fmu_state(Instance *inst, const char *fn, void **state) {
+    Snapshot *snap;
+    if (!state || !*state) return ST_OK;
+    snap = (Snapshot *)*state;
+    if (snap->magic != STATE_MAGIC) {
+        fmu_log_error(inst, "%s: FMUState is not a state of this FMU", fn);
+        return ST_ERROR;
+    }
+    snap->magic = 0;
+    free(snap);
+    *state = NULL;
+    return ST_OK;
+}
+
+Status fmu_serialized_size(Instance *inst, const char *fn, const void *state, size_t *size) {
+    const Snapshot *snap = (const Snapshot *)state;
+    if (!snap || snap->magic != STATE_MAGIC || !size) {
+        fmu_log_error(inst, "%s: FMUState is NULL or not a state of this FMU", fn);
+        return ST_ERROR;
+    }
+    *size = serial_size();
+    return ST_OK;
+}
+
+static void put_u32(unsigned char *p, uint32_t v) {
+    int i;
+    for (i = 0; i < 4; ++i) p[i] = (unsigned char)(v >> (8 * i));
+}
+
+static void put_u64(unsigned char *p, uint64_t v) {
+    int i;
+    for (i = 0; i < 8; ++i) p[i] = (unsigned char)(v >> (8 * i));
+}
+
+static uint32_t get_u32(const unsigned char *p) {
+    uint32_t v = 0;
+    int i;
+    for (i = 0; i < 4; ++i) v |= (uint32_t)p[i] << (8 * i);
+    return v;
+}
+
+static uint64_t get_u64(const unsigned char *p) {
+    uint64_t v = 0;
+    int i;
+    for (i = 0; i < 8; ++i) v |= (uint64_t)p[i] << (8 * i);
+    return v;
+}
+
+Status fmu_serialize(Instance *inst, const char *fn, const void *state, unsigned char *buf,
+                     size_t size) {
+    const Snapshot *snap = (const Snapshot *)state;
+    size_t tlen = strlen(INSTANTIATION_TOKEN);
+    if (!snap || snap->magic != STATE_MAGIC) {
+        fmu_log_error(inst, "%s: FMUState is NULL or not a state of this FMU", fn);
+        return ST_ERROR;
+    }
+    if (!buf || size < serial_size()) {
+        fmu_log_error(inst, "%s: buffer of %lu bytes is too small: %lu needed", fn,
+                      (unsigned long)size, (unsigned long)serial_size());
+        return ST_ERROR;
+    }
+    memset(buf, 0, SERIAL_HEADER);
+    memcpy(buf, SERIAL_MAGIC, strlen(SERIAL_MAGIC));
+    put_u32(buf + 16, SERIAL_VERSION);
+    put_u32(buf + 20, (uint32_t)tlen);
+    put_u64(buf + 24, (uint64_t)sizeof(InstanceState));
+    memcpy(buf + SERIAL_HEADER, INSTANTIATION_TOKEN, tlen);
+    memcpy(buf + SERIAL_HEADER + tlen, &snap->s, sizeof snap->s);
+    return ST_OK;
+}
+
+Status fmu_deserialize(Instance *inst, const char *fn, const unsigned char *buf, size_t size,
+                       void **state) {
+    size_t tlen = strlen(INSTANTIATION_TOKEN);
+    Snapshot *snap;
+    InstanceState tmp;
+    if (!buf || !state) {
+        fmu_log_error(inst, "%s: NULL argument", fn);
+        return ST_ERROR;
+    }
+    if (size < SERIAL_HEADER || memcmp(buf, SERIAL_MAGIC, strlen(SERIAL_MAGIC)) != 0) {
+        fmu_log_error(inst, "%s: the %lu bytes are not a serialized robotfmu FMU state", fn,
+                      (unsigned long)size);
+        return ST_ERROR;
+    }
+    if (get_u32(buf + 16) != SERIAL_VERSION) {
+        fmu_log_error(inst, "%s: serialization format version %lu, expected %lu", fn,
+                      (unsigned long)get_u32(buf + 16), (unsigned long)SERIAL_VERSION);
+        return ST_ERROR;
+    }
+    if (get_u32(buf + 20) != tlen || size < SERIAL_HEADER + tlen ||
+        memcmp(buf + SERIAL_HEADER, INSTANTIATION_TOKEN, tlen) != 0) {
+        fmu_log_error(inst,
+                      "%s: the state was serialized by a different FMU (instantiation token "
+                      "differs from '%s')",
+                      fn, INSTANTIATION_TOKEN);
+        return ST_ERROR;
+    }
+    if (get_u64(buf + 24) != (uint64_t)sizeof(InstanceState) || size != serial_size()) {
+        fmu_log_error(inst, "%s: serialized state has %lu bytes, expected %lu", fn,
+                      (unsigned long)size, (unsigned long)serial_size());
+        return ST_ERROR;
+    }
+    memcpy(&tmp, buf + SERIAL_HEADER + tlen, sizeof tmp);
+    if ((int)tmp.mode < (int)MODE_INSTANTIATED || (int)tmp.mode > (int)MODE_ERROR) {
+        fmu_log_error(inst, "%s: serialized state holds an invalid mode %d", fn, (int)tmp.mode);
+        return ST_ERROR;
+    }
+    snap = (Snapshot *)*state;
+    if (snap && snap->magic != STATE_MAGIC) {
+        fmu_log_error(inst, "%s: *FMUState is not NULL and not a state of this FMU", fn);
+        return ST_ERROR;
+    }
+    if (!snap) {
+        snap = (Snapshot *)malloc(sizeof *snap);
+        if (!snap) {
+            fmu_log_error(inst, "%s: out of memory", fn);
+            return ST_ERROR;
+        }
+        snap->magic = STATE_MAGIC;
+    }
+    memcpy(&snap->s, &tmp, sizeof tmp);
+    *state = snap;
+    return ST_OK;
+}

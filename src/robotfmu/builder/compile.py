@@ -1,0 +1,312 @@
+"""Compile the C sources of an FMU with gcc and zip it into ``dist/``.
+
+An FMU is described by an :class:`FmuSpec` (kind, model source directory, table function); the
+builder generates ``fmu_vars.h``/``fmu_vars.c`` and modelDescription.xml from the table, copies
+the generic FMI layer, the shared C libraries and the model's sources *flat* into ``sources/``
+(exactly what ships in the FMU, so ``fmpy compile`` rebuilds the same thing), compiles them
+against the FMI headers of the installed fmpy and zips::
+
+    modelDescription.xml
+    binaries/x86_64-linux/<id>.so   (FMI 3)  or  binaries/linux64/<id>.so   (FMI 2)
+    sources/*.c *.h [buildDescription.xml (FMI 3)]
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import robotfmu
+from robotfmu.description import RobotDescription, load_robot
+
+from .cgen import fmu_vars_c, fmu_vars_h
+from .modeldesc import ModelInfo, build_description_xml, model_description_xml
+from .variables import Variable, check_table
+
+__all__ = [
+    "FmuSpec",
+    "BuildError",
+    "fmu_src_dir",
+    "fmi_include_dir",
+    "known_specs",
+    "build_fmu",
+    "build_fmus",
+    "fmu_filename",
+    "model_identifier",
+    "CFLAGS",
+]
+
+CFLAGS = (
+    "-std=c99",
+    "-O2",
+    "-fPIC",
+    "-fvisibility=hidden",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+)
+LDFLAGS = ("-shared", "-static-libgcc")
+FMI_VERSIONS = ("2.0", "3.0")
+_SHARED_DIRS = ("fmi", "robot", "solver")
+
+
+class BuildError(RuntimeError):
+    """The FMU could not be built (missing sources, compiler error); the message says why."""
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """One kind of FMU: ``kind`` (``"plant"``), the model's directory under fmu_src/ (or an
+    absolute path), and ``table(robot) -> list[Variable]``. The FMU is clocked iff its table has
+    a variable of type ``"Clock"``."""
+
+    kind: str
+    model_dir: str | Path
+    table: Callable[[RobotDescription], list[Variable]]
+    description: str = ""
+    shared_dirs: tuple[str, ...] = _SHARED_DIRS
+    stop_time: float = 10.0
+    step_size: float = 0.01
+
+
+def fmu_src_dir() -> Path:
+    """The C sources: ``robotfmu/_fmu_src`` inside an installed package, else the repo's
+    top-level ``fmu_src/`` (editable install / source tree)."""
+    pkg = Path(robotfmu.__file__).resolve().parent
+    candidates = [pkg / "_fmu_src", pkg.parent.parent / "fmu_src"]
+    for c in candidates:
+        if (c / "fmi" / "fmu.h").is_file():
+            return c
+    raise BuildError(
+        "cannot find the FMU C sources (fmi/fmu.h) in " + ", ".join(str(c) for c in candidates)
+    )
+
+
+def fmi_include_dir() -> Path:
+    """The FMI 2/3 headers shipped inside the installed fmpy package."""
+    import fmpy
+
+    d = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not (d / "fmi3Functions.h").is_file():
+        raise BuildError(f"fmpy's FMI headers not found in {d} (fmpy >= 0.3.27 needed)")
+    return d
+
+
+def _plant_spec() -> FmuSpec:
+    from .plant_table import plant_table
+
+    return FmuSpec(
+        kind="plant",
+        model_dir="plant",
+        table=plant_table,
+        description="electrically driven robot arm (DC motors + rigid serial chain), "
+        "seed paper eq. (1), (2), (13)-(15)",
+    )
+
+
+def _controller_spec() -> FmuSpec | None:
+    """The controller (engineer E's ``controller_table.py`` + ``fmu_src/controller/``) if both
+    are present, else None."""
+    try:
+        mod = importlib.import_module("robotfmu.builder.controller_table")
+    except ModuleNotFoundError as exc:
+        if exc.name == "robotfmu.builder.controller_table":
+            return None
+        raise
+    try:
+        src = fmu_src_dir() / "controller"
+    except BuildError:
+        return None
+    if not any(src.glob("*.c")):
+        return None
+    return FmuSpec(
+        kind="controller",
+        model_dir="controller",
+        table=mod.controller_table,
+        description=getattr(
+            mod,
+            "DESCRIPTION",
+            "discrete (sampled) feedback-linearization controller, seed paper Fig. 2",
+        ),
+        shared_dirs=tuple(getattr(mod, "SHARED_DIRS", _SHARED_DIRS)),
+        stop_time=float(getattr(mod, "STOP_TIME", 10.0)),
+        step_size=float(getattr(mod, "STEP_SIZE", 0.01)),
+    )
+
+
+def known_specs() -> dict[str, FmuSpec]:
+    """The FMUs this project builds, by kind; the controller only when its sources exist."""
+    specs = {"plant": _plant_spec()}
+    c = _controller_spec()
+    if c is not None:
+        specs["controller"] = c
+    return specs
+
+
+def model_identifier(robot_name: str, kind: str) -> str:
+    """A valid C identifier, e.g. ``puma560_plant``."""
+    ident = re.sub(r"[^A-Za-z0-9_]", "_", f"{robot_name}_{kind}")
+    if ident[0].isdigit():
+        ident = "_" + ident
+    return ident
+
+
+def fmu_filename(robot_name: str, kind: str, fmi_version: str) -> str:
+    """E.g. ``puma560_plant_fmi3.fmu``."""
+    return f"{model_identifier(robot_name, kind)}_fmi{fmi_version[0]}.fmu"
+
+
+def _token(table: Sequence[Variable], ident: str) -> str:
+    data = json.dumps(
+        [ident, robotfmu.__version__, [repr(v) for v in table]], sort_keys=True
+    ).encode()
+    h = hashlib.sha256(data).hexdigest()
+    return "{" + f"{h[0:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}" + "}"
+
+
+def _collect_sources(src_root: Path, spec: FmuSpec, fmi_version: str) -> dict[str, Path]:
+    model_dir = Path(spec.model_dir)
+    if not model_dir.is_absolute():
+        model_dir = src_root / model_dir
+    if not model_dir.is_dir() or not any(model_dir.glob("*.c")):
+        raise BuildError(f"{spec.kind}: no C model sources in {model_dir}")
+    other_api = "fmi2_api.c" if fmi_version == "3.0" else "fmi3_api.c"
+    files: dict[str, Path] = {}
+    dirs = [src_root / d for d in spec.shared_dirs] + [model_dir]
+    for d in dirs:
+        if not d.is_dir():
+            continue
+        for f in sorted(d.iterdir()):
+            if f.suffix not in (".c", ".h") or f.name == other_api:
+                continue
+            if f.name in ("fmu_vars.h", "fmu_vars.c"):
+                raise BuildError(f"{f}: fmu_vars.* are generated; remove the file")
+            if f.name in files:
+                raise BuildError(
+                    f"two source files named {f.name!r} ({files[f.name]} and {f}): sources are "
+                    "shipped flat in sources/, base names must be unique"
+                )
+            files[f.name] = f
+    return files
+
+
+def _platform_dir(fmi_version: str) -> str:
+    return "x86_64-linux" if fmi_version == "3.0" else "linux64"
+
+
+def compile_sources(sources_dir: Path, out_so: Path, cc: str = "gcc") -> None:
+    """gcc every .c of ``sources_dir`` into the shared library ``out_so``."""
+    c_files = sorted(str(p) for p in sources_dir.glob("*.c"))
+    cmd = [
+        cc,
+        *CFLAGS,
+        f"-I{sources_dir}",
+        f"-I{fmi_include_dir()}",
+        *c_files,
+        *LDFLAGS,
+        "-o",
+        str(out_so),
+        "-lm",
+    ]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    except FileNotFoundError:
+        raise BuildError(f"C compiler {cc!r} not found (install gcc)") from None
+    if proc.returncode != 0:
+        raise BuildError(
+            f"compiling {out_so.name} failed:\n  {' '.join(cmd)}\n{proc.stderr.strip()}"
+        )
+
+
+def build_fmu(
+    spec: FmuSpec,
+    robot: RobotDescription,
+    fmi_version: str,
+    out_dir: str | Path = "dist",
+    fmu_src: str | Path | None = None,
+) -> Path:
+    """Build one FMU; returns the path of the .fmu file."""
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"fmi_version = {fmi_version!r}: expected one of {FMI_VERSIONS}")
+    src_root = Path(fmu_src) if fmu_src is not None else fmu_src_dir()
+    table = check_table(spec.table(robot))
+    ident = model_identifier(robot.name, spec.kind)
+    token = _token(table, ident)
+    files = _collect_sources(src_root, spec, fmi_version)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / fmu_filename(robot.name, spec.kind, fmi_version)
+    with tempfile.TemporaryDirectory(prefix=f"{ident}_fmi{fmi_version[0]}_") as tmp:
+        root = Path(tmp)
+        sources = root / "sources"
+        sources.mkdir()
+        for name, path in files.items():
+            shutil.copyfile(path, sources / name)
+        (sources / "fmu_vars.h").write_text(fmu_vars_h(table, ident, token, robot.n))
+        (sources / "fmu_vars.c").write_text(fmu_vars_c(table))
+        c_files = sorted(p.name for p in sources.glob("*.c"))
+        info = ModelInfo(
+            model_identifier=ident,
+            token=token,
+            description=f"{robot.title}: {spec.description}".strip(": "),
+            generation_tool=f"robotfmu {robotfmu.__version__}",
+            stop_time=spec.stop_time,
+            step_size=spec.step_size,
+            source_files=tuple(c_files),
+        )
+        (root / "modelDescription.xml").write_text(model_description_xml(table, info, fmi_version))
+        if fmi_version == "3.0":
+            (sources / "buildDescription.xml").write_text(build_description_xml(ident, c_files))
+        bindir = root / "binaries" / _platform_dir(fmi_version)
+        bindir.mkdir(parents=True)
+        compile_sources(sources, bindir / f"{ident}.so")
+        tmp_fmu = out_dir / (target.name + ".part")
+        with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(root.rglob("*")):
+                if path.is_file():
+                    zf.write(path, path.relative_to(root).as_posix())
+        os.replace(tmp_fmu, target)
+    return target
+
+
+def build_fmus(
+    robot: str | RobotDescription = "puma560",
+    fmi_versions: Iterable[str] = FMI_VERSIONS,
+    which: Iterable[str] = ("plant", "controller"),
+    out_dir: str | Path = "dist",
+    fmu_src: str | Path | None = None,
+) -> list[Path]:
+    """Build the FMUs of ``robot`` (a name, a TOML path or a description) for every FMI version
+    in ``fmi_versions`` (``"2.0"``, ``"3.0"``) and every kind in ``which``; a kind whose sources
+    are not there (the controller before it exists) is skipped. Returns the .fmu paths."""
+    desc = robot if isinstance(robot, RobotDescription) else load_robot(robot)
+    specs = known_specs()
+    versions = [_norm_version(v) for v in fmi_versions]
+    out: list[Path] = []
+    for kind in which:
+        if kind not in ("plant", "controller"):
+            raise ValueError(f"unknown FMU kind {kind!r}: expected 'plant' or 'controller'")
+        if kind not in specs:
+            continue
+        for v in versions:
+            out.append(build_fmu(specs[kind], desc, v, out_dir=out_dir, fmu_src=fmu_src))
+    return out
+
+
+def _norm_version(v: str) -> str:
+    v = str(v)
+    if v in ("2", "2.0"):
+        return "2.0"
+    if v in ("3", "3.0"):
+        return "3.0"
+    raise ValueError(f"FMI version {v!r}: expected '2.0' or '3.0'")

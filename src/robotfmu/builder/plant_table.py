@@ -1,0 +1,114 @@
+"""The plant FMU's variable table: the PUMA 560 (any serial revolute chain) with its DC motors,
+eq. (1), (2), (13)-(15) of the seed paper."""
+
+from __future__ import annotations
+
+from robotfmu.description import RobotDescription
+
+from .robot_params import robot_parameters
+from .variables import Variable, check_table, joint_family, time_variable
+
+__all__ = ["plant_table"]
+
+
+def plant_table(robot: RobotDescription) -> list[Variable]:
+    """Inputs ``V{j}``, outputs ``q qd i tau q_enc``, parameters ``q_start qd_start enc_counts
+    rtol atol h_max`` and every robot-description parameter."""
+    n = robot.n
+    q0 = robot.poses["qz"] if "qz" in robot.poses else [0.0] * n
+    inputs = [f"V{j + 1}" for j in range(n)]
+    t: list[Variable] = [time_variable()]
+    t += joint_family(
+        "V",
+        [0.0] * n,
+        causality="input",
+        variability="continuous",
+        unit="V",
+        description="motor voltage command of joint {j} (held over a step; limited to V_max)",
+    )
+    t += joint_family(
+        "q", n, causality="output", unit="rad", depends_on=(), description="joint {j} position"
+    )
+    t += joint_family(
+        "qd", n, causality="output", unit="rad/s", depends_on=(), description="joint {j} velocity"
+    )
+    t += joint_family(
+        "i",
+        n,
+        causality="output",
+        unit="A",
+        depends_on=tuple(inputs),
+        description="motor current of joint {j}, eq. (1)",
+    )
+    t += joint_family(
+        "tau",
+        n,
+        causality="output",
+        unit="N.m",
+        depends_on=tuple(inputs),
+        description="load torque at joint {j} (link side), eq. (2)",
+    )
+    t += joint_family(
+        "q_enc",
+        n,
+        causality="output",
+        unit="rad",
+        depends_on=(),
+        description="joint {j} position quantized by the motor encoder",
+    )
+    t += joint_family(
+        "q_start",
+        [float(v) for v in q0],
+        causality="parameter",
+        variability="fixed",
+        unit="rad",
+        description="initial position of joint {j}",
+    )
+    t += joint_family(
+        "qd_start",
+        [0.0] * n,
+        causality="parameter",
+        variability="fixed",
+        unit="rad/s",
+        description="initial velocity of joint {j}",
+    )
+    t += [
+        Variable(
+            "enc_counts",
+            type="Int32",
+            causality="parameter",
+            variability="fixed",
+            start=0,
+            min=0,
+            description="encoder counts per motor revolution (0 = ideal, q_enc = q)",
+        ),
+        Variable(
+            "rtol",
+            causality="parameter",
+            variability="tunable",
+            start=1e-8,
+            min=1e-14,
+            max=0.1,
+            description="relative tolerance of the Dormand-Prince 5(4) integrator",
+        ),
+        Variable(
+            "atol",
+            causality="parameter",
+            variability="tunable",
+            start=1e-10,
+            min=1e-20,
+            max=1.0,
+            description="absolute tolerance of the integrator [rad, rad/s]",
+        ),
+        Variable(
+            "h_max",
+            causality="parameter",
+            variability="tunable",
+            start=0.01,
+            min=1e-9,
+            unit="s",
+            description="maximum internal step of the integrator",
+        ),
+    ]
+    t += robot_parameters(robot)
+    return check_table(t)
