@@ -400,6 +400,10 @@ def test_design_report_and_text(puma):
     ):
         assert piece in text, piece
     assert any("tustin: the implemented loop" in w for w in rep.warnings)
+    assert rep.recommended == "backward"
+    # with the sampled true velocity instead of the estimate, Tustin is still unstable
+    assert all(jc.verdict["tustin"] == "unstable" for jc in rep.sampled_measured.joints)
+    assert all(jc.verdict["backward"] == "stable" for jc in rep.sampled_measured.joints)
 
 
 @pytest.mark.parametrize(

@@ -56,7 +56,9 @@ class DesignReport:
     controllers: dict[str, DiscretePD]
     idealized: dict[str, IdealizedLoop]
     undamped_max_abs_z: dict[str, float]  # implemented loop with b = 0 (any D_jj)
-    sampled: SampledDataCheck
+    sampled: SampledDataCheck  # backward-difference velocity estimate (as implemented)
+    sampled_measured: SampledDataCheck  # same, with the sampled true velocity q'_k (at ts only)
+    recommended: str | None  # the method stable on every joint with the smallest max |z|
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
@@ -128,6 +130,29 @@ def design_report(
         inertia=inertia,
         inertia_source=source,
     )
+    measured = sampled_data_check(
+        robot,
+        kp,
+        kd,
+        ts,
+        METHODS,
+        prewarp_omega,
+        "measured",
+        inertia=inertia,
+        ts_grid=[ts],
+        inertia_source=source,
+    )
+    stable = [m for m in METHODS if all(jc.verdict[m] == "stable" for jc in check.joints)]
+    recommended = (
+        min(stable, key=lambda m: max(jc.max_abs_z[m] for jc in check.joints)) if stable else None
+    )
+    if recommended is not None:
+        notes.append(
+            f"recommended C(z) for this plant at T_s = {ts:g} s: {recommended} (stable on every "
+            "joint of the implemented loop, smallest max |z|)."
+        )
+    else:
+        warn.append(f"no discretization method gives a stable implemented loop at T_s = {ts:g} s")
     undamped = {}
     for m in METHODS:
         poles = implemented_loop_poles(1.0, 0.0, ts, controllers[m].coefficients)
@@ -163,6 +188,8 @@ def design_report(
         idealized=idealized,
         undamped_max_abs_z=undamped,
         sampled=check,
+        sampled_measured=measured,
+        recommended=recommended,
         warnings=warn,
         notes=notes,
     )
@@ -212,7 +239,7 @@ def format_report(rep: DesignReport) -> str:
     lines: list[str] = []
     add = lines.append
     r = rep.robot
-    add(f"robotfmu design — {r.title} ({r.name}, {r.origin})")
+    add(_wrap(f"robotfmu design — {r.title} ({r.name}, {r.origin})", "", "  "))
     add("=" * 78)
     add("1. Gains: LQR of the decoupled double integrator, eq. (20)-(22)")
     if rep.lqr is not None:
@@ -226,8 +253,12 @@ def format_report(rep: DesignReport) -> str:
     add("")
     add("2. Closed-loop bandwidth of T(s) = (Kd s + Kp)/(s^2 + Kd s + Kp), Fig. 6")
     add(
-        f"   omega_b = {rep.bandwidth:.1f} rad/s ({rep.bandwidth:.4f}: |T| 3 dB below DC, "
-        f"control.bandwidth); {rep.bandwidth_half_power:.4f} at |T| = 1/sqrt(2)   (paper: 64.9)"
+        f"   omega_b = {rep.bandwidth:.1f} rad/s   (paper: 64.9; {rep.bandwidth:.4f} rad/s where "
+        "|T| is 3 dB below DC,"
+    )
+    add(
+        f"   control.bandwidth; {rep.bandwidth_half_power:.4f} rad/s at |T| = 1/sqrt(2), "
+        "-3.0103 dB)"
     )
     add("")
     add("3. Sampling rule 10 < omega_s/omega_b < 20, T_s = 2 pi/omega_s, eq. (11)-(12), (23)-(24)")
@@ -240,11 +271,15 @@ def format_report(rep: DesignReport) -> str:
     )
     add(f"   {'method':<10}{'b0':>14}{'b1':>14}{'a1':>6}   C(z)")
     for m, c in rep.controllers.items():
-        extra = f"  (omega = {c.prewarp_omega:g} rad/s)" if m == "prewarp" else ""
+        extra = f" (w = {c.prewarp_omega:g} rad/s)" if m == "prewarp" else ""
         add(f"   {m:<10}{c.b0:>14.4f}{c.b1:>14.4f}{c.a1:>6g}   {c.describe()}{extra}")
     add(
-        "   (paper eq. 26, Tustin: (9944 z - 7944)/(z + 1); matched: zero at exp(-Kp/Kd T), "
-        "pole at infinity -> z = 0, DC gain Kp)"
+        _wrap(
+            "(paper eq. 26, Tustin: (9944 z - 7944)/(z + 1); matched: zero at exp(-Kp/Kd T), "
+            "pole at infinity -> z = 0, DC gain Kp)",
+            "   ",
+            "    ",
+        )
     )
     add("")
     add(
@@ -257,42 +292,53 @@ def format_report(rep: DesignReport) -> str:
     for m, loop in rep.idealized.items():
         add(f"   {m:<10}{_poly(loop.reduced_polynomial):<58}{loop.jury.verdict:>9}")
         cancelled = ", ".join(f"z = {z.real:g}" for z in loop.cancelled) or "none"
+        add(f"   {'':<10}poles {_poles(loop.poles)}; cancelled: {cancelled};")
         add(
-            f"   {'':<10}poles {_poles(loop.poles)}; cancelled: {cancelled}; "
-            f"full loop max |z| = {loop.max_abs_pole:.6f} (Jury {loop.jury_full.verdict})"
+            f"   {'':<10}full loop max |z| = {loop.max_abs_pole:.6f} "
+            f"(Jury {loop.jury_full.verdict})"
         )
     add(
-        "   (paper eq. 31-32: z^2 - 1.5028 z + 0.6028, z = 0.7514 ± 0.1956i; the roots of its "
-        "printed polynomial are ± 0.1954i)"
+        _wrap(
+            "(paper eq. 31-32: z^2 - 1.5028 z + 0.6028, z = 0.7514 ± 0.1956i; the roots of its "
+            "printed polynomial are 0.7514 ± 0.1954i)",
+            "   ",
+            "    ",
+        )
     )
     add("")
     chk = rep.sampled
+    add("6. Sampled-data check (the paper skips it), per joint: ZOH plant D_jj q'' + b q' = u,")
     add(
-        "6. Sampled-data check (the paper skips it): per joint, ZOH plant D_jj q'' + b q' = u, "
-        "u = D_jj v + b qd_hat,"
+        "   u = D_jj v + b qd_hat, qd_hat = (q_k - q_(k-1))/T_s, v = C(z) e; exact discrete closed "
+        "loop,"
     )
-    add(
-        "   qd_hat = (q_k - q_(k-1))/T_s, v = C(z) e; exact discrete closed loop, poles over "
-        "D_jj(q)"
-    )
-    add(
-        f"   D_jj from {chk.inertia_source}; b = G^2 (Bm + Km Kb/R) (ASSUMED electrical constants)"
-        if r.assumed.get("electrical", False)
-        else f"   D_jj from {chk.inertia_source}; b = G^2 (Bm + Km Kb/R)"
-    )
-    head = f"   {'joint':>5}{'D_jj min':>10}{'D_jj max':>10}{'b':>9}"
+    add("   poles over the range of D_jj(q)")
+    src = f"D_jj from {chk.inertia_source}; b = G^2 (Bm + Km Kb/R)"
+    if r.assumed.get("electrical", False):
+        src += " (with the ASSUMED electrical constants Km, Kb, R)"
+    add(_wrap(src, "   ", "   "))
+    head = f"   {'joint':>5} {'D_jj min':>8} {'D_jj max':>8}{'b':>8}"
     for m in chk.methods:
-        head += f"{m + ' |z|':>19}"
-    add(head)
+        head += f"  {m + ' |z|':<15}"
+    add(head.rstrip())
     for jc in chk.joints:
-        row = f"   {jc.joint:>5}{jc.d_min:>10.4f}{jc.d_max:>10.4f}{jc.b:>9.2f}"
+        row = f"   {jc.joint:>5}{jc.d_min:>9.4f}{jc.d_max:>9.4f}{jc.b:>8.2f}"
         for m in chk.methods:
-            row += f"{jc.max_abs_z[m]:>9.4f} {jc.verdict[m]:<9}"
-        add(row)
+            row += f"  {jc.max_abs_z[m]:.4f} {jc.verdict[m]:<8}"
+        add(row.rstrip())
+    undamped = ", ".join(
+        f"{m} {v:.6f} ({verdict_from_poles([v])})" for m, v in rep.undamped_max_abs_z.items()
+    )
+    add(_wrap(f"b = 0 (idealized plant, any D_jj): max |z| = {undamped}", "   ", "     "))
+    measured = ", ".join(
+        f"{m} {max(jc.max_abs_z[m] for jc in rep.sampled_measured.joints):.4f}"
+        for m in rep.sampled_measured.methods
+    )
     add(
-        "   b = 0 (idealized plant, any D_jj): max |z| = "
-        + ", ".join(
-            f"{m} {v:.6f} ({verdict_from_poles([v])})" for m, v in rep.undamped_max_abs_z.items()
+        _wrap(
+            f"with the sampled true velocity q'_k instead of the estimate: max |z| = {measured}",
+            "   ",
+            "     ",
         )
     )
     add("   T_s sweep (max |z| over D_jj quartiles, every joint):")

@@ -395,8 +395,8 @@ def sampled_data_check(
 
     ``inertia``: D_jj samples (poses, n) [kg.m2]; default :func:`joint_inertia_samples`.
     ``inertia_source``: how ``inertia`` was obtained (for the report).
-    ``ts_grid``: T_s values [s] of the sweep (default 1 ms to 20 ms, 1 ms steps); the sweep uses
-    the D_jj samples' min, max and quartiles. Verdicts come from pole moduli
+    ``ts_grid``: T_s values [s] of the sweep (default 0.1, 0.2, 0.5 ms and 1 to 20 ms by 1 ms);
+    the sweep uses the D_jj samples' min, max and quartiles. Verdicts come from pole moduli
     (:func:`robotfmu.design.jury.verdict_from_poles`).
     """
     kp = positive("Kp (proportional gain)", kp, "1/s^2")
@@ -416,7 +416,10 @@ def sampled_data_check(
     inertia = np.atleast_2d(np.asarray(inertia, dtype=float))
     if inertia.shape[1] != robot.n or not np.all(np.isfinite(inertia)) or np.any(inertia <= 0):
         raise ValueError(f"inertia samples must be positive, finite, shape (poses, {robot.n})")
-    grid = np.arange(1, 21) * 1e-3 if ts_grid is None else np.asarray(ts_grid, dtype=float)
+    if ts_grid is None:
+        grid = np.concatenate([[1e-4, 2e-4, 5e-4], np.arange(1, 21) * 1e-3])
+    else:
+        grid = np.atleast_1d(np.asarray(ts_grid, dtype=float))
     for t in grid:
         positive("T_s in ts_grid", t, "s")
     damping = np.asarray(robot.electrical_damping, dtype=float)
