@@ -228,9 +228,9 @@ def _stable_span(check: SampledDataCheck, method: str) -> str:
     ok = np.all(check.sweep[method] < 1.0 - 1e-9, axis=0)
     lo, hi = grid.min() * 1e3, grid.max() * 1e3
     if ok.all():
-        return f"stable at every swept T_s ({lo:g}-{hi:g} ms)"
+        return f"stable at all {grid.size} swept T_s ({lo:g} to {hi:g} ms)"
     if not ok.any():
-        return f"unstable at every swept T_s ({lo:g}-{hi:g} ms)"
+        return f"not stable at any of the {grid.size} swept T_s ({lo:g} to {hi:g} ms)"
     return "stable (all joints) at T_s [ms] = " + ", ".join(f"{t * 1e3:g}" for t in grid[ok])
 
 

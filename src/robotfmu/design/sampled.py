@@ -395,7 +395,7 @@ def sampled_data_check(
 
     ``inertia``: D_jj samples (poses, n) [kg.m2]; default :func:`joint_inertia_samples`.
     ``inertia_source``: how ``inertia`` was obtained (for the report).
-    ``ts_grid``: T_s values [s] of the sweep (default 0.1, 0.2, 0.5 ms and 1 to 20 ms by 1 ms);
+    ``ts_grid``: T_s values [s] of the sweep (default 0.1, 0.2, 0.5 ms, 1 to 20 ms by 1 ms, and ts);
     the sweep uses the D_jj samples' min, max and quartiles. Verdicts come from pole moduli
     (:func:`robotfmu.design.jury.verdict_from_poles`).
     """
@@ -418,6 +418,8 @@ def sampled_data_check(
         raise ValueError(f"inertia samples must be positive, finite, shape (poses, {robot.n})")
     if ts_grid is None:
         grid = np.concatenate([[1e-4, 2e-4, 5e-4], np.arange(1, 21) * 1e-3])
+        if not np.any(np.isclose(grid, ts, rtol=1e-12, atol=0.0)):
+            grid = np.sort(np.append(grid, ts))
     else:
         grid = np.atleast_1d(np.asarray(ts_grid, dtype=float))
     for t in grid:
