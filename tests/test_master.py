@@ -8,6 +8,9 @@ Part 2 runs the project's FMUs (skipped until they build).
 from __future__ import annotations
 
 import math
+import re
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -373,3 +376,147 @@ def test_fmi_call_logger(fakes):
         res = sim.run(fmi_call_logger=True)
     # the fakes do not call the logger themselves; real FMUs do (see part 2)
     assert res.fmi_calls == []
+
+
+# ------------------------------------------------------------------------------------------
+# part 2: the project's FMUs (built once per session; skipped if the builder cannot build them)
+# ------------------------------------------------------------------------------------------
+
+T_S = 0.01
+
+
+@pytest.fixture(scope="session")
+def project_fmus(tmp_path_factory) -> dict[tuple[str, int], Path]:
+    """{("plant", 2): path, ("plant", 3): ..., ("controller", 2|3): ...} for puma560."""
+    try:
+        from robotfmu.builder.compile import build_fmus
+    except ImportError as e:  # pragma: no cover - before the builder landed
+        pytest.skip(f"FMU builder not available: {e}")
+    out = tmp_path_factory.mktemp("master_fmus")
+    found = {}
+    for p in build_fmus("puma560", out_dir=out):
+        m = re.search(r"_(plant|controller)_fmi(\d)\.fmu$", p.name)
+        if m:
+            found[(m.group(1), int(m.group(2)))] = p
+    return found
+
+
+def _need(fmus, *keys):
+    for k in keys:
+        if k not in fmus:
+            pytest.skip(f"{k[0]} FMU (FMI {k[1]}) not built yet")
+    return [fmus[k] for k in keys]
+
+
+CONST_V = {f"V{j}": 0.4 * j - 1.0 for j in range(1, 7)}
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_plant_alone_equals_simulate_fmu(project_fmus, version):
+    """Constant inputs: the master's run is fmpy.simulate_fmu's at the same output interval.
+
+    (Not bit-identical: fmpy steps by t_{k+1} - t_k, the master by T_s; the difference in the
+    plant's adaptive integration is ~1e-14.)
+    """
+    from fmpy import simulate_fmu
+
+    (plant,) = _need(project_fmus, ("plant", version))
+    stop = 0.5
+    sim = CoSimulation(step_size=T_S, stop_time=stop)
+    sim.add_fmu("plant", plant, start_values=CONST_V)
+    ticks = []
+    res = sim.run(strict=True, step_callback=lambda k, t: ticks.append((k, t)))
+    ref = simulate_fmu(plant, stop_time=stop, output_interval=T_S, start_values=CONST_V)
+    names = [n for n in ref.dtype.names if n != "time"]
+    assert sorted(f"plant.{n}" for n in names) == sorted(res.names)
+    np.testing.assert_array_equal(res.time, ref["time"])
+    for n in names:
+        np.testing.assert_allclose(res[f"plant.{n}"], ref[n], rtol=1e-12, atol=1e-12, err_msg=n)
+    # N = stop / T_s + 1 exchanges, counted by integer; t_k = k T_s exactly
+    assert res.n_ticks == len(res) == 51 == len(ticks)
+    assert ticks == [(k, k * T_S) for k in range(51)]
+    assert abs(res["plant.q2"][-1]) > 1e-3  # the arm moved: the comparison is not trivial
+
+
+def test_plant_names_errors_and_freeing(project_fmus):
+    (plant,) = _need(project_fmus, ("plant", 3))
+    sim = CoSimulation(step_size=T_S, stop_time=0.1)
+    with pytest.raises(ConfigurationError, match=r"unknown variable 'Kmm2'.*closest names: Km2"):
+        sim.add_fmu("plant", plant, start_values={"Kmm2": 0.2})
+    sim.add_fmu("plant", plant)
+    with pytest.raises(ConfigurationError, match=r"unknown output 'q_1' in FMU 'plant'.*q1"):
+        sim.connect("plant.q_1", "plant.V1")
+    res = cosimulate({"plant": plant}, [], T_S, 0.02, {"plant": CONST_V}, record=["plant.q1"])
+    with pytest.raises(KeyError, match=r"closest names: plant\.q1"):
+        res["plant.q11"]
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_plant_error_raises_and_frees(project_fmus, version):
+    (plant,) = _need(project_fmus, ("plant", version))
+    sim = CoSimulation(step_size=T_S, stop_time=0.1)
+    sim.add_fmu("plant", plant, start_values=CONST_V | {"V1": math.nan})
+    with pytest.raises(CoSimulationError) as exc:
+        sim.run()
+    e = exc.value
+    fn = "fmi2SetReal" if version == 2 else "fmi3SetFloat64"
+    assert (e.instance, e.function, e.time) == ("plant", fn, 0.0)
+    assert any("V1 = nan" in line for line in e.log), e.log
+    assert "FMU instance 'plant'" in str(e) and fn in str(e) and "V1 = nan" in str(e)
+    assert sim.active_instances == []
+    # freed: the same FMU runs again in this process, and the FMI call log ends with the free
+    sim = CoSimulation(step_size=T_S, stop_time=0.05)
+    sim.add_fmu("plant", plant, start_values=CONST_V)
+    res = sim.run(fmi_call_logger=True)
+    do_steps = [c for c in res.fmi_calls if f"fmi{version}DoStep(" in c]
+    assert len(do_steps) == 5 and res.n_ticks == 6
+    assert "FreeInstance" in res.fmi_calls[-1]
+
+
+def _pair(project_fmus, vp: int, vc: int, h: float = T_S, stop: float = 1.0, **run):
+    plant, ctrl = _need(project_fmus, ("plant", vp), ("controller", vc))
+    sim = CoSimulation(step_size=h, stop_time=stop)
+    sim.add_fmu("plant", plant)
+    sim.add_fmu("controller", ctrl)
+    sim.connect_by_name("plant", "controller")
+    sim.connect_by_name("controller", "plant")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CoSimulationWarning)  # external-reference inputs
+        return sim.run(**run)
+
+
+def test_pair_fmi2_equals_fmi3(project_fmus):
+    r3 = _pair(project_fmus, 3, 3)
+    r2 = _pair(project_fmus, 2, 2)
+    rx = _pair(project_fmus, 3, 2)  # mixed versions in one run
+    assert r3.clock_ticks == {"controller.sample": 101} and r2.clock_ticks == {}
+    assert r3.n_ticks == r2.n_ticks == 101
+    for n in r3.names:
+        np.testing.assert_allclose(r2[n], r3[n], rtol=0, atol=1e-12, err_msg=n)
+        np.testing.assert_allclose(rx[n], r3[n], rtol=0, atol=1e-12, err_msg=n)
+    e = np.array([r3[f"controller.e{j}"] for j in range(1, 7)])
+    assert 0 < np.abs(e).max() < 0.008  # the default controller tracks (issue 5 bound)
+
+
+def test_clock_ticks_every_second_step(project_fmus):
+    """T_s = 5 ms, controller clock 10 ms: ticks at even k only, outputs held in between."""
+    r = _pair(project_fmus, 3, 3, h=0.005, stop=0.5)
+    assert r.n_ticks == 101 and r.clock_ticks == {"controller.sample": 51}
+    v = np.array([r[f"controller.V{j}"] for j in range(1, 7)])
+    np.testing.assert_array_equal(v[:, 1::2], v[:, 0:-1:2])  # held over the odd ticks
+    assert np.all(np.any(v[:, 2::2] != v[:, 0:-2:2], axis=0))  # and change at every tick
+    # the plant sees the same ZOH voltages as with T_s = 10 ms: same trajectory
+    r10 = _pair(project_fmus, 3, 3, h=0.01, stop=0.5)
+    np.testing.assert_allclose(r["plant.q2"][::2], r10["plant.q2"], rtol=0, atol=1e-7)
+
+
+def test_two_controllers_form_an_algebraic_loop(project_fmus):
+    (ctrl,) = _need(project_fmus, ("controller", 3))
+    sim = CoSimulation(step_size=T_S, stop_time=0.1)
+    sim.add_fmu("c1", ctrl)
+    sim.add_fmu("c2", ctrl)
+    sim.connect_by_name("c1", "c2", name_map={f"V{j}": f"q{j}" for j in range(1, 7)})
+    sim.connect_by_name("c2", "c1", name_map={f"V{j}": f"q{j}" for j in range(1, 7)})
+    with pytest.raises(AlgebraicLoopError, match=r"c1\.sample \(clock tick\)") as exc:
+        sim.run()
+    assert {"c1.sample (clock tick)", "c2.sample (clock tick)"} <= set(exc.value.cycle)
