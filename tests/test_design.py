@@ -433,6 +433,16 @@ def test_cli_design_writes_report_and_pngs(tmp_path, capsys):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
 
 
+def test_cli_design_lqr_weights(tmp_path, capsys):
+    from robotfmu.cli import main
+
+    argv = ["design", "--out", str(tmp_path), "--poses", "0", "--q-pos", "1e4", "--q-vel", "1e4"]
+    assert main([*argv, "--r", "100", "--method", "backward", "--ts", "0.005"]) == 0
+    text = capsys.readouterr().out
+    assert f"K = [Kp, Kd] = [10.0000, {math.sqrt(120.0):.4f}]" in text
+    assert "T_s = 0.005 s" in text
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [

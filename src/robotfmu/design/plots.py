@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from robotfmu.design.bandwidth import closed_loop_bandwidth, pd_closed_loop  # noqa: E402
+from robotfmu.design.report import DesignReport  # noqa: E402
 
 __all__ = ["plot_bode", "plot_zplane"]
 
@@ -48,7 +49,7 @@ def plot_bode(kp: float, kd: float, path: str | Path) -> Path:
     return path
 
 
-def plot_zplane(report, path: str | Path) -> Path:
+def plot_zplane(report: DesignReport, path: str | Path) -> Path:
     """z-plane (Fig. 13): unit circle, poles of the idealized loop of the selected method (the
     cancelled mode marked), and the implemented loop's poles per method at each joint's worst
     D_jj (from :class:`robotfmu.design.report.DesignReport`); saved as PNG at ``path``."""

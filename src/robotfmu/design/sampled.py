@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
+from robotfmu.description import RobotDescription
 from robotfmu.design._checks import finite, nonnegative, positive
 from robotfmu.design.discretize import METHODS, DiscretePD, discretize_pd, pd_coefficients
 from robotfmu.design.jury import JuryResult, jury_test, verdict_from_poles
@@ -304,7 +305,7 @@ def implemented_loop_system(
 
 
 # -- range of D_jj(q) -----------------------------------------------------------------------------
-def joint_inertia_samples(robot, n_poses: int = 200, seed: int = 0) -> np.ndarray:
+def joint_inertia_samples(robot: RobotDescription, n_poses: int = 200, seed: int = 0) -> np.ndarray:
     """Diagonal D_jj(q) of D(q) = A(q) + diag(G^2 Jm) (eq. 13) at the robot's named poses that lie
     within the joint limits plus ``n_poses`` poses drawn uniformly within the limits (seeded).
     Returns an array (poses, n) [kg.m2]. Needs :func:`robotfmu.dynamics.mass_matrix`."""
@@ -378,7 +379,7 @@ def _max_over(
 
 
 def sampled_data_check(
-    robot,
+    robot: RobotDescription,
     kp: float,
     kd: float,
     ts: float = 0.01,
