@@ -370,12 +370,17 @@ def test_algebraic_loop_from_xml(fakes):
     assert set(exc.value.cycle) == {"p.y", "q.u", "q.y", "p.u"}
 
 
-def test_fmi_call_logger(fakes):
-    sim = _loop(fakes, stop=0.02)
-    with pytest.warns(CoSimulationWarning):
-        res = sim.run(fmi_call_logger=True)
+def test_fmi_call_logger_and_profile(fakes):
+    sim = _loop(fakes, stop=0.02, w=0.0)
+    res = sim.run(fmi_call_logger=True, strict=True)
     # the fakes do not call the logger themselves; real FMUs do (see part 2)
     assert res.fmi_calls == []
+    res = sim.run(profile=True)
+    t = res.timing
+    assert set(t) == {"loop_total", "fmu_total", "master_overhead", "fmu:plant", "fmu:ctrl"}
+    assert t["fmu_total"] == pytest.approx(t["fmu:plant"] + t["fmu:ctrl"])
+    assert 0 < t["master_overhead"] < t["loop_total"]
+    assert repr(res) == "Result(3 samples, 0..0.02 s, T_s = 0.01 s, 4 variables, n_ticks = 3)"
 
 
 # ------------------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ import functools
 import os
 import shutil
 import tempfile
+import time
 import warnings
 import zipfile
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -517,6 +518,7 @@ class CoSimulation:
         step_callback: Callable[[int, float], bool | None] | None = None,
         logger: Callable[[LogRecord], None] | None = None,
         fmi_call_logger: Callable[[str], None] | bool | None = None,
+        profile: bool = False,
     ) -> Result:
         """Run the co-simulation and return a :class:`Result`.
 
@@ -526,7 +528,9 @@ class CoSimulation:
         ``step_callback(k, t_k)``: called after the exchange of each tick; return False to stop.
         ``logger``: receives every FMU log message as it arrives (they are also collected in
         ``Result.logs``). ``fmi_call_logger``: True collects every FMI call in
-        ``Result.fmi_calls``; a callable receives each call as a string.
+        ``Result.fmi_calls``; a callable receives each call as a string. ``profile``: measure
+        wall time in the FMI calls per instance vs. the master's own overhead
+        (``Result.timing``, seconds; includes fmpy's ctypes wrappers in the FMU share).
 
         An FMU call that fails raises :class:`CoSimulationError` naming the instance, the FMI
         function, the time and the FMU's log; the FMUs are terminated and freed in any case.
@@ -615,9 +619,17 @@ class CoSimulation:
                 log=lines,
             )
 
+        fmu_seconds: dict[str, float] = dict.fromkeys(self._specs, 0.0)
+
         def call(inst: _Instance, function: str, f: Callable[..., Any], *args: Any) -> Any:
             try:
-                return f(*args)
+                if not profile:
+                    return f(*args)
+                t_call = time.perf_counter()
+                try:
+                    return f(*args)
+                finally:
+                    fmu_seconds[inst.name] += time.perf_counter() - t_call
             except FMICallException as e:
                 raise fail(inst, e.function, e) from e
             except CoSimulationError:
@@ -737,9 +749,20 @@ class CoSimulation:
                 if inst.spec.clocks:
                     inst.in_event_mode = True  # the Event Mode after fmi3ExitInitializationMode
 
-            return self._loop(
+            t_loop = time.perf_counter()
+            fmu_seconds.update(dict.fromkeys(fmu_seconds, 0.0))  # count the loop only
+            result = self._loop(
                 insts, actions, rec_vars, record_every, step_callback, call, state, calls
             )
+            if profile:
+                total = time.perf_counter() - t_loop
+                result.timing = {
+                    "loop_total": total,
+                    "fmu_total": sum(fmu_seconds.values()),
+                    "master_overhead": total - sum(fmu_seconds.values()),
+                    **{f"fmu:{n}": v for n, v in fmu_seconds.items()},
+                }
+            return result
         finally:
             self._free(insts)
             for d in tmpdirs:

@@ -33,7 +33,9 @@ class Result:
     "instance.variable" (e.g. ``"plant.q1"``) to an array of the same length. ``result["plant.q1"]``
     and ``result["time"]`` index it. ``n_ticks`` counts the master's ticks (exchanges), including
     those not recorded; ``clock_ticks`` counts activations per input clock ("controller.sample");
-    ``logs`` holds the FMUs' log messages per instance, ``fmi_calls`` the FMI call log if enabled.
+    ``logs`` holds the FMUs' log messages per instance, ``fmi_calls`` the FMI call log if enabled,
+    ``timing`` the wall-time split if ``run(profile=True)``; ``terminated_by`` says who stopped
+    a run early (an FMU's terminateSimulation or the step callback), else None.
     """
 
     time: np.ndarray
@@ -46,6 +48,14 @@ class Result:
     logs: dict[str, list[LogRecord]] = field(default_factory=dict)
     fmi_calls: list[str] = field(default_factory=list)
     terminated_by: str | None = None
+    timing: dict[str, float] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        span = f"{self.time[0]:g}..{self.time[-1]:g} s" if len(self.time) else "empty"
+        return (
+            f"Result({len(self.time)} samples, {span}, T_s = {self.step_size:g} s, "
+            f"{len(self.values)} variables, n_ticks = {self.n_ticks})"
+        )
 
     @property
     def names(self) -> list[str]:
