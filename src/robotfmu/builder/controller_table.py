@@ -1,0 +1,263 @@
+"""The controller FMU's variable table: the seed paper's digital feedback-linearization controller
+(sections III-V, Fig. 2) with the sampled PD compensator C(z) (eq. 25-26), as a clocked FMI 3.0
+and an FMI 2.0 Co-Simulation FMU (C sources in ``fmu_src/controller/``).
+
+Per tick t_k = k T_s (clock ``sample``; FMI 2 and FMI 3 without event mode sample themselves at
+every multiple of T_s inside doStep): e = q_ref - q, w = C(z) e, v = qdd_ref + w,
+u = D^(q) v + h^(q, qd^) (eq. 14-19 with the controller's own nominal robot parameters),
+V = diag(R / (G Km)) u saturated at +-V_max (eq. 15); optional one-sample computation delay
+(paper Step 3) and an independent-joint PID baseline (``law = 1``).
+
+Parameters and defaults
+-----------------------
+- ``Ts`` = 0.01 s: sample period, the clock's ``intervalDecimal`` (``intervalVariability =
+  "fixed"``). It can be changed before the end of Initialization Mode either by setting ``Ts`` or
+  by ``fmi3SetIntervalDecimal(sample)``; both write the same value (the parameter ``Ts`` is the
+  clock's interval), so the last call wins, and ``Ts`` / ``fmi3GetIntervalDecimal`` report it.
+- ``Kp`` = 1000 1/s^2, ``Kd`` = sqrt(2000) = 44.721359549995796 1/s: C(s) = Kd s + Kp, the exact
+  LQR gain of the double integrator with Q = diag(1e4, 0), R = 0.01 (eq. 22 prints 44.7). The
+  exact value (not 44.72) is what gives the paper's Tustin C(z) = (9944.27 z - 7944.27)/(z + 1)
+  at T_s = 0.01 (eq. 26); 44.72 would give 9944.00.
+- ``method`` = 2 (backward difference); 0 Tustin (the paper's), 1 Tustin with prewarping at
+  ``prewarp_omega`` = 20 rad/s (Fig. 11), 3 matched pole-zero. The formulas are those of
+  :func:`robotfmu.design.pd_coefficients` (checked against it to 1e-12 by the tests).
+- ``delay`` = 0 (0 or 1 sample), ``law`` = 0 (0 feedback linearization, 1 PID baseline),
+  ``velocity_source`` = 0 (0 backward difference of the sampled q, 1 the measured ``qd`` input),
+  ``reference_source`` = 0 (0 internal quintic, 1 the inputs ``q_ref_in qd_ref_in qdd_ref_in``).
+- ``pid_Kp`` = 20000 N.m/rad, ``pid_Ki`` = 20000 N.m/(rad.s), ``pid_Kd`` = 600 N.m.s/rad: the
+  baseline's link-side gains, turned into volts by the nominal diag(R / (G Km)) (the arm model
+  D^, h^ is not used). Torque gains, not voltage gains: G < 0 on PUMA joints 1 and 3, so one
+  positive voltage gain for every joint would be positive feedback there. Same semantics and
+  defaults as :class:`robotfmu.sampled.ControllerConfig`.
+- ``ref_start{j}`` = 0, ``ref_goal{j}`` = 1 rad, ``ref_t0{j}`` = 0 s, ``ref_duration{j}`` = 2 s:
+  the internal rest-to-rest quintic per joint, held at the goal after the end.
+- the nominal model: every robot-description parameter (``dh_d{j}`` ... ``V_max{j}``, gravity,
+  ``dh_modified``, ``coulomb_friction``) under the plant's names, start values from the
+  description (so by default the nominal model is the plant).
+
+Why backward difference is the default, not the paper's Tustin
+--------------------------------------------------------------
+Both Tustin variants put the pole of C(z) at z = -1, cancelling the ZOH plant's zero at z = -1;
+the paper's idealized loop q'' = v (eq. 27-32) hides the resulting mode on the unit circle. On
+the motor-driven arm the controller must also cancel the electrical damping
+b = G^2 (Bm + Km Kb / R) (about 288 N.m.s/rad on joint 2) from a sampled velocity estimate, and
+that imperfect cancellation pushes the z = -1 mode outside the unit circle. The design
+toolkit's sampled-data check (:mod:`robotfmu.design`) finds Tustin unstable and backward
+difference stable on the default PUMA 560 at T_s = 0.01, and the monolithic sampled-data
+simulation agrees (``robotfmu.sampled.simulate_sampled``, default trajectory, 3 s): Tustin
+saturates joints 1-3 at 40 V with a maximum tracking error of 0.091 rad (joint 3), backward
+difference tracks every joint within 1.3e-3 rad at 26 V peak without saturating. Matched
+pole-zero (pole at z = 0) behaves like backward difference.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from robotfmu.description import RobotDescription
+
+from .robot_params import robot_parameters
+from .variables import Variable, check_table, joint_family, time_variable
+
+__all__ = ["controller_table", "DESCRIPTION", "SHARED_DIRS", "METHODS", "DEFAULTS"]
+
+DESCRIPTION = (
+    "discrete (sampled, clock 'sample') feedback-linearization controller with a "
+    "discretized PD compensator, seed paper Fig. 2, eq. (14)-(26)"
+)
+#: shared C directories compiled into the controller (no integrator: it has no continuous part)
+SHARED_DIRS = ("fmi", "robot")
+
+#: discretization methods in the order of the ``method`` parameter
+METHODS = ("tustin", "prewarp", "backward", "matched")
+
+#: default parameter values (also the start values in the table)
+DEFAULTS = {
+    "Ts": 0.01,
+    "Kp": 1000.0,
+    "Kd": math.sqrt(2000.0),
+    "method": METHODS.index("backward"),
+    "prewarp_omega": 20.0,
+    "delay": 0,
+    "law": 0,
+    "pid_Kp": 20000.0,
+    "pid_Ki": 20000.0,
+    "pid_Kd": 600.0,
+    "velocity_source": 0,
+    "reference_source": 0,
+}
+
+
+def _param(name: str, description: str, **kw) -> Variable:
+    kw.setdefault("variability", "fixed")
+    return Variable(
+        name, causality="parameter", start=DEFAULTS[name], description=description, **kw
+    )
+
+
+def _switch(name: str, top: int, description: str) -> Variable:
+    return _param(name, description, type="Int32", min=0, max=top)
+
+
+def controller_table(robot: RobotDescription) -> list[Variable]:
+    """The controller's variables for ``robot`` (its nominal model): clocked inputs ``q qd``
+    and ``q_ref_in qd_ref_in qdd_ref_in``, clocked outputs ``V e q_ref qd_ref qdd_ref v``, the
+    input clock ``sample`` and the parameters listed in the module docstring."""
+    n = robot.n
+    j_names = lambda fam: [f"{fam}{j + 1}" for j in range(n)]  # noqa: E731
+    meas = (*j_names("q"), *j_names("qd"))
+    ext = (*j_names("q_ref_in"), *j_names("qd_ref_in"), *j_names("qdd_ref_in"))
+    everything = meas + ext
+
+    def clocked_in(fam: str, unit: str, desc: str) -> list[Variable]:
+        return joint_family(
+            fam,
+            [0.0] * n,
+            causality="input",
+            variability="discrete",
+            clocked=True,
+            unit=unit,
+            description=desc,
+        )
+
+    def clocked_out(fam: str, unit: str, desc: str, deps) -> list[Variable]:
+        out = joint_family(
+            fam,
+            n,
+            causality="output",
+            variability="discrete",
+            clocked=True,
+            unit=unit,
+            description=desc,
+        )
+        return [replace(v, depends_on=tuple(deps(v.joint))) for v in out]
+
+    t: list[Variable] = [time_variable()]
+    t.append(
+        Variable(
+            "sample",
+            type="Clock",
+            causality="input",
+            variability="discrete",
+            interval_parameter="Ts",
+            description="input clock: one controller tick per activation, period Ts",
+        )
+    )
+    t += clocked_in("q", "rad", "sampled position of joint {j}")
+    t += clocked_in("qd", "rad/s", "measured velocity of joint {j} (used when velocity_source = 1)")
+    t += clocked_in("q_ref_in", "rad", "external reference position of joint {j}")
+    t += clocked_in("qd_ref_in", "rad/s", "external reference velocity of joint {j}")
+    t += clocked_in("qdd_ref_in", "rad/s2", "external reference acceleration of joint {j}")
+    t += clocked_out(
+        "V",
+        "V",
+        "motor voltage command of joint {j} (saturated at V_max; delayed if delay = 1)",
+        lambda j: everything,
+    )
+    t += clocked_out(
+        "e",
+        "rad",
+        "tracking error q_ref - q of joint {j}",
+        lambda j: (f"q{j + 1}", f"q_ref_in{j + 1}"),
+    )
+    t += clocked_out(
+        "q_ref", "rad", "reference position of joint {j}", lambda j: (f"q_ref_in{j + 1}",)
+    )
+    t += clocked_out(
+        "qd_ref", "rad/s", "reference velocity of joint {j}", lambda j: (f"qd_ref_in{j + 1}",)
+    )
+    t += clocked_out(
+        "qdd_ref",
+        "rad/s2",
+        "reference acceleration of joint {j}",
+        lambda j: (f"qdd_ref_in{j + 1}",),
+    )
+    t += clocked_out(
+        "v",
+        "rad/s2",
+        "commanded acceleration v = qdd_ref + C(z) e of joint {j}, eq. (18), (27) (0 for PID)",
+        lambda j: (f"q{j + 1}", f"q_ref_in{j + 1}", f"qdd_ref_in{j + 1}"),
+    )
+    t += [
+        _param("Ts", "sample period T_s of clock 'sample' (> 0)", min=0.0, unit="s"),
+        _param(
+            "Kp",
+            "proportional gain of C(s) = Kd s + Kp, eq. (22)",
+            min=0.0,
+            variability="tunable",
+            unit="1/s2",
+        ),
+        _param(
+            "Kd",
+            "derivative gain of C(s) (exact LQR value sqrt(2000))",
+            min=0.0,
+            variability="tunable",
+            unit="1/s",
+        ),
+        _switch("method", 3, "discretization of C(s): 0 tustin, 1 prewarp, 2 backward, 3 matched"),
+        _param(
+            "prewarp_omega",
+            "prewarping frequency of method 1 (0 < omega Ts < pi)",
+            min=0.0,
+            variability="tunable",
+            unit="rad/s",
+        ),
+        _switch("delay", 1, "computation delay in samples (0 or 1, paper Step 3)"),
+        _switch("law", 1, "0 feedback linearization, 1 independent-joint PID baseline"),
+        _param(
+            "pid_Kp",
+            "PID baseline proportional gain [N.m/rad] (link side)",
+            min=0.0,
+            variability="tunable",
+        ),
+        _param(
+            "pid_Ki",
+            "PID baseline integral gain [N.m/(rad.s)] (link side)",
+            min=0.0,
+            variability="tunable",
+        ),
+        _param(
+            "pid_Kd",
+            "PID baseline derivative gain [N.m.s/rad] (link side)",
+            min=0.0,
+            variability="tunable",
+            unit="N.m.s/rad",
+        ),
+        _switch("velocity_source", 1, "0 backward difference of sampled q, 1 measured qd input"),
+        _switch(
+            "reference_source", 1, "0 internal quintic, 1 inputs q_ref_in/qd_ref_in/qdd_ref_in"
+        ),
+    ]
+    quintic = dict(causality="parameter", variability="tunable")
+    t += joint_family(
+        "ref_start",
+        [0.0] * n,
+        unit="rad",
+        description="internal reference: start position of joint {j}",
+        **quintic,
+    )
+    t += joint_family(
+        "ref_goal",
+        [1.0] * n,
+        unit="rad",
+        description="internal reference: goal position of joint {j}",
+        **quintic,
+    )
+    t += joint_family(
+        "ref_t0",
+        [0.0] * n,
+        unit="s",
+        description="internal reference: start time of joint {j}'s move",
+        **quintic,
+    )
+    t += joint_family(
+        "ref_duration",
+        [2.0] * n,
+        min=0.0,
+        unit="s",
+        description="internal reference: duration of joint {j}'s move (> 0)",
+        **quintic,
+    )
+    t += robot_parameters(robot)
+    return check_table(t)
