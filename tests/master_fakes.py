@@ -243,6 +243,11 @@ class FakeSampler3(FakeBase):
         self._c("exitInitializationMode")
         self.mode = "event"
 
+    def getIntervalDecimal(self, vrs, intervals, qualifiers):
+        self._c("getIntervalDecimal")
+        intervals[0] = self.interval if self.interval is not None else 0.02
+        qualifiers[0] = 1  # fmi3IntervalUnchanged
+
     def enterEventMode(self):
         self._c("enterEventMode")
         if self.mode != "step":

@@ -8,9 +8,7 @@ Part 2 runs the project's FMUs (skipped until they build).
 from __future__ import annotations
 
 import math
-import re
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -239,7 +237,8 @@ def test_clock_call_sequence(fakes):
     with pytest.warns(CoSimulationWarning):
         sim.run()
     seq = [f for n, f in FakeBase.calls if n == "ctrl"]
-    i0 = seq.index("exitInitializationMode")
+    i0 = seq.index("exitInitializationMode") + 1
+    assert seq[i0 - 1 : i0 + 1] == ["exitInitializationMode", "getIntervalDecimal"]
     # k = 0: already in Event Mode -> no enterEventMode before the first setClock
     tick = ["setClock", "set", "get", "get", "updateDiscreteStates", "enterStepMode"]
     # (set clocked input e; get clocked output v and count, which depends on the clock)
@@ -391,19 +390,9 @@ T_S = 0.01
 
 
 @pytest.fixture(scope="session")
-def project_fmus(tmp_path_factory) -> dict[tuple[str, int], Path]:
+def project_fmus(built_fmus) -> dict[tuple[str, int], str]:
     """{("plant", 2): path, ("plant", 3): ..., ("controller", 2|3): ...} for puma560."""
-    try:
-        from robotfmu.builder.compile import build_fmus
-    except ImportError as e:  # pragma: no cover - before the builder landed
-        pytest.skip(f"FMU builder not available: {e}")
-    out = tmp_path_factory.mktemp("master_fmus")
-    found = {}
-    for p in build_fmus("puma560", out_dir=out):
-        m = re.search(r"_(plant|controller)_fmi(\d)\.fmu$", p.name)
-        if m:
-            found[(m.group(1), int(m.group(2)))] = p
-    return found
+    return built_fmus("puma560")
 
 
 def _need(fmus, *keys):
@@ -525,3 +514,46 @@ def test_two_controllers_form_an_algebraic_loop(project_fmus):
     with pytest.raises(AlgebraicLoopError, match=r"c1\.sample \(clock tick\)") as exc:
         sim.run()
     assert {"c1.sample (clock tick)", "c2.sample (clock tick)"} <= set(exc.value.cycle)
+
+
+# the builder's tiny clocked test model (tests/fmu_models/clocked): y_k = u_k + sum_{i<k} u_i at
+# each tick; x integrates the held u; refuses u = 13 with an error message
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_clocked_test_model_interval_from_fmu(clocked_test_fmu_paths, version):
+    """T_s parameter 0.03 s, master step 0.01 s: the master asks the FMU (fmi3GetIntervalDecimal)
+    and ticks at k = 0, 3, 6, 9; the FMI 2 build samples itself at the same instants."""
+    sim = CoSimulation(step_size=0.01, stop_time=0.1)
+    sim.add_fmu("a", clocked_test_fmu_paths[version], start_values={"T_s": 0.03, "u": 2.0})
+    r = sim.run(strict=True)
+    np.testing.assert_array_equal(r["a.y"], [2, 2, 2, 4, 4, 4, 6, 6, 6, 8, 8])
+    np.testing.assert_allclose(r["a.x"], 2.0 * r.time, rtol=0, atol=1e-15)
+    if version == 3:
+        assert r.clock_ticks == {"a.sample": 4} and r.clock_intervals == {"a.sample": 0.03}
+    sim = CoSimulation(step_size=0.01, stop_time=0.1)
+    sim.add_fmu("a", clocked_test_fmu_paths[version], start_values={"T_s": 0.015, "u": 0.0})
+    if version == 3:
+        with pytest.raises(ConfigurationError, match=r"a\.sample interval 0\.015 s is not an"):
+            sim.run(strict=False)
+        assert sim.active_instances == []
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmu_error_at_a_later_tick(clocked_test_fmu_paths, version):
+    """src.y = 6.5 (k + 1) reaches 13 at k = 1; the receiving FMU refuses it."""
+    path = clocked_test_fmu_paths[version]
+    with pytest.raises(CoSimulationError) as exc:
+        cosimulate(
+            {"src": path, "dst": path},
+            [("src.y", "dst.u")],
+            step_size=0.01,
+            stop_time=0.1,
+            start_values={"src": {"u": 6.5}},
+            strict=True,
+        )
+    e = exc.value
+    fn = "fmi2SetReal" if version == 2 else "fmi3SetFloat64"
+    assert (e.instance, e.function, e.time) == ("dst", fn, 0.01)
+    assert any("u = 13: unlucky input refused by the model" in line for line in e.log)
+    assert "tick k = 1" in str(e) and "unlucky input refused" in str(e)

@@ -123,8 +123,6 @@ class _Clock:
     interval: float | None  # from the XML (intervalDecimal) or the user
     shift: float
     user_interval: bool = False
-    every: int = 0  # ticks per clock period (set at run time)
-    offset: int = 0
 
 
 @dataclass
@@ -139,6 +137,7 @@ class _FMUSpec:
     interface: FMUInterface
     debug_logging: bool = False
     validate: bool = False
+    query_clock_intervals: bool = True
 
 
 def _xml_clock_attributes(path: str) -> dict[str, dict[str, str]]:
@@ -298,6 +297,9 @@ class _Instance:
     failed_status: int | None = None
     in_event_mode: bool = False
     pending_event: bool = False
+    clock_interval: dict[str, float] = field(default_factory=dict)  # [s], this run
+    clock_every: dict[str, int] = field(default_factory=dict)  # ticks per clock period
+    clock_offset: dict[str, int] = field(default_factory=dict)  # first tick (shift / T_s)
     keepalive: list[Any] = field(default_factory=list)
 
     @property
@@ -371,6 +373,7 @@ class CoSimulation:
         clock_intervals: Mapping[str, float] | None = None,
         debug_logging: bool = False,
         validate: bool = False,
+        query_clock_intervals: bool = True,
     ) -> None:
         """Add an FMU instance.
 
@@ -380,6 +383,10 @@ class CoSimulation:
         does). ``clock_intervals``: input clock name -> interval [s] for FMI 3 clocks with
         intervalVariability 'fixed' (set with fmi3SetIntervalDecimal in Initialization Mode).
         ``debug_logging``: instantiate with loggingOn. ``validate``: run fmpy's validator.
+        ``query_clock_intervals``: after initialization ask the FMU (fmi3GetIntervalDecimal)
+        for the interval of clocks that are not 'constant' (a 'fixed' interval may follow a
+        parameter); set False for FMUs that do not implement it (then the XML's intervalDecimal
+        or ``clock_intervals`` is used).
         """
         if not name or "." in name or not isinstance(name, str):
             raise ConfigurationError(f"instance name {name!r} must be a non-empty name without '.'")
@@ -389,6 +396,7 @@ class CoSimulation:
         spec = _describe(name, path, start_values or {}, clock_intervals or {})
         spec.debug_logging = debug_logging
         spec.validate = validate
+        spec.query_clock_intervals = query_clock_intervals
         if validate:
             from fmpy.validation import validate_fmu
 
@@ -549,11 +557,10 @@ class CoSimulation:
                         f"{c.interval_variability!r}; this master ticks periodic clocks only "
                         "(constant, fixed, calculated)"
                     )
-                if c.interval is not None:
-                    c.every = ticks_per_interval(c.interval, h, f"{spec.name}.{c.name} interval")
-                c.offset = (
-                    0 if c.shift == 0 else ticks_per_interval(c.shift, h, f"{spec.name} shift")
-                )
+                if c.interval is not None:  # fail before loading anything
+                    ticks_per_interval(c.interval, h, f"{spec.name}.{c.name} interval")
+                if c.shift != 0:
+                    ticks_per_interval(c.shift, h, f"{spec.name}.{c.name} shift")
 
         # record list
         if record is None:
@@ -738,14 +745,32 @@ class CoSimulation:
                 self.active_instances.append(name)
                 self._initialize(inst, call, state)
 
-            # ---------------- clock intervals the XML does not give: ask the FMU
+            # ---------------- clock intervals: the FMU's answer, else the XML / the user's
             for inst in insts.values():
                 for c in inst.spec.clocks.values():
-                    if c.interval is None:
-                        c.interval = self._ask_interval(inst, c, call)
-                        c.every = ticks_per_interval(
-                            c.interval, h, f"{inst.name}.{c.name} interval"
+                    interval = c.interval
+                    if c.interval_variability != "constant" and inst.spec.query_clock_intervals:
+                        asked = self._ask_interval(inst, c, call)
+                        if asked is not None:
+                            if c.user_interval and abs(asked - c.interval) > 1e-12 * c.interval:
+                                raise ConfigurationError(
+                                    f"FMU {inst.name!r}: clock {c.name!r} was set to "
+                                    f"{c.interval} s but the FMU reports {asked} s"
+                                )
+                            interval = asked
+                    if interval is None:
+                        raise ConfigurationError(
+                            f"FMU {inst.name!r}: the interval of clock {c.name!r} is neither "
+                            "in the XML (intervalDecimal) nor known to the FMU after "
+                            "initialization; pass clock_intervals={...} to add_fmu"
                         )
+                    inst.clock_interval[c.name] = interval
+                    inst.clock_every[c.name] = ticks_per_interval(
+                        interval, h, f"{inst.name}.{c.name} interval"
+                    )
+                    inst.clock_offset[c.name] = (
+                        0 if c.shift == 0 else ticks_per_interval(c.shift, h, "clock shift")
+                    )
                 if inst.spec.clocks:
                     inst.in_event_mode = True  # the Event Mode after fmi3ExitInitializationMode
 
@@ -841,17 +866,21 @@ class CoSimulation:
             )
 
     @staticmethod
-    def _ask_interval(inst: _Instance, c: _Clock, call: Callable[..., Any]) -> float:
+    def _ask_interval(inst: _Instance, c: _Clock, call: Callable[..., Any]) -> float | None:
+        """fmi3GetIntervalDecimal in the Event Mode after initialization (None: not known)."""
         from ctypes import c_double, c_int, c_uint
 
         vrs, iv, q = (c_uint * 1)(c.vr), (c_double * 1)(), (c_int * 1)()
-        call(inst, "fmi3GetIntervalDecimal", inst.fmu.getIntervalDecimal, vrs, iv, q)
-        if q[0] == 0 or not iv[0] > 0:  # fmi3IntervalNotYetKnown
-            raise ConfigurationError(
-                f"FMU {inst.name!r}: the interval of clock {c.name!r} is neither in the XML "
-                "(intervalDecimal) nor known to the FMU after initialization; pass "
-                "clock_intervals={...} to add_fmu"
+        try:
+            call(inst, "fmi3GetIntervalDecimal", inst.fmu.getIntervalDecimal, vrs, iv, q)
+        except CoSimulationError as e:
+            e.args = (
+                e.args[0] + "\n(if the FMU does not implement fmi3GetIntervalDecimal, pass "
+                "add_fmu(..., query_clock_intervals=False))",
             )
+            raise
+        if q[0] == 0 or not iv[0] > 0:  # fmi3IntervalNotYetKnown
+            return None
         return float(iv[0])
 
     def _loop(
@@ -943,7 +972,7 @@ class CoSimulation:
                         call(inst, f.__name__, f, vrs, vals)
                 else:
                     clk, setters = payload
-                    if not tick_due(k, clk.every, clk.offset):
+                    if not tick_due(k, inst.clock_every[clk.name], inst.clock_offset[clk.name]):
                         continue
                     if not inst.in_event_mode:
                         call(inst, "fmi3EnterEventMode", inst.fmu.enterEventMode)
@@ -1018,6 +1047,9 @@ class CoSimulation:
             stop_time=self.stop_time,
             n_ticks=n_done,
             clock_ticks=clock_ticks,
+            clock_intervals={
+                f"{i.name}.{c}": v for i in insts.values() for c, v in i.clock_interval.items()
+            },
             logs={n: list(i.log) for n, i in insts.items()},
             fmi_calls=calls,
             terminated_by=terminated_by,

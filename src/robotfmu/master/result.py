@@ -32,7 +32,8 @@ class Result:
     ``time`` [s] holds t_k = start_time + k * step_size for every recorded tick; ``values`` maps
     "instance.variable" (e.g. ``"plant.q1"``) to an array of the same length. ``result["plant.q1"]``
     and ``result["time"]`` index it. ``n_ticks`` counts the master's ticks (exchanges), including
-    those not recorded; ``clock_ticks`` counts activations per input clock ("controller.sample");
+    those not recorded; ``clock_ticks`` counts activations per input clock ("controller.sample"),
+    ``clock_intervals`` gives the interval [s] each clock was ticked at;
     ``logs`` holds the FMUs' log messages per instance, ``fmi_calls`` the FMI call log if enabled,
     ``timing`` the wall-time split if ``run(profile=True)``; ``terminated_by`` says who stopped
     a run early (an FMU's terminateSimulation or the step callback), else None.
@@ -45,6 +46,7 @@ class Result:
     stop_time: float
     n_ticks: int = 0
     clock_ticks: dict[str, int] = field(default_factory=dict)
+    clock_intervals: dict[str, float] = field(default_factory=dict)
     logs: dict[str, list[LogRecord]] = field(default_factory=dict)
     fmi_calls: list[str] = field(default_factory=list)
     terminated_by: str | None = None
