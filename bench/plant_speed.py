@@ -6,7 +6,8 @@
    Cholesky, eq. (14)) called in a C loop through ctypes (library compiled with -O2 in a temp
    dir); the numpy reference ``robotfmu.dynamics.forward_dynamics`` for comparison.
 2. A 10 s standalone run of the plant FMU (``fmpy.simulate_fmu``, constant voltages,
-   communication step 0.01 s, rtol 1e-8 (the FMU default) and 1e-10), FMI 3.0 and FMI 2.0.
+   communication step 0.01 s, rtol 1e-8 (the FMU default) and 1e-10, atol = rtol/100), FMI 3.0
+   and FMI 2.0; and the same 10 s run of the C integrator alone (ctypes), with its step counts.
 Run by hand, not in CI.
 """
 
@@ -28,6 +29,9 @@ from _robot_clib import build_clib, params_from_description  # noqa: E402
 from robotfmu import dynamics  # noqa: E402
 from robotfmu.description import load_robot  # noqa: E402
 
+# constant voltages of the 10 s runs [V] (the same as tests/test_plant_fmu.py)
+V_RUN = {"puma560": [2.0, -5.0, 3.0, 1.0, -1.0, 0.5], "planar2": [3.0, -2.0]}
+
 
 def bench_rhs(robot_name: str, count: int, repeat: int) -> None:
     robot = load_robot(robot_name)
@@ -43,8 +47,23 @@ def bench_rhs(robot_name: str, count: int, repeat: int) -> None:
             t0 = time.perf_counter()
             lib.fd_loop(p, q, qd, u, count)
             best = min(best, (time.perf_counter() - t0) / count)
+        t_c = best
         print(f"C rb_forward_dynamics ({robot_name}, n = {robot.n}): {best * 1e6:.3f} us per call "
               f"(best of {repeat} x {count})")  # fmt: skip
+        # the FMU's integration alone: the same C dynamics + DOPRI5, 1000 steps of 0.01 s
+        Vrun = np.array(V_RUN.get(robot_name, [1.0] * robot.n))
+        q0 = robot.pose("qn") if "qn" in robot.poses else np.zeros(robot.n)
+        x0 = np.concatenate([q0, np.zeros(robot.n)])
+        for rtol in (1e-8, 1e-10):
+            atol = rtol * 1e-2
+            best = np.inf
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                _, stats = lib.simulate(p, x0, Vrun, 10.0, 1000, rtol=rtol, atol=atol, h_max=0.01)
+                best = min(best, time.perf_counter() - t0)
+            print(f"C DOPRI5 10 s run (1000 communication steps, rtol {rtol:g}, atol {atol:g}, "
+                  f"h_max 0.01): {best * 1e3:.1f} ms, {stats[0]} steps, {stats[1]} rejected, "
+                  f"{stats[2]} RHS calls")  # fmt: skip
         V = u / robot.input_gain
         k = 200
         t0 = time.perf_counter()
@@ -52,23 +71,26 @@ def bench_rhs(robot_name: str, count: int, repeat: int) -> None:
             dynamics.forward_dynamics(robot, q, qd, V, saturate=False)
         t_np = (time.perf_counter() - t0) / k
         print(f"numpy robotfmu.dynamics.forward_dynamics: {t_np * 1e6:.1f} us per call "
-              f"({t_np / best:.0f}x the C call)")  # fmt: skip
+              f"({t_np / t_c:.0f}x the C call)")  # fmt: skip
 
 
 def bench_fmu(robot_name: str, repeat: int) -> None:
     import fmpy
 
-    from robotfmu.builder import build_fmu  # the package's builder (engineer C)
+    from robotfmu.builder import build_fmus  # the package's builder
 
     robot = load_robot(robot_name)
-    V = {"puma560": [2.0, -5.0, 3.0, 1.0, -1.0, 0.5], "planar2": [3.0, -2.0]}.get(
-        robot_name, [1.0] * robot.n
-    )
+    V = V_RUN.get(robot_name, [1.0] * robot.n)
     with tempfile.TemporaryDirectory() as tmp:
         for version in (3, 2):
-            fmu = build_fmu("plant", robot=robot_name, fmi_version=version, out_dir=Path(tmp))
+            (fmu,) = build_fmus(
+                robot_name, fmi_versions=(str(version),), which=("plant",), out_dir=Path(tmp)
+            )
             for rtol in (1e-8, 1e-10):
                 start = {f"V{j + 1}": v for j, v in enumerate(V)} | {"rtol": rtol}
+                if "qn" in robot.poses:
+                    start |= {f"q_start{j + 1}": v for j, v in enumerate(robot.pose("qn"))}
+                start |= {"atol": rtol * 1e-2}
                 best = np.inf
                 for _ in range(repeat):
                     t0 = time.perf_counter()
@@ -76,9 +98,9 @@ def bench_fmu(robot_name: str, repeat: int) -> None:
                         str(fmu), stop_time=10.0, output_interval=0.01, start_values=start
                     )
                     best = min(best, time.perf_counter() - t0)
-                print(f"FMI {version} plant ({robot_name}), 10 s, 1000 doSteps of 0.01 s, "
-                      f"rtol {rtol:g}: {best * 1e3:.1f} ms wall (best of {repeat}, incl. fmpy "
-                      f"load/instantiate)")  # fmt: skip
+                print(f"FMI {version} plant ({robot_name}), fmpy.simulate_fmu 10 s, 1000 "
+                      f"doSteps of 0.01 s, rtol {rtol:g}: {best * 1e3:.1f} ms wall (best of "
+                      f"{repeat}, incl. fmpy load/instantiate)")  # fmt: skip
 
 
 def main() -> None:
