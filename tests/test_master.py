@@ -557,3 +557,20 @@ def test_fmu_error_at_a_later_tick(clocked_test_fmu_paths, version):
     assert (e.instance, e.function, e.time) == ("dst", fn, 0.01)
     assert any("u = 13: unlucky input refused by the model" in line for line in e.log)
     assert "tick k = 1" in str(e) and "unlucky input refused" in str(e)
+
+
+def test_swapped_controller_by_name_map(project_fmus, clocked_test_fmu_paths):
+    """Any FMU with other names replaces the controller through name maps, no code change:
+    the clocked test model closes the loop on joint 2 (V2 = y, u = q2)."""
+    (plant,) = _need(project_fmus, ("plant", 3))
+    sim = CoSimulation(step_size=T_S, stop_time=0.2)
+    sim.add_fmu("plant", plant, start_values={f"V{j}": 0.0 for j in (1, 3, 4, 5, 6)})
+    sim.add_fmu("other", clocked_test_fmu_paths[3], start_values={"T_s": T_S})
+    assert sim.connect_by_name("plant", "other", name_map={"q2": "u"}) == [("plant.q2", "other.u")]
+    assert sim.connect_by_name("other", "plant", name_map={"y": "V2"}) == [("other.y", "plant.V2")]
+    r = sim.run(record=["plant.q2", "plant.V2", "other.u", "other.y"], strict=True)
+    q2 = r["plant.q2"]
+    np.testing.assert_array_equal(r["other.u"], q2)  # u_k = q2(t_k), same tick
+    np.testing.assert_array_equal(r["other.y"], np.cumsum(q2))  # y_k = u_k + sum_{i<k} u_i
+    np.testing.assert_array_equal(r["plant.V2"], r["other.y"])  # passed on before doStep
+    assert np.ptp(q2) > 1e-3 and r.clock_ticks == {"other.sample": 21}
