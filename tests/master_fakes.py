@@ -65,7 +65,7 @@ SAMPLER3 = """<?xml version="1.0" encoding="UTF-8"?>
     <Float64 name="gain" valueReference="3" causality="parameter" variability="fixed" start="1"/>
     <Int32 name="count" valueReference="4" causality="output" variability="discrete"/>
     <Clock name="tick" valueReference="10" causality="input" intervalVariability="fixed"
-           intervalDecimal="INTERVAL"/>
+           intervalDecimal="INTERVAL" SHIFT/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="2" dependencies="1"/>
@@ -75,13 +75,18 @@ SAMPLER3 = """<?xml version="1.0" encoding="UTF-8"?>
 """
 
 
-def write_fakes(folder: Path, interval: float = 0.02) -> dict[str, Path]:
+def write_fakes(folder: Path, interval: float = 0.02, shift: float = 0.0) -> dict[str, Path]:
     """Write the fake FMUs' modelDescription.xml into folder/<name>/ and return the paths."""
     paths = {}
     for name, xml in [
         ("integrator", INTEGRATOR3),
         ("integrator2", INTEGRATOR2),
-        ("sampler", SAMPLER3.replace("INTERVAL", repr(interval))),
+        (
+            "sampler",
+            SAMPLER3.replace("INTERVAL", repr(interval)).replace(
+                "SHIFT", f'shiftDecimal="{shift!r}"' if shift else ""
+            ),
+        ),
     ]:
         d = folder / name
         d.mkdir(parents=True, exist_ok=True)

@@ -263,6 +263,16 @@ def test_clock_interval_override_and_errors(fakes):
         _loop(fakes, clock_intervals={"tik": 0.03})
 
 
+def test_clock_shift(tmp_path, monkeypatch):
+    """shiftDecimal = T_s: ticks at k = 1, 3, 5, ...; v holds its start (0) until then."""
+    monkeypatch.setattr(cosim_module, "FMU3Slave", fake_factory)
+    paths = write_fakes(tmp_path, interval=0.02, shift=0.01)
+    res = _loop(paths, w=0.0).run(strict=True)
+    assert res.clock_ticks == {"ctrl.tick": 5}
+    assert res["ctrl.v"][0] == 0.0 and res["ctrl.v"][1] == -2.0 and res["ctrl.v"][2] == -2.0
+    np.testing.assert_array_equal(res["plant.x"][:2], [1.0, 1.0])  # u = 0 over [0, T_s]
+
+
 def test_missing_names_list_closest(fakes):
     sim = CoSimulation(step_size=0.01, stop_time=0.1)
     sim.add_fmu("plant", fakes["integrator"])

@@ -898,6 +898,18 @@ class CoSimulation:
         store: dict[tuple[str, str], Any] = {}
         src_of = {(df, dv): (sf, sv) for sf, sv, df, dv in self._connections}
         fired: set[tuple[str, str]] = set()  # (fmu, clock) ticked at this k
+        # clocked variables hold their XML start (else 0) until their clock first ticks
+        for inst in insts.values():
+            md_vars = {v.name: v for v in inst.spec.md.modelVariables}
+            for var in inst.spec.variables.values():
+                if var.clock is not None and var.scalar and var.conv is not str:
+                    start = md_vars[var.name].start
+                    try:
+                        store[(inst.name, var.name)] = var.conv(
+                            float(start) if start not in (None, "") else 0
+                        )
+                    except (TypeError, ValueError):
+                        store[(inst.name, var.name)] = var.conv(0)
         clock_ticks = {f"{i.name}.{c}": 0 for i in insts.values() for c in i.spec.clocks}
 
         def groups(inst: _Instance, names: Iterable[str], setter: bool):
@@ -1008,7 +1020,7 @@ class CoSimulation:
                     val = store.get(key)
                     if val is None and key in src_of:
                         val = store.get(src_of[key])
-                    arr[i_rec] = np.nan if val is None else val
+                    arr[i_rec] = (np.nan if arr.dtype.kind == "f" else 0) if val is None else val
                 i_rec += 1
             if step_callback is not None and step_callback(k, t) is False:
                 terminated_by = f"step_callback at t = {t} s"
