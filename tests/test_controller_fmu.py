@@ -703,3 +703,135 @@ def test_fmu_state_round_trip(fmus, version):
         c.free()
     assert np.array_equal(a, b) and np.array_equal(a, d)
     assert np.max(np.abs(a[:, :N])) > 0.0
+
+
+# -- cross-checks: the monolithic reference controller, the plant FMU, another robot -------------
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"method": 0},
+        {"method": 1},
+        {"method": 2},
+        {"method": 3},
+        {"method": 2, "delay": 1, "velocity_source": 1},
+        {"law": 1, "pid_Kp": 800.0, "pid_Ki": 1500.0, "pid_Kd": 25.0},
+    ],
+)
+def test_equals_monolithic_reference_controller(fmus, params):
+    """The FMU equals robotfmu.sampled.DiscreteController (the numpy controller the co-simulation
+    is checked against) tick for tick on the same measurement sequence."""
+    from robotfmu.sampled import ControllerConfig, DiscreteController
+
+    cfg = ControllerConfig(
+        law=("fl", "pid")[params.get("law", 0)],
+        kd=math.sqrt(2000.0),
+        method=METHODS[params.get("method", 2)],
+        velocity=("difference", "measured")[params.get("velocity_source", 0)],
+        delay=params.get("delay", 0),
+        pid_kp=params.get("pid_Kp", 0.0),
+        pid_ki=params.get("pid_Ki", 0.0),
+        pid_kd=params.get("pid_Kd", 0.0),
+    )
+    ref = DiscreteController(cfg, PUMA, TS)
+    got = run_sequence(fmus, 3, True, n_ticks=40, params=params)
+    for k in range(40):
+        q = synthetic_q(k)
+        out = ref.tick(k * TS, q, 0.5 * q)
+        scale = max(1.0, np.max(np.abs(out["V_computed"])))
+        assert np.max(np.abs(got[k, :N] - out["V"])) < 1e-11 * scale, k
+        np.testing.assert_allclose(got[k, N : 2 * N], out["e"], rtol=1e-13, atol=1e-15)
+
+
+def closed_loop_on_plant(controller_paths, plant_paths, params, t_end=3.0):
+    """Controller FMU (clock-driven, FMI 3) + plant FMU (FMI 3) with fmpy's low-level API, ZOH
+    every T_s. Returns (max |e| per joint, peak |V| per joint)."""
+    ctrl = Ctrl(
+        (read_model_description(controller_paths[3]), extract(controller_paths[3])),
+        3,
+        event_mode=True,
+        params=params,
+    )
+    md = read_model_description(plant_paths[3])
+    plant = FMU3Slave(
+        guid=md.guid,
+        unzipDirectory=extract(plant_paths[3]),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="plant",
+    )
+    pv = {v.name: v.valueReference for v in md.modelVariables}
+    try:
+        plant.instantiate()
+        plant.enterInitializationMode(startTime=0.0)
+        plant.exitInitializationMode()
+        meas = [pv[f"q{j + 1}"] for j in range(N)] + [pv[f"qd{j + 1}"] for j in range(N)]
+        e_max, v_max = np.zeros(N), np.zeros(N)
+        for k in range(round(t_end / TS) + 1):
+            y = np.array(plant.getFloat64(meas))
+            out = ctrl.tick(q_inputs(y[:N], y[N:]), V_OUT + [f"e{j + 1}" for j in range(N)])
+            e_max = np.maximum(e_max, np.abs(out[N:]))
+            v_max = np.maximum(v_max, np.abs(out[:N]))
+            plant.setFloat64([pv[f"V{j + 1}"] for j in range(N)], list(out[:N]))
+            plant.doStep(k * TS, TS)
+    finally:
+        plant.terminate()
+        plant.freeInstance()
+        ctrl.free()
+    return e_max, v_max
+
+
+def test_default_method_tracks_on_plant_fmu_where_tustin_fails(
+    controller_fmu_paths, plant_fmu_paths
+):
+    """Why backward difference is the default: on the plant FMU (full back-EMF), the paper's
+    trajectory (0 -> 1 rad in 2 s), T_s = 0.01, it tracks every joint within 2e-3 rad without
+    reaching the 40 V limit; the paper's Tustin C(z) saturates joints 1-3 and errs > 0.05 rad."""
+    e_bd, v_bd = closed_loop_on_plant(controller_fmu_paths, plant_fmu_paths, {})
+    e_tu, v_tu = closed_loop_on_plant(controller_fmu_paths, plant_fmu_paths, {"method": 0})
+    assert np.all(e_bd < 2e-3) and np.all(v_bd < 30.0), (e_bd, v_bd)
+    assert np.all(v_tu[:3] == 40.0) and np.max(e_tu) > 0.05, (e_tu, v_tu)
+
+
+def test_planar2_controller(built_fmus):
+    """The same sources build a 2-joint controller (planar2); its law equals the numpy model."""
+    paths = built_fmus("planar2")
+    robot = load_robot("planar2")
+    fmu = (read_model_description(paths[("controller", 2)]), extract(paths[("controller", 2)]))
+    c = Ctrl(
+        fmu, 2, params={"velocity_source": 1, "reference_source": 1, "V_max1": 1e9, "V_max2": 1e9}
+    )
+    q, qd = np.array([0.3, -0.7]), np.array([0.5, 1.5])
+    q_ref, qdd_ref = np.array([0.31, -0.68]), np.array([2.0, -3.0])
+    try:
+        c.set(
+            q1=q[0],
+            q2=q[1],
+            qd1=qd[0],
+            qd2=qd[1],
+            q_ref_in1=q_ref[0],
+            q_ref_in2=q_ref[1],
+            qdd_ref_in1=qdd_ref[0],
+            qdd_ref_in2=qdd_ref[1],
+        )
+        V, v = c.get(["V1", "V2"]), c.get(["v1", "v2"])
+    finally:
+        c.free()
+    b0 = pd_coefficients(1000.0, math.sqrt(2000.0), TS, "backward")[0]
+    np.testing.assert_allclose(v, qdd_ref + b0 * (q_ref - q), rtol=1e-14)
+    np.testing.assert_allclose(V, dynamics.inverse_dynamics_voltage(robot, q, qd, v), rtol=1e-12)
+
+
+def test_default_method_is_the_one_the_design_check_finds_stable(fmus):
+    """The FMU's default discretization (the table's DEFAULTS) is stable on every joint in the
+    design toolkit's sampled-data check of the default plant at T_s = 0.01; Tustin is not."""
+    from robotfmu.builder.controller_table import DEFAULTS
+    from robotfmu.design import sampled_data_check
+
+    check = sampled_data_check(PUMA, 1000.0, math.sqrt(2000.0), TS, n_poses=20, ts_grid=[TS])
+    default = METHODS[DEFAULTS["method"]]
+    assert default == "backward"
+    assert all(j.verdict[default] == "stable" for j in check.joints)
+    assert all(j.verdict["tustin"] == "unstable" for j in check.joints)
+    radius = {m: max(j.max_abs_z[m] for j in check.joints) for m in METHODS}
+    assert radius[default] == min(radius.values()) < 0.9  # the most stability margin
+    var = {v.name: v for v in fmus[3][0].modelVariables}
+    assert int(var["method"].start) == DEFAULTS["method"]

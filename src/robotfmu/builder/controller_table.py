@@ -24,11 +24,12 @@ Parameters and defaults
 - ``delay`` = 0 (0 or 1 sample), ``law`` = 0 (0 feedback linearization, 1 PID baseline),
   ``velocity_source`` = 0 (0 backward difference of the sampled q, 1 the measured ``qd`` input),
   ``reference_source`` = 0 (0 internal quintic, 1 the inputs ``q_ref_in qd_ref_in qdd_ref_in``).
-- ``pid_Kp`` = 20000 N.m/rad, ``pid_Ki`` = 20000 N.m/(rad.s), ``pid_Kd`` = 600 N.m.s/rad: the
-  baseline's link-side gains, turned into volts by the nominal diag(R / (G Km)) (the arm model
-  D^, h^ is not used). Torque gains, not voltage gains: G < 0 on PUMA joints 1 and 3, so one
-  positive voltage gain for every joint would be positive feedback there. Same semantics and
-  defaults as :class:`robotfmu.sampled.ControllerConfig`.
+- ``pid_Kp`` = 1000 N.m/rad, ``pid_Ki`` = 2000 N.m/(rad.s), ``pid_Kd`` = 30 N.m.s/rad: the
+  baseline's link-side gains, the same for every joint (about the highest that keep the light
+  wrist joints stable at T_s = 0.01), turned into volts by the nominal diag(R / (G Km)); the arm
+  model D^, h^ is not used. Torque gains, not voltage gains: G < 0 on PUMA joints 1 and 3, so
+  one positive voltage gain for every joint would be positive feedback there. Same semantics
+  and defaults as :class:`robotfmu.sampled.ControllerConfig`.
 - ``ref_start{j}`` = 0, ``ref_goal{j}`` = 1 rad, ``ref_t0{j}`` = 0 s, ``ref_duration{j}`` = 2 s:
   the internal rest-to-rest quintic per joint, held at the goal after the end.
 - the nominal model: every robot-description parameter (``dh_d{j}`` ... ``V_max{j}``, gravity,
@@ -41,13 +42,17 @@ Both Tustin variants put the pole of C(z) at z = -1, cancelling the ZOH plant's 
 the paper's idealized loop q'' = v (eq. 27-32) hides the resulting mode on the unit circle. On
 the motor-driven arm the controller must also cancel the electrical damping
 b = G^2 (Bm + Km Kb / R) (about 288 N.m.s/rad on joint 2) from a sampled velocity estimate, and
-that imperfect cancellation pushes the z = -1 mode outside the unit circle. The design
-toolkit's sampled-data check (:mod:`robotfmu.design`) finds Tustin unstable and backward
-difference stable on the default PUMA 560 at T_s = 0.01, and the monolithic sampled-data
-simulation agrees (``robotfmu.sampled.simulate_sampled``, default trajectory, 3 s): Tustin
-saturates joints 1-3 at 40 V with a maximum tracking error of 0.091 rad (joint 3), backward
-difference tracks every joint within 1.3e-3 rad at 26 V peak without saturating. Matched
-pole-zero (pole at z = 0) behaves like backward difference.
+that imperfect cancellation pushes the z = -1 mode outside the unit circle. Evidence:
+
+- the design toolkit's sampled-data check (``robotfmu.design.sampled_data_check(robot, 1000,
+  sqrt(2000), 0.01)``, D_jj over 100 poses): max |z| per joint 1-6 is 1.040 1.063 1.065 1.021
+  1.022 1.020 for Tustin (unstable; prewarp alike), 0.821 0.862 0.866 0.771 0.773 0.768 for
+  backward difference, 0.848 0.880 0.884 0.812 0.813 0.810 for matched pole-zero (both stable;
+  backward has the most margin);
+- the closed loop of this FMU on the plant FMU (tests/test_controller_fmu.py, default
+  trajectory, 3 s, T_s = 0.01): backward difference tracks within 1.23e-3 rad (joint 2) at
+  26.0 V peak, never saturating; Tustin saturates joints 1-3 at 40 V and errs 0.091 rad
+  (joint 3); the monolithic simulation ``robotfmu.sampled.simulate_sampled`` gives the same.
 """
 
 from __future__ import annotations
@@ -81,9 +86,9 @@ DEFAULTS = {
     "prewarp_omega": 20.0,
     "delay": 0,
     "law": 0,
-    "pid_Kp": 20000.0,
-    "pid_Ki": 20000.0,
-    "pid_Kd": 600.0,
+    "pid_Kp": 1000.0,
+    "pid_Ki": 2000.0,
+    "pid_Kd": 30.0,
     "velocity_source": 0,
     "reference_source": 0,
 }
