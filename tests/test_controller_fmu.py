@@ -835,3 +835,52 @@ def test_default_method_is_the_one_the_design_check_finds_stable(fmus):
     assert radius[default] == min(radius.values()) < 0.9  # the most stability margin
     var = {v.name: v for v in fmus[3][0].modelVariables}
     assert int(var["method"].start) == DEFAULTS["method"]
+
+
+def test_sample_period_parameter_drives_internal_sampling(fmus):
+    """Ts = 0.005 set as a parameter (FMI 2, internal sampling): doStep(0, 0.01) samples at 0 and
+    0.005, and 0.01 is the third tick, as the PID integral I = 3 e T_s shows."""
+    kp, ki = 100.0, 1000.0
+    params = {"Ts": 0.005, "law": 1, "pid_Kp": kp, "pid_Ki": ki, "pid_Kd": 0.0}
+    params.update({"reference_source": 1, **BIG_V})
+    c = make(fmus, 2, params=params)
+    try:
+        c.set(**q_inputs(-0.01 * np.ones(N)))  # e = 0.01 rad, held
+        c.fmu.doStep(0.0, 0.01)
+        V = c.get(V_OUT)
+        assert c.get(["Ts"])[0] == 0.005
+    finally:
+        c.free()
+    e = 0.01
+    expected = (
+        (kp * e + ki * 3 * e * 0.005) * PUMA.resistance / (PUMA.gear_ratio * PUMA.torque_constant)
+    )
+    np.testing.assert_allclose(V, expected, rtol=1e-13)
+
+
+def test_tunable_gain_change_between_ticks(fmus):
+    """Kp and Kd are tunable: set in Step Mode between ticks, the next tick's C(z) uses them."""
+    c = make(fmus, 3, event_mode=True, params={"reference_source": 1})
+    try:
+        first = c.tick(q_inputs(-np.ones(N)), ["v1"])[0]
+        c.set(Kp=500.0, Kd=20.0)  # Step Mode, clock inactive: parameters are not clocked
+        second = c.tick(q_inputs(-np.ones(N)), ["v1"])[0]
+    finally:
+        c.free()
+    b0, b1, _ = pd_coefficients(1000.0, math.sqrt(2000.0), TS, "backward")
+    assert first == b0
+    n0, n1, _ = pd_coefficients(500.0, 20.0, TS, "backward")
+    assert second == pytest.approx(n0 + n1, rel=1e-14)  # w_1 = b0' e_1 + b1' e_0, a1 = 0
+
+
+def test_reset_returns_to_start_values(fmus):
+    """fmi3Reset: the same run again after reset and re-initialization, bit for bit."""
+    c = make(fmus, 3, event_mode=True, params={"delay": 1, "method": 0})
+    try:
+        a = np.array([c.tick(q_inputs(synthetic_q(k)), ALL_OUT) for k in range(20)])
+        c.fmu.reset()
+        c.initialize({"delay": 1, "method": 0})
+        b = np.array([c.tick(q_inputs(synthetic_q(k)), ALL_OUT) for k in range(20)])
+    finally:
+        c.free()
+    assert np.array_equal(a, b)
