@@ -404,3 +404,63 @@ def test_bad_parameter_values_are_refused_with_a_message(fmus, tmp_path, name, v
         p.set(name, value)
     assert any(name in m and f"{value:g}" in m for m in p.log), p.log
     p.close()
+
+
+# -- Coulomb friction, tunable voltage limit, integrator failure ---------------------------------
+def test_coulomb_friction_matches_numpy(fmus):
+    """coulomb_friction = true: motor-side Tc+ / Tc- (times G at the link) as in the numpy model.
+    Voltages strong enough that no joint sticks (a sticking joint is a sliding mode that an
+    explicit integrator cannot resolve: see the report)."""
+    robot = load_robot("puma560")
+    V = np.array([10.0, -10.0, 10.0, 5.0, -5.0, 5.0])
+    q0 = robot.pose("qn")
+    start = start_values(robot, V, q0, rtol=1e-10, atol=1e-12, coulomb_friction=True)
+    t, out = simulate(fmus[("puma560", 3)], 6, start, stop_time=1.0)
+    x0 = np.concatenate([q0, np.zeros(6)])
+    _, x_ref = dyn.simulate(robot, (0, 1.0), x0, V, rtol=1e-10, atol=1e-10, t_eval=t, coulomb=True)
+    np.testing.assert_allclose(out["q"], x_ref[:, :6], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(out["qd"], x_ref[:, 6:], rtol=0, atol=1e-7)
+    _, x_free = dyn.simulate(robot, (0, 1.0), x0, V, rtol=1e-8, atol=1e-8, t_eval=t)
+    assert np.abs(x_free[:, :6] - out["q"]).max() > 0.1  # the friction is really in there
+
+
+@pytest.mark.parametrize("version", [3, 2])
+def test_voltage_limit_is_tunable_during_the_run(fmus, tmp_path, version):
+    """V_max is tunable: lowered to 10 V mid-run, a 40 V command then acts exactly as 10 V."""
+    results = []
+    for v2 in (40.0, 10.0):
+        p = Plant(fmus[("puma560", version)], tmp_path / f"t{v2:g}")
+        p.initialize()
+        p.set("V2", 25.0)
+        for k in range(10):
+            p.step(k * DT, DT)
+        p.set("V_max2", 10.0)
+        p.set("V2", v2)
+        rows = []
+        for k in range(10, 30):
+            p.step(k * DT, DT)
+            rows.append(p.get(names("q", 6) + names("qd", 6) + names("i", 6)))
+        results.append(np.array(rows))
+        p.close()
+    np.testing.assert_array_equal(results[0], results[1])
+    robot = load_robot("puma560")
+    G, Km, Kb, R = motor(robot)
+    i2, qd2 = results[0][-1, 13], results[0][-1, 7]
+    assert i2 == pytest.approx((10.0 - Kb[1] * G[1] * qd2) / R[1], rel=1e-12)
+
+
+def test_integrator_failure_is_an_error_with_time_and_reason(fmus, tmp_path):
+    """A (nearly) massless planar2 arm with its strong back-EMF damping is so stiff that the
+    explicit integrator would need ~1e9 steps per communication step: doStep fails with an
+    error naming the time and the reason, the instance goes to Error mode, nothing crashes."""
+    tiny = {f"{f}{j}": 1e-12 for f in ("Jm", "Ixx", "Iyy", "Izz") for j in (1, 2)}
+    p = Plant(fmus[("planar2", 3)], tmp_path / "f", tiny | {"m1": 1e-9, "m2": 1e-9})
+    p.initialize()
+    with pytest.raises(fmpy.fmi1.FMICallException):
+        p.step(0.0, DT)
+    msg = " ".join(p.log)
+    assert "doStep [0, 0.01]: integration failed at t = " in msg
+    assert "too many internal steps" in msg and "h_max = 0.01" in msg
+    with pytest.raises(fmpy.fmi1.FMICallException):  # Error mode: no further stepping
+        p.step(0.0, DT)
+    p.close()

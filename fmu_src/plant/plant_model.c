@@ -231,9 +231,15 @@ Status model_do_step(Instance *inst, double t, double h)
                           t_reached, j + 1, j + 1, md->x[j]);
         } else {
             fmu_log_error(inst, "doStep [%.17g, %.17g]: integration failed at t = %.17g: %s "
-                          "(rtol = %g, atol = %g, h_max = %g, last step size %g)", t, t + h,
-                          t_reached, dp5_status_string(rc), md->ode_opt.rtol, md->ode_opt.atol,
-                          md->ode_opt.h_max, md->ode.h);
+                          "(rtol = %g, atol = %g, h_max = %g, last step size %g s, %ld steps allowed)%s",
+                          t, t + h, t_reached, dp5_status_string(rc), md->ode_opt.rtol,
+                          md->ode_opt.atol, md->ode_opt.h_max, md->ode.h_last,
+                          md->ode_opt.max_steps,
+                          md->p.coulomb_friction
+                              ? "; coulomb_friction = true: a joint sticking at zero velocity "
+                                "switches the friction sign at every step (try "
+                                "coulomb_friction = false)"
+                              : "");
         }
         return ST_ERROR;
     }

@@ -36,6 +36,7 @@ void dp5_reset(Dp5State *s)
 {
     s->h = 0.0;
     s->err_old = 1e-4;
+    s->h_last = 0.0;
     s->n_accepted = 0;
     s->n_rejected = 0;
     s->n_rhs = 0;
@@ -146,6 +147,7 @@ Dp5Status dp5_integrate(dp5_rhs f, void *ctx, int n, double t0, double t_end, do
             return last_nonfinite ? DP5_ERR_NONFINITE : DP5_ERR_STEP_UNDERFLOW;
         }
         const double hh = h_try;
+        s->h_last = hh;
         int i;
         for (i = 0; i < n; i++) w->xs[i] = x[i] + hh * A21 * k1[i];
         if (f(t + C2 * hh, w->xs, k2, ctx)) goto rhs_fail;

@@ -31,6 +31,7 @@ typedef struct {
 typedef struct {
     double h;       /* step size to try next; <= 0: choose an initial step automatically */
     double err_old; /* PI controller memory (error of the last accepted step) */
+    double h_last;  /* diagnostic: the step size last attempted */
     /* statistics, cumulative */
     long n_accepted, n_rejected, n_rhs;
 } Dp5State;
