@@ -884,3 +884,17 @@ def test_reset_returns_to_start_values(fmus):
     finally:
         c.free()
     assert np.array_equal(a, b)
+
+
+def test_refused_tunable_change_keeps_the_instance_running(fmus):
+    """A tunable value the law cannot use (Kd = 0 with matched pole-zero) is refused at the set,
+    with a message, and the run goes on with the old value."""
+    c = make(fmus, 3, event_mode=True, params={"method": 3, "reference_source": 1})
+    try:
+        first = c.tick(q_inputs(-np.ones(N)), ["v1"])[0]
+        expect_error(c, lambda: c.set(Kd=0.0), "Kd = 0", "matched")
+        second = c.tick(q_inputs(-np.ones(N)), ["v1"])[0]
+    finally:
+        c.free()
+    b0, b1, _ = pd_coefficients(1000.0, math.sqrt(2000.0), TS, "matched")
+    assert first == pytest.approx(b0, rel=1e-15) and second == pytest.approx(b0 + b1, rel=1e-13)

@@ -157,6 +157,12 @@ Status model_check_value(Instance *inst, int vr, double value)
         fmu_log_error(inst, "%s = %g: a gain must be >= 0", name, value);
         return ST_ERROR;
     }
+    if ((vr == VR_Kp || vr == VR_Kd) && (int)fmu_state(inst)->values[VR_method] == PD_MATCHED
+        && !(value > 0.0)) {
+        fmu_log_error(inst, "%s = %g: the matched pole-zero method (method = 3) needs Kp > 0 and "
+                      "Kd > 0", name, value);
+        return ST_ERROR;
+    }
     if (vr == VR_prewarp_omega && !(value > 0.0)) {
         fmu_log_error(inst, "%s = %g: the prewarping frequency must be > 0 rad/s", name, value);
         return ST_ERROR;
