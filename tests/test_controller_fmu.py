@@ -898,3 +898,27 @@ def test_refused_tunable_change_keeps_the_instance_running(fmus):
         c.free()
     b0, b1, _ = pd_coefficients(1000.0, math.sqrt(2000.0), TS, "matched")
     assert first == pytest.approx(b0, rel=1e-15) and second == pytest.approx(b0 + b1, rel=1e-13)
+
+
+def test_rebuilt_source_fmu_gives_same_results(controller_fmu_paths, fmus, tmp_path):
+    """The FMI 3 controller rebuilt from its sources/ by fmpy compile (CMake) runs the same."""
+    import shutil
+    import zipfile
+
+    from fmpy.build import build_platform_binary
+    from fmpy.util import create_zip_archive
+
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake not installed: fmpy compile needs it")
+    unzip = tmp_path / "unzipped"
+    with zipfile.ZipFile(controller_fmu_paths[3]) as zf:
+        zf.extractall(unzip)
+    shutil.rmtree(unzip / "binaries")  # the rebuilt binary must come from sources/ alone
+    (tmp_path / "build").mkdir()
+    build_platform_binary(unzip, build_dir=tmp_path / "build")
+    rebuilt = tmp_path / "rebuilt.fmu"
+    create_zip_archive(rebuilt, unzip)
+    again = {3: (read_model_description(str(rebuilt)), extract(str(rebuilt)))}
+    a = run_sequence(fmus, 3, True, n_ticks=30, params={"method": 0})
+    b = run_sequence(again, 3, True, n_ticks=30, params={"method": 0})
+    np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
