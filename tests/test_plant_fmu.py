@@ -29,14 +29,19 @@ Q0_TEST = {"puma560": "qn", "planar2": "qz"}
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> dict[tuple[str, int], Path]:
-    """Plant FMUs {(robot, fmi version): path}, built once for this module."""
+def fmus(request, tmp_path_factory) -> dict[tuple[str, int], Path]:
+    """Plant FMUs {(robot, fmi version): path}: the session's shared builds (conftest's
+    ``built_fmus``), or built here if that fixture is not there."""
+    robots = ("puma560", "planar2")
+    try:
+        cache = request.getfixturevalue("built_fmus")
+    except pytest.FixtureLookupError:
+        cache = None
+    if cache is not None:
+        return {(r, v): Path(p) for r in robots for v, p in cache.kind(r, "plant").items()}
     out = tmp_path_factory.mktemp("plant_fmus")
-    paths = {}
-    for robot in ("puma560", "planar2"):
-        for p in build_fmus(robot, which=("plant",), out_dir=out):
-            paths[(robot, int(p.stem[-1]))] = p
-    return paths
+    built = [p for r in robots for p in build_fmus(r, which=("plant",), out_dir=out)]
+    return {(p.stem.split("_plant")[0], int(p.stem[-1])): p for p in built}
 
 
 def names(prefix: str, n: int) -> list[str]:
