@@ -107,6 +107,7 @@ void fmu_log(Instance *inst, Status status, const char *category, const char *fm
 
 /* Accessors for model files. */
 InstanceState *fmu_state(Instance *inst);
+const InstanceState *fmu_cstate(const Instance *inst); /* read-only, e.g. in model_sample_period */
 bool fmu_event_mode_used(const Instance *inst); /* FMI 3 eventModeUsed; false for FMI 2 */
 
 /* ---- implemented by each model file -------------------------------------------------------- */

@@ -55,6 +55,8 @@
 /* ---- accessors ---------------------------------------------------------------------------- */
 InstanceState *fmu_state(Instance *inst) { return &inst->s; }
 
+const InstanceState *fmu_cstate(const Instance *inst) { return &inst->s; }
+
 bool fmu_event_mode_used(const Instance *inst) { return inst->event_mode_used; }
 
 const char *fmu_mode_name(const Instance *inst, Mode mode) {
@@ -62,7 +64,7 @@ const char *fmu_mode_name(const Instance *inst, Mode mode) {
         case MODE_INSTANTIATED: return "Instantiated";
         case MODE_INITIALIZATION: return "Initialization";
         case MODE_EVENT: return "Event";
-        case MODE_STEP: return inst->fmi_version == 2 ? "Slave Initialized (step)" : "Step";
+        case MODE_STEP: return inst->fmi_version == 2 ? "Step (slaveInitialized)" : "Step";
         case MODE_TERMINATED: return "Terminated";
         case MODE_ERROR: return "Error";
     }

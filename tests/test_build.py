@@ -1,0 +1,388 @@
+"""The FMU builder (robotfmu.builder): valid modelDescription.xml for FMI 2.0 and 3.0, exactly the
+FMI entry points exported, start values equal to the robot description bit for bit, shipped
+sources that fmpy's CMake build turns into an equivalent binary, the CLI, and the wheel."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+from robotfmu.builder.cgen import c_number
+from robotfmu.builder.compile import BuildError, fmi_include_dir, fmu_filename, model_identifier
+from robotfmu.builder.plant_table import plant_table
+from robotfmu.builder.variables import Variable, check_table, families, time_variable
+from robotfmu.description import load_robot
+
+REPO = Path(__file__).resolve().parents[1]
+PUMA = load_robot("puma560")
+
+
+def fmi_function_names(version: int) -> set[str]:
+    """Every fmi<version>*TYPE in fmpy's fmi<version>FunctionTypes.h, without TYPE."""
+    text = (fmi_include_dir() / f"fmi{version}FunctionTypes.h").read_text()
+    return set(re.findall(rf"\b(fmi{version}[A-Za-z0-9]+)TYPE\b", text))
+
+
+def exported_symbols(fmu: str) -> set[str]:
+    with zipfile.ZipFile(fmu) as z:
+        so = [n for n in z.namelist() if n.startswith("binaries/") and n.endswith(".so")]
+        assert len(so) == 1, so
+        data = z.read(so[0])
+    tmp = Path(fmu).with_suffix(".so.tmp")
+    tmp.write_bytes(data)
+    try:
+        out = subprocess.run(
+            ["nm", "-D", "--defined-only", str(tmp)], capture_output=True, text=True, check=True
+        ).stdout
+    finally:
+        tmp.unlink()
+    return {line.split()[-1] for line in out.splitlines() if line.strip()}
+
+
+# ---- the variable table -------------------------------------------------------------------------
+def test_plant_table_names_and_families():
+    t = plant_table(PUMA)
+    names = [v.name for v in t]
+    assert names[0] == "time"
+    n = PUMA.n
+    for fam in (
+        "V",
+        "q",
+        "qd",
+        "i",
+        "tau",
+        "q_enc",
+        "q_start",
+        "qd_start",
+        "dh_d",
+        "dh_a",
+        "dh_alpha",
+        "dh_offset",
+        "m",
+        "rx",
+        "ry",
+        "rz",
+        "Ixx",
+        "Iyy",
+        "Izz",
+        "Ixy",
+        "Iyz",
+        "Ixz",
+        "G",
+        "Jm",
+        "Bm",
+        "Tc_pos",
+        "Tc_neg",
+        "Km",
+        "Kb",
+        "R",
+        "V_max",
+    ):
+        assert [f"{fam}{j + 1}" for j in range(n)] == [names[vr] for vr in families(t)[fam]], fam
+    for scalar in (
+        "enc_counts",
+        "rtol",
+        "atol",
+        "h_max",
+        "gravity_x",
+        "gravity_y",
+        "gravity_z",
+        "dh_modified",
+        "coulomb_friction",
+    ):
+        assert scalar in names
+    var = {v.name: v for v in t}
+    assert var["V1"].causality == "input" and var["V1"].start == 0.0
+    assert var["i3"].depends_on == tuple(f"V{j + 1}" for j in range(n))
+    assert var["q3"].depends_on == ()
+    assert var["R1"].min > 0 and var["m1"].min == 0.0 and var["Tc_neg2"].max == 0.0
+    assert var["enc_counts"].type == "Int32" and var["dh_modified"].type == "Boolean"
+
+
+def test_table_checks():
+    with pytest.raises(ValueError, match="not a valid C identifier"):
+        Variable("q-1")
+    with pytest.raises(ValueError, match="below min"):
+        Variable("R1", causality="parameter", variability="fixed", start=-1.0, min=0.0)
+    with pytest.raises(ValueError, match="appears twice"):
+        check_table([time_variable(), Variable("a", start=0.0), Variable("a", start=0.0)])
+    with pytest.raises(ValueError, match="needs a start value"):
+        check_table([time_variable(), Variable("u", causality="input")])
+    with pytest.raises(ValueError, match="first variable"):
+        check_table([Variable("u", causality="input", start=0.0)])
+
+
+def test_c_number_round_trips():
+    for x in [0.4318, -62.6111, 1e-8, 33e-6, 0.1 + 0.2, 5e-324, 1.7976931348623157e308, 0.0]:
+        assert float(c_number(x)) == x
+    assert c_number(3) == "3.0"
+
+
+def test_identifiers():
+    assert model_identifier("puma560", "plant") == "puma560_plant"
+    assert model_identifier("my-robot.v2", "plant") == "my_robot_v2_plant"
+    assert fmu_filename("puma560", "plant", "3.0") == "puma560_plant_fmi3.fmu"
+
+
+# ---- the built FMUs -----------------------------------------------------------------------------
+@pytest.mark.parametrize("version", [2, 3])
+def test_validate_fmu_reports_nothing(plant_fmu_paths, version):
+    assert validate_fmu(plant_fmu_paths[version]) == []
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_exports_exactly_the_fmi_entry_points(plant_fmu_paths, version):
+    expected = fmi_function_names(version)
+    assert len(expected) == (75 if version == 3 else 44)
+    assert exported_symbols(plant_fmu_paths[version]) == expected
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmu_layout(plant_fmu_paths, version):
+    with zipfile.ZipFile(plant_fmu_paths[version]) as z:
+        names = set(z.namelist())
+    plat = "x86_64-linux" if version == 3 else "linux64"
+    assert "modelDescription.xml" in names
+    assert f"binaries/{plat}/puma560_plant.so" in names
+    for f in ("fmu.h", "fmu_core.c", "fmu_vars.h", "fmu_vars.c", "plant_model.c"):
+        assert f"sources/{f}" in names
+    assert (f"sources/fmi{version}_api.c" in names) and (
+        f"sources/fmi{5 - version}_api.c" not in names
+    )
+    md = read_model_description(plant_fmu_paths[version])
+    assert md.coSimulation.modelIdentifier == "puma560_plant"
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    assert md.coSimulation.canHandleVariableCommunicationStepSize
+    assert md.generationTool.startswith("robotfmu ")
+    shipped = {n[len("sources/") :] for n in names if n.startswith("sources/") and n.endswith(".c")}
+    listed = set(md.buildConfigurations[0].sourceFileSets[0].sourceFiles)
+    assert listed == shipped
+    if version == 3:
+        assert "sources/buildDescription.xml" in names
+    units = {u.name: u for u in md.unitDefinitions}
+    assert units["V"].baseUnit.kg == 1 and units["V"].baseUnit.A == -1
+    assert units["V"].baseUnit.s == -3 and units["Ohm"].baseUnit.A == -2
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_start_values_equal_the_description_to_the_bit(plant_fmu_paths, version):
+    md = read_model_description(plant_fmu_paths[version])
+    var = {v.name: v for v in md.modelVariables}
+    per_joint = {
+        "dh_d": PUMA.d,
+        "dh_a": PUMA.a,
+        "dh_alpha": PUMA.alpha,
+        "dh_offset": PUMA.offset,
+        "m": PUMA.mass,
+        "rx": PUMA.com[:, 0],
+        "ry": PUMA.com[:, 1],
+        "rz": PUMA.com[:, 2],
+        "Ixx": PUMA.inertia[:, 0],
+        "Iyy": PUMA.inertia[:, 1],
+        "Izz": PUMA.inertia[:, 2],
+        "Ixy": PUMA.inertia[:, 3],
+        "Iyz": PUMA.inertia[:, 4],
+        "Ixz": PUMA.inertia[:, 5],
+        "G": PUMA.gear_ratio,
+        "Jm": PUMA.motor_inertia,
+        "Bm": PUMA.viscous_friction,
+        "Tc_pos": PUMA.coulomb_friction_pos,
+        "Tc_neg": PUMA.coulomb_friction_neg,
+        "Km": PUMA.torque_constant,
+        "Kb": PUMA.back_emf_constant,
+        "R": PUMA.resistance,
+        "V_max": PUMA.voltage_limit,
+    }
+    # the C table shipped in the same FMU
+    with zipfile.ZipFile(plant_fmu_paths[version]) as z:
+        c_table = z.read("sources/fmu_vars.c").decode()
+    c_start = {
+        m.group(1): float(m.group(2))
+        for m in re.finditer(r'\{"(\w+)", VT_\w+, CAUS_\w+, VAR_\w+, ([^,]+),', c_table)
+    }
+    for fam, values in per_joint.items():
+        for j, value in enumerate(values):
+            name = f"{fam}{j + 1}"
+            assert float(var[name].start) == value, name  # exact equality: to the bit
+            assert c_start[name] == value, name
+    for k, ax in enumerate("xyz"):
+        assert float(var[f"gravity_{ax}"].start) == PUMA.gravity[k]
+    assert var["dh_modified"].start in ("false", False)
+    assert var["dh_alpha1"].unit == "rad"
+    assert np.deg2rad(90.0) == float(var["dh_alpha1"].start)
+
+
+def test_modified_dh_robot_and_other_joint_count(built_fmus):
+    paths = built_fmus.kind("planar2", "plant")
+    planar = load_robot("planar2")
+    for v in (2, 3):
+        assert validate_fmu(paths[v]) == []
+        md = read_model_description(paths[v])
+        names = {x.name for x in md.modelVariables}
+        assert f"V{planar.n}" in names and f"V{planar.n + 1}" not in names
+    akb = load_robot("puma560_akb")
+    assert akb.modified_dh
+    t = {v.name: v for v in plant_table(akb)}
+    assert t["dh_modified"].start is True
+
+
+# ---- fmpy compile rebuilds the same thing -------------------------------------------------------
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake not installed")
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmpy_compile_rebuild_gives_same_results(plant_fmu_paths, tmp_path, version):
+    from fmpy.build import build_platform_binary
+
+    unzip = tmp_path / "fmu"
+    with zipfile.ZipFile(plant_fmu_paths[version]) as z:
+        z.extractall(unzip)
+    shutil.rmtree(unzip / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(str(unzip.resolve()), build_dir=str(tmp_path / "build"))
+    args = dict(
+        stop_time=0.3,
+        output_interval=0.01,
+        start_values={"V2": 5.0, "V3": -4.0},
+        output=["q2", "q3", "qd2", "i2", "tau3"],
+    )
+    built = simulate_fmu(plant_fmu_paths[version], **args)
+    rebuilt = simulate_fmu(str(unzip), **args)
+    for name in args["output"]:
+        np.testing.assert_array_equal(built[name], rebuilt[name])
+    assert abs(built["q2"][-1]) > 1e-3
+
+
+# ---- CLI ----------------------------------------------------------------------------------------
+def test_cli_build(tmp_path, capsys, monkeypatch):
+    """The CLI wiring (the real build is exercised by build_fmu.py below)."""
+    from robotfmu.builder import compile as comp
+    from robotfmu.cli import main
+
+    calls = []
+
+    def fake_build(**kw):
+        calls.append(kw)
+        return [Path(kw["out_dir"]) / "planar2_plant_fmi3.fmu"]
+
+    monkeypatch.setattr(comp, "build_fmus", fake_build)
+    assert (
+        main(
+            [
+                "build",
+                "--robot",
+                "planar2",
+                "--fmi-version",
+                "3",
+                "--which",
+                "plant",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
+    assert "planar2_plant_fmi3.fmu" in capsys.readouterr().out
+    assert calls == [
+        dict(robot="planar2", fmi_versions=("3.0",), which=("plant",), out_dir=str(tmp_path))
+    ]
+    main(["build", "--out", str(tmp_path)])
+    assert calls[-1]["fmi_versions"] == ("2.0", "3.0") and calls[-1]["robot"] == "puma560"
+    assert calls[-1]["which"] == ("plant", "controller")
+
+
+def test_cli_bad_robot(tmp_path, capsys):
+    from robotfmu.cli import main
+
+    assert main(["build", "--robot", "nonexistent_arm", "--out", str(tmp_path)]) == 2
+    assert "unknown robot 'nonexistent_arm'" in capsys.readouterr().err
+
+
+def test_build_fmu_py_entry(tmp_path):
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "build_fmu.py"),
+            "--robot",
+            "planar2",
+            "--fmi-version",
+            "2",
+            "--which",
+            "plant",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "planar2_plant_fmi2.fmu").is_file()
+
+
+def test_compile_error_is_reported(tmp_path):
+    from robotfmu.builder.compile import FmuSpec, build_fmu
+
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "model_data.h").write_text("typedef struct { double x; } ModelData;\n")
+    (bad / "bad_model.c").write_text('#include "fmu.h"\nint broken(void) { return }\n')
+    spec = FmuSpec(
+        kind="bad", model_dir=bad, table=lambda r: [time_variable()], shared_dirs=("fmi",)
+    )
+    with pytest.raises(BuildError, match="compiling planar2_bad.so failed"):
+        build_fmu(spec, load_robot("planar2"), "3.0", out_dir=tmp_path / "out")
+
+
+# ---- the wheel carries the C sources ------------------------------------------------------------
+@pytest.mark.skipif(
+    not os.environ.get("ROBOTFMU_TEST_WHEEL"),
+    reason="builds a wheel with pip (about 10 s): set ROBOTFMU_TEST_WHEEL=1 to run",
+)
+def test_wheel_contains_fmu_sources_and_builds_from_them(tmp_path):
+    proj = tmp_path / "proj"
+    proj.mkdir()
+    for f in ("pyproject.toml", "setup.py", "README.md"):
+        shutil.copy(REPO / f, proj / f)
+    ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", "*.so", "*.o")
+    shutil.copytree(REPO / "src", proj / "src", ignore=ignore)
+    shutil.copytree(REPO / "fmu_src", proj / "fmu_src", ignore=ignore)
+    wheels = tmp_path / "wheels"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(proj)],
+        check=True,
+        timeout=300,
+        capture_output=True,
+    )
+    (whl,) = wheels.glob("robotfmu-*.whl")
+    with zipfile.ZipFile(whl) as z:
+        names = z.namelist()
+        assert "robotfmu/_fmu_src/fmi/fmu.h" in names
+        assert "robotfmu/_fmu_src/plant/plant_model.c" in names
+        site = tmp_path / "site"
+        z.extractall(site)
+    # the installed package builds from its own copy of the sources, from anywhere
+    code = (
+        "from robotfmu.builder.compile import fmu_src_dir, build_fmus;"
+        "print(fmu_src_dir());"
+        f"print(build_fmus('planar2', ['3.0'], ['plant'], out_dir={str(tmp_path / 'd')!r}))"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(site)},
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert str(site / "robotfmu" / "_fmu_src") in proc.stdout
+    assert (tmp_path / "d" / "planar2_plant_fmi3.fmu").is_file()
