@@ -122,8 +122,11 @@ def test_ten_second_run_is_fast(fmus):
 
 
 # -- a source FMU rebuilt by fmpy compile -----------------------------------------------------
-@pytest.mark.parametrize("version", [3, 2])
-def test_rebuilt_source_fmu_gives_same_results(fmus, runs, tmp_path, version):
+def test_rebuilt_source_fmu_gives_same_results(fmus, runs, tmp_path):
+    """The FMI 3 source FMU rebuilt by fmpy's CMake project (what ``fmpy compile`` runs)
+    reproduces the full 10 s reference-checked run bit for bit (test_build.py covers both
+    versions on a short run)."""
+    version = 3
     from fmpy.build import build_platform_binary
     from fmpy.util import create_zip_archive
 
@@ -144,7 +147,7 @@ def test_rebuilt_source_fmu_gives_same_results(fmus, runs, tmp_path, version):
     t_ref, ref = runs[("puma560", version)]
     np.testing.assert_array_equal(t, t_ref)
     for fam in ref:
-        np.testing.assert_allclose(out[fam], ref[fam], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(out[fam], ref[fam])
 
 
 # -- physics: falling under gravity, braked by the back-EMF -----------------------------------
