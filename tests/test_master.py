@@ -373,7 +373,7 @@ def test_algebraic_loop_from_xml(fakes):
     sim = CoSimulation(step_size=0.01, stop_time=0.1)
     sim.add_fmu("p", fakes["integrator2"])
     sim.add_fmu("q", fakes["integrator2"])
-    sim.connect_all([("p.y", "q.u"), ("q.y", "p.u")])  # y depends on u (ModelStructure)
+    sim.connect([("p.y", "q.u"), ("q.y", "p.u")])  # y depends on u (ModelStructure)
     with pytest.raises(AlgebraicLoopError) as exc:
         sim.schedule()
     assert set(exc.value.cycle) == {"p.y", "q.u", "q.y", "p.u"}

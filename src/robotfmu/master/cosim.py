@@ -431,8 +431,18 @@ class CoSimulation:
             )
         return inst, v
 
-    def connect(self, src: str, dst: str) -> None:
-        """Connect output ``src`` ("controller.V1") to input ``dst`` ("plant.V1")."""
+    def connect(self, src: str | ConnectionsLike, dst: str | None = None) -> None:
+        """Connect output ``src`` ("controller.V1") to input ``dst`` ("plant.V1").
+
+        ``connect(pairs_or_dict)`` with one argument is :meth:`connect_all`.
+        """
+        if dst is None:
+            if isinstance(src, str):
+                raise ConfigurationError(f"connect({src!r}) needs a destination input")
+            self.connect_all(src)
+            return
+        if not isinstance(src, str):
+            raise ConfigurationError(f"connection source {src!r} must be 'instance.variable'")
         sf, sv = self._lookup(src, "output")
         df, dv = self._lookup(dst, "input")
         if sv.causality != "output":
