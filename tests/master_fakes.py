@@ -24,6 +24,8 @@ INTEGRATOR3 = """<?xml version="1.0" encoding="UTF-8"?>
     <Float64 name="x_max" valueReference="5" causality="parameter" variability="fixed"
              start="1e300"/>
     <Float64 name="w" valueReference="6" causality="input" start="0"/>
+    <Float64 name="x_stop" valueReference="7" causality="parameter" variability="fixed"
+             start="-1e300"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="2" dependencies=""/>
@@ -154,7 +156,7 @@ class FakeIntegrator3(FakeBase):
     ):
         self._c("instantiate")
         self.log_cb = logMessage
-        self.values = {1: 0.0, 2: 0.0, 4: 0.0, 5: 1e300, 6: 0.0}
+        self.values = {1: 0.0, 2: 0.0, 4: 0.0, 5: 1e300, 6: 0.0, 7: -1e300}
 
     def setupExperiment(self, tolerance=None, startTime=0.0, stopTime=None):
         self._c("setupExperiment")
@@ -193,7 +195,7 @@ class FakeIntegrator3(FakeBase):
             self._error(
                 self.fn + "DoStep", f"x = {self.values[2]} exceeds x_max = {self.values[5]}"
             )
-        return False, False, False, t + h
+        return False, self.values[2] < self.values.get(7, -1e300), False, t + h
 
 
 class FakeIntegrator2(FakeIntegrator3):

@@ -273,6 +273,21 @@ def test_clock_shift(tmp_path, monkeypatch):
     np.testing.assert_array_equal(res["plant.x"][:2], [1.0, 1.0])  # u = 0 over [0, T_s]
 
 
+def test_fmu_requests_termination(fakes):
+    """fmi3DoStep's terminateSimulation: the run ends at the last completed exchange."""
+    sim = CoSimulation(step_size=0.01, stop_time=0.1)
+    sim.add_fmu("plant", fakes["integrator"], start_values={"x0": 1.0, "w": 0.0, "x_stop": 0.95})
+    sim.add_fmu("ctrl", fakes["sampler"], start_values={"gain": 2.0})
+    sim.connect({"plant.x": "ctrl.e", "ctrl.v": "plant.u"})
+    with pytest.warns(
+        CoSimulationWarning, match=r"stopped early by plant \(fmi3DoStep at t = 0.02"
+    ):
+        res = sim.run(strict=True)
+    np.testing.assert_allclose(res["plant.x"], [1.0, 0.98, 0.96], rtol=0, atol=1e-15)
+    assert res.n_ticks == 3 and res.terminated_by.startswith("plant")
+    assert all(f.freed and f.terminated for f in FakeBase.created)
+
+
 def test_missing_names_list_closest(fakes):
     sim = CoSimulation(step_size=0.01, stop_time=0.1)
     sim.add_fmu("plant", fakes["integrator"])

@@ -313,8 +313,8 @@ class CoSimulation:
     Example::
 
         sim = CoSimulation(step_size=0.01, start_time=0.0, stop_time=10.0)
-        sim.add_fmu("plant", "dist/plant_fmi3.fmu", start_values={"q_start2": 0.1})
-        sim.add_fmu("controller", "dist/controller_fmi3.fmu")
+        sim.add_fmu("plant", "dist/puma560_plant_fmi3.fmu", start_values={"q_start2": 0.1})
+        sim.add_fmu("controller", "dist/puma560_controller_fmi3.fmu")
         sim.connect_by_name("plant", "controller")      # q1..q6, qd1..qd6
         sim.connect_by_name("controller", "plant")      # V1..V6
         result = sim.run(record=["plant.q1", "controller.V1"])
