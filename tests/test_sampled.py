@@ -3,6 +3,8 @@ the two engines against each other, and the paper's claims on the PUMA 560 at T_
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -21,6 +23,7 @@ from robotfmu.sampled import (
 )
 
 TS = 0.01
+KD = math.sqrt(2000.0)  # the exact LQR gain (eq. 22 prints 44.7)
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +72,7 @@ def test_compensator_recursion_matches_design_toolkit(puma):
         cfg = ControllerConfig(method=method, trajectory=QuinticTrajectory.make(puma.n, goal=0.0))
         ctrl = DiscreteController(cfg, puma, TS)
         w = np.array([ctrl.tick(k * TS, q)["w"] for k, q in enumerate(qs)])
-        coeffs = pd_coefficients(1000.0, 44.72, TS, method, 20.0 if method == "prewarp" else None)
+        coeffs = pd_coefficients(1000.0, KD, TS, method, 20.0 if method == "prewarp" else None)
         for j in range(puma.n):
             assert np.allclose(w[:, j], pd_difference_equation(coeffs, -qs[:, j]), rtol=1e-13)
 
@@ -86,7 +89,7 @@ def test_feedback_linearization_law(puma):
     out1 = ctrl.tick(TS, q1)
     qd_hat = (q1 - q0) / TS
     assert np.allclose(out1["qd_hat"], qd_hat)
-    b0, b1, _ = pd_coefficients(1000.0, 44.72, TS, "backward")
+    b0, b1, _ = pd_coefficients(1000.0, KD, TS, "backward")
     w = b0 * out1["e"] + b1 * out0["e"]
     u = dynamics.mass_matrix(puma, q1) @ (out1["qdd_ref"] + w) + dynamics.bias(puma, q1, qd_hat)
     assert np.allclose(out1["V"], u / puma.input_gain, rtol=1e-12)
@@ -182,12 +185,13 @@ def test_tustin_on_full_plant_grows_the_alternating_mode(claim_runs):
     tustin, backward = claim_runs[0], claim_runs[2]
     a = np.max(np.abs(alternating_component(tustin.V)), axis=1)
     early, late = a[5:15].max(), a[40:51].max()  # [0.05, 0.15] s and [0.4, 0.5] s
-    assert late > 2.0 * early, (early, late)  # measured: 0.0055 -> 0.0123 V
-    a_bw = np.max(np.abs(alternating_component(backward.V)), axis=1)
-    assert late > 4.0 * a_bw[40:51].max()
+    assert late > 4.0 * early, (early, late)  # measured: 0.0021 -> 0.0116 V
     rho = alternating_growth(tustin.V, TS, 0.3, 1.0)
-    assert 1.03 < rho < 1.09  # the toolkit's pole modulus is about 1.057 at T_s = 0.01
-    assert alternating_growth(backward.V, TS, 0.0, 0.5) < 1.0
+    assert 1.03 < rho < 1.09  # measured 1.0585; the toolkit's pole moduli are about 1.06
+    # backward difference: the mode decays (measured 0.858 per tick; toolkit |z| about 0.86)
+    assert alternating_growth(backward.V, TS, 0.0, 0.5) < 0.95
+    # Kb = 0: the Tustin pole at z = -1 is the marginal mode hidden by the cancellation
+    assert 0.99 < alternating_growth(claim_runs[1].V, TS, 0.0, 1.0) < 1.01
     # ... and it ends in saturation with centiradian errors on joints 2-3
     m = tustin.metrics()
     assert m["first_saturation"] < 2.2
@@ -196,9 +200,9 @@ def test_tustin_on_full_plant_grows_the_alternating_mode(claim_runs):
 
 def test_alternating_component_of_a_pure_nyquist_signal():
     k = np.arange(40)
-    v = 3.0 * (-1.0) ** k + 0.5 * k * 0.01  # alternating + ramp
+    v = 3.0 * (-1.0) ** k + 0.5 * k * 0.01 + 0.2 * (k * 0.01) ** 3  # alternating + cubic
     a = alternating_component(v)
-    assert np.allclose(a[2:], 3.0)
+    assert np.allclose(a[4:], 3.0) and np.all(a[:4] == 0.0)
 
 
 def test_tracking_metrics_counts_saturation_and_divergence():
@@ -216,8 +220,8 @@ def test_analog_reference_tracks(puma):
     res = simulate_analog(puma, 0.5, output_step=0.05)
     assert np.max(np.abs(res.e)) < 1e-7
     bumped = simulate_analog(puma, 0.3, q0=np.full(6, 0.001), output_step=0.01)
-    # e'' + 44.72 e' + 1000 e = 0 from e(0) = -0.001, e'(0) = 0: compare with the closed form
-    lam = np.roots([1.0, 44.72, 1000.0])
+    # e'' + Kd e' + 1000 e = 0 from e(0) = -0.001, e'(0) = 0: compare with the closed form
+    lam = np.roots([1.0, KD, 1000.0])
     c = np.linalg.solve(np.array([[1, 1], [lam[0], lam[1]]]), [-0.001, 0.0])
     e_exact = np.real(c[0] * np.exp(lam[0] * bumped.t) + c[1] * np.exp(lam[1] * bumped.t))
     assert np.allclose(bumped.e[:, 1], e_exact, atol=1e-9)

@@ -116,13 +116,16 @@ class ControllerConfig:
     law: "fl" (discontinuous feedback linearization, eq. 14-19 + C(z)) or "pid" (independent-joint
         baseline: V = diag(R/(G Km)) (Kp e + Ki sum(e) T_s + Kd (e_k - e_{k-1}) / T_s), no model).
     nominal: the controller's model of the arm (None: the plant's own description).
-    kp [1/s^2], kd [1/s]: PD gains of C(s) = kd s + kp (eq. 22, 25).
+    kp [1/s^2], kd [1/s]: PD gains of C(s) = kd s + kp (eq. 22, 25); kd = sqrt(2000), the exact
+        LQR value, gives the paper's Tustin C(z) = (9944.27 z - 7944.27)/(z + 1) (eq. 26).
     method: discretization of C(s): "tustin" (the paper, eq. 26), "prewarp" (Fig. 11, at
         ``prewarp_omega`` [rad/s]), "backward" (the project's default: stable on the full plant),
         "matched".
     velocity: "difference" (backward difference of sampled positions) or "measured" (qd input).
     delay: computation delay in samples, 0 or 1 (Step 3 of the paper).
-    pid_kp [N.m/rad], pid_ki [N.m/(rad.s)], pid_kd [N.m.s/rad]: baseline gains (link side).
+    pid_kp [N.m/rad], pid_ki [N.m/(rad.s)], pid_kd [N.m.s/rad]: baseline gains (link side, the
+        same for every joint; the defaults are about the highest that keep the light wrist
+        joints stable at T_s = 0.01: pid_kp = 2000 already limit-cycles joints 4-6).
     trajectory: the reference (None: :meth:`QuinticTrajectory.default`).
     saturate: clip V at the nominal +-V_max (the paper's "considering saturation").
     """
@@ -130,14 +133,14 @@ class ControllerConfig:
     law: str = "fl"
     nominal: RobotDescription | None = None
     kp: float = 1000.0
-    kd: float = 44.72
+    kd: float = math.sqrt(2000.0)
     method: str = "backward"
     prewarp_omega: float = 20.0
     velocity: str = "difference"
     delay: int = 0
-    pid_kp: float = 20000.0
-    pid_ki: float = 20000.0
-    pid_kd: float = 600.0
+    pid_kp: float = 1000.0
+    pid_ki: float = 2000.0
+    pid_kd: float = 30.0
     trajectory: QuinticTrajectory | None = None
     saturate: bool = True
 
@@ -359,16 +362,19 @@ def tracking_metrics(
 
 def alternating_component(V: np.ndarray) -> np.ndarray:
     """The z = -1 (alternating, period 2 T_s) component of a sampled signal, per tick: the signal
-    high-passed by the second difference and demodulated by (-1)^k,
-    a_k = (-1)^k (V_k - 2 V_{k-1} + V_{k-2}) / 4 (a_0 = a_1 = 0). For V_k = A_k (-1)^k + a smooth
-    part, a_k = A_k up to O(T_s^2 d2V/dt2) and the slow change of A_k: a mode at z = -rho
-    (rho > 1: unstable) shows as |a_k| growing like rho^k."""
+    high-passed by the fourth difference and demodulated by (-1)^k,
+    a_k = (-1)^k (V_k - 4 V_{k-1} + 6 V_{k-2} - 4 V_{k-3} + V_{k-4}) / 16 (0 for k < 4).
+    For V_k = A_k (-1)^k + a smooth part, a_k = A_k up to O(T_s^4 d4V/dt4) and the slow change
+    of A_k: a mode at z = -rho shows as |a_k| ~ rho^k (rho > 1: unstable; rho = 1: the marginal
+    mode the Tustin compensator leaves on the unit circle)."""
     V = np.asarray(V, dtype=float)
     a = np.zeros_like(V)
     sign = np.where(np.arange(V.shape[0]) % 2 == 0, 1.0, -1.0)
     if V.ndim > 1:
         sign = sign[:, None]
-    a[2:] = sign[2:] * (V[2:] - 2.0 * V[1:-1] + V[:-2]) / 4.0
+    if V.shape[0] > 4:
+        d4 = V[4:] - 4.0 * V[3:-1] + 6.0 * V[2:-2] - 4.0 * V[1:-3] + V[:-4]
+        a[4:] = sign[4:] * d4 / 16.0
     return a
 
 
@@ -500,7 +506,7 @@ def simulate_analog(
     t_end: float,
     *,
     kp: float = 1000.0,
-    kd: float = 44.72,
+    kd: float = math.sqrt(2000.0),
     nominal: RobotDescription | None = None,
     trajectory: QuinticTrajectory | None = None,
     q0: np.ndarray | None = None,

@@ -1,0 +1,156 @@
+"""CLI of the experiments: ``robotfmu run`` (everything) and ``robotfmu experiment <name>``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["add_parser"]
+
+
+def _common(p: argparse.ArgumentParser, t_end: float = 3.0) -> None:
+    p.add_argument("--out", default="out", help="output folder (default: out)")
+    p.add_argument("--robot", default="puma560", help="robot description name or TOML path")
+    p.add_argument("--ts", type=float, default=0.01, help="sampling period T_s [s] (0.01)")
+    p.add_argument("--t-end", type=float, default=t_end, help=f"horizon [s] ({t_end:g})")
+
+
+def _engine(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--engine",
+        choices=("auto", "fmu", "sampled"),
+        default="auto",
+        help="FMU co-simulation, sampled.py, or auto (FMUs if they build; default)",
+    )
+    p.add_argument("--fmu-dir", default="dist", help="where the FMUs are (built if missing)")
+
+
+def _cmd_run(args) -> int:
+    from robotfmu.experiments.runner import run_all
+
+    md, csv_path, total = run_all(
+        args.out,
+        args.robot,
+        t_end=args.t_end,
+        ts=args.ts,
+        engine=args.engine,
+        fmu_dir=args.fmu_dir,
+        sweeps=not args.no_sweeps,
+        quick=args.quick,
+    )
+    for note in total.notes:
+        print(f"  {note}")
+    print(f"results table: {md} and {csv_path}")
+    print(f"figures ({len(total.figures)}): {Path(args.out).resolve()}")
+    return 0
+
+
+def _load(args):
+    from robotfmu.description import load_robot
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    return out, load_robot(args.robot)
+
+
+def _report(exp, out: Path, stem: str) -> int:
+    from robotfmu.experiments.results import write_results_table
+
+    for note in exp.notes:
+        print(f"  {note}")
+    for f in exp.figures + (exp.files or []):
+        print(f"wrote {f}")
+    if exp.rows:
+        md, csv_path = write_results_table(
+            exp.rows, out, stem, notes=exp.notes, figures=exp.figures
+        )
+        print(f"results table: {md} and {csv_path}")
+    return 0
+
+
+def _cmd_experiment(args) -> int:
+    from robotfmu.experiments import paper, sweeps
+    from robotfmu.experiments.design_figures import design_figures
+    from robotfmu.sampled import ControllerConfig
+
+    out, robot = _load(args)
+    name = args.experiment
+    if name == "analog":
+        exp, _ = paper.analog(out, robot, t_end=args.t_end)
+    elif name == "digital":
+        plant = robot.replace(back_emf_constant=0.0) if args.kb0 else robot
+        cfg = ControllerConfig(
+            method=args.method, prewarp_omega=args.prewarp_omega, delay=args.delay
+        )
+        tag = args.method + ("_kb0" if args.kb0 else "")
+        exp, _ = paper.digital(
+            out,
+            plant,
+            cfg,
+            ts=args.ts,
+            t_end=args.t_end,
+            engine=args.engine,
+            tag=tag,
+            fmu_dir=args.fmu_dir,
+        )
+    elif name == "paper":
+        exp = paper.paper_scenario(
+            out, robot, ts=args.ts, t_end=args.t_end, engine=args.engine, fmu_dir=args.fmu_dir
+        )
+    elif name == "backemf":
+        exp = sweeps.backemf_sweep(out, robot, ts=args.ts, t_end=args.t_end)
+    elif name == "ts-sweep":
+        exp = sweeps.ts_sweep(out, robot, t_end=args.t_end)
+    elif name == "pid-speed":
+        exp = sweeps.pid_speed(out, robot, ts=args.ts)
+    elif name == "design-figures":
+        exp = design_figures(out, robot, ts=args.ts)
+    else:  # argparse restricts the choices
+        raise ValueError(f"unknown experiment {name!r}")
+    return _report(exp, out, f"results_{name}")
+
+
+EXPERIMENTS = {
+    "analog": "continuous-time design (Figs. 3-5), scipy",
+    "digital": "one digital run (Figs. 7-10, 11 for prewarp) on the FMUs or sampled.py",
+    "paper": "the paper's scenario: analog + Tustin, prewarp, default, Tustin with Kb = 0",
+    "backemf": "max error and peak voltage per discretization vs Kb scale (sampled.py)",
+    "ts-sweep": "max error vs T_s from 1 to 20 ms per discretization (sampled.py)",
+    "pid-speed": "PID baseline vs feedback linearization at durations 4, 2, 1, 0.5 s",
+    "design-figures": "Fig. 6 (Bode) and Fig. 13 (z-plane) from the design toolkit",
+}
+
+
+def add_parser(subparsers) -> None:
+    """Register ``run`` and ``experiment`` on the ``robotfmu`` command's subparsers."""
+    run = subparsers.add_parser(
+        "run",
+        help="run the paper's experiments: figures + results table (the main job)",
+        description="Build the FMUs if missing, run the paper's scenario on them (or on "
+        "sampled.py if they cannot be built), the design figures and the sweeps; write PNG "
+        "figures and results.md / results.csv into --out.",
+    )
+    _common(run)
+    _engine(run)
+    run.add_argument("--no-sweeps", action="store_true", help="skip the three sweeps")
+    run.add_argument("--quick", action="store_true", help="fewer sweep points (faster)")
+    run.set_defaults(func=_cmd_run)
+
+    exp = subparsers.add_parser(
+        "experiment",
+        help="run one experiment",
+        description="Run one experiment: " + "; ".join(f"{k}: {v}" for k, v in EXPERIMENTS.items()),
+    )
+    exp.add_argument("experiment", choices=sorted(EXPERIMENTS), help="which experiment")
+    _common(exp)
+    _engine(exp)
+    exp.add_argument(
+        "--method",
+        choices=("tustin", "prewarp", "backward", "matched"),
+        default="backward",
+        help="discretization for 'digital' (backward)",
+    )
+    exp.add_argument("--prewarp-omega", type=float, default=20.0, help="[rad/s] (20)")
+    exp.add_argument("--delay", type=int, choices=(0, 1), default=0, help="samples (0)")
+    exp.add_argument("--kb0", action="store_true", help="'digital' on the Kb = 0 plant")
+    exp.set_defaults(func=_cmd_experiment)

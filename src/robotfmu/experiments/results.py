@@ -1,0 +1,229 @@
+"""Results tables (Markdown + CSV) and the figure helpers shared by the experiments."""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "ExperimentOutput",
+    "ResultRow",
+    "save_figure",
+    "row_from_result",
+    "write_results_table",
+    "plot_joints",
+    "new_figure",
+]
+
+
+@dataclass(frozen=True)
+class ResultRow:
+    """One scenario's numbers, per joint (arrays of length n): max and RMS tracking error [rad],
+    peak |V| [V], time in saturation [s]."""
+
+    scenario: str
+    engine: str
+    max_error: np.ndarray
+    rms_error: np.ndarray
+    peak_voltage: np.ndarray
+    saturation_time: np.ndarray
+    note: str = ""
+
+    @property
+    def n(self) -> int:
+        return int(np.asarray(self.max_error).shape[0])
+
+
+def row_from_result(scenario: str, result, engine: str, note: str = "") -> ResultRow:
+    """A :class:`ResultRow` from a :class:`robotfmu.sampled.SampledResult` (or anything with a
+    ``metrics()`` method returning the same keys)."""
+    m = result.metrics()
+    n = len(m["max_error"])
+    sat = m.get("saturation_time", np.full(n, math.nan))
+    if m.get("diverged"):
+        note = (note + "; " if note else "") + "diverged"
+    return ResultRow(
+        scenario=scenario,
+        engine=engine,
+        max_error=np.asarray(m["max_error"], dtype=float),
+        rms_error=np.asarray(m["rms_error"], dtype=float),
+        peak_voltage=np.asarray(m["peak_voltage"], dtype=float),
+        saturation_time=np.asarray(sat, dtype=float),
+        note=note,
+    )
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    if not math.isfinite(x):
+        return "inf" if x > 0 else "nan"
+    return f"{x:.{digits}g}"
+
+
+def write_results_table(
+    rows: Sequence[ResultRow],
+    out_dir: str | Path,
+    stem: str = "results",
+    title: str = "Results",
+    *,
+    notes: Sequence[str] = (),
+    figures: Sequence[str | Path] = (),
+    preamble: str = "",
+) -> tuple[Path, Path]:
+    """Write ``<stem>.md`` (a summary table and a per-joint table, errors in mrad, then the
+    ``notes`` as a list and the ``figures`` as links) and ``<stem>.csv`` (one line per scenario
+    and joint, SI units). Returns both paths."""
+    if not rows:
+        raise ValueError("write_results_table: no rows to write")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md_path, csv_path = out / f"{stem}.md", out / f"{stem}.csv"
+    n = max(r.n for r in rows)
+
+    lines = [f"# {title}", ""]
+    if preamble:
+        lines += [preamble, ""]
+    lines += [
+        "| scenario | engine | max abs(e) [mrad] (joint) | max RMS e [mrad] | peak abs(V) [V] "
+        "| time in saturation [s] | note |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        j = int(np.argmax(r.max_error))
+        lines.append(
+            f"| {r.scenario} | {r.engine} | {_fmt(1e3 * r.max_error[j])} ({j + 1}) "
+            f"| {_fmt(1e3 * float(np.max(r.rms_error)))} | {_fmt(float(np.max(r.peak_voltage)))} "
+            f"| {_fmt(float(np.nanmax(r.saturation_time)) if np.any(np.isfinite(r.saturation_time)) else math.nan)} "  # noqa: E501
+            f"| {r.note} |"
+        )
+    lines += [
+        "",
+        "Per joint: max abs(e) / RMS e [mrad], peak abs(V) [V], time in saturation [s].",
+        "",
+    ]
+    head = " | ".join(f"joint {j + 1}" for j in range(n))
+    lines += [f"| scenario | quantity | {head} |", "|---|---|" + "---|" * n]
+    for r in rows:
+        for name, vals, scale in (
+            ("max abs(e) [mrad]", r.max_error, 1e3),
+            ("RMS e [mrad]", r.rms_error, 1e3),
+            ("peak abs(V) [V]", r.peak_voltage, 1.0),
+            ("saturation [s]", r.saturation_time, 1.0),
+        ):
+            cells = " | ".join(_fmt(scale * float(v)) for v in vals)
+            lines.append(f"| {r.scenario} | {name} | {cells} |")
+    if notes:
+        lines += ["", "## Notes", ""] + [f"- {x}" for x in notes]
+    if figures:
+        lines += ["", "## Figures", ""]
+        for f in figures:
+            p = Path(f)
+            rel = p.name if p.parent.resolve() == out.resolve() else str(p)
+            lines.append(f"- [{p.name}]({rel})")
+    md_path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+    with csv_path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(
+            [
+                "scenario",
+                "engine",
+                "joint",
+                "max_error_rad",
+                "rms_error_rad",
+                "peak_voltage_V",
+                "saturation_time_s",
+                "note",
+            ]
+        )
+        for r in rows:
+            for j in range(r.n):
+                w.writerow(
+                    [
+                        r.scenario,
+                        r.engine,
+                        j + 1,
+                        repr(float(r.max_error[j])),
+                        repr(float(r.rms_error[j])),
+                        repr(float(r.peak_voltage[j])),
+                        repr(float(r.saturation_time[j])),
+                        r.note,
+                    ]
+                )
+    return md_path, csv_path
+
+
+def new_figure(title: str, ylabel: str, xlabel: str = "time [s]"):
+    """A matplotlib figure and axes on the Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=110)
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    return fig, ax
+
+
+def save_figure(fig, path: str | Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_joints(
+    t: np.ndarray,
+    y: np.ndarray,
+    path: str | Path,
+    *,
+    title: str,
+    ylabel: str,
+    ref: np.ndarray | None = None,
+    limit: float | None = None,
+    note: str = "",
+) -> Path:
+    """One line per joint (the paper's figures overlay the six joints); optional dashed
+    reference and +-limit lines; ``note`` is printed in the corner (engine, assumptions)."""
+    fig, ax = new_figure(title, ylabel)
+    y = np.asarray(y)
+    for j in range(y.shape[1]):
+        ax.plot(t, y[:, j], lw=1.2, label=f"joint {j + 1}")
+    if ref is not None:
+        ax.plot(t, np.asarray(ref)[:, 0], "k--", lw=1.0, label="reference")
+    if limit is not None:
+        for s in (-1, 1):
+            ax.axhline(s * limit, color="r", ls=":", lw=1.0)
+    ax.legend(fontsize=7, ncol=2)
+    if note:
+        ax.text(0.01, 0.01, note, transform=ax.transAxes, fontsize=7, color="0.35", va="bottom")
+    return save_figure(fig, path)
+
+
+@dataclass
+class ExperimentOutput:
+    """What an experiment produced: table rows, figure and data files, and notes (one line each)
+    for the summary (which engine ran, assumptions, checks)."""
+
+    name: str
+    rows: list[ResultRow]
+    figures: list[Path]
+    notes: list[str]
+    files: list[Path] | None = None
+
+    def extend(self, other: ExperimentOutput) -> None:
+        self.rows += other.rows
+        self.figures += other.figures
+        self.notes += other.notes
+        self.files = (self.files or []) + (other.files or [])

@@ -1,0 +1,108 @@
+"""``robotfmu run``: every experiment of the paper in one go, into one output folder."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from robotfmu.description import RobotDescription, load_robot
+from robotfmu.experiments.engine import ensure_fmus, fmu_status
+from robotfmu.experiments.results import ExperimentOutput, write_results_table
+
+__all__ = ["run_all"]
+
+QUICK_TS_MS = (1, 2, 5, 10, 20)
+
+
+def run_all(
+    out: str | Path = "out",
+    robot: RobotDescription | str = "puma560",
+    *,
+    t_end: float = 3.0,
+    ts: float = 0.01,
+    engine: str = "auto",
+    fmu_dir: str | Path = "dist",
+    sweeps: bool = True,
+    quick: bool = False,
+    design: bool = True,
+    log=print,
+) -> tuple[Path, Path, ExperimentOutput]:
+    """Build the FMUs if missing (engine "auto"/"fmu"), run the paper's scenario, the design
+    figures and (``sweeps``) the back-EMF, T_s and PID-speed sweeps; write PNGs and
+    ``results.md``/``results.csv`` into ``out``. ``quick``: fewer sweep points. Returns the
+    table paths and everything collected."""
+    from robotfmu.experiments import paper
+    from robotfmu.experiments import sweeps as sw
+    from robotfmu.experiments.design_figures import design_figures
+
+    robot = load_robot(robot) if isinstance(robot, str) else robot
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    notes: list[str] = []
+    if engine in ("auto", "fmu"):
+        ok, why = fmu_status()
+        if ok:
+            try:
+                ensure_fmus(robot, fmu_dir, "3.0")
+                engine = "fmu"
+            except Exception as exc:  # build failure: fall back if allowed, say so
+                if engine == "fmu":
+                    raise
+                why = f"FMU build failed ({exc})"
+                ok = False
+        if not ok:
+            if engine == "fmu":
+                raise RuntimeError(why)
+            notes.append(f"{why}: the paper's scenario ran on sampled.py instead")
+            log(f"note: {why}; using sampled.py")
+            engine = "sampled"
+    total = ExperimentOutput("all", [], [], notes)
+    steps = []
+    if design:
+        steps.append(("design figures (Figs. 6, 13)", lambda: design_figures(out, robot, ts=ts)))
+    steps.append(
+        (
+            f"paper scenario (Figs. 3-5, 7-11; engine {engine})",
+            lambda: paper.paper_scenario(
+                out, robot, ts=ts, t_end=t_end, engine=engine, fmu_dir=fmu_dir
+            ),
+        )
+    )
+    if sweeps:
+        scales = (0.0, 0.25, 0.5, 0.75, 1.0) if quick else (0.0, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0)
+        steps += [
+            (
+                "back-EMF sweep",
+                lambda: sw.backemf_sweep(out, robot, scales=scales, ts=ts, t_end=t_end),
+            ),
+            ("PID baseline at rising speeds", lambda: sw.pid_speed(out, robot, ts=ts)),
+            (
+                "max error vs T_s",
+                lambda: sw.ts_sweep(
+                    out,
+                    robot,
+                    t_end=t_end if quick else 3.0,
+                    **({"ts_ms": QUICK_TS_MS} if quick else {}),
+                ),
+            ),
+        ]
+    for title, step in steps:
+        t0 = time.perf_counter()
+        log(f"running {title} ...")
+        total.extend(step())
+        log(f"  done in {time.perf_counter() - t0:.1f} s")
+    preamble = (
+        f"Robot: {robot.title} ({robot.origin}). Electrical constants (Km, Kb, R, V_max) are "
+        f"ASSUMED values. Reference: every joint 0 -> 1 rad in 2 s (quintic), T_s = {ts:g} s, "
+        f"horizon {t_end:g} s. Command: `robotfmu run --out {out}`."
+    )
+    md, csv_path = write_results_table(
+        total.rows,
+        out,
+        "results",
+        "robotfmu results: the paper's experiments",
+        notes=total.notes,
+        figures=total.figures,
+        preamble=preamble,
+    )
+    return md, csv_path, total

@@ -1,0 +1,250 @@
+"""Parameter sweeps on the fast sampled-data engine (:func:`robotfmu.sampled.simulate_batch`):
+
+- :func:`backemf_sweep` -- what decides whether the paper's result holds: max tracking error and
+  peak voltage of each discretization against the motor's electrical damping, Kb scaled from 0
+  (a torque-source drive, the paper's idealization) to the PUMA 560 value;
+- :func:`ts_sweep` -- max tracking error against T_s from 1 to 20 ms per discretization, with
+  the paper's 10 < omega_s/omega_b < 20 band marked (eq. 11, 23-24);
+- :func:`pid_speed` -- the independent-joint PID baseline against feedback linearization on the
+  same trajectory at rising speeds (durations 4, 2, 1, 0.5 s): the paper's claim that PID
+  degrades as speed increases.
+
+The sweeps use sampled.py (not the FMUs) to stay fast; the paper's scenario cross-checks
+sampled.py against the co-simulation.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from robotfmu.description import RobotDescription
+from robotfmu.experiments.results import ExperimentOutput, new_figure, save_figure
+from robotfmu.sampled import METHODS, ControllerConfig, QuinticTrajectory, simulate_batch
+
+__all__ = ["backemf_sweep", "ts_sweep", "pid_speed", "ENGINE_NOTE"]
+
+ENGINE_NOTE = "engine: sampled.py batched RK4 (numpy/scipy), not the FMUs"
+_STYLE = {"tustin": "x-", "prewarp": "+--", "backward": "o-", "matched": "s:"}
+
+
+def _config(method: str, **kw) -> ControllerConfig:
+    return ControllerConfig(method=method, prewarp_omega=20.0, **kw)
+
+
+def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence]) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows(rows)
+    return path
+
+
+def backemf_sweep(
+    out: str | Path,
+    robot: RobotDescription,
+    *,
+    scales: Sequence[float] = (0.0, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0),
+    methods: Sequence[str] = METHODS,
+    ts: float = 0.01,
+    t_end: float = 3.0,
+) -> ExperimentOutput:
+    """Max |e| (over joints) and peak |V| per method with Kb -> scale * Kb (plant and nominal
+    model alike: the controller knows the motor). Figure ``backemf_sweep.png``, data
+    ``backemf_sweep.csv``."""
+    out = Path(out)
+    plants, cfgs, keys = [], [], []
+    for s in scales:
+        p = robot.replace(back_emf_constant=robot.back_emf_constant * float(s))
+        for m in methods:
+            plants.append(p)
+            cfgs.append(_config(m))
+            keys.append((float(s), m))
+    results = simulate_batch(plants, cfgs, ts, t_end, max_step=min(ts, 0.005))
+    data = {}
+    rows = []
+    for (s, m), res in zip(keys, results, strict=True):
+        met = res.metrics()
+        err = float(np.max(met["max_error"]))
+        vpk = float(np.max(met["peak_voltage"]))
+        sat = float(np.max(met["saturation_time"]))
+        data[(s, m)] = (err, vpk, sat)
+        rows.append([s, m, err, vpk, sat])
+    csv_path = _write_csv(
+        out / "backemf_sweep.csv",
+        ["kb_scale", "method", "max_error_rad", "peak_voltage_V", "saturation_time_s"],
+        rows,
+    )
+    fig, (ax1, ax2) = _two_axes(f"Back-EMF sweep (T_s = {ts:g} s): where the paper's result holds")
+    for m in methods:
+        ax1.semilogy(scales, [data[(s, m)][0] for s in scales], _STYLE.get(m, "-"), label=m)
+        ax2.plot(scales, [data[(s, m)][1] for s in scales], _STYLE.get(m, "-"), label=m)
+    ax1.axhline(0.008, color="r", ls=":", lw=1, label="0.008 rad (paper)")
+    ax1.set_ylabel("max |e| over joints [rad]")
+    ax2.axhline(float(np.min(robot.voltage_limit)), color="r", ls=":", lw=1, label="V_max")
+    ax2.set_ylabel("peak |V| [V]")
+    ax2.set_xlabel("Kb / Kb(PUMA 560)  (0 = torque-source drive)")
+    for ax in (ax1, ax2):
+        ax.legend(fontsize=7)
+    ax2.text(
+        0.01,
+        0.02,
+        ENGINE_NOTE + "; electrical constants assumed",
+        fontsize=7,
+        transform=ax2.transAxes,
+        color="0.35",
+    )
+    fig_path = save_figure(fig, out / "backemf_sweep.png")
+    notes = [f"back-EMF sweep: {ENGINE_NOTE}"]
+    for m in methods:
+        ok = [s for s in scales if data[(s, m)][0] < 0.008 and data[(s, m)][2] == 0]
+        notes.append(
+            f"back-EMF sweep, {m}: max |e| = "
+            + ", ".join(f"{data[(s, m)][0]:.2g}" for s in scales)
+            + f" rad at Kb scale {list(scales)}; within 0.008 rad without saturation for "
+            f"scales {ok}"
+        )
+    return ExperimentOutput("backemf_sweep", [], [fig_path], notes, [csv_path])
+
+
+def _two_axes(title: str):
+    fig, ax1 = new_figure(title, "")
+    fig.set_size_inches(7.0, 6.5)
+    ax1.remove()
+    ax1 = fig.add_subplot(2, 1, 1)
+    ax2 = fig.add_subplot(2, 1, 2, sharex=ax1)
+    ax1.set_title(title)
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+    return fig, (ax1, ax2)
+
+
+def ts_sweep(
+    out: str | Path,
+    robot: RobotDescription,
+    *,
+    ts_ms: Sequence[int] = (1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20),
+    methods: Sequence[str] = METHODS,
+    t_end: float = 3.0,
+    kp: float = 1000.0,
+    kd: float = math.sqrt(2000.0),
+) -> ExperimentOutput:
+    """Max |e| per method for T_s = ``ts_ms`` milliseconds (t_end must be a multiple of each),
+    with the sampling-rule band of the design toolkit shaded. ``ts_sweep.png``/``.csv``."""
+    from robotfmu.design import closed_loop_bandwidth, sampling_period_range
+
+    out = Path(out)
+    wb = closed_loop_bandwidth(kp, kd)
+    lo, hi = sampling_period_range(wb)
+    cfgs, tss, keys = [], [], []
+    for t_ms in ts_ms:
+        for m in methods:
+            ts = t_ms * 1e-3
+            if m == "prewarp" and 20.0 * ts >= np.pi:
+                continue
+            cfgs.append(_config(m, kp=kp, kd=kd))
+            tss.append(ts)
+            keys.append((int(t_ms), m))
+    results = simulate_batch(robot, cfgs, tss, t_end, max_step=0.005)
+    data, rows = {}, []
+    for (t_ms, m), res in zip(keys, results, strict=True):
+        met = res.metrics()
+        err = float(np.max(met["max_error"]))
+        sat = float(np.max(met["saturation_time"]))
+        data[(t_ms, m)] = (err, sat)
+        rows.append([t_ms * 1e-3, m, err, float(np.max(met["peak_voltage"])), sat])
+    csv_path = _write_csv(
+        out / "ts_sweep.csv",
+        ["ts_s", "method", "max_error_rad", "peak_voltage_V", "saturation_time_s"],
+        rows,
+    )
+    fig, ax = new_figure(
+        f"Max tracking error vs T_s (omega_b = {wb:.1f} rad/s)",
+        "max |e| over joints [rad]",
+        "T_s [ms]",
+    )
+    ax.axvspan(1e3 * lo, 1e3 * hi, color="g", alpha=0.12, label="10 < omega_s/omega_b < 20")
+    ax.axhline(0.008, color="r", ls=":", lw=1, label="0.008 rad (paper)")
+    for m in methods:
+        xs = [t for t in ts_ms if (int(t), m) in data]
+        ax.semilogy(xs, [data[(int(t), m)][0] for t in xs], _STYLE.get(m, "-"), label=m)
+    ax.legend(fontsize=7)
+    ax.text(0.01, 0.02, ENGINE_NOTE, fontsize=7, transform=ax.transAxes, color="0.35")
+    fig_path = save_figure(fig, out / "ts_sweep.png")
+    notes = [f"T_s sweep: {ENGINE_NOTE}; band T_s in [{lo:.5f}, {hi:.5f}] s"]
+    for m in methods:
+        ok = [
+            t
+            for t in ts_ms
+            if (int(t), m) in data and data[(int(t), m)][0] < 0.008 and data[(int(t), m)][1] == 0
+        ]
+        notes.append(f"T_s sweep, {m}: within 0.008 rad without saturation at T_s [ms] = {ok}")
+    return ExperimentOutput("ts_sweep", [], [fig_path], notes, [csv_path])
+
+
+def pid_speed(
+    out: str | Path,
+    robot: RobotDescription,
+    *,
+    durations: Sequence[float] = (4.0, 2.0, 1.0, 0.5),
+    ts: float = 0.01,
+    hold: float = 1.0,
+    method: str = "backward",
+    pid: ControllerConfig | None = None,
+) -> ExperimentOutput:
+    """PID baseline vs feedback linearization (``method``) on 0 -> 1 rad in each duration [s];
+    every run lasts max(durations) + ``hold``. ``pid_speed.png``/``.csv``."""
+    out = Path(out)
+    t_end = round((max(durations) + hold) / ts) * ts
+    pid = pid or ControllerConfig(law="pid")
+    cfgs, keys = [], []
+    for dur in durations:
+        traj = QuinticTrajectory.default(robot.n, duration_s=float(dur))
+        cfgs.append(_config(method, trajectory=traj))
+        keys.append((float(dur), "feedback linearization"))
+        cfgs.append(pid.replace(trajectory=traj))
+        keys.append((float(dur), "PID baseline"))
+    results = simulate_batch(robot, cfgs, ts, t_end, max_step=min(ts, 0.005))
+    data, rows = {}, []
+    for (dur, law), res in zip(keys, results, strict=True):
+        met = res.metrics()
+        err = float(np.max(met["max_error"]))
+        sat = float(np.max(met["saturation_time"]))
+        data[(dur, law)] = (err, sat)
+        rows.append([dur, law, err, float(np.max(met["peak_voltage"])), sat])
+    csv_path = _write_csv(
+        out / "pid_speed.csv",
+        ["duration_s", "law", "max_error_rad", "peak_voltage_V", "saturation_time_s"],
+        rows,
+    )
+    fig, ax = new_figure(
+        f"PID baseline vs feedback linearization (T_s = {ts:g} s)",
+        "max |e| over joints [rad]",
+        "trajectory duration [s] (0 -> 1 rad)",
+    )
+    for law, style in (("feedback linearization", "o-"), ("PID baseline", "s--")):
+        ax.loglog(durations, [data[(float(d), law)][0] for d in durations], style, label=law)
+    ax.invert_xaxis()
+    ax.legend(fontsize=7)
+    ax.text(
+        0.01,
+        0.02,
+        f"{ENGINE_NOTE}; PID gains Kp={pid.pid_kp:g}, Ki={pid.pid_ki:g}, "
+        f"Kd={pid.pid_kd:g} (link side)",
+        fontsize=7,
+        transform=ax.transAxes,
+        color="0.35",
+    )
+    fig_path = save_figure(fig, out / "pid_speed.png")
+    notes = [f"PID speed sweep: {ENGINE_NOTE}"]
+    for law in ("feedback linearization", "PID baseline"):
+        notes.append(
+            f"PID speed sweep, {law}: max |e| = "
+            + ", ".join(f"{data[(float(d), law)][0]:.3g} rad ({d:g} s)" for d in durations)
+        )
+    return ExperimentOutput("pid_speed", [], [fig_path], notes, [csv_path])

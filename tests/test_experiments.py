@@ -1,0 +1,151 @@
+"""Experiments (robotfmu.experiments): the results table, the engines, the sweeps and the
+``run`` command on small horizons."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from robotfmu import load_robot
+from robotfmu.cli import main
+from robotfmu.experiments import sweeps
+from robotfmu.experiments.engine import controller_start_values, fmu_status, simulate
+from robotfmu.experiments.results import ResultRow, row_from_result, write_results_table
+from robotfmu.sampled import ControllerConfig, simulate_batch, simulate_sampled
+
+
+@pytest.fixture(scope="module")
+def puma():
+    return load_robot("puma560")
+
+
+def test_results_table_markdown_and_csv(tmp_path):
+    rows = [
+        ResultRow(
+            "Tustin",
+            "sampled.py",
+            np.array([1e-3, 2e-3]),
+            np.array([5e-4, 1e-3]),
+            np.array([40.0, 12.0]),
+            np.array([1.5, 0.0]),
+        ),
+        ResultRow(
+            "backward",
+            "FMU",
+            np.array([4e-4, 3e-4]),
+            np.array([1e-4, 2e-4]),
+            np.array([26.0, 5.0]),
+            np.array([0.0, 0.0]),
+            note="default",
+        ),
+    ]
+    md, csv_path = write_results_table(
+        rows, tmp_path, "t", "Title", notes=["a note"], figures=[tmp_path / "f.png"]
+    )
+    text = md.read_text()
+    assert "| Tustin | sampled.py | 2 (2) | 1 | 40 | 1.5 |  |" in text  # mrad, joint of max
+    assert "| backward | max abs(e) [mrad] | 0.4 | 0.3 |" in text
+    assert "- a note" in text and "[f.png](f.png)" in text
+    with csv_path.open() as fh:
+        data = list(csv.DictReader(fh))
+    assert len(data) == 4
+    assert data[1]["scenario"] == "Tustin" and data[1]["joint"] == "2"
+    assert float(data[1]["max_error_rad"]) == 2e-3
+    assert float(data[0]["saturation_time_s"]) == 1.5
+    with pytest.raises(ValueError, match="no rows"):
+        write_results_table([], tmp_path)
+
+
+def test_row_from_result_marks_divergence(puma):
+    (res,) = simulate_batch(puma, [ControllerConfig()], 0.01, 0.05)
+    res.e[-1, 0] = np.nan
+    row = row_from_result("x", res, "sampled")
+    assert row.max_error[0] == math.inf and "diverged" in row.note
+    assert np.all(row.saturation_time == 0.0)
+
+
+def test_controller_start_values_match_the_controller_fmu_table(puma):
+    pytest.importorskip("robotfmu.builder.controller_table")
+    from robotfmu.builder.controller_table import controller_table
+
+    names = {v.name for v in controller_table(puma)}
+    values = controller_start_values(
+        ControllerConfig(method="prewarp", delay=1), puma.replace(mass=2.0), 0.005
+    )
+    assert set(values) <= names, sorted(set(values) - names)
+    assert values["method"] == 1 and values["delay"] == 1 and values["Ts"] == 0.005
+    assert values["m1"] == 2.0 and values["ref_goal6"] == 1.0
+    with pytest.raises(ValueError, match="saturate"):
+        controller_start_values(ControllerConfig(saturate=False), puma, 0.01)
+
+
+def test_sweeps_on_small_grids(tmp_path, puma):
+    b = sweeps.backemf_sweep(
+        tmp_path, puma, scales=(0.0, 1.0), methods=("tustin", "backward"), t_end=0.3
+    )
+    t = sweeps.ts_sweep(tmp_path, puma, ts_ms=(5, 10), methods=("backward",), t_end=0.3)
+    p = sweeps.pid_speed(tmp_path, puma, durations=(2.0, 1.0), hold=0.0)
+    for exp, stem in ((b, "backemf_sweep"), (t, "ts_sweep"), (p, "pid_speed")):
+        assert (tmp_path / f"{stem}.png").stat().st_size > 1000
+        assert exp.files and exp.files[0].name == f"{stem}.csv"
+    with (tmp_path / "backemf_sweep.csv").open() as fh:
+        data = list(csv.DictReader(fh))
+    assert [(r["kb_scale"], r["method"]) for r in data] == [
+        ("0.0", "tustin"),
+        ("0.0", "backward"),
+        ("1.0", "tustin"),
+        ("1.0", "backward"),
+    ]
+    with (tmp_path / "pid_speed.csv").open() as fh:
+        pid = {(r["duration_s"], r["law"]): float(r["max_error_rad"]) for r in csv.DictReader(fh)}
+    # the paper's point: PID alone degrades at speed (measured 0.16 vs 0.0012 rad at 2 s)
+    assert pid[("2.0", "PID baseline")] > 10 * pid[("2.0", "feedback linearization")]
+
+
+def test_run_command_on_sampled_engine(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc = main(["run", "--out", str(out), "--engine", "sampled", "--no-sweeps", "--t-end", "0.3"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "results table" in printed and str(out) in printed
+    text = (out / "results.md").read_text()
+    for name in (
+        "analog (continuous FL)",
+        "Tustin, full plant",
+        "backward (default)",
+        "Tustin, Kb = 0",
+        "prewarp 20 rad/s",
+    ):
+        assert name in text
+    for fig in (
+        "fig03_desired_trajectory",
+        "fig06_bode",
+        "fig08_tracking_error_tustin",
+        "fig11_tracking_error_prewarp20",
+        "fig13_zplane",
+        "fig10_load_torques_backward",
+    ):
+        assert (out / f"{fig}.png").is_file(), fig
+    assert "sampled.py" in text  # the table says which engine ran
+
+
+def test_unknown_engine_message(puma):
+    with pytest.raises(ValueError, match="engine = 'matlab'"):
+        simulate(puma, ControllerConfig(), 0.01, 0.1, engine="matlab")
+
+
+@pytest.mark.skipif(not fmu_status()[0], reason="FMU sources/master not available")
+def test_fmu_engine_equals_sampled_reference(tmp_path_factory, puma):
+    """The co-simulation (plant FMU + controller FMU + master) equals the monolithic sampled-data
+    simulation: the ZOH exchange adds no error (measured about 1e-13 rad over 3 s)."""
+    fmu_dir = tmp_path_factory.mktemp("fmus")
+    cfg = ControllerConfig(method="tustin")
+    cosim = simulate(puma, cfg, 0.01, 0.3, engine="fmu", fmu_dir=fmu_dir)
+    ref = simulate_sampled(puma, cfg, 0.01, 0.3)
+    assert cosim.t.shape == ref.t.shape == (31,)
+    assert np.max(np.abs(cosim.q - ref.q)) < 1e-9
+    assert np.max(np.abs(cosim.V - ref.V)) < 1e-6
+    assert "FMU co-simulation" in cosim.info["engine"]
