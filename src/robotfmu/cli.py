@@ -15,6 +15,7 @@ _SUBCOMMANDS = (
     ("robotfmu.design.cli", "add_parser"),
     ("robotfmu.builder.cli", "add_parser"),
     ("robotfmu.experiments.cli", "add_parser"),
+    ("robotfmu.ssp", "add_parser"),
 )
 
 

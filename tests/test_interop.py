@@ -1,0 +1,566 @@
+"""The FMUs in importers nobody here wrote (fmpy.simulate_fmu, fmpy.ssp, ecos), the SSP archive,
+and a source-only FMU rebuilt by `fmpy compile`.
+
+Reference: the robotfmu master (robotfmu.master.cosimulate). It reads q(t_k), ticks the controller
+with it, writes V(t_k) to the plant, then steps both ("same-step"). fmpy.ssp and ecos are Jacobi
+masters: they step every FMU, read every output, then pass the outputs on, so the controller's
+V(t_k) is read *before* q(t_k) reaches it. Consequences, asserted below:
+
+- controller delay = 1 (the exported SSP's default): V(t_k) is the command computed at t_{k-1}
+  from q(t_{k-1}), independent of q(t_k), so every engine computes the same run as the master
+  (to rounding);
+- delay = 0: each engine equals an explicit Jacobi loop written here on fmpy's low-level API
+  (`_jacobi`), which differs from the master by a few hundredths of a radian.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import textwrap
+import warnings
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lxml import etree
+
+from robotfmu import ssp
+
+N_JOINTS = 6
+TS = 0.01
+N_STEPS = 200  # 2 s: the default reference moves every joint 0 -> 1 rad in 2 s
+STOP = N_STEPS * TS
+DOC = Path(__file__).resolve().parents[1] / "docs" / "using-the-fmus.md"
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+def _q_columns(get, names=("q",)) -> np.ndarray:
+    return np.array([[get(f"{n}{j}") for n in names for j in range(1, N_JOINTS + 1)]]).ravel()
+
+
+def _master(plant: str, controller: str, *, stop=STOP, measured=False, **controller_params):
+    from robotfmu.master import cosimulate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # unconnected external-reference inputs
+        r = cosimulate(
+            {"plant": plant, "controller": controller},
+            ssp.robot_connections(N_JOINTS, measured_velocity=measured),
+            step_size=TS,
+            stop_time=stop,
+            start_values={"controller": controller_params},
+        )
+    q = np.array([r[f"plant.q{j}"] for j in range(1, N_JOINTS + 1)]).T
+    e = np.array([r[f"controller.e{j}"] for j in range(1, N_JOINTS + 1)]).T
+    return q, e
+
+
+def _jacobi(plant: str, controller: str, *, initial_exchange: bool, **controller_params):
+    """The Jacobi exchange written out on fmpy's FMI 2 API: per step, for each FMU: set its
+    inputs, doStep, get its outputs; then pass every output to the connected inputs.
+    ``initial_exchange``: pass the outputs once after initialization (ecos) or start every
+    connected input at 0.0 (fmpy.ssp). Returns q(t_k), k = 0..N_STEPS (row 0: q(t_0))."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    conns = ssp.robot_connections(N_JOINTS)
+    fmus, vrs, dirs = {}, {}, []
+    for name, path in (("plant", plant), ("controller", controller)):
+        md = read_model_description(path)
+        d = extract(path)
+        dirs.append(d)
+        f = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=d,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        f.instantiate()
+        f.setupExperiment(startTime=0.0)
+        vrs[name] = {v.name: v.valueReference for v in md.modelVariables}
+        for k, val in (controller_params if name == "controller" else {}).items():
+            f.setInteger([vrs[name][k]], [int(val)])
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        fmus[name] = f
+
+    def get(q):
+        c, v = q.split(".")
+        return fmus[c].getReal([vrs[c][v]])[0]
+
+    def set_(q, x):
+        c, v = q.split(".")
+        fmus[c].setReal([vrs[c][v]], [x])
+
+    inputs = {dst: (get(src) if initial_exchange else 0.0) for src, dst in conns}
+    rows = [[get(f"plant.q{j}") for j in range(1, N_JOINTS + 1)]]
+    try:
+        for k in range(N_STEPS):
+            outputs = {}
+            for name in ("plant", "controller"):
+                for dst, x in inputs.items():
+                    if dst.startswith(name + "."):
+                        set_(dst, x)
+                fmus[name].doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
+                for src, _ in conns:
+                    if src.startswith(name + "."):
+                        outputs[src] = get(src)
+            inputs = {dst: outputs[src] for src, dst in conns}
+            rows.append([outputs[f"plant.q{j}"] for j in range(1, N_JOINTS + 1)])
+    finally:
+        for f in fmus.values():
+            f.terminate()
+            f.freeInstance()
+        for d in dirs:
+            shutil.rmtree(d, ignore_errors=True)
+    return np.array(rows)
+
+
+def _fmpy_ssp(path) -> tuple[np.ndarray, np.ndarray]:
+    """fmpy.ssp.simulate_ssp with the archive's experiment and parameters. fmpy labels the
+    values after the step [t, t + h] with t: row i holds q(t_{i+1}). Returns (q, e) with
+    q(t_1) .. q(t_N) (rows)."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    ex = ssp.read_experiment(path)
+    r = simulate_ssp(
+        str(path),
+        stop_time=ex.stop_time,
+        step_size=ex.step_size,
+        parameter_set=ssp.fmpy_parameter_set(path),
+    )
+    q = np.array([r[f"plant.q{j}"] for j in range(1, N_JOINTS + 1)]).T
+    e = np.array([r[f"controller.e{j}"] for j in range(1, N_JOINTS + 1)]).T
+    return q, e
+
+
+_ECOS_SCRIPT = textwrap.dedent(
+    """
+    import json, os, sys
+    from ecospy import EcosSimulation, EcosSimulationStructure
+    cfg = json.loads(sys.argv[1])
+    n, steps = cfg["n"], cfg["steps"]
+    if cfg.get("ssp"):
+        sim = EcosSimulation(ssp_path=cfg["ssp"], step_size=cfg["step"])
+        sim.init(parameter_set=cfg["parameter_set"])
+    else:
+        ss = EcosSimulationStructure()
+        ss.add_model("plant", cfg["plant"])
+        ss.add_model("controller", cfg["controller"])
+        for src, dst in cfg["connections"]:
+            ss.make_real_connection(src.replace(".", "::"), dst.replace(".", "::"))
+        params = {"controller::" + k: v for k, v in cfg["controller_params"].items()}
+        if params:
+            ss.add_parameter_set("p", params)
+        sim = EcosSimulation(structure=ss, step_size=cfg["step"])
+        sim.init(parameter_set="p" if params else None)
+    rows = []
+    def record():
+        rows.append([sim.get_real(f"plant::q{j}") for j in range(1, n + 1)])
+    record()
+    for _ in range(steps):
+        sim.step()
+        record()
+    sim.terminate()
+    with open(cfg["out"], "w") as f:
+        json.dump({"q": rows, "time": sim.get_time()}, f)
+    # ecospy 0.7.2 aborts ("double free or corruption") when it frees a model whose FMI 3
+    # modelDescription declares a <Clock>: leave without freeing (the results are written).
+    sys.stdout.flush()
+    os._exit(0)
+    """
+)
+
+
+def _ecos(tmp_path, **cfg) -> np.ndarray:
+    """Run ecos in a subprocess (see _ECOS_SCRIPT) and return q(t_k), k = 0..N_STEPS."""
+    pytest.importorskip("ecospy", reason="ecospy is in the test extra (needs Debian libtbb12)")
+    out = tmp_path / f"ecos_{len(list(tmp_path.glob('ecos_*')))}.json"
+    cfg = {"n": N_JOINTS, "steps": N_STEPS, "step": TS, "out": str(out), **cfg}
+    cfg.setdefault("connections", ssp.robot_connections(N_JOINTS))
+    cfg.setdefault("controller_params", {})
+    proc = subprocess.run(
+        [sys.executable, "-c", _ECOS_SCRIPT, json.dumps(cfg)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0 and out.exists(), f"ecos failed:\n{proc.stdout}\n{proc.stderr}"
+    data = json.loads(out.read_text())
+    assert data["time"] == pytest.approx(STOP, abs=1e-9)
+    return np.array(data["q"])
+
+
+# --------------------------------------------------------------------------------------------
+# fixtures
+# --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def fmus(request, tmp_path_factory):
+    """{(kind, fmi_version): path} of the puma560 FMUs: from the session fixture
+    ``built_fmus`` (tests/conftest.py) when there is one, else built here."""
+    try:
+        cache = request.getfixturevalue("built_fmus")
+        return {
+            (kind, v): str(path)
+            for kind in ("plant", "controller")
+            for v, path in cache.kind("puma560", kind).items()
+        }
+    except pytest.FixtureLookupError:
+        from robotfmu.builder import build_fmus
+
+        out = tmp_path_factory.mktemp("interop_fmus")
+        paths = build_fmus("puma560", out_dir=out)
+        found = {
+            (kind, int(p.stem[-1])): str(p)
+            for p in paths
+            for kind in ("plant", "controller")
+            if f"_{kind}_fmi" in p.name
+        }
+        if ("controller", 2) not in found:
+            pytest.skip("the controller FMU cannot be built in this installation")
+        return found
+
+
+@pytest.fixture(scope="module")
+def ssp_fmi2(fmus, tmp_path_factory):
+    """The default export: FMI 2.0, delay = 1, velocity by backward difference."""
+    out = tmp_path_factory.mktemp("ssp") / "puma560_fmi2.ssp"
+    return ssp.export_ssp(out, fmus[("plant", 2)], fmus[("controller", 2)], stop_time=STOP)
+
+
+@pytest.fixture(scope="module")
+def ssp_fmi2_delay0(fmus, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ssp") / "puma560_fmi2_delay0.ssp"
+    return ssp.export_ssp(out, fmus[("plant", 2)], fmus[("controller", 2)], stop_time=STOP, delay=0)
+
+
+@pytest.fixture(scope="module")
+def master_runs(fmus):
+    """robotfmu master, FMI 2: {delay: (q, e)}; q rows are t_0 .. t_N."""
+    p, c = fmus[("plant", 2)], fmus[("controller", 2)]
+    return {d: _master(p, c, delay=d) for d in (0, 1)}
+
+
+# --------------------------------------------------------------------------------------------
+# the SSP archive
+# --------------------------------------------------------------------------------------------
+def _schema(name: str) -> etree.XMLSchema:
+    import fmpy
+
+    return etree.XMLSchema(etree.parse(str(Path(fmpy.__file__).parent / "ssp" / "schema" / name)))
+
+
+def test_ssp_archive_is_valid_ssp_1_0(ssp_fmi2, fmus):
+    ssd_schema = _schema("SystemStructureDescription.xsd")
+    ssv_schema = _schema("SystemStructureParameterValues.xsd")
+    with zipfile.ZipFile(ssp_fmi2) as zf:
+        names = set(zf.namelist())
+        ssd = etree.fromstring(zf.read("SystemStructure.ssd"))
+        assert ssd_schema.validate(ssd), ssd_schema.error_log
+        ssvs = {n: etree.fromstring(zf.read(n)) for n in names if n.endswith(".ssv")}
+    assert set(ssvs) == {"resources/plant.ssv", "resources/controller.ssv"}
+    for doc in ssvs.values():
+        assert ssv_schema.validate(doc), ssv_schema.error_log
+    assert {Path(fmus[("plant", 2)]).name, Path(fmus[("controller", 2)]).name} <= {
+        Path(n).name for n in names if n.startswith("resources/")
+    }
+    assert ssp.validate_ssp(ssp_fmi2) == []
+
+    ns = ssp.NS
+    comps = ssd.findall("ssd:System/ssd:Elements/ssd:Component", ns)
+    assert [c.get("name") for c in comps] == ["plant", "controller"]
+    conns = {
+        (
+            c.get("startElement") + "." + c.get("startConnector"),
+            c.get("endElement") + "." + c.get("endConnector"),
+        )
+        for c in ssd.findall("ssd:System/ssd:Connections/ssd:Connection", ns)
+    }
+    assert conns == set(ssp.robot_connections(N_JOINTS))
+    assert len(conns) == 2 * N_JOINTS  # V and q; qd only with measured velocity
+    ex = ssp.read_experiment(ssp_fmi2)
+    assert (ex.start_time, ex.stop_time, ex.step_size) == (0.0, STOP, TS)
+
+    # the parameter values: the controller's delay = 1 and T_s; no robot-description values
+    pset = {p.name: p.value for p in ssp.fmpy_parameter_set(ssp_fmi2).parameters}
+    assert pset["controller.delay"] == 1 and pset["controller.Ts"] == TS
+    assert pset["controller.Kp"] == 1000.0 and pset["plant.q_start2"] == 0.0
+    assert not any(re.fullmatch(r"\w+\.(m|R|Km|dh_a)\d", n) for n in pset)
+
+
+def test_ssp_measured_velocity_and_all_parameters(fmus, tmp_path):
+    out = ssp.export_ssp(
+        tmp_path / "mv.ssp",
+        fmus[("plant", 2)],
+        fmus[("controller", 2)],
+        measured_velocity=True,
+        all_parameters=True,
+        plant_parameters={"q_start2": 0.25, "m3": 4.9},
+    )
+    assert ssp.validate_ssp(out) == []
+    ssd = etree.fromstring(zipfile.ZipFile(out).read("SystemStructure.ssd"))
+    n_conn = len(ssd.findall("ssd:System/ssd:Connections/ssd:Connection", ssp.NS))
+    assert n_conn == 3 * N_JOINTS
+    pset = {p.name: (p.type, p.value) for p in ssp.fmpy_parameter_set(out).parameters}
+    assert pset["controller.velocity_source"] == ("Integer", 1)
+    assert pset["plant.q_start2"] == ("Real", 0.25) and pset["plant.m3"] == ("Real", 4.9)
+    # Booleans are passed to fmpy as 0.0/1.0 (fmpy sets `value != 0.0`)
+    assert pset["plant.dh_modified"] == ("Boolean", 0.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"step_size": 0.0}, "step_size = 0.0 s: must be finite and > 0"),
+        ({"stop_time": -1.0}, "need start < stop"),
+        ({"controller_parameters": {"Kq": 1.0}}, "controller has no variable 'Kq'"),
+        ({"controller_parameters": {"Kp": "fast"}}, "could not convert string to float"),
+        ({"controller_parameters": {"delay": 0.5}}, "controller.delay = 0.5: expected an integer"),
+        ({"plant_parameters": {"q1": 0.0}}, "plant.q1: causality 'output' cannot be"),
+    ],
+)
+def test_ssp_export_bad_input(fmus, tmp_path, kwargs, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        ssp.export_ssp(tmp_path / "x.ssp", fmus[("plant", 2)], fmus[("controller", 2)], **kwargs)
+    assert not (tmp_path / "x.ssp").exists()
+
+
+def test_write_ssp_bad_connections(fmus, tmp_path):
+    comps = [
+        ssp.Component("plant", fmus[("plant", 2)]),
+        ssp.Component("ctl", fmus[("controller", 2)]),
+    ]
+    cases = [
+        (("plant.q1", "ctl.V1"), "ctl.V1 is not an input (output)"),
+        (("ctl.V1", "plant.V9"), "plant has no variable 'V9'"),
+        (("robot.V1", "plant.V1"), "no component 'robot'"),
+        (("ctlV1", "plant.V1"), "expected '<component>.<variable>'"),
+    ]
+    for conn, message in cases:
+        with pytest.raises(ValueError, match=re.escape(message)):
+            ssp.write_ssp(tmp_path / "x.ssp", comps, [conn], step_size=TS, stop_time=1.0)
+    with pytest.raises(ValueError, match="is connected twice"):
+        ssp.write_ssp(
+            tmp_path / "x.ssp", comps, [("ctl.V1", "plant.V1")] * 2, step_size=TS, stop_time=1.0
+        )
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        ssp.write_ssp(
+            tmp_path / "x.ssp",
+            [ssp.Component("a", tmp_path / "none.fmu")],
+            [],
+            step_size=TS,
+            stop_time=1.0,
+        )
+
+
+def test_cli_export_ssp(fmus, tmp_path, capsys):
+    from robotfmu import cli
+
+    out = tmp_path / "cli.ssp"
+    argv = [
+        "export-ssp",
+        "--plant",
+        fmus[("plant", 2)],
+        "--controller",
+        fmus[("controller", 2)],
+        "--out",
+        str(out),
+        "--stop-time",
+        "1.5",
+        "--set",
+        "controller.Kp=900",
+        "--set",
+        "plant.q_start1=0.1",
+    ]
+    assert cli.main(argv) == 0
+    assert capsys.readouterr().out.strip() == str(out)
+    assert ssp.validate_ssp(out) == []
+    pset = {p.name: p.value for p in ssp.fmpy_parameter_set(out).parameters}
+    assert pset["controller.Kp"] == 900.0 and pset["plant.q_start1"] == 0.1
+    assert pset["controller.delay"] == 1
+    assert ssp.read_experiment(out).stop_time == 1.5
+    assert cli.main([*argv, "--set", "Kp=900"]) == 2
+    assert "expected plant.<variable>=<value>" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------------------------
+# fmpy.simulate_fmu on each FMU alone
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmpy_simulate_fmu_each_fmu_alone(fmus, version):
+    """fmpy's own simulator runs each FMU standalone and gets what the robotfmu master gets:
+    the plant with constant voltages, the controller on a constant measurement q = 0 (its
+    internal clock samples every T_s inside doStep)."""
+    import fmpy
+
+    from robotfmu.master import cosimulate
+
+    cases = {
+        "plant": ({"V1": 2.0, "V2": -5.0, "V3": 3.0}, ["q1", "q2", "q3", "qd2", "i2", "tau2"]),
+        "controller": ({}, ["V1", "V2", "V3", "e2", "q_ref2", "qdd_ref2"]),
+    }
+    for kind, (start, outputs) in cases.items():
+        path = fmus[(kind, version)]
+        r = fmpy.simulate_fmu(
+            path, stop_time=1.0, output_interval=TS, start_values=start, output=outputs
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            m = cosimulate(
+                {kind: path}, [], step_size=TS, stop_time=1.0, start_values={kind: start}
+            )
+        assert len(r) == 101 and np.allclose(r["time"], np.arange(101) * TS, atol=1e-12)
+        for name in outputs:
+            np.testing.assert_allclose(r[name], m[f"{kind}.{name}"], rtol=0, atol=1e-12)
+    # and the numbers are not trivial: the arm moves, the controller commands
+    assert abs(r["V2"][0]) > 1.0 and r["q_ref2"][-1] == pytest.approx(0.5, abs=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# fmpy.ssp.simulate_ssp
+# --------------------------------------------------------------------------------------------
+def test_fmpy_simulate_ssp_equals_master_with_delay(ssp_fmi2, master_runs):
+    q_master, e_master = master_runs[1]
+    q, e = _fmpy_ssp(ssp_fmi2)
+    assert q.shape == (N_STEPS, N_JOINTS)
+    np.testing.assert_allclose(q, q_master[1:], rtol=0, atol=1e-9)
+    assert np.abs(q[-1] - 1.0).max() < 1e-3  # the arm reached the goal
+    assert np.abs(e_master).max() < 0.008  # within the paper's digital tracking spec
+    # The e{j} a Jacobi master records is read after doStep, before q(t_{k+1}) arrives: the
+    # tick t_{k+1} evaluated with the held q(t_k), i.e. q_ref(t_{k+1}) - q(t_k).
+    q_ref = e_master + q_master  # the master's e = q_ref - q at each tick
+    np.testing.assert_allclose(e, q_ref[1:] - q_master[:-1], rtol=0, atol=1e-9)
+    assert np.abs(e).max() > 0.008  # ~ q_ref' T_s = 0.9375 rad/s * 0.01 s at mid-move
+
+
+def test_fmpy_simulate_ssp_delay0_is_the_jacobi_exchange(ssp_fmi2_delay0, fmus, master_runs):
+    """delay = 0 under fmpy.ssp: V(t_k) is read before q(t_k) arrives (and every connected
+    input starts at 0.0). That run equals the explicit Jacobi loop and is NOT the master's."""
+    q, _ = _fmpy_ssp(ssp_fmi2_delay0)
+    ref = _jacobi(fmus[("plant", 2)], fmus[("controller", 2)], initial_exchange=False, delay=0)
+    np.testing.assert_allclose(q, ref[1:], rtol=0, atol=1e-12)
+    dev = np.abs(q - master_runs[0][0][1:]).max()
+    assert 0.01 < dev < 0.1, dev  # 0.031 rad measured
+
+
+# --------------------------------------------------------------------------------------------
+# ecos
+# --------------------------------------------------------------------------------------------
+def test_ecos_own_api_fmi2(fmus, master_runs, tmp_path):
+    p, c = fmus[("plant", 2)], fmus[("controller", 2)]
+    q1 = _ecos(tmp_path, plant=p, controller=c, controller_params={"delay": 1})
+    np.testing.assert_allclose(q1, master_runs[1][0], rtol=0, atol=1e-9)
+    q0 = _ecos(tmp_path, plant=p, controller=c)
+    ref = _jacobi(p, c, initial_exchange=True, delay=0)
+    np.testing.assert_allclose(q0, ref, rtol=0, atol=1e-12)
+    dev = np.abs(q0 - master_runs[0][0]).max()
+    assert 0.01 < dev < 0.1, dev  # 0.031 rad measured
+
+
+def test_ecos_own_api_fmi3(fmus, tmp_path):
+    """FMI 3.0 in ecos: instantiated without event mode, the controller samples itself."""
+    p, c = fmus[("plant", 3)], fmus[("controller", 3)]
+    q = _ecos(tmp_path, plant=p, controller=c, controller_params={"delay": 1})
+    q_master, _ = _master(p, c, delay=1)  # the master ticks the FMI 3 clock
+    np.testing.assert_allclose(q, q_master, rtol=0, atol=1e-9)
+
+
+def test_ecos_loads_the_ssp_archive(ssp_fmi2, master_runs, tmp_path):
+    q = _ecos(tmp_path, ssp=str(ssp_fmi2), parameter_set=ssp.PARAMETER_SET_NAME)
+    np.testing.assert_allclose(q, master_runs[1][0], rtol=0, atol=1e-9)
+
+
+def test_ecos_loads_the_fmi3_ssp_archive(fmus, tmp_path):
+    out = ssp.export_ssp(
+        tmp_path / "fmi3.ssp",
+        fmus[("plant", 3)],
+        fmus[("controller", 3)],
+        stop_time=STOP,
+        measured_velocity=True,
+    )
+    assert ssp.validate_ssp(out) == []
+    q = _ecos(tmp_path, ssp=str(out), parameter_set=ssp.PARAMETER_SET_NAME)
+    q_master, _ = _master(
+        fmus[("plant", 3)], fmus[("controller", 3)], measured=True, delay=1, velocity_source=1
+    )
+    np.testing.assert_allclose(q, q_master, rtol=0, atol=1e-9)
+
+
+# --------------------------------------------------------------------------------------------
+# a source-only FMU rebuilt by `fmpy compile`
+# --------------------------------------------------------------------------------------------
+def test_source_only_controller_rebuilt_by_fmpy_compile(fmus, master_runs, tmp_path):
+    if shutil.which("cmake") is None:
+        pytest.skip("fmpy compile needs cmake")
+    src = tmp_path / "controller_source_only.fmu"
+    with zipfile.ZipFile(fmus[("controller", 2)]) as zin, zipfile.ZipFile(src, "w") as zout:
+        for item in zin.infolist():
+            if not item.filename.startswith("binaries/"):
+                zout.writestr(item, zin.read(item.filename))
+    assert not any(n.startswith("binaries/") for n in zipfile.ZipFile(src).namelist())
+    proc = subprocess.run(
+        [sys.executable, "-m", "fmpy", "compile", str(src)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "binaries/linux64/puma560_controller.so" in zipfile.ZipFile(src).namelist()
+    q, _ = _master(fmus[("plant", 2)], str(src), delay=1)
+    np.testing.assert_allclose(q, master_runs[1][0], rtol=0, atol=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# the snippets of docs/using-the-fmus.md run
+# --------------------------------------------------------------------------------------------
+def _doc_snippets() -> list[tuple[str, str]]:
+    text = DOC.read_text()
+    blocks = re.findall(r"<!-- snippet: (\S+) -->\s*```python\n(.*?)```", text, flags=re.S)
+    return blocks
+
+
+def test_docs_snippets_are_tested():
+    names = [n for n, _ in _doc_snippets()]
+    assert {
+        "fmpy-simulate-fmu",
+        "fmi3-clock-sequence",
+        "robotfmu-master",
+        "fmpy-ssp",
+        "ecos-api",
+        "ecos-ssp",
+    } <= set(names), names
+
+
+@pytest.mark.parametrize("name", [n for n, _ in (_doc_snippets() if DOC.exists() else [])])
+def test_docs_snippet_runs(name, fmus, tmp_path, monkeypatch):
+    code = dict(_doc_snippets())[name]
+    if "ecospy" in code:
+        pytest.importorskip("ecospy")
+    dist = tmp_path / "dist"
+    dist.mkdir()
+    for path in fmus.values():
+        shutil.copy(path, dist / Path(path).name)
+    ssp.export_ssp(dist / "puma560_fmi2.ssp", fmus[("plant", 2)], fmus[("controller", 2)])
+    monkeypatch.chdir(tmp_path)
+    if "ecospy" in code:  # ecos in a subprocess (see _ECOS_SCRIPT for why)
+        script = code + "\nimport os, sys\nsys.stdout.flush()\nos._exit(0)\n"
+        proc = subprocess.run(
+            [sys.executable, "-c", script],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={**os.environ, "PYTHONWARNINGS": "ignore"},
+        )
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        exec(compile(code, f"{DOC.name}:{name}", "exec"), {"__name__": "__snippet__"})
