@@ -15,7 +15,9 @@
  *                own robot-description parameters, which may differ from the plant's):
  *                  w = C(z) e       (w_k = b0 e_k + b1 e_{k-1} - a1 w_{k-1}, compensator.c),
  *                  v = q_d'' + w    (the linearized system q'' = v, eq. 27),
- *                  u = D^(q) v + h^(q, q'^)      (one Newton-Euler pass: rb_inverse_dynamics),
+ *                  u = D^(q) v + h^(q, q'^)      (one Newton-Euler pass: rb_inverse_dynamics;
+ *                                                 h^ holds Coulomb friction, by the sign of
+ *                                                 q'^, iff the nominal coulomb_friction is on),
  *                  V = diag(R / (G Km)) u        (eq. 15 inverted);
  *   law = 1      independent-joint PID baseline (D^, h^ unused: no model of the arm), per joint
  *                  u = pid_Kp e_k + pid_Ki I_k + pid_Kd (e_k - e_{k-1})/T_s   [N.m, link side]
@@ -212,8 +214,7 @@ Status model_do_step(Instance *inst, double t, double h)
 
 double model_sample_period(const Instance *inst)
 {
-    /* fmu_state takes a non-const instance; this only reads */
-    return fmu_state((Instance *)inst)->values[VR_Ts];
+    return fmu_cstate(inst)->values[VR_Ts];
 }
 
 Status model_sample_evaluate(Instance *inst)
