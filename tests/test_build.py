@@ -238,7 +238,7 @@ def test_modified_dh_robot_and_other_joint_count(built_fmus):
 
 # ---- fmpy compile rebuilds the same thing -------------------------------------------------------
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake not installed")
-@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("version", [2])  # FMI 3: tests/test_plant_fmu.py (10 s run)
 def test_fmpy_compile_rebuild_gives_same_results(plant_fmu_paths, tmp_path, version):
     from fmpy.build import build_platform_binary
 

@@ -404,6 +404,24 @@ def test_clock_errors(clocked3):
     assert "is not a clock" in msg
 
 
+def test_clock_ticks_once_per_instant(clocked3):
+    f = clocked3(event_mode=True)
+    f.initialize()
+    tick(f, 1.0)
+    msg = error_message(f, f.fmu.setClock, [f.vr("sample")], [True])
+    assert "clock 'sample' already ticked at t = 0" in msg and "next tick is at t = 0.01" in msg
+    # deactivating an active tick drops it uncommitted
+    f.fmu.enterStepMode()
+    f.do_step(0.0, 0.01)
+    f.fmu.enterEventMode()
+    f.fmu.setClock([f.vr("sample")], [True])
+    f.set("u", 5.0)
+    f.fmu.setClock([f.vr("sample")], [False])
+    f.fmu.updateDiscreteStates()
+    assert f.get("ticks") == 1
+    assert tick(f, 2.0) == 3.0  # tick 1 again, acc = 1 from tick 0
+
+
 def test_interval_decimal(clocked3):
     from ctypes import c_double, c_int, c_uint
 

@@ -21,8 +21,9 @@
  * (a) FMI 3 with eventModeUsed = true (clock-aware importer): after fmi3ExitInitializationMode
  *     the FMU is in Event Mode at t_0. fmi3SetClock(sample, true), allowed only in Event Mode,
  *     activates the tick at the current time (k = round((time - start_time) / T_s); a time off
- *     the tick grid by more than 1e-9 T_s is an error): the tick is pending. Clocked variables
- *     may be got/set only while the clock is active (else error). Getting an output while the
+ *     the tick grid by more than 1e-9 T_s, or a tick already committed, is an error): the
+ *     tick is pending. Clocked variables may be got/set only while the clock is active (else
+ *     error; in Initialization Mode they are accessible as usual). Getting an output while the
  *     tick is pending and not evaluated for the current inputs calls model_sample_evaluate.
  *     fmi3UpdateDiscreteStates commits the pending tick (evaluating first if the inputs changed
  *     since), deactivates the clock and sets tick = k + 1. fmi3SetClock(sample, false) drops an
@@ -415,11 +416,6 @@ Status fmu_do_step(Instance *inst, const char *fn, double t, double h, bool *eve
                         inst->stop_time);
         st = ST_WARNING;
     }
-    if (inst->s.outputs_dirty) {
-        /* inputs changed since the outputs at t were computed: nothing to do for the continuous
-         * part (model_do_step reads the inputs), outputs at t + h are set by the step */
-        inst->s.outputs_dirty = false;
-    }
 #if MODEL_HAS_CLOCK
     {
         double ts, eps;
@@ -691,6 +687,14 @@ Status fmu_set_clock(Instance *inst, const char *fn, const uint32_t *vr, size_t 
                                   "tick t_k = %.17g + k*%.17g (nearest: %.17g)",
                                   fn, inst->s.time, inst->s.start_time, ts,
                                   tick_time(inst, k < 0 ? 0 : k));
+                    return ST_ERROR;
+                }
+                if (!inst->s.sample_pending && inst->s.tick > k) {
+                    fmu_log_error(inst,
+                                  "%s: clock 'sample' already ticked at t = %.17g (tick %lld "
+                                  "was committed by fmi3UpdateDiscreteStates); the next tick is "
+                                  "at t = %.17g",
+                                  fn, inst->s.time, (long long)k, tick_time(inst, inst->s.tick));
                     return ST_ERROR;
                 }
                 if (!inst->s.sample_pending || inst->s.tick != k) {
