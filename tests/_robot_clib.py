@@ -184,7 +184,8 @@ class CRobotLib:
                 f"C has {self.lib.shim_sizeof_params()}: update tests/_robot_clib.py"
             )
         self.work = ctypes.create_string_buffer(int(self.lib.shim_sizeof_work()))
-        for name in ("rb_forward_dynamics", "rb_cholesky", "shim_simulate", "shim_fd_loop"):
+        for name in ("rb_forward_dynamics", "rb_forward_dynamics_stick", "rb_cholesky",
+                     "shim_simulate", "shim_fd_loop"):  # fmt: skip
             getattr(self.lib, name).restype = ctypes.c_int
         self.lib.shim_dp5_linear.restype = ctypes.c_int
 
@@ -226,6 +227,18 @@ class CRobotLib:
         if rc:
             raise ArithmeticError(f"rb_forward_dynamics: D not positive definite (pivot {rc})")
         return qdd
+
+    def forward_dynamics_stick(self, p: RobotParams, q, qd, u, v_stick: float):
+        """rb_forward_dynamics_stick: (qdd, link-side friction f)."""
+        q, qd, u = (np.ascontiguousarray(v, float) for v in (q, qd, u))
+        qdd, f = np.zeros(p.n), np.zeros(p.n)
+        rc = self.lib.rb_forward_dynamics_stick(
+            ctypes.byref(p), _ptr(q), _ptr(qd), _ptr(u), _D(v_stick), _ptr(qdd), _ptr(f),
+            self.work,
+        )  # fmt: skip
+        if rc:
+            raise ArithmeticError(f"rb_forward_dynamics_stick: D not positive definite ({rc})")
+        return qdd, f
 
     def input_torque(self, p: RobotParams, V) -> np.ndarray:
         V = np.ascontiguousarray(V, float)

@@ -150,6 +150,45 @@ def test_motor_terms_and_coulomb_sign(clib):
     np.testing.assert_allclose(tau - tau_c, G * tc, atol=1e-12)
 
 
+def test_stick_slip_forward_dynamics(clib):
+    """rb_forward_dynamics_stick: outside the stick band the plain Coulomb model; inside, a
+    joint is held (qdd_j = 0) by a friction within G [Tc-, Tc+] if that suffices, else it breaks
+    away with the limit friction; always D qdd + h0 + f = u."""
+    r = load_robot("puma560")
+    pc = params_from_description(r, coulomb=True)
+    p0 = params_from_description(r)
+    G = r.gear_ratio
+    lo = np.minimum(G * r.coulomb_friction_neg, G * r.coulomb_friction_pos)
+    hi = np.maximum(G * r.coulomb_friction_neg, G * r.coulomb_friction_pos)
+    q = r.pose("qn")
+    qd = np.array([0.3, -0.2, 0.1, 1.0, -1.0, 0.5])
+    u = r.input_gain * np.array([5.0, -3.0, 2.0, 1.0, -1.0, 0.5])
+    qdd, f = clib.forward_dynamics_stick(pc, q, qd, u, 1e-8)
+    # no joint in the band: the plain Coulomb model
+    np.testing.assert_allclose(qdd, clib.forward_dynamics(pc, q, qd, u), rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(f, clib.bias(pc, q, qd) - clib.bias(p0, q, qd), atol=1e-12)
+    # the arm at rest in the ready pose (little gravity load), only joint 1 driven: held by any
+    # motor torque below breakaway, Km V / R < Tc+ = 0.395 N.m (V < 3.638 V), Tc- (V > -4.007 V)
+    q, qd1 = r.pose("qr"), np.zeros(6)
+    for V1, held in ((3.60, True), (3.68, False), (-3.95, True), (-4.05, False)):
+        uu = np.zeros(6)
+        uu[0] = r.input_gain[0] * V1
+        qdd, f = clib.forward_dynamics_stick(pc, q, qd1, uu, 1e-8)
+        h0 = clib.bias(p0, q, qd1)
+        D = clib.mass_matrix(p0, q)
+        np.testing.assert_allclose(D @ qdd + h0 + f, uu, rtol=1e-12, atol=1e-10)
+        assert lo[0] - 1e-12 <= f[0] <= hi[0] + 1e-12
+        if held:
+            assert qdd[0] == 0.0
+        else:
+            # slides, with the limit friction opposing the motion (f enters like h: f qdd > 0)
+            assert f[0] in (lo[0], hi[0]) and qdd[0] * f[0] > 0
+    # without Coulomb friction: exactly the plain forward dynamics, f = 0
+    qdd, f = clib.forward_dynamics_stick(p0, q, qd, u, 1e-8)
+    np.testing.assert_array_equal(qdd, clib.forward_dynamics(p0, q, qd, u))
+    np.testing.assert_array_equal(f, np.zeros(6))
+
+
 def test_forward_dynamics_reports_singular_mass_matrix(clib):
     r = load_robot("planar2").replace(mass=0.0, inertia=0.0, motor_inertia=0.0)
     p = params_from_description(r)

@@ -417,8 +417,8 @@ def test_bad_parameter_values_are_refused_with_a_message(fmus, tmp_path, name, v
 # -- Coulomb friction, tunable voltage limit, integrator failure ---------------------------------
 def test_coulomb_friction_matches_numpy(fmus):
     """coulomb_friction = true: motor-side Tc+ / Tc- (times G at the link) as in the numpy model.
-    Voltages strong enough that no joint sticks (a sticking joint is a sliding mode that an
-    explicit integrator cannot resolve: see the report)."""
+    Voltages strong enough that no joint sticks: the numpy reference has no stick band (a
+    sticking joint chatters there), the FMU's does (test_coulomb_stick_slip)."""
     robot = load_robot("puma560")
     V = np.array([10.0, -10.0, 10.0, 5.0, -5.0, 5.0])
     q0 = robot.pose("qn")
@@ -472,3 +472,38 @@ def test_integrator_failure_is_an_error_with_time_and_reason(fmus, tmp_path):
     with pytest.raises(fmpy.fmi1.FMICallException):  # Error mode: no further stepping
         p.step(0.0, DT)
     p.close()
+
+
+def test_coulomb_stick_slip(fmus):
+    """A joint whose motor torque stays below breakaway sticks (exactly, for as long as it
+    stays below), instead of the friction chattering at every integrator step.  PUMA in the
+    ready pose, only joint 1 driven (no gravity about its axis): breakaway at Km V / R = Tc+,
+    V* = 0.395 * 2.1 / 0.228 = 3.638 V.  Just above it, joint 1 creeps at the velocity where
+    the damping b1 = G^2 (Bm + Km Kb / R) absorbs the excess torque."""
+    robot = load_robot("puma560")
+    qr = robot.pose("qr")
+    G, Km, Kb, R = motor(robot)
+    tc = robot.coulomb_friction_pos[0]
+    assert tc * R[0] / Km[0] == pytest.approx(3.638, abs=1e-3)
+    fam = ("q", "qd", "i", "tau")
+
+    def run(V1: float):
+        start = start_values(robot, [V1, 0, 0, 0, 0, 0], qr, coulomb_friction=True)
+        return simulate(fmus[("puma560", 3)], 6, start, stop_time=1.0, outputs=fam)[1]
+
+    held = run(3.60)
+    np.testing.assert_array_equal(held["q"], np.tile(qr, (len(held["q"]), 1)))  # nothing moves
+    np.testing.assert_array_equal(held["qd"], 0.0)
+    # stuck joint: no load torque reaches the (static, gravity-free) link 1
+    assert np.abs(held["tau"][:, 0]).max() < 1e-12
+    slips = run(3.68)
+    excess = G[0] * (Km[0] * 3.68 / R[0] - tc)  # link-side torque beyond breakaway [N.m]
+    b1 = robot.electrical_damping[0]
+    assert slips["qd"][-1, 0] == pytest.approx(excess / b1, rel=1e-3)
+    assert slips["qd"][-1, 0] < 0  # G1 < 0: a positive voltage turns joint 1 negative
+    # the FMU survives the stick-slip run that would chatter without the stick band
+    V = np.array(V_TEST["puma560"])
+    start = start_values(robot, V, robot.pose("qn"), coulomb_friction=True)
+    _, out = simulate(fmus[("puma560", 3)], 6, start, stop_time=2.0)
+    assert out["q"][-1, 0] == robot.pose("qn")[0]  # joint 1 (2 V < 3.638 V) never moved
+    assert abs(out["q"][-1, 1] - robot.pose("qn")[1]) > 0.1  # joint 2 (gravity) did

@@ -19,6 +19,7 @@ typedef struct {
     RobotParams p;
     Dp5Options ode_opt; /* rtol, atol, h_max */
     int enc_counts;     /* encoder counts per motor revolution, 0 = ideal */
+    double v_stick;     /* Coulomb stick band [rad/s] (see plant_model.c) */
 
     /* continuous state and integrator memory */
     double x[2 * RB_MAX_JOINTS]; /* [q (rad), q' (rad/s)] */

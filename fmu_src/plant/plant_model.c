@@ -9,10 +9,14 @@
  *                integrated by DOPRI5 (dopri5.c) with rtol, atol and h_max, exactly to the end of
  *                every communication step; the step size is kept across steps (in ModelData);
  *   outputs      q{j}, qd{j};  motor current i{j} = (V - Kb G q') / R;  load torque
- *                tau{j} = G Km i - G^2 (Jm q'' + Bm q') [- G Tc] (eq. (1) at the link);
+ *                tau{j} = G Km i - G^2 (Jm q'' + Bm q') [- f] (eq. (1) at the link);
  *                q_enc{j} = round(G q N / 2 pi) 2 pi / (G N), N = enc_counts counts per motor
  *                revolution (N = 0: q_enc = q).  i and tau depend directly on V (and q'' on
  *                the current input): they are recomputed whenever an input is set.
+ *   friction     coulomb_friction = true: motor-side Tc_pos / Tc_neg for positive / negative
+ *                motor velocity G q' (times G at the link, as robotfmu.dynamics), and sticking:
+ *                a joint with |q'| < v_stick is held by whatever friction within G [Tc-, Tc+]
+ *                keeps q'' = 0 (rb_forward_dynamics_stick); f is the friction acting.
  */
 #include <math.h>
 #include <string.h>
@@ -30,6 +34,12 @@
 #error "too many joints for RB_MAX_JOINTS / DP5_MAX_DIM"
 #endif
 
+/* Coulomb friction's stick band |qd| < v_stick = max(100 atol, 1e-9 rad/s): see
+ * rb_forward_dynamics_stick.  Well above what the integrator resolves at the tolerance atol, so
+ * a joint coming to rest lands in the band instead of chattering across zero velocity. */
+#define PLANT_STICK_FACTOR 100.0
+#define PLANT_STICK_MIN 1e-9
+
 #define VAL(s, vr) ((s)->values[(vr)])
 #define NAME(vr) (VAR_TABLE[(vr)].name)
 
@@ -41,7 +51,8 @@ static int plant_rhs(double t, const double *x, double *dx, void *ctx)
     ModelData *md = (ModelData *)ctx;
     (void)t;
     memcpy(dx, x + N_JOINTS, N_JOINTS * sizeof(double));
-    int rc = rb_forward_dynamics(&md->p, x, x + N_JOINTS, md->u, dx + N_JOINTS, &md->work);
+    int rc = rb_forward_dynamics_stick(&md->p, x, x + N_JOINTS, md->u, md->v_stick,
+                                       dx + N_JOINTS, NULL, &md->work);
     if (rc) md->rhs_fail = rc;
     return rc;
 }
@@ -70,21 +81,25 @@ static Status compute_outputs(Instance *inst)
     InstanceState *s = fmu_state(inst);
     ModelData *md = &s->model;
     const double *q = md->x, *qd = md->x + N_JOINTS;
-    double tau[RB_MAX_JOINTS];
+    double f[RB_MAX_JOINTS];
     hold_inputs(s);
-    int rc = rb_forward_dynamics(&md->p, q, qd, md->u, md->qdd, &md->work);
+    int rc = rb_forward_dynamics_stick(&md->p, q, qd, md->u, md->v_stick, md->qdd, f,
+                                       &md->work);
     if (rc) {
         fmu_log_error(inst, "t = %.17g: mass matrix D(q) not positive definite at joint %d "
                       "(q%d = %g): cannot compute the outputs", s->time, rc, rc, q[rc - 1]);
         return ST_ERROR;
     }
     rb_motor_current(&md->p, md->V_applied, qd, md->i);
-    rb_load_torque(&md->p, md->i, qd, md->qdd, tau);
     for (int j = 0; j < N_JOINTS; j++) {
+        /* eq. (1) at the link, minus the Coulomb friction actually acting (0 when off) */
+        const double G = md->p.G[j];
+        const double tau = G * md->p.Km[j] * md->i[j]
+                           - G * G * (md->p.Jm[j] * md->qdd[j] + md->p.Bm[j] * qd[j]) - f[j];
         VAL(s, VR_q(j)) = q[j];
         VAL(s, VR_qd(j)) = qd[j];
         VAL(s, VR_i(j)) = md->i[j];
-        VAL(s, VR_tau(j)) = tau[j];
+        VAL(s, VR_tau(j)) = tau;
         VAL(s, VR_q_enc(j)) = encoder(q[j], md->p.G[j], md->enc_counts);
     }
     return ST_OK;
@@ -128,6 +143,7 @@ static Status derive(Instance *inst)
     md->ode_opt.h_max = VAL(s, VR_h_max);
     md->ode_opt.max_steps = 100000;
     md->enc_counts = (int)enc;
+    md->v_stick = fmax(PLANT_STICK_FACTOR * md->ode_opt.atol, PLANT_STICK_MIN);
     return ST_OK;
 }
 
@@ -236,9 +252,8 @@ Status model_do_step(Instance *inst, double t, double h)
                           md->ode_opt.atol, md->ode_opt.h_max, md->ode.h_last,
                           md->ode_opt.max_steps,
                           md->p.coulomb_friction
-                              ? "; coulomb_friction = true: a joint sticking at zero velocity "
-                                "switches the friction sign at every step (try "
-                                "coulomb_friction = false)"
+                              ? "; coulomb_friction = true (stick-slip: try a smaller atol "
+                                "or coulomb_friction = false)"
                               : "");
         }
         return ST_ERROR;

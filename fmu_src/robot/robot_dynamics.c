@@ -343,3 +343,77 @@ void rb_load_torque(const RobotParams *p, const double *i, const double *qd, con
         }
     }
 }
+
+/* ---- Coulomb friction with sticking ------------------------------------------------------- */
+static void coulomb_limits(const RobotParams *p, int j, double *lo, double *hi)
+{
+    double a = p->G[j] * p->Tc_neg[j], b = p->G[j] * p->Tc_pos[j];
+    *lo = a < b ? a : b;
+    *hi = a < b ? b : a;
+}
+
+int rb_forward_dynamics_stick(const RobotParams *p, const double *q, const double *qd,
+                              const double *u, double v_stick, double *qdd, double *f_out,
+                              RobotWork *w)
+{
+    const int n = p->n;
+    if (!p->coulomb_friction) {
+        int rc = rb_forward_dynamics(p, q, qd, u, qdd, w);
+        if (f_out)
+            for (int j = 0; j < n; j++) f_out[j] = 0.0;
+        return rc;
+    }
+    kinematics(p, q, w);
+    memset(w->qz, 0, sizeof w->qz);
+    rne_core(p, w, qd, w->qz, p->gravity, w->h); /* C qd + g */
+    mass_matrix_core(p, w->D, w);
+    for (int j = 0; j < n; j++) {
+        double G = p->G[j];
+        double h0 = w->h[j] + G * G * (p->Bm[j] + p->Km[j] * p->Kb[j] / p->R[j]) * qd[j];
+        w->r[j] = u[j] - h0; /* = D qdd + f */
+        w->stuck[j] = fabs(qd[j]) < v_stick;
+        if (!w->stuck[j]) {
+            double wm = G * qd[j];
+            w->f[j] = G * (wm > 0.0 ? p->Tc_pos[j] : (wm < 0.0 ? p->Tc_neg[j] : 0.0));
+        }
+    }
+    for (int iter = 0; iter <= n; iter++) {
+        /* free joints F: D_FF a_F = r_F - f_F; stuck joints: a_S = 0 */
+        int nf = 0;
+        for (int j = 0; j < n; j++)
+            if (!w->stuck[j]) w->idx[nf++] = j;
+        for (int a = 0; a < nf; a++)
+            for (int b = 0; b < nf; b++) w->Lsub[a * nf + b] = w->D[w->idx[a] * n + w->idx[b]];
+        for (int j = 0; j < n; j++) qdd[j] = 0.0;
+        if (nf > 0) {
+            int rc = rb_cholesky(w->Lsub, nf);
+            if (rc) return w->idx[rc - 1] + 1;
+            for (int a = 0; a < nf; a++) w->e[a] = w->r[w->idx[a]] - w->f[w->idx[a]];
+            rb_cholesky_solve(w->Lsub, nf, w->e);
+            for (int a = 0; a < nf; a++) qdd[w->idx[a]] = w->e[a];
+        }
+        /* friction that holds each stuck joint; release the worst violation */
+        int worst = -1;
+        double worst_excess = 0.0, worst_f = 0.0;
+        for (int j = 0; j < n; j++) {
+            if (!w->stuck[j]) continue;
+            double fr = w->r[j];
+            for (int k = 0; k < n; k++) fr -= w->D[j * n + k] * qdd[k];
+            double lo, hi;
+            coulomb_limits(p, j, &lo, &hi);
+            double excess = fr > hi ? fr - hi : (fr < lo ? lo - fr : 0.0);
+            w->f[j] = fr;
+            if (excess > worst_excess) {
+                worst_excess = excess;
+                worst = j;
+                worst_f = fr > hi ? hi : lo;
+            }
+        }
+        if (worst < 0) break;
+        w->stuck[worst] = 0; /* breaks away, sliding friction at the limit */
+        w->f[worst] = worst_f;
+    }
+    if (f_out)
+        for (int j = 0; j < n; j++) f_out[j] = w->f[j];
+    return 0;
+}

@@ -71,6 +71,12 @@ typedef struct {
     double e[RB_MAX_JOINTS];
     double col[RB_MAX_JOINTS];
     double qz[RB_MAX_JOINTS];
+    /* stick-slip solver (rb_forward_dynamics_stick) */
+    double Lsub[RB_MAX_JOINTS * RB_MAX_JOINTS];
+    double r[RB_MAX_JOINTS];
+    double f[RB_MAX_JOINTS];
+    int idx[RB_MAX_JOINTS];
+    int stuck[RB_MAX_JOINTS];
 } RobotWork;
 
 /* Rigid-arm inverse dynamics with gravity (eq. (2)): tau = A(q) qdd + C(q, qd) qd + g(q).
@@ -96,6 +102,20 @@ void rb_motor_damping(const RobotParams *p, const double *qd, double *f);
  * Cholesky factorization fails at pivot j (D not positive definite, or non-finite). */
 int rb_forward_dynamics(const RobotParams *p, const double *q, const double *qd, const double *u,
                         double *qdd, RobotWork *w);
+
+/* Forward dynamics with Coulomb friction and sticking (Karnopp's stick band, generalized to the
+ * coupled chain), for RobotParams.coulomb_friction = true; identical to rb_forward_dynamics
+ * otherwise.  A joint with |qd_j| < v_stick [rad/s] is tentatively stuck: q''_j = 0 and its
+ * friction is whatever holds it, solved from the coupled equations D q'' = u - h0 - f
+ * (h0 = h without Coulomb); if that exceeds the static limit G*[Tc-, Tc+] the joint breaks away
+ * with the limit friction (largest violation first, repeated until consistent).  Outside the
+ * band friction is G Tc(G qd) exactly as in rb_bias.  Without the band, a joint coming to rest
+ * against a load below its friction switches sign at every integrator step (a sliding mode an
+ * explicit integrator cannot resolve).  f_out (may be NULL): the link-side friction torque
+ * applied [N.m].  Returns 0, or j+1 if a Cholesky factorization fails. */
+int rb_forward_dynamics_stick(const RobotParams *p, const double *q, const double *qd,
+                              const double *u, double v_stick, double *qdd, double *f_out,
+                              RobotWork *w);
 
 /* u = diag(G Km / R) V (eq. (15)).  No saturation here. */
 void rb_input_torque(const RobotParams *p, const double *V, double *u);
