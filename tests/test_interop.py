@@ -451,6 +451,17 @@ def test_fmpy_simulate_ssp_delay0_is_the_jacobi_exchange(ssp_fmi2_delay0, fmus, 
     assert 0.01 < dev < 0.1, dev  # 0.031 rad measured
 
 
+def test_fmpy_simulate_ssp_runs_fmi2_only(fmus, tmp_path):
+    """fmpy.ssp instantiates every component as FMI 1.0 or FMU2Slave: an FMI 3.0 archive (valid
+    SSP, run by ecos below) fails there -- hence the FMI 2.0 default of export-ssp."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    out = ssp.export_ssp(tmp_path / "fmi3.ssp", fmus[("plant", 3)], fmus[("controller", 3)])
+    assert ssp.validate_ssp(out) == []
+    with pytest.raises(Exception, match=r"binaries/linux64/puma560_\w+\.so"):
+        simulate_ssp(str(out), stop_time=0.05, step_size=TS)
+
+
 # --------------------------------------------------------------------------------------------
 # ecos
 # --------------------------------------------------------------------------------------------
