@@ -507,3 +507,21 @@ def test_coulomb_stick_slip(fmus):
     _, out = simulate(fmus[("puma560", 3)], 6, start, stop_time=2.0)
     assert out["q"][-1, 0] == robot.pose("qn")[0]  # joint 1 (2 V < 3.638 V) never moved
     assert abs(out["q"][-1, 1] - robot.pose("qn")[1]) > 0.1  # joint 2 (gravity) did
+
+
+def test_modified_dh_robot_matches_numpy(request, tmp_path_factory):
+    """puma560_akb (modified DH: dh_modified = true through rb_params_from_values), 1 s."""
+    try:
+        path = Path(request.getfixturevalue("built_fmus").kind("puma560_akb", "plant")[3])
+    except pytest.FixtureLookupError:
+        out = tmp_path_factory.mktemp("akb")
+        path = build_fmus("puma560_akb", fmi_versions=("3.0",), which=("plant",), out_dir=out)[0]
+    robot = load_robot("puma560_akb")
+    V = np.array(V_TEST["puma560"])
+    q0 = robot.pose("qn")
+    t, out = simulate(path, 6, start_values(robot, V, q0, rtol=1e-10, atol=1e-12), 1.0)
+    x0 = np.concatenate([q0, np.zeros(6)])
+    _, x_ref = dyn.simulate(robot, (0, 1.0), x0, V, rtol=1e-10, atol=1e-10, t_eval=t)
+    np.testing.assert_allclose(out["q"], x_ref[:, :6], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(out["qd"], x_ref[:, 6:], rtol=0, atol=1e-7)
+    assert np.ptp(out["q"][:, 1]) > 0.01
