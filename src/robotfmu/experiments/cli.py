@@ -37,6 +37,7 @@ def _cmd_run(args) -> int:
         fmu_dir=args.fmu_dir,
         sweeps=not args.no_sweeps,
         quick=args.quick,
+        check_horizon=args.check_horizon,
     )
     for note in total.notes:
         print(f"  {note}")
@@ -134,6 +135,12 @@ def add_parser(subparsers) -> None:
     _engine(run)
     run.add_argument("--no-sweeps", action="store_true", help="skip the three sweeps")
     run.add_argument("--quick", action="store_true", help="fewer sweep points (faster)")
+    run.add_argument(
+        "--check-horizon",
+        type=float,
+        default=1.0,
+        help="seconds of each co-simulated run checked against sampled.py at rtol 1e-10 (1.0)",
+    )
     run.set_defaults(func=_cmd_run)
 
     exp = subparsers.add_parser(

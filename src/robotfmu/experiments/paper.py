@@ -20,9 +20,11 @@ from robotfmu.experiments.results import ExperimentOutput, plot_joints, row_from
 from robotfmu.sampled import (
     ControllerConfig,
     SampledResult,
+    alternating_component,
     alternating_growth,
     simulate_analog,
     simulate_batch,
+    simulate_sampled,
 )
 
 __all__ = ["DEFAULT_METHOD", "analog", "digital", "paper_scenario", "digital_figures"]
@@ -210,6 +212,7 @@ def paper_scenario(
     engine: str = "auto",
     fmu_dir: str | Path = "dist",
     cross_check: bool = True,
+    cross_check_horizon: float = 1.0,
 ) -> ExperimentOutput:
     """The analog reference and the digital runs of :func:`_scenarios` with their figures and
     table rows; notes: the co-simulation vs sampled.py difference (if the FMUs ran), the growth
@@ -250,24 +253,31 @@ def paper_scenario(
     engines = sorted({r.info.get("engine", "") for r in runs.values()})
     result.notes.append(f"digital runs: {', '.join(engines)}")
     if cross_check and batch is None:
-        refs = simulate_batch(
-            [s[3] for s in scen], [s[4] for s in scen], ts, t_end, max_step=min(ts, 0.0025)
-        )
-        for (name, tag, *_), ref in zip(scen, refs, strict=True):
+        # the monolithic reference with scipy DOP853 at rtol 1e-10 (the 1e-6 rad check), over
+        # the first cross_check_horizon seconds to keep `run` fast
+        t_chk = min(t_end, cross_check_horizon)
+        t_chk = round(t_chk / ts) * ts
+        for name, tag, _, plant, cfg in scen:
+            ref = simulate_sampled(plant, cfg, ts, t_chk)
             d = max_difference(runs[tag], ref)
             result.notes.append(
-                f"co-simulation vs sampled.py (same controller, plant, ZOH), {name}: "
-                f"max |dq| = {d:.2e} rad"
+                f"co-simulation vs sampled.py (DOP853, rtol 1e-10; same controller, plant, ZOH) "
+                f"over [0, {t_chk:g}] s, {name}: max |dq| = {d:.2e} rad "
+                f"({'<' if d < 1e-6 else 'NOT <'} 1e-6 rad)"
             )
-    t_to = min(1.0, t_end)
+    t_to = min(0.5, t_end)
     for name, tag, *_ in scen:
         try:
-            rho = alternating_growth(runs[tag].V, ts, 0.3 if t_to >= 0.8 else 0.0, t_to)
+            rho = alternating_growth(runs[tag].V, ts, 0.0, t_to)
         except ValueError:
             continue
+        a = np.max(np.abs(alternating_component(runs[tag].V)), axis=1)
+        k = round(t_to / ts)
         verdict = "grows" if rho > 1.01 else ("marginal" if rho > 0.99 else "decays")
         result.notes.append(
-            f"alternating (z = -1) voltage component, {name}: factor per tick {rho:.4f} ({verdict})"
+            f"alternating (z = -1) voltage component, {name}: factor per tick over "
+            f"[0, {t_to:g}] s = {rho:.4f} ({verdict}); envelope {a[:10].max():.2g} V in the "
+            f"first 10 ticks, {a[max(0, k - 10) : k + 1].max():.2g} V at {t_to:g} s"
         )
     # analog vs the default digital run on the common grid
     dflt = runs[DEFAULT_METHOD]

@@ -25,12 +25,15 @@ def run_all(
     sweeps: bool = True,
     quick: bool = False,
     design: bool = True,
+    check_horizon: float = 1.0,
     log=print,
 ) -> tuple[Path, Path, ExperimentOutput]:
     """Build the FMUs if missing (engine "auto"/"fmu"), run the paper's scenario, the design
     figures and (``sweeps``) the back-EMF, T_s and PID-speed sweeps; write PNGs and
-    ``results.md``/``results.csv`` into ``out``. ``quick``: fewer sweep points. Returns the
-    table paths and everything collected."""
+    ``results.md``/``results.csv`` into ``out``. ``quick``: fewer sweep points;
+    ``check_horizon`` [s]: how much of each co-simulated run is checked against sampled.py at
+    rtol 1e-10 (slow: about 7 s of CPU per simulated second). Returns the table paths and
+    everything collected."""
     from robotfmu.experiments import paper
     from robotfmu.experiments import sweeps as sw
     from robotfmu.experiments.design_figures import design_figures
@@ -64,7 +67,13 @@ def run_all(
         (
             f"paper scenario (Figs. 3-5, 7-11; engine {engine})",
             lambda: paper.paper_scenario(
-                out, robot, ts=ts, t_end=t_end, engine=engine, fmu_dir=fmu_dir
+                out,
+                robot,
+                ts=ts,
+                t_end=t_end,
+                engine=engine,
+                fmu_dir=fmu_dir,
+                cross_check_horizon=check_horizon,
             ),
         )
     )

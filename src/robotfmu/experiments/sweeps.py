@@ -24,7 +24,14 @@ import numpy as np
 
 from robotfmu.description import RobotDescription
 from robotfmu.experiments.results import ExperimentOutput, new_figure, save_figure
-from robotfmu.sampled import METHODS, ControllerConfig, QuinticTrajectory, simulate_batch
+from robotfmu.sampled import (
+    METHODS,
+    ControllerConfig,
+    QuinticTrajectory,
+    alternating_component,
+    alternating_growth,
+    simulate_batch,
+)
 
 __all__ = ["backemf_sweep", "ts_sweep", "pid_speed", "ENGINE_NOTE"]
 
@@ -151,16 +158,31 @@ def ts_sweep(
             tss.append(ts)
             keys.append((int(t_ms), m))
     results = simulate_batch(robot, cfgs, tss, t_end, max_step=0.005)
-    data, rows = {}, []
+    data, rows, growth = {}, [], {}
     for (t_ms, m), res in zip(keys, results, strict=True):
         met = res.metrics()
         err = float(np.max(met["max_error"]))
         sat = float(np.max(met["saturation_time"]))
         data[(t_ms, m)] = (err, sat)
-        rows.append([t_ms * 1e-3, m, err, float(np.max(met["peak_voltage"])), sat])
+        a = np.max(np.abs(alternating_component(res.V)), axis=1)
+        end_amp = float(a[-max(10, len(a) // 20) :].max())
+        try:
+            rho = alternating_growth(res.V, res.ts, min(0.3, t_end / 2), t_end)
+        except ValueError:
+            rho = math.nan
+        growth[(t_ms, m)] = (rho, end_amp)
+        rows.append([t_ms * 1e-3, m, err, float(np.max(met["peak_voltage"])), sat, rho, end_amp])
     csv_path = _write_csv(
         out / "ts_sweep.csv",
-        ["ts_s", "method", "max_error_rad", "peak_voltage_V", "saturation_time_s"],
+        [
+            "ts_s",
+            "method",
+            "max_error_rad",
+            "peak_voltage_V",
+            "saturation_time_s",
+            "alternating_growth_per_tick",
+            "alternating_amplitude_end_V",
+        ],
         rows,
     )
     fig, ax = new_figure(
@@ -183,7 +205,19 @@ def ts_sweep(
             for t in ts_ms
             if (int(t), m) in data and data[(int(t), m)][0] < 0.008 and data[(int(t), m)][1] == 0
         ]
-        notes.append(f"T_s sweep, {m}: within 0.008 rad without saturation at T_s [ms] = {ok}")
+        notes.append(
+            f"T_s sweep, {m}: within 0.008 rad without saturation over {t_end:g} s at T_s [ms] = "
+            f"{ok}; alternating (z = -1) voltage component at the end [V] / growth per tick: "
+            + ", ".join(
+                f"{t} ms {growth[(int(t), m)][1]:.2g}/{growth[(int(t), m)][0]:.4f}"
+                for t in ts_ms
+                if (int(t), m) in growth
+            )
+        )
+    notes.append(
+        "T_s sweep: a growth factor > 1 with a growing amplitude means the z = -1 mode is "
+        "unstable even where the error is still small: it saturates later (longer horizons)"
+    )
     return ExperimentOutput("ts_sweep", [], [fig_path], notes, [csv_path])
 
 
