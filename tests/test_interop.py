@@ -208,11 +208,13 @@ def fmus(request, tmp_path_factory):
     ``built_fmus`` (tests/conftest.py) when there is one, else built here."""
     try:
         cache = request.getfixturevalue("built_fmus")
-        return {
-            (kind, v): str(path)
-            for kind in ("plant", "controller")
-            for v, path in cache.kind("puma560", kind).items()
-        }
+        if hasattr(cache, "kind"):
+            return {
+                (kind, v): str(path)
+                for kind in ("plant", "controller")
+                for v, path in cache.kind("puma560", kind).items()
+            }
+        return {key: str(path) for key, path in cache("puma560").items()}
     except pytest.FixtureLookupError:
         from robotfmu.builder import build_fmus
 
