@@ -426,6 +426,23 @@ def test_fmpy_simulate_fmu_each_fmu_alone(fmus, version):
     assert abs(r["V2"][0]) > 1.0 and r["q_ref2"][-1] == pytest.approx(0.5, abs=1e-12)
 
 
+def test_fmpy_simulate_fmu_event_mode_never_ticks_the_clock(fmus):
+    """fmpy.simulate_fmu(use_event_mode=True) instantiates the FMI 3 controller with event mode
+    but never calls fmi3SetClock: the clocked outputs cannot be read (FMI 3.0: only while the
+    clock is active), an error status, not a crash. The default (no event mode) runs."""
+    import fmpy
+    from fmpy.fmi1 import FMICallException
+
+    with pytest.raises(FMICallException, match="fmi3GetFloat64 failed"):
+        fmpy.simulate_fmu(
+            fmus[("controller", 3)],
+            stop_time=0.05,
+            output_interval=TS,
+            output=["V2"],
+            use_event_mode=True,
+        )
+
+
 # --------------------------------------------------------------------------------------------
 # fmpy.ssp.simulate_ssp
 # --------------------------------------------------------------------------------------------
