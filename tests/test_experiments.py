@@ -137,11 +137,15 @@ def test_unknown_engine_message(puma):
         simulate(puma, ControllerConfig(), 0.01, 0.1, engine="matlab")
 
 
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("fmus")
+
+
 @pytest.mark.skipif(not fmu_status()[0], reason="FMU sources/master not available")
-def test_fmu_engine_equals_sampled_reference(tmp_path_factory, puma):
+def test_fmu_engine_equals_sampled_reference(fmu_dir, puma):
     """The co-simulation (plant FMU + controller FMU + master) equals the monolithic sampled-data
     simulation: the ZOH exchange adds no error (measured about 1e-13 rad over 3 s)."""
-    fmu_dir = tmp_path_factory.mktemp("fmus")
     cfg = ControllerConfig(method="tustin")
     cosim = simulate(puma, cfg, 0.01, 0.3, engine="fmu", fmu_dir=fmu_dir)
     ref = simulate_sampled(puma, cfg, 0.01, 0.3)
@@ -149,3 +153,26 @@ def test_fmu_engine_equals_sampled_reference(tmp_path_factory, puma):
     assert np.max(np.abs(cosim.q - ref.q)) < 1e-9
     assert np.max(np.abs(cosim.V - ref.V)) < 1e-6
     assert "FMU co-simulation" in cosim.info["engine"]
+
+
+@pytest.mark.skipif(not fmu_status()[0], reason="FMU sources/master not available")
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"law": "pid"},
+        {"delay": 1, "velocity": "measured"},
+        {"method": "matched", "mismatch": True},
+    ],
+    ids=["pid", "delay-measured-velocity", "nominal-mismatch"],
+)
+def test_fmu_controller_modes_equal_sampled(fmu_dir, puma, changes):
+    """Same semantics in C and in sampled.py for the PID baseline, the one-sample delay, the
+    measured-velocity input and a nominal model that differs from the plant."""
+    changes = dict(changes)
+    if changes.pop("mismatch", False):
+        changes["nominal"] = puma.replace(mass=puma.mass * 1.1, back_emf_constant=0.2)
+    cfg = ControllerConfig(**changes)
+    cosim = simulate(puma, cfg, 0.01, 0.2, engine="fmu", fmu_dir=fmu_dir)
+    ref = simulate_sampled(puma, cfg, 0.01, 0.2)
+    assert np.max(np.abs(cosim.q - ref.q)) < 1e-9
+    assert np.max(np.abs(cosim.V - ref.V)) < 1e-6
