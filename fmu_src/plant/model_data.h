@@ -2,9 +2,10 @@
  * model_data.h -- private, pointer-free state of the plant FMU (see fmu_src/fmi/fmu.h).
  *
  * An FMU state snapshot is a plain copy of InstanceState, which embeds this struct: the
- * continuous state x = [q, q'], the integrator's step size and controller memory (so a run
- * continued from a restored snapshot takes the very same steps), and the parameters derived at
- * initialization.  Work arrays are scratch (they carry no information between calls).
+ * continuous state x = [q, q'], the integrator's step size, controller memory and last
+ * derivative (Dp5Work.k[0], first-same-as-last across communication steps), so a run continued
+ * from a restored snapshot takes the very same steps; and the parameters derived at
+ * initialization.  The robot work arrays are scratch.
  */
 #ifndef ROBOTFMU_PLANT_MODEL_DATA_H
 #define ROBOTFMU_PLANT_MODEL_DATA_H
@@ -28,6 +29,7 @@ typedef struct {
     /* input held over the current communication step (ZOH), after the amplifier */
     double V_applied[RB_MAX_JOINTS]; /* saturated voltage [V] */
     double u[RB_MAX_JOINTS];         /* diag(G Km / R) V_applied [N.m] */
+    double u_fsal[RB_MAX_JOINTS];    /* u of the last integration (FSAL valid while equal) */
 
     /* scratch */
     int rhs_fail;         /* pivot (j+1) of the last failed Cholesky in the RHS, 0 if none */
@@ -35,7 +37,7 @@ typedef struct {
     double i[RB_MAX_JOINTS];
     double D[RB_MAX_JOINTS * RB_MAX_JOINTS];
     RobotWork work;
-    Dp5Work ode_work;
+    Dp5Work ode_work; /* stages; k[0] carries f(x) into the next step when ode.fsal_valid */
 } ModelData;
 
 #endif /* ROBOTFMU_PLANT_MODEL_DATA_H */

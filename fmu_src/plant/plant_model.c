@@ -189,6 +189,7 @@ Status model_initialize(Instance *inst)
 
 Status model_parameters_changed(Instance *inst)
 {
+    fmu_state(inst)->model.ode.fsal_valid = 0; /* the right-hand side may have changed */
     Status st = derive(inst);
     if (st != ST_OK) return st;
     st = check_mass_matrix(inst, fmu_state(inst)->model.x, "the current q");
@@ -234,6 +235,9 @@ Status model_do_step(Instance *inst, double t, double h)
     double t_reached = t;
     hold_inputs(s);
     md->rhs_fail = 0;
+    /* first-same-as-last across communication steps when the held input did not change (the
+     * right-hand side is autonomous and x only changes by integration) */
+    if (memcmp(md->u, md->u_fsal, sizeof md->u) != 0) md->ode.fsal_valid = 0;
     /* allow for the steps h_max imposes, plus adaptivity */
     double need = ceil(h / md->ode_opt.h_max);
     md->ode_opt.max_steps = need < 1e7 ? 100000 + 2 * (long)need : 20000000L;
@@ -258,5 +262,6 @@ Status model_do_step(Instance *inst, double t, double h)
         }
         return ST_ERROR;
     }
+    memcpy(md->u_fsal, md->u, sizeof md->u);
     return compute_outputs(inst);
 }

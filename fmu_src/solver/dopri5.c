@@ -37,6 +37,7 @@ void dp5_reset(Dp5State *s)
     s->h = 0.0;
     s->err_old = 1e-4;
     s->h_last = 0.0;
+    s->fsal_valid = 0;
     s->n_accepted = 0;
     s->n_rejected = 0;
     s->n_rhs = 0;
@@ -113,10 +114,15 @@ Dp5Status dp5_integrate(dp5_rhs f, void *ctx, int n, double t0, double t_end, do
     if (t_end == t0) return DP5_OK;
     if (!all_finite(x, n)) return DP5_ERR_NONFINITE;
 
-    /* first stage at t0 (inputs may have changed since the last call: no FSAL across calls) */
-    if (f(t, x, w->k[0], ctx)) return DP5_ERR_RHS;
-    s->n_rhs++;
-    if (!all_finite(w->k[0], n)) return DP5_ERR_NONFINITE;
+    /* first stage at t0: the last call's final derivative (FSAL) if the caller vouches that
+     * neither x nor f changed since (s->fsal_valid), else evaluated */
+    const int reuse = s->fsal_valid;
+    s->fsal_valid = 0; /* set again only on success */
+    if (!reuse) {
+        if (f(t, x, w->k[0], ctx)) return DP5_ERR_RHS;
+        s->n_rhs++;
+        if (!all_finite(w->k[0], n)) return DP5_ERR_NONFINITE;
+    }
 
     double h = s->h;
     if (!(h > 0.0) || !isfinite(h)) {
@@ -222,6 +228,7 @@ Dp5Status dp5_integrate(dp5_rhs f, void *ctx, int n, double t0, double t_end, do
         }
     }
     s->h = h;
+    s->fsal_valid = 1; /* k[0] = f(t_end, x) */
     if (t_reached) *t_reached = t;
     return DP5_OK;
 

@@ -10,8 +10,9 @@
  * h_max.  dp5_integrate advances exactly to t_end (the last step is shortened to land on it).
  *
  * All memory is in caller-owned, pointer-free structs (Dp5State carries the step size and the
- * controller memory across calls -- keep it in the model data so it is part of an FMU state
- * snapshot; Dp5Work is scratch).  No allocation, no global state.  C99.
+ * controller memory across calls, Dp5Work the stages; with fsal_valid its k[0] carries the last
+ * derivative into the next call -- keep both in the model data so they are part of an FMU state
+ * snapshot).  No allocation, no global state.  C99.
  */
 #ifndef ROBOTFMU_DOPRI5_H
 #define ROBOTFMU_DOPRI5_H
@@ -32,6 +33,9 @@ typedef struct {
     double h;       /* step size to try next; <= 0: choose an initial step automatically */
     double err_old; /* PI controller memory (error of the last accepted step) */
     double h_last;  /* diagnostic: the step size last attempted */
+    int fsal_valid; /* Dp5Work.k[0] holds f(t, x) at the end of the last successful call; the
+                       caller clears it when x or the right-hand side (inputs, parameters)
+                       changes, dp5_reset clears it */
     /* statistics, cumulative */
     long n_accepted, n_rejected, n_rhs;
 } Dp5State;
