@@ -470,6 +470,43 @@ def test_fmpy_simulate_ssp_delay0_is_the_jacobi_exchange(ssp_fmi2_delay0, fmus, 
     assert 0.01 < dev < 0.1, dev  # 0.031 rad measured
 
 
+def test_ssp_of_another_robot_planar2(tmp_path):
+    """The export is generic over the number of joints: the 2-joint arm through the CLI's
+    build path, run by fmpy.ssp, equals the robotfmu master with delay = 1."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    from robotfmu import cli
+    from robotfmu.master import cosimulate
+
+    out = tmp_path / "planar2.ssp"
+    assert cli.main(["export-ssp", "--robot", "planar2", "--out", str(out)]) == 0
+    assert ssp.validate_ssp(out) == []
+    ex = ssp.read_experiment(out)
+    r = simulate_ssp(
+        str(out), stop_time=STOP, step_size=ex.step_size, parameter_set=ssp.fmpy_parameter_set(out)
+    )
+    assert "plant.q2" in r.dtype.names and "plant.q3" not in r.dtype.names
+    tmp = tmp_path / "x"
+    with zipfile.ZipFile(out) as zf:
+        zf.extractall(tmp)
+    fmu = {
+        k: str(next((tmp / "resources").glob(f"planar2_{k}_fmi2.fmu")))
+        for k in ("plant", "controller")
+    }
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = cosimulate(
+            fmu,
+            ssp.robot_connections(2),
+            step_size=TS,
+            stop_time=STOP,
+            start_values={"controller": {"delay": 1}},
+        )
+    for j in (1, 2):
+        np.testing.assert_allclose(r[f"plant.q{j}"], m[f"plant.q{j}"][1:], rtol=0, atol=1e-9)
+        assert abs(r[f"plant.q{j}"][-1] - 1.0) < 1e-2
+
+
 def test_fmpy_simulate_ssp_runs_fmi2_only(fmus, tmp_path):
     """fmpy.ssp instantiates every component as FMI 1.0 or FMU2Slave: an FMI 3.0 archive (valid
     SSP, run by ecos below) fails there -- hence the FMI 2.0 default of export-ssp."""
