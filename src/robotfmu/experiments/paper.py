@@ -137,7 +137,7 @@ def digital_figures(
 
 
 def _scenarios(
-    robot: RobotDescription,
+    robot: RobotDescription, ts: float = 0.01
 ) -> list[tuple[str, str, str, RobotDescription, ControllerConfig]]:
     """(row name, figure tag, title, plant, controller) of the paper's digital runs."""
     kb0 = robot.replace(back_emf_constant=0.0)
@@ -145,35 +145,35 @@ def _scenarios(
         (
             "Tustin, full plant",
             "tustin",
-            "Tustin, T_s = 0.01 s",
+            f"Tustin, T_s = {ts:g} s",
             robot,
             ControllerConfig(method="tustin"),
         ),
         (
             "prewarp 20 rad/s, full plant",
             "prewarp20",
-            "Tustin prewarped at 20 rad/s",
+            f"prewarp at 20 rad/s, T_s = {ts:g} s",
             robot,
             ControllerConfig(method="prewarp", prewarp_omega=20.0),
         ),
         (
             f"{DEFAULT_METHOD} (default), full plant",
             DEFAULT_METHOD,
-            f"{DEFAULT_METHOD} difference (project default), T_s = 0.01 s",
+            f"{DEFAULT_METHOD} difference (default), T_s = {ts:g} s",
             robot,
             ControllerConfig(method=DEFAULT_METHOD),
         ),
         (
             "Tustin, Kb = 0 (torque-source drive)",
             "tustin_kb0",
-            "Tustin, Kb = 0",
+            f"Tustin, Kb = 0, T_s = {ts:g} s",
             kb0,
             ControllerConfig(method="tustin"),
         ),
         (
             "matched, full plant",
             "matched",
-            "matched pole-zero, T_s = 0.01 s",
+            f"matched pole-zero, T_s = {ts:g} s",
             robot,
             ControllerConfig(method="matched"),
         ),
@@ -220,7 +220,7 @@ def paper_scenario(
     out = Path(out)
     result, ana = analog(out, robot, t_end=t_end)
     runs: dict[str, SampledResult] = {}
-    scen = _scenarios(robot)
+    scen = _scenarios(robot, ts)
     batch = None
     if engine == "sampled":  # one batched run for all scenarios (fast)
         batch = simulate_batch(
