@@ -343,14 +343,10 @@ def test_compile_error_is_reported(tmp_path):
 
 
 # ---- the wheel carries the C sources ------------------------------------------------------------
-@pytest.mark.skipif(
-    not os.environ.get("ROBOTFMU_TEST_WHEEL"),
-    reason="builds a wheel with pip (about 10 s): set ROBOTFMU_TEST_WHEEL=1 to run",
-)
 def test_wheel_contains_fmu_sources_and_builds_from_them(tmp_path):
     proj = tmp_path / "proj"
     proj.mkdir()
-    for f in ("pyproject.toml", "setup.py", "README.md"):
+    for f in ("pyproject.toml", "README.md"):
         shutil.copy(REPO / f, proj / f)
     ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", "*.so", "*.o")
     shutil.copytree(REPO / "src", proj / "src", ignore=ignore)
