@@ -1,0 +1,353 @@
+"""Issue 5, "Checks, as tests", asserted on the FMU co-simulation: the project's plant and
+controller FMUs (built once per session by tests/conftest.py) run through ``robotfmu.master``
+(via ``robotfmu.experiments.engine.simulate_fmu``, which sets every parameter of both FMUs from
+the robot descriptions), over 2.5 s at T_s = 0.01 s: the whole 2 s move of the paper's
+trajectory (every joint 0 -> 1 rad, rest to rest) plus 0.5 s of hold.
+
+``robotfmu.sampled`` (numpy/scipy) is used only as the independent reference and for its
+signal-analysis helpers (``alternating_component``, ``alternating_growth``); the analog loop is
+``robotfmu.sampled.simulate_analog`` (the continuous FL law integrated with the plant by scipy,
+the project's analog reference of Figs. 3-5).
+
+Run with ``pytest -s`` to see the measured numbers; every assertion message carries them too.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robotfmu import load_robot
+from robotfmu.experiments.engine import (
+    controller_start_values,
+    fmu_status,
+    plant_start_values,
+    simulate_fmu,
+)
+from robotfmu.experiments.results import row_from_result, write_results_table
+from robotfmu.sampled import (
+    ControllerConfig,
+    alternating_component,
+    alternating_growth,
+    simulate_analog,
+    simulate_sampled,
+)
+
+pytestmark = pytest.mark.skipif(not fmu_status()[0], reason="FMU sources/master not available")
+
+TS = 0.01  # s, the paper's sampling period
+T_END = 2.5  # s: the 2 s move + 0.5 s hold
+SPEC = 0.008  # rad, the paper's digital tracking error ("under about 0.008 rad")
+PD_MODEL = Path(__file__).resolve().parent / "fmu_models" / "pd_joint"
+
+
+def _mrad(x) -> str:
+    return "[" + ", ".join(f"{1e3 * v:.3g}" for v in np.ravel(x)) + "] mrad"
+
+
+@pytest.fixture(scope="module")
+def puma():
+    return load_robot("puma560")
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(built_fmus, tmp_path_factory) -> Path:
+    """The session's FMUs (conftest) linked into one folder under the names
+    ``engine.ensure_fmus`` looks for, so nothing is rebuilt."""
+    d = tmp_path_factory.mktemp("claims_fmus")
+    for path in built_fmus("puma560").values():
+        os.symlink(path, d / Path(path).name)
+    return d
+
+
+@pytest.fixture(scope="module")
+def runs(fmu_dir, puma):
+    """FMU co-simulation runs (FMI 3 unless named _fmi2) over [0, T_END] at T_s = 0.01."""
+    kb0 = puma.replace(back_emf_constant=0.0)
+    heavy = puma.replace(mass=puma.mass * 1.2)
+
+    def fmu(plant, cfg, version="3.0"):
+        return simulate_fmu(plant, cfg, TS, T_END, fmu_dir=fmu_dir, fmi_version=version)
+
+    return {
+        "default": fmu(puma, ControllerConfig()),  # backward difference, full plant
+        "default_fmi2": fmu(puma, ControllerConfig(), "2.0"),
+        "tustin": fmu(puma, ControllerConfig(method="tustin")),  # full back-EMF plant
+        "tustin_kb0": fmu(kb0, ControllerConfig(method="tustin")),  # plant AND nominal Kb = 0
+        "mismatch": fmu(puma, ControllerConfig(nominal=heavy)),  # nominal links 20 % heavier
+    }
+
+
+@pytest.fixture(scope="module")
+def analog(puma):
+    """The analog loop (continuous FL law, scipy) on the tick grid: perfect model, and the
+    controller's model with 20 % heavier links (as runs["mismatch"])."""
+    heavy = puma.replace(mass=puma.mass * 1.2)
+    return {
+        "perfect": simulate_analog(puma, T_END, output_step=TS),
+        "mismatch": simulate_analog(puma, T_END, nominal=heavy, output_step=TS),
+    }
+
+
+# -- (a) the exchange adds no error ------------------------------------------------------------
+@pytest.mark.parametrize("name", ["default", "tustin"])
+def test_cosimulation_equals_monolithic_over_the_whole_move(runs, puma, name):
+    """Co-simulation == monolithic sampled-data simulation (numpy model, scipy DOP853 at
+    rtol 1e-10, same ZOH, same controller) to 1e-6 rad over the whole move -- also for Tustin,
+    whose growing z = -1 mode and saturation would amplify any exchange error.
+    (test_master/test_experiments check this over 0.5 s / 0.3 s only.)"""
+    cfg = ControllerConfig() if name == "default" else ControllerConfig(method="tustin")
+    ref = simulate_sampled(puma, cfg, TS, T_END)
+    cosim = runs[name]
+    assert cosim.q.shape == ref.q.shape == (round(T_END / TS) + 1, 6)
+    dq = float(np.max(np.abs(cosim.q - ref.q)))
+    dv = float(np.max(np.abs(cosim.V - ref.V)))
+    print(f"\n(a) {name}: max |q_cosim - q_monolithic| = {dq:.2e} rad, max |dV| = {dv:.2e} V")
+    assert dq < 1e-6, f"{name}: max |dq| = {dq:.3e} rad over {T_END} s"
+    assert dv < 1e-4, f"{name}: max |dV| = {dv:.3e} V"
+    assert np.ptp(ref.q, axis=0).min() > 0.5  # every joint really moves
+
+
+# -- (b) tick count and FMI 2 == FMI 3 ---------------------------------------------------------
+def test_tick_count_and_fmi2_equals_fmi3_over_the_move(runs):
+    """N = stop / T_s + 1 exchanges for both pairs; the FMI 2 pair (internal sampling) gives
+    the FMI 3 pair's (clock ticked by the master in Event Mode) result over the whole move."""
+    r3, r2 = runs["default"], runs["default_fmi2"]
+    n = round(T_END / TS) + 1
+    assert r3.info["n_ticks"] == r2.info["n_ticks"] == len(r3.t) == n == 251
+    np.testing.assert_array_equal(r3.t, np.arange(n) * TS)
+    for key in ("q", "qd", "V", "e", "i", "tau"):
+        np.testing.assert_allclose(getattr(r2, key), getattr(r3, key), rtol=0, atol=1e-12)
+    assert "FMI 2" in r2.info["engine"] and "FMI 3" in r3.info["engine"]
+
+
+# -- (c) the paper's claim where its idealization holds -----------------------------------------
+def test_tustin_with_kb0_tracks_below_the_paper_spec(runs, puma):
+    """Tustin at T_s = 0.01 on the torque-source drive (Kb = 0 in the plant FMU AND in the
+    controller FMU's nominal model): max tracking error below 0.008 rad on every joint."""
+    kb0 = puma.replace(back_emf_constant=0.0)
+    cv = controller_start_values(ControllerConfig(method="tustin"), kb0, TS)
+    pv = plant_start_values(kb0, np.zeros(6), np.zeros(6))
+    assert all(cv[f"Kb{j}"] == 0.0 == pv[f"Kb{j}"] for j in range(1, 7))
+    r = runs["tustin_kb0"]
+    # the plant FMU really ran without back-EMF: i = V / R at every tick (with Kb: V - Kb G qd)
+    np.testing.assert_allclose(r.i, r.V / puma.resistance, rtol=1e-12, atol=1e-12)
+    assert np.max(np.abs(runs["tustin"].i - runs["tustin"].V / puma.resistance)) > 1.0
+    m = r.metrics()
+    print(f"\n(c) Tustin, Kb = 0: max |e| = {_mrad(m['max_error'])}, peak V {m['peak_voltage']}")
+    assert np.all(m["max_error"] < SPEC), f"max |e| per joint = {_mrad(m['max_error'])}"
+    assert np.all(m["max_error"] < 2e-4), _mrad(m["max_error"])  # measured 0.037-0.066 mrad
+    assert np.all(m["saturation_time"] == 0.0)
+
+
+def test_default_controller_on_full_plant_tracks_without_saturation(runs, puma):
+    """The project's default controller (backward difference) on the default full back-EMF
+    plant: below 0.008 rad on every joint, never at the voltage limit."""
+    m = runs["default"].metrics()
+    print(
+        f"\n(c) default (backward), full plant: max |e| = {_mrad(m['max_error'])}, "
+        f"peak |V| = {np.round(m['peak_voltage'], 2)} V (limit {puma.voltage_limit[0]:g} V)"
+    )
+    assert np.all(m["max_error"] < SPEC), f"max |e| per joint = {_mrad(m['max_error'])}"
+    assert np.all(m["saturation_time"] == 0.0), m["saturation_time"]
+    assert np.all(m["peak_voltage"] < 0.9 * puma.voltage_limit), m["peak_voltage"]
+    assert m["max_error"].max() > 1e-4  # not trivially zero: measured about 1.2 mrad
+
+
+def test_results_table_reports_the_fmu_numbers(runs, tmp_path):
+    """The experiments' results table (Markdown + CSV) written from these FMU runs reports the
+    same per-joint maxima, all below the spec for the two claim scenarios."""
+    rows = [
+        row_from_result("backward (default), full plant", runs["default"], "FMU"),
+        row_from_result("Tustin, Kb = 0", runs["tustin_kb0"], "FMU"),
+        row_from_result("Tustin, full plant", runs["tustin"], "FMU"),
+    ]
+    md, csv_path = write_results_table(rows, tmp_path, "claims", "Paper claims on the FMUs")
+    text = md.read_text()
+    print("\n" + text)
+    import csv
+
+    with csv_path.open() as fh:
+        data = list(csv.DictReader(fh))
+    assert len(data) == 18
+    for row, key in zip(rows, ("default", "tustin_kb0", "tustin"), strict=True):
+        got = np.array([float(d["max_error_rad"]) for d in data if d["scenario"] == row.scenario])
+        np.testing.assert_allclose(got, runs[key].metrics()["max_error"], rtol=1e-12)
+        assert f"| {row.scenario} | FMU |" in text
+        assert (got < SPEC).all() == (key != "tustin"), (key, got)
+
+
+# -- (d) the predicted failure is real -----------------------------------------------------------
+def test_tustin_on_full_plant_grows_the_alternating_mode(runs):
+    """The design toolkit puts a Tustin closed-loop pole outside the unit circle near z = -1 on
+    the full back-EMF plant (|z| about 1.06): the FMU run's alternating voltage component grows
+    by that factor per tick, ends in saturation with centiradian errors on joints 2-3; the
+    default (backward) loop's decays, and with Kb = 0 the Tustin mode is marginal (|z| = 1)."""
+    tustin, dflt, kb0 = runs["tustin"].V, runs["default"].V, runs["tustin_kb0"].V
+    a = np.max(np.abs(alternating_component(tustin)), axis=1)
+    early, late = a[5:15].max(), a[40:51].max()  # [0.05, 0.15] s and [0.4, 0.5] s
+    rho = alternating_growth(tustin, TS, 0.3, 1.0)
+    rho_d = alternating_growth(dflt, TS, 0.0, 0.5)
+    rho_0 = alternating_growth(kb0, TS, 0.0, 1.0)
+    m = runs["tustin"].metrics()
+    print(
+        f"\n(d) z = -1 envelope, Tustin full plant: {early:.3g} V -> {late:.3g} V; growth per "
+        f"tick: Tustin {rho:.4f}, backward {rho_d:.4f}, Tustin Kb = 0 {rho_0:.4f}; Tustin first "
+        f"saturates at {m['first_saturation']:.2f} s, max |e| = {_mrad(m['max_error'])}"
+    )
+    assert late > 4.0 * early, (early, late)  # measured 0.0021 -> 0.0104 V
+    assert 1.03 < rho < 1.09, rho  # measured 1.054
+    assert rho_d < 0.95, rho_d  # measured 0.858
+    assert 0.99 < rho_0 < 1.01, rho_0  # measured 0.998
+    assert m["first_saturation"] < 2.2 and m["saturation_time"].max() > 0.1
+    assert np.max(m["max_error"][1:3]) > 0.01, _mrad(m["max_error"])
+
+
+# -- (e) analog vs digital -----------------------------------------------------------------------
+def test_analog_and_default_digital_do_not_differ_significantly(runs, analog):
+    """Issue 5: "the analog and the default digital runs differ by less than the digital error
+    itself". Taken literally this is ill-posed for the paper's setting: with a perfect model the
+    analog loop tracks exactly (max |e_a| ~ 1e-11 rad here), so q_a = q_ref and
+    |q_a - q_d| = |e_d - e_a| equals the digital error to within e_a -- equal, never less (checked
+    below). Two readings that say something and could fail:
+
+    1. The paper's own claim ("there is not significant difference between the performance of
+       analog and discontinuous feedback linearization"): on the same physical loop (same plant
+       and trajectory, both with the controller's perfect model) the digital run stays within
+       a quarter of the 0.008 rad spec of the analog run on every joint, i.e. below 0.2 % of the
+       1 rad move. It fails for the paper's Tustin controller on the full plant (centiradians
+       on joints 2-3, asserted as the contrast).
+    2. The literal inequality where it is not degenerate: the controller's model is wrong (links
+       20 % heavier), so the analog loop has an error of its own (~2 mrad on joints 2-3) and the
+       digital run shares it: the digital run is closer to the analog run than to the reference,
+       max |q_a - q_d| < 0.8 max |e_d| (over all joints, and on joints 2-3 where the model error
+       acts). It would fail if sampling added an error comparable to or opposite in sign to the
+       analog loop's.
+    """
+    ana, dig = analog["perfect"], runs["default"]
+    np.testing.assert_allclose(ana.t, dig.t, rtol=0, atol=1e-12)
+    diff = np.max(np.abs(ana.q - dig.q), axis=0)
+    e_d = np.max(np.abs(dig.e), axis=0)
+    e_a = np.max(np.abs(ana.e), axis=0)
+    tus = np.max(np.abs(ana.q - runs["tustin"].q), axis=0)
+    print(
+        f"\n(e) perfect model: max |q_a - q_d| = {_mrad(diff)}; max |e_d| = {_mrad(e_d)}; "
+        f"max |e_a| = {e_a.max():.2g} rad; Tustin full plant vs analog: {_mrad(tus)}"
+    )
+    # the degenerate literal reading: difference == digital error (up to the analog error)
+    assert e_a.max() < 1e-7
+    assert np.all(np.abs(diff - e_d) <= e_a + 1e-12)
+    # reading 1: no significant difference, at the paper's scale
+    amplitude = np.ptp(ana.q_ref, axis=0)
+    assert np.all(diff < SPEC / 4), f"max |q_a - q_d| = {_mrad(diff)} (spec/4 = 2 mrad)"
+    assert np.all(diff / amplitude < 2e-3), diff / amplitude
+    assert np.all(tus[1:3] > SPEC), f"Tustin full plant vs analog: {_mrad(tus)}"
+
+    # reading 2: with a model error the analog loop errs too, and the digital run shares it
+    ana_m, dig_m = analog["mismatch"], runs["mismatch"]
+    diff_m = np.max(np.abs(ana_m.q - dig_m.q), axis=0)
+    e_dm = np.max(np.abs(dig_m.e), axis=0)
+    e_am = np.max(np.abs(ana_m.e), axis=0)
+    print(
+        f"(e) 20 % heavier nominal links: max |e_a| = {_mrad(e_am)}; max |e_d| = {_mrad(e_dm)}; "
+        f"max |q_a - q_d| = {_mrad(diff_m)}"
+    )
+    assert e_am[1:3].min() > 1e-3, _mrad(e_am)  # the analog loop has its own error
+    assert diff_m.max() < 0.8 * e_dm.max(), (_mrad(diff_m), _mrad(e_dm))
+    assert np.all(diff_m[1:3] < 0.8 * e_dm[1:3]), (_mrad(diff_m), _mrad(e_dm))
+    assert np.all(diff_m < SPEC / 4), _mrad(diff_m)
+
+
+# -- (f) a swapped controller -----------------------------------------------------------------
+@pytest.fixture(scope="module")
+def pd_fmu_paths(tmp_path_factory) -> dict[int, str]:
+    """The independent-joint PD test controller (tests/fmu_models/pd_joint), built by the
+    project's builder: a separate model file and variable table, not a parameter of ours."""
+    from robotfmu.builder.compile import build_fmu
+
+    spec = importlib.util.spec_from_file_location("pd_joint_table", PD_MODEL / "pd_table.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path_factory.mktemp("fmus_pd_joint")
+    robot = load_robot("puma560")
+    return {int(v[0]): str(build_fmu(mod.SPEC, robot, v, out)) for v in ("2.0", "3.0")}
+
+
+def _pd_reference(robot, goal, kp, kd, n_ticks):
+    """Independent closed loop: the PD law in numpy, the plant by robotfmu.dynamics + scipy
+    DOP853 over each ZOH interval."""
+    from scipy.integrate import solve_ivp
+
+    from robotfmu import dynamics
+
+    kv = 1.0 / robot.input_gain
+    x = np.zeros(2 * robot.n)
+    qs, vs = [], []
+    for k in range(n_ticks):
+        q, qd = x[: robot.n], x[robot.n :]
+        v = np.clip(kv * (kp * (goal - q) - kd * qd), -robot.voltage_limit, robot.voltage_limit)
+        qs.append(q.copy())
+        vs.append(v)
+        if k == n_ticks - 1:
+            break
+        sol = solve_ivp(
+            lambda t, y, v=v: np.concatenate(
+                [y[robot.n :], dynamics.forward_dynamics(robot, y[: robot.n], y[robot.n :], v)]
+            ),
+            (0.0, TS),
+            x,
+            method="DOP853",
+            rtol=1e-10,
+            atol=1e-12,
+        )
+        x = sol.y[:, -1]
+    return np.array(qs), np.array(vs)
+
+
+def test_swapped_pd_controller_runs_through_the_same_master(built_fmus, pd_fmu_paths, puma):
+    """A genuinely different controller FMU (tests/fmu_models/pd_joint: independent-joint PD,
+    no model, its own C file and table) with the controller's variable names replaces ours:
+    the same master code, wired by name (connect_by_name, no name map), strict (no input left
+    unconnected), FMI 3 (clock ticked by the master) and FMI 2. Its closed loop equals an
+    independent numpy/scipy simulation of the same PD law on the same plant."""
+    from robotfmu.master import CoSimulation
+
+    goal = np.array([0.3, -0.2, 0.25, 0.4, -0.3, 0.5])
+    kp, kd, stop = 300.0, 10.0, 1.0
+    n = round(stop / TS) + 1
+    q_ref, v_ref = _pd_reference(puma, goal, kp, kd, n)
+    plants = built_fmus.kind("puma560", "plant")
+    for version in (3, 2):
+        sim = CoSimulation(step_size=TS, stop_time=stop)
+        sim.add_fmu("plant", plants[version], start_values={"rtol": 1e-10, "atol": 1e-12})
+        sim.add_fmu(
+            "controller",
+            pd_fmu_paths[version],
+            start_values={"Kp": kp, "Kd": kd} | {f"q_goal{j}": goal[j - 1] for j in range(1, 7)},
+        )
+        to_ctrl = sim.connect_by_name("plant", "controller")
+        to_plant = sim.connect_by_name("controller", "plant")
+        assert sorted(to_ctrl) == sorted(
+            [(f"plant.{f}{j}", f"controller.{f}{j}") for f in ("q", "qd") for j in range(1, 7)]
+        )
+        assert sorted(to_plant) == sorted((f"controller.V{j}", f"plant.V{j}") for j in range(1, 7))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # strict: nothing unconnected, no warning at all
+            r = sim.run(strict=True)
+        q = np.column_stack([r[f"plant.q{j}"] for j in range(1, 7)])
+        v = np.column_stack([r[f"controller.V{j}"] for j in range(1, 7)])
+        e = np.column_stack([r[f"controller.e{j}"] for j in range(1, 7)])
+        dq = float(np.max(np.abs(q - q_ref)))
+        print(f"\n(f) PD test FMU, FMI {version}: max |q - q_numpy| = {dq:.2e} rad")
+        ticks = {"controller.sample": n} if version == 3 else {}
+        assert r.n_ticks == n and r.clock_ticks == ticks
+        assert dq < 1e-8, f"FMI {version}: max |q - q_numpy| = {dq:.3e} rad"
+        np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(e, goal - q, rtol=0, atol=1e-15)  # e_k from q_k, same tick
+        assert np.any(np.abs(v) == 40.0)  # the wrist commands saturate at first
+        assert np.all(np.abs(q[-1] - goal) < 0.03), q[-1] - goal  # it regulates
