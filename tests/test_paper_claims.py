@@ -212,7 +212,7 @@ def test_tustin_on_full_plant_grows_the_alternating_mode(runs):
 def test_analog_and_default_digital_do_not_differ_significantly(runs, analog):
     """Issue 5: "the analog and the default digital runs differ by less than the digital error
     itself". Taken literally this is ill-posed for the paper's setting: with a perfect model the
-    analog loop tracks exactly (max |e_a| ~ 1e-11 rad here), so q_a = q_ref and
+    analog loop tracks exactly (max |e_a| = 4e-12 rad here), so q_a = q_ref and
     |q_a - q_d| = |e_d - e_a| equals the digital error to within e_a -- equal, never less (checked
     below). Two readings that say something and could fail:
 
