@@ -469,41 +469,6 @@ def test_backward_difference_velocity_estimate(fmus):
         c.free()
 
 
-@pytest.mark.parametrize("version", [2, 3])
-def test_jacobi_order_commits_the_exported_evaluation(fmus, version):
-    """Internal sampling (FMI 2, FMI 3 without event mode) in a Jacobi master's order -- doStep,
-    get V, set q: tick k is sampled when V is read, i.e. with the q set at t_{k-1}; the q set
-    afterwards is held for tick k + 1 and the commit keeps the exported evaluation. So the run
-    equals the clock-driven controller fed q delayed by one tick, exactly, and the
-    backward-difference velocity at tick k uses the q that produced the exported V(t_{k-1})
-    (before, the commit re-evaluated with the new q and the next velocity was 0)."""
-    qs = [synthetic_q(k) for k in range(6)]
-    names = V_OUT + [f"v{j + 1}" for j in range(N)] + [f"e{j + 1}" for j in range(N)]
-    a = make(fmus, version, params=BIG_V)
-    b = make(fmus, 3, event_mode=True, params=BIG_V)
-    try:
-        got, delayed = [], []
-        for k, q in enumerate(qs):
-            got.append(a.get(names))  # exports tick k
-            a.set(**q_inputs(q))
-            np.testing.assert_array_equal(a.get(a.joints("q")), q)  # held, reads back
-            np.testing.assert_array_equal(a.get(names), got[-1])  # final
-            a.fmu.doStep(k * TS, TS)
-            delayed.append(b.tick(q_inputs(qs[k - 1] if k else np.zeros(N)), names))
-        got, delayed = np.array(got), np.array(delayed)
-        np.testing.assert_array_equal(got, delayed)
-        for k in range(2, len(qs)):
-            qd_hat = (qs[k - 1] - qs[k - 2]) / TS
-            V_np = dynamics.inverse_dynamics_voltage(PUMA, qs[k - 1], qd_hat, got[k, N : 2 * N])
-            np.testing.assert_allclose(got[k, :N], V_np, rtol=1e-11, atol=1e-9)
-            # the velocity matters: with qd_hat = 0 (the old commit) V differs by > 0.1 V
-            V_0 = dynamics.inverse_dynamics_voltage(PUMA, qs[k - 1], 0 * qd_hat, got[k, N : 2 * N])
-            assert np.max(np.abs(got[k, :N] - V_0)) > 0.1
-    finally:
-        a.free()
-        b.free()
-
-
 def test_perfect_model_reduces_to_double_integrator(fmus):
     """Eq. (27): with the nominal model equal to the plant and the measured velocity, the plant's
     acceleration under the held V equals v at the sample instant (numpy forward dynamics); with a

@@ -535,44 +535,6 @@ def test_internal_sampling_with_long_steps(clocked_test_fmu_paths, version):
         g.free()
 
 
-@pytest.mark.parametrize("version", VERSIONS)
-def test_internal_sampling_tick_is_sampled_when_its_outputs_are_first_read(
-    clocked_test_fmu_paths, version
-):
-    """Internal sampling, Jacobi order (doStep, get, set): the first get of the clocked output y
-    exports the tick's evaluation; a u set afterwards is held for the next tick (it reads back
-    as set) and the commit adds the exported u, so y_k = u_{k-1} + sum(u_0 .. u_{k-2}): a clean
-    one-sample input delay. A set before any get re-arms the evaluation (master order)."""
-    g = LowLevelFmu(clocked_test_fmu_paths[version])
-    try:
-        g.initialize()
-        inputs = [1.0, 2.0, 4.0, 8.0, 16.0]
-        ys = []
-        for k, u in enumerate(inputs):
-            ys.append(g.get("y"))  # exports tick k (with the u set at t_{k-1})
-            g.set("u", u)
-            assert g.get("u") == u  # held, read back as set
-            assert g.get("y") == ys[-1]  # the exported value is final
-            g.do_step(k * 0.01, 0.01)
-        # y_k = u_{k-1} + acc_{k-1}, acc_k = sum of the sampled u (u_{-1} = start value 0)
-        assert ys == [0.0, 1.0, 3.0, 7.0, 15.0]  # old semantics: [0, 2, 6, 14, 30]
-        assert g.get("y") == 31.0 and g.get("ticks") == 5  # exports tick 5 (u = 16)
-        # the continuous part integrates what was set at each t_k (ZOH), not the sampled u
-        assert g.get("x") == pytest.approx(0.01 * sum(inputs), rel=1e-14)
-        g.do_step(0.05, 0.01)  # commits tick 5: acc = 31
-        # master order at t_6: sets before the first get re-arm the evaluation
-        g.set("u", 100.0)
-        g.set("u", 7.0)
-        assert g.get("y") == 7.0 + 31.0
-        g.set("u", 9.0)  # after the get: held for tick 7
-        assert g.get("y") == 38.0
-        g.do_step(0.06, 0.01)
-        assert g.get("ticks") == 7 and g.get("y") == 9.0 + 38.0  # acc = 31 + 7, not 31 + 9
-        assert g.get("x") == pytest.approx(0.01 * (sum(inputs) + 16.0 + 9.0), rel=1e-14)
-    finally:
-        g.free()
-
-
 def test_clocked_model_check_value(clocked_test_fmu_paths):
     g = LowLevelFmu(clocked_test_fmu_paths[2])
     try:
@@ -602,42 +564,3 @@ def test_clocked_fmu_state_round_trip(clocked3):
     assert f.get("y") == y1 == 3.0
     f.fmu.updateDiscreteStates()
     assert f.get("ticks") == 2
-
-
-def test_internal_sampling_held_input_is_in_the_fmu_state(clocked_test_fmu_paths):
-    """The exported evaluation and a held input are part of the FMU state (and its
-    serialization): restoring it and stepping commits the exported u, then samples the held u."""
-    g = LowLevelFmu(clocked_test_fmu_paths[2])
-    try:
-        g.initialize()
-        g.set("u", 1.0)
-        g.do_step(0.0, 0.01)  # tick 0 committed with u = 1 (no get): acc = 1
-        assert g.get("y") == 2.0  # tick 1 exported with u = 1
-        g.set("u", 5.0)  # held
-        blob = g.fmu.serializeFMUState(g.fmu.getFMUState())
-        g.set("u", 50.0)  # overwrites the held value
-        g.do_step(0.01, 0.01)
-        assert g.get("y") == 50.0 + 2.0
-        g.fmu.setFMUState(g.fmu.deserializeFMUState(blob))
-        assert g.get("u") == 5.0 and g.get("y") == 2.0 and g.get("ticks") == 1
-        g.do_step(0.01, 0.01)
-        assert g.get("ticks") == 2 and g.get("y") == 5.0 + 2.0
-    finally:
-        g.free()
-
-
-def test_clock_driven_tick_reevaluates_after_a_read(clocked3):
-    """Event Mode (the importer drives the clock): an input set after a read re-evaluates the
-    active tick, and fmi3UpdateDiscreteStates commits the last input."""
-    f = clocked3(event_mode=True)
-    f.initialize()
-    f.fmu.setClock([f.vr("sample")], [True])
-    f.set("u", 1.0)
-    assert f.get("y") == 1.0
-    f.set("u", 2.0)
-    assert f.get("y") == 2.0
-    f.fmu.updateDiscreteStates()
-    f.fmu.enterStepMode()
-    f.do_step(0.0, 0.01)
-    f.fmu.enterEventMode()
-    assert tick(f, 0.0) == 2.0  # acc = 2

@@ -1,18 +1,16 @@
 """The FMUs in importers nobody here wrote (fmpy.simulate_fmu, fmpy.ssp, ecos), the SSP archive,
 and a source-only FMU rebuilt by `fmpy compile`.
 
-References: the robotfmu master (robotfmu.master.cosimulate) reads q(t_k), ticks the controller
+Reference: the robotfmu master (robotfmu.master.cosimulate). It reads q(t_k), ticks the controller
 with it, writes V(t_k) to the plant, then steps both ("same-step"). fmpy.ssp and ecos are Jacobi
 masters: they step every FMU, read every output, then pass the outputs on, so the controller's
-V(t_k) is read *before* q(t_k) reaches it. The controller (internal sampling) samples a tick when
-its outputs are first read: q(t_k), set after that read, is held for tick k + 1. Asserted below:
+V(t_k) is read *before* q(t_k) reaches it. Consequences, asserted below:
 
-- each engine equals an explicit Jacobi loop written here on fmpy's low-level API (`_jacobi`)
-  and a same-step loop whose plant -> controller connections carry a one-step transport delay
-  (`_delayed`), to 1e-12: a clean one-sample measurement delay, with the exported V and the
-  controller's committed state consistent (the old re-evaluation gave 0.031 rad at delay = 0);
-- delay = 0 (the exported SSP's default): max tracking error 0.0098 rad; delay = 1 adds a
-  second sample: 0.0103 rad; the master: 0.0012 rad (delay 0), 0.0025 rad (delay 1).
+- controller delay = 1 (the exported SSP's default): V(t_k) is the command computed at t_{k-1}
+  from q(t_{k-1}), independent of q(t_k), so every engine computes the same run as the master
+  (to rounding);
+- delay = 0: each engine equals an explicit Jacobi loop written here on fmpy's low-level API
+  (`_jacobi`), which differs from the master by a few hundredths of a radian.
 """
 
 from __future__ import annotations
@@ -126,77 +124,6 @@ def _jacobi(plant: str, controller: str, *, initial_exchange: bool, **controller
     return np.array(rows)
 
 
-def _delayed(
-    plant: str, controller: str, *, n=N_JOINTS, measured=False, initial_exchange=True, **params
-) -> np.ndarray:
-    """A same-step loop (set the controller's inputs, get V, set the plant's V, step both) whose
-    plant -> controller connections carry a one-step transport delay: the controller gets the
-    plant's outputs of t_{k-1} at t_k. At t_0 it gets those of t_0 (``initial_exchange``, ecos)
-    or 0.0, with 0.0 V on the plant over the first step (fmpy.ssp starts every connected input
-    at 0.0). Returns q(t_k), k = 0..N_STEPS."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    fmus, vrs, dirs = {}, {}, []
-    for name, path in (("plant", plant), ("controller", controller)):
-        md = read_model_description(path)
-        d = extract(path)
-        dirs.append(d)
-        f = FMU2Slave(
-            guid=md.guid,
-            unzipDirectory=d,
-            modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName=name,
-        )
-        f.instantiate()
-        f.setupExperiment(startTime=0.0)
-        vrs[name] = {v.name: v.valueReference for v in md.modelVariables}
-        for k, val in (params if name == "controller" else {}).items():
-            f.setInteger([vrs[name][k]], [int(val)])
-        f.enterInitializationMode()
-        f.exitInitializationMode()
-        fmus[name] = f
-    conns = ssp.robot_connections(n, measured_velocity=measured)
-    up = [
-        (vrs["plant"][s.split(".")[1]], vrs["controller"][d.split(".")[1]])
-        for s, d in conns
-        if s.startswith("plant.")
-    ]
-    down = [
-        (vrs["controller"][s.split(".")[1]], vrs["plant"][d.split(".")[1]])
-        for s, d in conns
-        if s.startswith("controller.")
-    ]
-    q_vr = [vrs["plant"][f"q{j}"] for j in range(1, n + 1)]
-    plant, ctl = fmus["plant"], fmus["controller"]
-    last = plant.getReal([a for a, _ in up]) if initial_exchange else [0.0] * len(up)
-    rows = [plant.getReal(q_vr)]
-    try:
-        for k in range(N_STEPS):
-            now = plant.getReal([a for a, _ in up])
-            ctl.setReal([b for _, b in up], last)
-            V = ctl.getReal([a for a, _ in down])
-            if k == 0 and not initial_exchange:
-                V = [0.0] * len(down)
-            plant.setReal([b for _, b in down], V)
-            for f in (plant, ctl):
-                f.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
-            last = now
-            rows.append(plant.getReal(q_vr))
-    finally:
-        for f in fmus.values():
-            f.terminate()
-            f.freeInstance()
-        for d in dirs:
-            shutil.rmtree(d, ignore_errors=True)
-    return np.array(rows)
-
-
-def _tracking(q: np.ndarray, q_ref: np.ndarray) -> float:
-    """max |q_ref(t_k) - q(t_k)| over the run and the joints [rad]."""
-    return float(np.abs(q_ref[: len(q)] - q).max())
-
-
 def _fmpy_ssp(path) -> tuple[np.ndarray, np.ndarray]:
     """fmpy.ssp.simulate_ssp with the archive's experiment and parameters. fmpy labels the
     values after the step [t, t + h] with t: row i holds q(t_{i+1}). Returns (q, e) with
@@ -306,15 +233,15 @@ def fmus(request, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def ssp_fmi2(fmus, tmp_path_factory):
-    """The default export: FMI 2.0, delay = 0, velocity by backward difference."""
+    """The default export: FMI 2.0, delay = 1, velocity by backward difference."""
     out = tmp_path_factory.mktemp("ssp") / "puma560_fmi2.ssp"
     return ssp.export_ssp(out, fmus[("plant", 2)], fmus[("controller", 2)], stop_time=STOP)
 
 
 @pytest.fixture(scope="module")
-def ssp_fmi2_delay1(fmus, tmp_path_factory):
-    out = tmp_path_factory.mktemp("ssp") / "puma560_fmi2_delay1.ssp"
-    return ssp.export_ssp(out, fmus[("plant", 2)], fmus[("controller", 2)], stop_time=STOP, delay=1)
+def ssp_fmi2_delay0(fmus, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ssp") / "puma560_fmi2_delay0.ssp"
+    return ssp.export_ssp(out, fmus[("plant", 2)], fmus[("controller", 2)], stop_time=STOP, delay=0)
 
 
 @pytest.fixture(scope="module")
@@ -322,19 +249,6 @@ def master_runs(fmus):
     """robotfmu master, FMI 2: {delay: (q, e)}; q rows are t_0 .. t_N."""
     p, c = fmus[("plant", 2)], fmus[("controller", 2)]
     return {d: _master(p, c, delay=d) for d in (0, 1)}
-
-
-@pytest.fixture(scope="module")
-def q_ref(master_runs):
-    """The reference q_ref(t_k), k = 0..N_STEPS (the master's e = q_ref - q at each tick)."""
-    q, e = master_runs[0]
-    return q + e
-
-
-def test_master_tracking(master_runs, q_ref):
-    """The reference runs: same-step, no delay and the paper's one-sample computation delay."""
-    assert 0.0010 < _tracking(master_runs[0][0], q_ref) < 0.0014  # 0.00123 measured
-    assert 0.0023 < _tracking(master_runs[1][0], q_ref) < 0.0027  # 0.00249 measured
 
 
 # --------------------------------------------------------------------------------------------
@@ -377,9 +291,9 @@ def test_ssp_archive_is_valid_ssp_1_0(ssp_fmi2, fmus):
     ex = ssp.read_experiment(ssp_fmi2)
     assert (ex.start_time, ex.stop_time, ex.step_size) == (0.0, STOP, TS)
 
-    # the parameter values: the controller's delay = 0 and T_s; no robot-description values
+    # the parameter values: the controller's delay = 1 and T_s; no robot-description values
     pset = {p.name: p.value for p in ssp.fmpy_parameter_set(ssp_fmi2).parameters}
-    assert pset["controller.delay"] == 0 and pset["controller.Ts"] == TS
+    assert pset["controller.delay"] == 1 and pset["controller.Ts"] == TS
     assert pset["controller.Kp"] == 1000.0 and pset["plant.q_start2"] == 0.0
     assert not any(re.fullmatch(r"\w+\.(m|R|Km|dh_a)\d", n) for n in pset)
 
@@ -473,7 +387,7 @@ def test_cli_export_ssp(fmus, tmp_path, capsys):
     assert ssp.validate_ssp(out) == []
     pset = {p.name: p.value for p in ssp.fmpy_parameter_set(out).parameters}
     assert pset["controller.Kp"] == 900.0 and pset["plant.q_start1"] == 0.1
-    assert pset["controller.delay"] == 0
+    assert pset["controller.delay"] == 1
     assert ssp.read_experiment(out).stop_time == 1.5
     assert cli.main([*argv, "--set", "Kp=900"]) == 2
     assert "expected plant.<variable>=<value>" in capsys.readouterr().err
@@ -512,56 +426,6 @@ def test_fmpy_simulate_fmu_each_fmu_alone(fmus, version):
     assert abs(r["V2"][0]) > 1.0 and r["q_ref2"][-1] == pytest.approx(0.5, abs=1e-12)
 
 
-@pytest.mark.parametrize("version", [2, 3])
-def test_fmpy_simulate_fmu_input_signal_reaches_the_next_tick(fmus, version):
-    """fmpy.simulate_fmu records the outputs at t_k right after the doStep that ends there and
-    only then applies the input signal's value at t_k: the controller samples tick k when it is
-    recorded, so the output at t_k is that of the input at t_{k-1} (tick 0: the value applied
-    in Initialization Mode) -- exactly a controller fed the signal one tick late."""
-    import fmpy
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    n = 50
-    t = np.arange(n + 1) * TS
-    sig = np.zeros(n + 1, dtype=[("time", float)] + [(f"q{j}", float) for j in range(1, 7)])
-    sig["time"] = t
-    for j in range(1, N_JOINTS + 1):
-        sig[f"q{j}"] = 0.3 * np.sin(3.0 * t + j)
-    out = ["V1", "V2", "e2"]
-    r = fmpy.simulate_fmu(
-        fmus[("controller", version)], stop_time=n * TS, output_interval=TS, input=sig, output=out
-    )
-    got = np.array([r[v] for v in out]).T
-
-    path = fmus[("controller", 2)]
-    md = read_model_description(path)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    q_vr = [vr[f"q{j}"] for j in range(1, N_JOINTS + 1)]
-    rows = {0: [], 1: []}
-    for lag in (0, 1):
-        d = extract(path)
-        f = FMU2Slave(
-            guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier
-        )
-        try:
-            f.instantiate()
-            f.setupExperiment(startTime=0.0)
-            f.enterInitializationMode()
-            f.exitInitializationMode()
-            for k in range(n + 1):  # same-step: set q, read, step
-                f.setReal(q_vr, [float(sig[f"q{j}"][max(k - lag, 0)]) for j in range(1, 7)])
-                rows[lag].append(f.getReal([vr[v] for v in out]))
-                if k < n:
-                    f.doStep(currentCommunicationPoint=k * TS, communicationStepSize=TS)
-            f.terminate()
-            f.freeInstance()
-        finally:
-            shutil.rmtree(d, ignore_errors=True)
-    np.testing.assert_allclose(got, np.array(rows[1]), rtol=0, atol=1e-12)
-    assert np.abs(got - np.array(rows[0])).max() > 1.0  # [V]: not the undelayed controller
-
-
 def test_fmpy_simulate_fmu_event_mode_never_ticks_the_clock(fmus):
     """fmpy.simulate_fmu(use_event_mode=True) instantiates the FMI 3 controller with event mode
     but never calls fmi3SetClock: the clocked outputs cannot be read (FMI 3.0: only while the
@@ -582,81 +446,37 @@ def test_fmpy_simulate_fmu_event_mode_never_ticks_the_clock(fmus):
 # --------------------------------------------------------------------------------------------
 # fmpy.ssp.simulate_ssp
 # --------------------------------------------------------------------------------------------
-def test_fmpy_simulate_ssp_is_a_one_sample_delayed_loop(ssp_fmi2, fmus, master_runs, q_ref):
-    """The default archive (delay = 0) under fmpy.ssp: the controller samples tick t_k when
-    fmpy reads V(t_k), before q(t_k) arrives; q(t_k) is held for t_{k+1}. The run equals the
-    explicit Jacobi loop and the one-step transport-delay loop (every connected input starts at
-    0.0) to 1e-12, tracks within 0.0105 rad (0.031 before the controller sampled on read) and
-    is not the master's."""
+def test_fmpy_simulate_ssp_equals_master_with_delay(ssp_fmi2, master_runs):
+    q_master, e_master = master_runs[1]
     q, e = _fmpy_ssp(ssp_fmi2)
     assert q.shape == (N_STEPS, N_JOINTS)
-    p, c = fmus[("plant", 2)], fmus[("controller", 2)]
-    np.testing.assert_allclose(q, _jacobi(p, c, initial_exchange=False)[1:], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(q, _delayed(p, c, initial_exchange=False)[1:], rtol=0, atol=1e-12)
-    assert 0.009 < _tracking(q, q_ref[1:]) < 0.0105  # 0.00975 measured
-    assert 0.005 < np.abs(q - master_runs[0][0][1:]).max() < 0.015  # 0.0095 measured
+    np.testing.assert_allclose(q, q_master[1:], rtol=0, atol=1e-9)
     assert np.abs(q[-1] - 1.0).max() < 1e-3  # the arm reached the goal
-    # The e{j} a Jacobi master records is read after doStep, before q(t_{k+1}) arrives: tick
-    # t_{k+1} sampled with q(t_k), i.e. q_ref(t_{k+1}) - q(t_k) -- now the very error the
-    # controller acted on: the loop regulates q(t_k) onto q_ref(t_{k+1}), so q leads the
-    # reference by about q_ref' T_s (up to 0.9375 rad/s * 0.01 s at mid-move), and that error
-    # is as small as the master's with delay = 1 (0.00249 rad; see the next test).
-    q_all = np.vstack([np.zeros(N_JOINTS), q])
-    np.testing.assert_allclose(e, q_ref[1:] - q_all[:-1], rtol=0, atol=1e-9)
-    assert 0.0023 < np.abs(e).max() < 0.0027
+    assert np.abs(e_master).max() < 0.008  # within the paper's digital tracking spec
+    # The e{j} a Jacobi master records is read after doStep, before q(t_{k+1}) arrives: the
+    # tick t_{k+1} evaluated with the held q(t_k), i.e. q_ref(t_{k+1}) - q(t_k).
+    q_ref = e_master + q_master  # the master's e = q_ref - q at each tick
+    np.testing.assert_allclose(e, q_ref[1:] - q_master[:-1], rtol=0, atol=1e-9)
+    assert np.abs(e).max() > 0.008  # ~ q_ref' T_s = 0.9375 rad/s * 0.01 s at mid-move
 
 
-def test_fmpy_simulate_ssp_is_the_master_with_delay_on_an_advanced_reference(
-    fmus, master_runs, q_ref, tmp_path
-):
-    """The one-sample measurement delay of the Jacobi exchange is the paper's one-sample
-    computation delay with the reference advanced by T_s: fmpy.ssp on the default archive
-    (delay = 0) equals the master with delay = 1 and ref_t0 = -T_s; with ref_t0 = +T_s in the
-    archive, fmpy.ssp equals the master's delay = 1 run (to rounding: 1.3e-15 measured)."""
-    p, c = fmus[("plant", 2)], fmus[("controller", 2)]
-    shift = {f"ref_t0{j}": TS for j in range(1, N_JOINTS + 1)}
-    late = ssp.export_ssp(tmp_path / "late.ssp", p, c, stop_time=STOP, controller_parameters=shift)
-    q, _ = _fmpy_ssp(late)
-    np.testing.assert_allclose(q, master_runs[1][0][1:], rtol=0, atol=1e-12)
-    assert 0.0023 < _tracking(q, q_ref[1:]) < 0.0027
-    q_default, _ = _fmpy_ssp(ssp.export_ssp(tmp_path / "d.ssp", p, c, stop_time=STOP))
-    early = {k: -v for k, v in shift.items()}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        from robotfmu.master import cosimulate
-
-        r = cosimulate(
-            {"plant": p, "controller": c},
-            ssp.robot_connections(N_JOINTS),
-            step_size=TS,
-            stop_time=STOP,
-            start_values={"controller": {"delay": 1, **early}},
-        )
-    q_m = np.array([r[f"plant.q{j}"] for j in range(1, N_JOINTS + 1)]).T
-    np.testing.assert_allclose(q_default, q_m[1:], rtol=0, atol=1e-12)
-
-
-def test_fmpy_simulate_ssp_delay1_adds_a_second_sample(ssp_fmi2_delay1, fmus, q_ref):
-    """delay = 1 under fmpy.ssp: the one-sample computation delay on top of the exchange's
-    one-sample measurement delay (the delayed loop with delay = 1, to 1e-12); it tracks worse
-    than delay = 0."""
-    q, _ = _fmpy_ssp(ssp_fmi2_delay1)
-    p, c = fmus[("plant", 2)], fmus[("controller", 2)]
-    ref = _delayed(p, c, initial_exchange=False, delay=1)
+def test_fmpy_simulate_ssp_delay0_is_the_jacobi_exchange(ssp_fmi2_delay0, fmus, master_runs):
+    """delay = 0 under fmpy.ssp: V(t_k) is read before q(t_k) arrives (and every connected
+    input starts at 0.0). That run equals the explicit Jacobi loop and is NOT the master's."""
+    q, _ = _fmpy_ssp(ssp_fmi2_delay0)
+    ref = _jacobi(fmus[("plant", 2)], fmus[("controller", 2)], initial_exchange=False, delay=0)
     np.testing.assert_allclose(q, ref[1:], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(
-        q, _jacobi(p, c, initial_exchange=False, delay=1)[1:], rtol=0, atol=1e-12
-    )
-    q0 = _delayed(p, c, initial_exchange=False)
-    assert _tracking(q0, q_ref) + 3e-4 < _tracking(q, q_ref[1:]) < 0.011  # 0.00975 < 0.01034
+    dev = np.abs(q - master_runs[0][0][1:]).max()
+    assert 0.01 < dev < 0.1, dev  # 0.031 rad measured
 
 
 def test_ssp_of_another_robot_planar2(tmp_path):
     """The export is generic over the number of joints: the 2-joint arm through the CLI's
-    build path, run by fmpy.ssp, equals the one-step-delayed loop."""
+    build path, run by fmpy.ssp, equals the robotfmu master with delay = 1."""
     from fmpy.ssp.simulation import simulate_ssp
 
     from robotfmu import cli
+    from robotfmu.master import cosimulate
 
     out = tmp_path / "planar2.ssp"
     assert cli.main(["export-ssp", "--robot", "planar2", "--out", str(out)]) == 0
@@ -673,9 +493,17 @@ def test_ssp_of_another_robot_planar2(tmp_path):
         k: str(next((tmp / "resources").glob(f"planar2_{k}_fmi2.fmu")))
         for k in ("plant", "controller")
     }
-    ref = _delayed(fmu["plant"], fmu["controller"], n=2, initial_exchange=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = cosimulate(
+            fmu,
+            ssp.robot_connections(2),
+            step_size=TS,
+            stop_time=STOP,
+            start_values={"controller": {"delay": 1}},
+        )
     for j in (1, 2):
-        np.testing.assert_allclose(r[f"plant.q{j}"], ref[1:, j - 1], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r[f"plant.q{j}"], m[f"plant.q{j}"][1:], rtol=0, atol=1e-9)
         assert abs(r[f"plant.q{j}"][-1] - 1.0) < 1e-2
 
 
@@ -693,31 +521,28 @@ def test_fmpy_simulate_ssp_runs_fmi2_only(fmus, tmp_path):
 # --------------------------------------------------------------------------------------------
 # ecos
 # --------------------------------------------------------------------------------------------
-def test_ecos_own_api_fmi2(fmus, q_ref, tmp_path):
-    """ecos (initial exchange after initialization): the explicit Jacobi loop and the
-    one-step-delayed loop, to 1e-12, at delay = 0 and 1."""
+def test_ecos_own_api_fmi2(fmus, master_runs, tmp_path):
     p, c = fmus[("plant", 2)], fmus[("controller", 2)]
-    q0 = _ecos(tmp_path, plant=p, controller=c)
-    np.testing.assert_allclose(q0, _jacobi(p, c, initial_exchange=True), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(q0, _delayed(p, c), rtol=0, atol=1e-12)
-    assert 0.009 < _tracking(q0, q_ref) < 0.0105  # 0.00975 measured (0.031 before)
     q1 = _ecos(tmp_path, plant=p, controller=c, controller_params={"delay": 1})
-    np.testing.assert_allclose(q1, _delayed(p, c, delay=1), rtol=0, atol=1e-12)
-    assert 0.0100 < _tracking(q1, q_ref) < 0.011  # 0.01034 measured
+    np.testing.assert_allclose(q1, master_runs[1][0], rtol=0, atol=1e-9)
+    q0 = _ecos(tmp_path, plant=p, controller=c)
+    ref = _jacobi(p, c, initial_exchange=True, delay=0)
+    np.testing.assert_allclose(q0, ref, rtol=0, atol=1e-12)
+    dev = np.abs(q0 - master_runs[0][0]).max()
+    assert 0.01 < dev < 0.1, dev  # 0.031 rad measured
 
 
 def test_ecos_own_api_fmi3(fmus, tmp_path):
-    """FMI 3.0 in ecos: instantiated without event mode, the controller samples itself -- the
-    same run as the FMI 2.0 pair."""
-    q = _ecos(tmp_path, plant=fmus[("plant", 3)], controller=fmus[("controller", 3)])
-    ref = _delayed(fmus[("plant", 2)], fmus[("controller", 2)])
-    np.testing.assert_allclose(q, ref, rtol=0, atol=1e-9)
+    """FMI 3.0 in ecos: instantiated without event mode, the controller samples itself."""
+    p, c = fmus[("plant", 3)], fmus[("controller", 3)]
+    q = _ecos(tmp_path, plant=p, controller=c, controller_params={"delay": 1})
+    q_master, _ = _master(p, c, delay=1)  # the master ticks the FMI 3 clock
+    np.testing.assert_allclose(q, q_master, rtol=0, atol=1e-9)
 
 
-def test_ecos_loads_the_ssp_archive(ssp_fmi2, fmus, tmp_path):
+def test_ecos_loads_the_ssp_archive(ssp_fmi2, master_runs, tmp_path):
     q = _ecos(tmp_path, ssp=str(ssp_fmi2), parameter_set=ssp.PARAMETER_SET_NAME)
-    ref = _delayed(fmus[("plant", 2)], fmus[("controller", 2)])
-    np.testing.assert_allclose(q, ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(q, master_runs[1][0], rtol=0, atol=1e-9)
 
 
 def test_ecos_loads_the_fmi3_ssp_archive(fmus, tmp_path):
@@ -730,8 +555,10 @@ def test_ecos_loads_the_fmi3_ssp_archive(fmus, tmp_path):
     )
     assert ssp.validate_ssp(out) == []
     q = _ecos(tmp_path, ssp=str(out), parameter_set=ssp.PARAMETER_SET_NAME)
-    ref = _delayed(fmus[("plant", 2)], fmus[("controller", 2)], measured=True, velocity_source=1)
-    np.testing.assert_allclose(q, ref, rtol=0, atol=1e-9)
+    q_master, _ = _master(
+        fmus[("plant", 3)], fmus[("controller", 3)], measured=True, delay=1, velocity_source=1
+    )
+    np.testing.assert_allclose(q, q_master, rtol=0, atol=1e-9)
 
 
 # --------------------------------------------------------------------------------------------

@@ -70,10 +70,6 @@ typedef struct {
 #include "model_data.h" /* per model: typedef struct {...} ModelData; (no pointers) */
 
 extern const VarInfo VAR_TABLE[N_VARS]; /* generated fmu_vars.c, indexed by value reference */
-/* generated fmu_vars.c: VAR_DEPS[VAR_DEPS_START[vr] .. VAR_DEPS_START[vr + 1]) are the input
- * value references output vr depends on (the ModelStructure dependencies); empty otherwise */
-extern const int VAR_DEPS_START[N_VARS + 1];
-extern const int VAR_DEPS[];
 
 typedef enum {
     MODE_INSTANTIATED = 0,
@@ -95,12 +91,6 @@ typedef struct {
     int64_t tick;         /* index of the next tick not yet committed; t_k = start_time + k*T_s */
     bool sample_pending;  /* the tick at `time` is active and not yet committed */
     bool sample_evaluated;/* model_sample_evaluate ran for the pending tick with current inputs */
-    /* internal sampling only (FMI 2, FMI 3 without event mode), see fmu_core.c: */
-    bool sample_exported; /* a clocked output of the pending tick was read (exported) */
-    bool latched[N_VARS]; /* input vr is sampled for the pending tick: an exported output
-                             depends on it; a set of it is held for the next tick */
-    bool held[N_VARS];    /* held_values[vr] waits for the commit of the pending tick */
-    double held_values[N_VARS];
     ModelData model;
 } InstanceState;
 
@@ -153,9 +143,7 @@ double model_sample_period(const Instance *inst);
 /* Evaluate the clocked outputs for the tick at s.time from the current inputs and the discrete
  * state. May run more than once per tick (inputs re-set); must not advance the discrete state. */
 Status model_sample_evaluate(Instance *inst);
-/* Commit the tick: advance the discrete state. Called exactly once per tick, after evaluate;
- * values[] of the inputs are then those the last evaluate saw (sets of inputs sampled by an
- * exported evaluation are held by the layer until after the commit). */
+/* Commit the tick: advance the discrete state. Called exactly once per tick, after evaluate. */
 Status model_sample_commit(Instance *inst);
 #endif
 

@@ -33,34 +33,14 @@
  *     lastSuccessfulTime = t_k); without earlyReturnAllowed it steps over the tick and logs a
  *     warning (status Warning).
  * (b) FMI 3 with eventModeUsed = false, and every FMI 2 instance (internal sampling): after
- *     exitInitializationMode the tick at t_0 is pending. "A tick is sampled when its outputs are
- *     first read": a get of a clocked output while a tick is pending evaluates the tick (if not
- *     yet evaluated for the current inputs) and exports that evaluation (s.sample_exported):
- *     every input the output depends on (the ModelStructure dependencies, VAR_DEPS) is
- *     latched (s.latched) -- the importer has seen its effect. A set of a latched input is not
- *     applied to the pending tick: it is held (s.held, s.held_values; a get of that input
- *     returns the held value) and takes effect right after the tick's commit, i.e. from the
- *     next tick on. A set of an input not latched (yet) re-arms the evaluation as in (a); a
- *     tunable parameter set after an export takes effect at the next evaluation. So the values
- *     a model's evaluate and commit see are always those of an exported evaluation's inputs,
- *     and the commit advances the discrete state consistently with what the importer read.
- *     fmi*DoStep(t, h) first commits a pending tick (evaluating it with the inputs current at
- *     doStep if it was not evaluated for them), releases the held sets, then for every tick
- *     t_k strictly inside (t, t + h) -- more than 1e-9 T_s from both ends -- advances the
+ *     exitInitializationMode the tick at t_0 is pending. An output get evaluates it lazily.
+ *     fmi*DoStep(t, h) first commits a pending tick (evaluating it if needed), then for every
+ *     tick t_k strictly inside (t, t + h) -- more than 1e-9 T_s from both ends -- advances the
  *     continuous part to t_k (model_do_step), evaluates with the held inputs and commits; then
- *     steps to t + h. A tick within 1e-9 T_s of t + h is left pending at t + h, to be sampled
- *     by the next get or doStep. Per communication point t_k (h = T_s):
- *       - set inputs, get outputs, doStep -- in any order that respects the declared
- *         dependencies (the robotfmu master: it reads q_ref, which depends only on q_ref_in,
- *         before it sets q): exactly the clock-driven behaviour of (a), whatever the step;
- *       - doStep, get outputs, set inputs (Jacobi masters: ecos, fmpy.ssp; fmpy.simulate_fmu,
- *         which records before it applies its input signal): tick k is sampled with the inputs
- *         set at t_{k-1}, those set at t_k are sampled at t_{k+1} -- a one-sample input delay,
- *         with the exported outputs and the committed discrete state consistent;
- *       - no get of a clocked output at t_k: tick k is sampled with the inputs current at
- *         doStep.
- *     s.sample_exported, s.latched and s.held are part of the FMU state snapshot. A clocked
- *     local variable or an unclocked output does not export (e.g. the test model's `ticks`).
+ *     steps to t + h. A tick within 1e-9 T_s of t + h is left pending at t + h, to be evaluated
+ *     by the next get (with the inputs set then) and committed by the next doStep. So a master
+ *     that sets inputs at t, reads outputs and steps gets exactly the clock-driven behaviour of
+ *     (a), whatever its communication step.
  * --------------------------------------------------------------------------------------------
  */
 #include "fmu_core.h"
@@ -187,7 +167,6 @@ static void load_start_values(Instance *inst) {
     s->tick = 0;
     s->sample_pending = false;
     s->sample_evaluated = false;
-    s->sample_exported = false;
     model_reset(inst);
 }
 
@@ -268,23 +247,6 @@ static Status evaluate_pending(Instance *inst) {
     return st;
 }
 
-/* Internal sampling: the held sets (inputs sampled by an exported evaluation, set again
- * afterwards) take effect now, for the next tick; nothing is latched any more. */
-static void release_held(Instance *inst) {
-    int vr;
-    InstanceState *s = &inst->s;
-    if (!s->sample_exported) return;
-    for (vr = 0; vr < N_VARS; ++vr) {
-        if (s->held[vr]) {
-            s->values[vr] = s->held_values[vr];
-            s->outputs_dirty = true;
-        }
-        s->held[vr] = false;
-        s->latched[vr] = false;
-    }
-    s->sample_exported = false;
-}
-
 static Status commit_pending(Instance *inst) {
     Status st = evaluate_pending(inst);
     if (st >= ST_ERROR) return st;
@@ -292,7 +254,6 @@ static Status commit_pending(Instance *inst) {
     if (st >= ST_ERROR) return st;
     inst->s.sample_pending = false;
     inst->s.sample_evaluated = false;
-    release_held(inst);
     inst->s.tick += 1;
     return st;
 }
@@ -350,9 +311,6 @@ Status fmu_exit_initialization(Instance *inst, const char *fn) {
         }
         inst->s.tick = 0;
         inst->s.sample_evaluated = false;
-        inst->s.sample_exported = false;
-        memset(inst->s.latched, 0, sizeof inst->s.latched);
-        memset(inst->s.held, 0, sizeof inst->s.held);
         /* internal sampling: the tick at t_0 is pending; event mode: wait for fmi3SetClock */
         inst->s.sample_pending = !inst->event_mode_used;
     }
@@ -577,18 +535,6 @@ Status fmu_get_begin(Instance *inst, const char *fn, const uint32_t *vr, size_t 
     }
 #if MODEL_HAS_CLOCK
     st = worst(st, evaluate_pending(inst));
-    /* internal sampling: a tick is sampled when its outputs are first read (see the top) */
-    if (st < ST_ERROR && inst->s.sample_pending && !inst->event_mode_used) {
-        for (i = 0; i < nvr; ++i) {
-            int d;
-            if (vr[i] >= (uint32_t)N_VARS || VAR_TABLE[vr[i]].causality != CAUS_OUTPUT ||
-                !VAR_TABLE[vr[i]].clocked)
-                continue;
-            inst->s.sample_exported = true;
-            for (d = VAR_DEPS_START[vr[i]]; d < VAR_DEPS_START[vr[i] + 1]; ++d)
-                inst->s.latched[VAR_DEPS[d]] = true;
-        }
-    }
 #endif
     return st;
 }
@@ -605,8 +551,7 @@ Status fmu_get_one(Instance *inst, const char *fn, uint32_t vr, VarType type, do
         return ST_ERROR;
     }
 #endif
-    /* an input set after its tick was sampled reads back as set (held for the next tick) */
-    *value = inst->s.held[vr] ? inst->s.held_values[vr] : inst->s.values[vr];
+    *value = inst->s.values[vr];
     return ST_OK;
 }
 
@@ -669,18 +614,9 @@ Status fmu_set_check(Instance *inst, const char *fn, uint32_t vr, VarType type, 
 }
 
 void fmu_set_apply(Instance *inst, uint32_t vr, double value) {
-    InstanceState *s = &inst->s;
-    if (s->latched[vr]) { /* sampled by an exported evaluation: held for the next tick */
-        s->held_values[vr] = value;
-        s->held[vr] = true;
-        return;
-    }
-    s->values[vr] = value;
-    s->outputs_dirty = true;
-    /* re-evaluate the pending tick, except that a parameter set after an export waits for the
-     * next evaluation (the exported one is final) */
-    if (!(s->sample_exported && VAR_TABLE[vr].causality == CAUS_PARAMETER))
-        s->sample_evaluated = false;
+    inst->s.values[vr] = value;
+    inst->s.outputs_dirty = true;
+    inst->s.sample_evaluated = false;
 }
 
 Status fmu_set_end(Instance *inst, const char *fn, const uint32_t *vr, size_t nvr) {
@@ -850,7 +786,7 @@ Status fmu_set_interval(Instance *inst, const char *fn, const uint32_t *vr, size
 /* ---- FMU state ---------------------------------------------------------------------------- */
 #define STATE_MAGIC 0x52464D55u /* "RFMU" */
 #define SERIAL_MAGIC "robotfmu-state\n"
-#define SERIAL_VERSION 2u /* 2: InstanceState.sample_exported, latched, held */
+#define SERIAL_VERSION 1u
 
 typedef struct {
     uint32_t magic;

@@ -449,7 +449,7 @@ def export_ssp(
     stop_time: float = 3.0,
     step_size: float | None = None,
     measured_velocity: bool = False,
-    delay: int | None = 0,
+    delay: int | None = 1,
     plant_parameters: Mapping[str, Any] | None = None,
     controller_parameters: Mapping[str, Any] | None = None,
     all_parameters: bool = False,
@@ -459,18 +459,14 @@ def export_ssp(
 
     Connections: :func:`robot_connections` (qd too if ``measured_velocity``, which also sets
     the controller's ``velocity_source = 1``). ``delay``: the controller's computation delay
-    written to its .ssv, 0 by default. The importers of an SSP are Jacobi masters (fmpy.ssp,
-    ecos: step, read every output, then set the inputs): the controller samples a tick when
-    its outputs are first read, so V(t_k) is computed from the q(t_{k-1}) set at the previous
-    exchange -- the exchange itself is a clean one-sample measurement delay: under fmpy.ssp
-    the run is the robotfmu master's with ``delay = 1`` and the reference advanced by T_s
-    (tracking error 0.0098 rad on the default PUMA 560 run, the arm leading the reference;
-    ``ref_t0{j} = Ts`` in ``controller_parameters`` cancels the lead: 0.0025 rad, the master's
-    delay-1 run); ``delay=1`` adds a second sample (0.0103 rad). See docs/using-the-fmus.md.
-    None keeps the FMU's own start value. ``step_size`` [s]: the communication step, default
-    the controller's sample period ``Ts`` (given ``controller_parameters["Ts"]`` or the FMU's
-    start value); a different step makes the controller sample internally at its own Ts,
-    which needs a step that divides Ts for every tick to see fresh measurements.
+    written to its .ssv, 1 sample by default: then V(t_k) does not depend on q(t_k), so masters
+    that exchange after every step (Jacobi: fmpy.ssp, ecos) and masters that feed q(t_k) to the
+    controller before reading V(t_k) (the robotfmu master) compute the same run; with
+    ``delay=0`` a Jacobi master reads V(t_k) before q(t_k) is set (see docs/using-the-fmus.md);
+    None keeps the FMU's own start value. ``step_size`` [s]: the communication step,
+    default the controller's sample period ``Ts`` (given ``controller_parameters["Ts"]`` or the
+    FMU's start value); a different step makes the controller sample internally at its own
+    Ts, which needs a step that divides Ts for every tick to see fresh measurements.
     The .ssv files hold the FMUs' start values of their non-robot parameters (all of them with
     ``all_parameters``), updated by ``plant_parameters`` / ``controller_parameters``.
     """
@@ -672,10 +668,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--delay",
         type=int,
         choices=(0, 1),
-        default=0,
-        help="controller computation delay in samples written to its .ssv (default 0: a Jacobi "
-        "importer's exchange already delays the measurement by one sample, see "
-        "docs/using-the-fmus.md)",
+        default=1,
+        help="controller computation delay in samples written to its .ssv (default 1: every "
+        "master computes the same run, see docs/using-the-fmus.md)",
     )
     p.add_argument(
         "--step-size", type=float, help="communication step [s] (default: the controller's Ts)"
