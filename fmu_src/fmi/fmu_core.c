@@ -801,6 +801,25 @@ static size_t serial_size(void) {
     return SERIAL_HEADER + strlen(INSTANTIATION_TOKEN) + sizeof(InstanceState);
 }
 
+/* The snapshot to write into: *state itself if it is one of ours, a new one if it is NULL;
+ * NULL (logged) if *state is foreign or memory runs out. */
+static Snapshot *snapshot_slot(Instance *inst, const char *fn, void **state) {
+    Snapshot *snap = (Snapshot *)*state;
+    if (snap && snap->magic != STATE_MAGIC) {
+        fmu_log_error(inst, "%s: *FMUState is not NULL and not a state of this FMU", fn);
+        return NULL;
+    }
+    if (!snap) {
+        snap = (Snapshot *)malloc(sizeof *snap);
+        if (!snap) {
+            fmu_log_error(inst, "%s: out of memory", fn);
+            return NULL;
+        }
+        snap->magic = STATE_MAGIC;
+    }
+    return snap;
+}
+
 Status fmu_get_fmu_state(Instance *inst, const char *fn, void **state) {
     Snapshot *snap;
     if (!state) {
@@ -808,19 +827,8 @@ Status fmu_get_fmu_state(Instance *inst, const char *fn, void **state) {
         return ST_ERROR;
     }
     if (fmu_check_mode(inst, fn, M_ANY) != ST_OK) return ST_ERROR;
-    snap = (Snapshot *)*state;
-    if (snap && snap->magic != STATE_MAGIC) {
-        fmu_log_error(inst, "%s: *FMUState is not NULL and not a state of this FMU", fn);
-        return ST_ERROR;
-    }
-    if (!snap) {
-        snap = (Snapshot *)malloc(sizeof *snap);
-        if (!snap) {
-            fmu_log_error(inst, "%s: out of memory", fn);
-            return ST_ERROR;
-        }
-        snap->magic = STATE_MAGIC;
-    }
+    snap = snapshot_slot(inst, fn, state);
+    if (!snap) return ST_ERROR;
     memcpy(&snap->s, &inst->s, sizeof inst->s);
     *state = snap;
     return ST_OK;
@@ -947,19 +955,8 @@ Status fmu_deserialize(Instance *inst, const char *fn, const unsigned char *buf,
         fmu_log_error(inst, "%s: serialized state holds an invalid mode %d", fn, (int)tmp.mode);
         return ST_ERROR;
     }
-    snap = (Snapshot *)*state;
-    if (snap && snap->magic != STATE_MAGIC) {
-        fmu_log_error(inst, "%s: *FMUState is not NULL and not a state of this FMU", fn);
-        return ST_ERROR;
-    }
-    if (!snap) {
-        snap = (Snapshot *)malloc(sizeof *snap);
-        if (!snap) {
-            fmu_log_error(inst, "%s: out of memory", fn);
-            return ST_ERROR;
-        }
-        snap->magic = STATE_MAGIC;
-    }
+    snap = snapshot_slot(inst, fn, state);
+    if (!snap) return ST_ERROR;
     memcpy(&snap->s, &tmp, sizeof tmp);
     *state = snap;
     return ST_OK;

@@ -19,8 +19,9 @@ def _engine(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--engine",
         choices=("auto", "fmu", "sampled"),
-        default="auto",
-        help="FMU co-simulation, sampled.py, or auto (FMUs if they build; default)",
+        default="fmu",
+        help="fmu: build the FMUs if missing and co-simulate them (default; a build failure is "
+        "an error); sampled: robotfmu.sampled only; auto: the FMUs if they build, else sampled",
     )
     p.add_argument("--fmu-dir", default="dist", help="where the FMUs are (built if missing)")
 
