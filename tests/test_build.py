@@ -174,6 +174,32 @@ def test_fmu_layout(plant_fmu_paths, version):
     assert units["V"].baseUnit.s == -3 and units["Ohm"].baseUnit.A == -2
 
 
+def test_capability_flags_match_the_behaviour(plant_fmu_paths, clocked_test_fmu_paths):
+    """FMI 3.0 <CoSimulation>: a clocked FMU returns early from fmi3DoStep at a tick when
+    earlyReturnAllowed (tests/test_fmi_layer.py::test_early_return_at_tick), so it must announce
+    mightReturnEarlyFromDoStep; the plant never returns early and has no Event Mode."""
+    plant = read_model_description(plant_fmu_paths[3]).coSimulation
+    assert (plant.mightReturnEarlyFromDoStep, plant.hasEventMode) == (False, False)
+    clocked = read_model_description(clocked_test_fmu_paths[3]).coSimulation
+    assert (clocked.mightReturnEarlyFromDoStep, clocked.hasEventMode) == (True, True)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_log_categories_declared(plant_fmu_paths, clocked_test_fmu_paths, version):
+    """<LogCategories> lists the categories the FMU logs with (fmi*SetDebugLogging accepts
+    exactly these: tests/test_fmi_layer.py::test_set_debug_logging_honours_and_checks_categories),
+    and the XML stays schema-valid with them."""
+    from robotfmu.builder.modeldesc import LOG_CATEGORIES
+
+    for path in (plant_fmu_paths[version], clocked_test_fmu_paths[version]):
+        md = read_model_description(path)
+        assert [(c.name, c.description) for c in md.logCategories] == list(LOG_CATEGORIES)
+        assert validate_fmu(path) == []
+    core = (REPO / "fmu_src" / "fmi" / "fmu_core.c").read_text()
+    listed = re.search(r"FMU_LOG_CATEGORIES\[FMU_N_LOG_CATEGORIES\] = \{([^}]*)\}", core)
+    assert re.findall(r'"(\w+)"', listed.group(1)) == [n for n, _ in LOG_CATEGORIES]
+
+
 @pytest.mark.parametrize("version", [2, 3])
 def test_start_values_equal_the_description_to_the_bit(plant_fmu_paths, version):
     md = read_model_description(plant_fmu_paths[version])

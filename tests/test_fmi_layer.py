@@ -564,3 +564,126 @@ def test_clocked_fmu_state_round_trip(clocked3):
     assert f.get("y") == y1 == 3.0
     f.fmu.updateDiscreteStates()
     assert f.get("ticks") == 2
+
+
+# ---- standards review: call sequences, status information, logging (FMI 2.0.4 / FMI 3.0) -----
+def test_event_mode_used_needs_has_event_mode(plant_fmu_paths):
+    """FMI 3.0 fmi3InstantiateCoSimulation: eventModeUsed may only be true if hasEventMode is
+    true (the plant has no clock and no Event Mode), otherwise the FMU must raise an error."""
+    fmu = LowLevelFmu(plant_fmu_paths[3], event_mode=True, instantiate=False)
+    with pytest.raises(Exception, match="[Ff]ailed to instantiate"):
+        fmu.instantiate()
+    assert fmu.log == [(3, _NO_EVENT_MODE)]
+    fmu.fmu.freeLibrary()
+
+
+_NO_EVENT_MODE = (
+    "fmi3InstantiateCoSimulation: eventModeUsed = true, but this FMU has no Event Mode "
+    "(hasEventMode = false in modelDescription.xml)"
+)
+
+
+def test_terminate_only_after_exit_initialization(plant):
+    """fmi*Terminate belongs to the Initialized super state (FMI 3.0) / slaveInitialized (FMI
+    2.0): not allowed in Instantiated or Initialization Mode."""
+    name = "fmi3Terminate" if plant.version == 3 else "fmi2Terminate"
+    msg = error_message(plant, plant.fmu.terminate)
+    assert f"{name} called in Instantiated mode" in msg
+    plant.enter_init()
+    msg = error_message(plant, plant.fmu.terminate)
+    assert f"{name} called in Initialization mode; allowed only in" in msg
+    plant.fmu.exitInitializationMode()  # the rejected call left the instance usable
+    plant.do_step(0.0, 0.01)
+    plant.fmu.terminate()
+    assert plant.get("time") == 0.01  # Terminated: final values still readable
+    plant.fmu.reset()  # and reset from Terminated gives a fresh instance
+    plant.initialize()
+    plant.do_step(0.0, 0.01)
+
+
+def test_do_step_beyond_stop_time_is_an_error(plant):
+    """FMI 3.0 fmi3EnterInitializationMode / FMI 2.0 fmi2SetupExperiment: if the importer tries
+    to compute past stopTime, the FMU has to return Error."""
+    plant.enter_init(stop_time=0.03)
+    plant.fmu.exitInitializationMode()
+    for k in range(3):
+        plant.do_step(k * 0.01, 0.01)  # the last step ends at 0.03 (within rounding): fine
+    msg = error_message(plant, plant.do_step, 0.03, 0.01)
+    assert "t + h = 0.040000000000000001 is beyond stopTime = 0.029999999999999999" in msg
+    assert plant.get("time") == pytest.approx(0.03, abs=1e-15)
+
+
+def test_fmi2_status_not_available_is_discard(plant_fmu_paths):
+    """FMI 2.0 section 2.1.3: fmi2Discard "is returned also if the slave is not able to return
+    the required status information"; fmi2LastSuccessfulTime and fmi2Terminated are given."""
+    from ctypes import byref, c_double, c_int
+
+    fmu = LowLevelFmu(plant_fmu_paths[2])
+    try:
+        fmu.initialize()
+        fmu.do_step(0.0, 0.01)
+        c = fmu.fmu.component
+        t, flag, value = c_double(), c_int(7), c_int()
+        fmu.fmu.fmi2GetRealStatus(c, 2, byref(t))  # fmi2LastSuccessfulTime
+        fmu.fmu.fmi2GetBooleanStatus(c, 3, byref(flag))  # fmi2Terminated
+        assert (t.value, flag.value) == (0.01, 0)
+        for fn, kind, out in (
+            (fmu.fmu.fmi2GetStatus, 0, value),  # fmi2DoStepStatus
+            (fmu.fmu.fmi2GetIntegerStatus, 0, value),
+            (fmu.fmu.fmi2GetRealStatus, 0, t),
+            (fmu.fmu.fmi2GetBooleanStatus, 2, flag),
+        ):
+            n = len(fmu.log)
+            with pytest.raises(FMICallException) as exc:
+                fn(c, kind, byref(out))
+            assert exc.value.status == 2  # fmi2Discard, not fmi2Error
+            assert fmu.log[n:][0][0] == 2 and "is not available from this FMU" in fmu.log[n][1]
+        fmu.do_step(0.01, 0.01)  # Discard left the instance as it was
+    finally:
+        fmu.free()
+
+
+def test_get_clock_with_null_values_is_an_error(clocked3):
+    """fmi3GetClock with nValueReferences = 1 and values = NULL: Error with a message (it used
+    to write through the NULL pointer)."""
+    from ctypes import c_uint
+
+    f = clocked3(event_mode=True)
+    f.initialize()
+    vr = (c_uint * 1)(f.vr("sample"))
+    msg = error_message(f, f.fmu.fmi3GetClock, f.fmu.component, vr, 1, None)
+    assert msg == "fmi3GetClock: values is NULL"
+    assert f.fmu.getClock([f.vr("sample")]) == [False]  # still usable
+
+
+def test_set_clock_on_fmu_without_clock(plant_fmu_paths):
+    """fmi3SetClock on the plant (no clock, never in Event Mode): a logged call-sequence error,
+    and a value reference that is no clock is named."""
+    fmu = LowLevelFmu(plant_fmu_paths[3])
+    try:
+        fmu.initialize()
+        msg = error_message(fmu, fmu.fmu.setClock, [], [])
+        assert msg == "fmi3SetClock called in Step mode; allowed only in Event mode"
+        msg = error_message(fmu, fmu.fmu.setClock, [fmu.vr("q1")], [True])
+        assert "value reference 7 ('q1') is not a clock" in msg
+    finally:
+        fmu.free()
+
+
+def test_set_debug_logging_honours_and_checks_categories(plant):
+    """fmi*SetDebugLogging: exactly the <LogCategories> of modelDescription.xml are accepted; an
+    unknown one is an error naming it; a category switched off is not logged."""
+    names = [c.name for c in plant.md.logCategories]
+    assert names == ["logStatusWarning", "logStatusDiscard", "logStatusError"]
+    plant.fmu.setDebugLogging(True, names)
+    msg = error_message(plant, plant.fmu.setDebugLogging, True, ["logStatusError", "logEvents"])
+    assert "unknown log category 'logEvents'" in msg
+    plant.initialize()
+    plant.fmu.setDebugLogging(False, ["logStatusError"])
+    n = len(plant.log)
+    with pytest.raises(FMICallException) as exc:
+        plant.set("q1", 0.5)  # an output: still refused ...
+    assert exc.value.status == 3 and len(plant.log) == n  # ... but not logged
+    plant.fmu.setDebugLogging(True, ["logStatusError"])
+    msg = error_message(plant, plant.set, "q1", 0.5)
+    assert "'q1'" in msg and "cannot be set" in msg

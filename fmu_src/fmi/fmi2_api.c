@@ -29,11 +29,9 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    (void)nCategories;
-    (void)categories;
     NULL_GUARD();
-    INST->logging_on = loggingOn ? true : false;
-    return fmi2OK;
+    return ST(fmu_set_debug_logging(INST, "fmi2SetDebugLogging", loggingOn ? true : false,
+                                    nCategories, categories));
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -337,11 +335,27 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
     return ST(fmu_unsupported(INST, "fmi2CancelStep", "fmi2DoStep never returns fmi2Pending"));
 }
 
+/* FMI 2.0, section 2.1.3: "fmi2Discard is returned also if the slave is not able to return the
+ * required status information" (a bad pointer is still an error). */
+static fmi2Status no_status(fmi2Component c, const char *fn, fmi2StatusKind s, const void *value) {
+    static const char *const kinds[] = {"fmi2DoStepStatus", "fmi2PendingStatus",
+                                        "fmi2LastSuccessfulTime", "fmi2Terminated"};
+    const char *kind = ((int)s >= 0 && (int)s < 4) ? kinds[(int)s] : "unknown";
+    if (!value) {
+        fmu_log_error(INST, "%s: value is NULL", fn);
+        return fmi2Error;
+    }
+    fmu_log(INST, ST_DISCARD, "logStatusDiscard",
+            "%s: status kind %d (%s) is not available from this FMU (fmi2DoStep never returns "
+            "fmi2Pending or fmi2Discard; fmi2GetRealStatus gives fmi2LastSuccessfulTime, "
+            "fmi2GetBooleanStatus gives fmi2Terminated)",
+            fn, (int)s, kind);
+    return fmi2Discard;
+}
+
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    (void)s;
-    (void)value;
     NULL_GUARD();
-    return ST(fmu_unsupported(INST, "fmi2GetStatus", "fmi2DoStep never returns fmi2Pending"));
+    return no_status(c, "fmi2GetStatus", s, value);
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
@@ -350,14 +364,12 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
         *value = INST->s.time;
         return fmi2OK;
     }
-    return ST(fmu_unsupported(INST, "fmi2GetRealStatus", "only fmi2LastSuccessfulTime"));
+    return no_status(c, "fmi2GetRealStatus", s, value);
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)s;
-    (void)value;
     NULL_GUARD();
-    return ST(fmu_unsupported(INST, "fmi2GetIntegerStatus", "no integer status kinds"));
+    return no_status(c, "fmi2GetIntegerStatus", s, value);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
@@ -366,12 +378,10 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
         *value = fmi2False;
         return fmi2OK;
     }
-    return ST(fmu_unsupported(INST, "fmi2GetBooleanStatus", "only fmi2Terminated"));
+    return no_status(c, "fmi2GetBooleanStatus", s, value);
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    (void)s;
-    (void)value;
     NULL_GUARD();
-    return ST(fmu_unsupported(INST, "fmi2GetStringStatus", "fmi2DoStep never returns fmi2Pending"));
+    return no_status(c, "fmi2GetStringStatus", s, value);
 }

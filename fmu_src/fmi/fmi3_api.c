@@ -27,11 +27,9 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    (void)nCategories;
-    (void)categories;
     NULL_GUARD();
-    INST->logging_on = loggingOn;
-    return fmi3OK;
+    return ST(fmu_set_debug_logging(INST, "fmi3SetDebugLogging", loggingOn ? true : false,
+                                    nCategories, categories));
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
@@ -62,6 +60,15 @@ fmi3Instance fmi3InstantiateCoSimulation(
     (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables;
     (void)intermediateUpdate;
+    if (eventModeUsed && !MODEL_HAS_CLOCK) {
+        /* FMI 3.0, fmi3InstantiateCoSimulation: eventModeUsed may only be true if hasEventMode
+         * is true (only a clocked FMU declares it), otherwise the FMU must raise an error. */
+        if (logMessage)
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                       "fmi3InstantiateCoSimulation: eventModeUsed = true, but this FMU has no "
+                       "Event Mode (hasEventMode = false in modelDescription.xml)");
+        return NULL;
+    }
     return (fmi3Instance)fmu_instantiate(3, instanceName, instantiationToken, instanceEnvironment,
                                          (GenericFn)logMessage, sink3, loggingOn, eventModeUsed,
                                          earlyReturnAllowed);
@@ -260,6 +267,10 @@ fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueRef
     if (nValueReferences > MAX_CLOCKS) {
         fmu_log_error(INST, "fmi3GetClock: %lu clocks requested; this FMU has at most %d",
                       (unsigned long)nValueReferences, MAX_CLOCKS);
+        return fmi3Error;
+    }
+    if (nValueReferences > 0 && !values) {
+        fmu_log_error(INST, "fmi3GetClock: values is NULL");
         return fmi3Error;
     }
     st = fmu_get_clock(INST, "fmi3GetClock", valueReferences, nValueReferences, tmp);

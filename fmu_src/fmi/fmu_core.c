@@ -107,11 +107,58 @@ static const char *variability_name(Variability v) {
 }
 
 /* ---- logging ------------------------------------------------------------------------------ */
+const char *const FMU_LOG_CATEGORIES[FMU_N_LOG_CATEGORIES] = {"logStatusWarning",
+                                                              "logStatusDiscard",
+                                                              "logStatusError"};
+
+static int log_category_index(const char *category) {
+    int k;
+    for (k = 0; k < FMU_N_LOG_CATEGORIES; ++k)
+        if (category && strcmp(category, FMU_LOG_CATEGORIES[k]) == 0) return k;
+    return -1;
+}
+
+Status fmu_set_debug_logging(Instance *inst, const char *fn, bool logging_on, size_t n,
+                             const char *const categories[]) {
+    size_t i;
+    unsigned off = inst->log_off;
+    if (n == 0) {
+        inst->logging_on = logging_on;
+        inst->log_off = logging_on ? 0u : inst->log_off;
+        return ST_OK;
+    }
+    if (!categories) {
+        fmu_log_error(inst, "%s: categories is NULL with nCategories = %lu", fn,
+                      (unsigned long)n);
+        return ST_ERROR;
+    }
+    for (i = 0; i < n; ++i) {
+        int k = log_category_index(categories[i]);
+        if (k < 0) {
+            fmu_log_error(inst,
+                          "%s: unknown log category '%s' (this FMU has logStatusWarning, "
+                          "logStatusDiscard, logStatusError)",
+                          fn, categories[i] ? categories[i] : "(null)");
+            return ST_ERROR;
+        }
+        if (logging_on)
+            off &= ~(1u << k);
+        else
+            off |= 1u << k;
+    }
+    inst->log_off = off;
+    if (logging_on) inst->logging_on = true;
+    return ST_OK;
+}
+
 void fmu_log(Instance *inst, Status status, const char *category, const char *fmt, ...) {
     char buf[1024];
     va_list ap;
+    int k;
     if (!inst || !inst->sink) return;
     if (status == ST_OK && !inst->logging_on) return;
+    k = log_category_index(category);
+    if (k >= 0 && (inst->log_off & (1u << k))) return;
     va_start(ap, fmt);
     vsnprintf(buf, sizeof buf, fmt, ap);
     va_end(ap);
@@ -346,7 +393,9 @@ Status fmu_enter_step_mode(Instance *inst, const char *fn) {
 }
 
 Status fmu_terminate(Instance *inst, const char *fn) {
-    if (fmu_check_mode(inst, fn, M_STEP | M_EVENT | M_INIT) != ST_OK) return ST_ERROR;
+    /* FMI 3.0 (super state Initialized) and FMI 2.0 (slaveInitialized): only after
+     * ExitInitializationMode */
+    if (fmu_check_mode(inst, fn, M_STEP | M_EVENT) != ST_OK) return ST_ERROR;
     inst->s.mode = MODE_TERMINATED;
     return ST_OK;
 }
@@ -409,13 +458,15 @@ Status fmu_do_step(Instance *inst, const char *fn, double t, double h, bool *eve
                       fn, t, inst->s.time);
         return ST_ERROR;
     }
-    inst->s.time = t; /* adopt the master's value (within the tolerance) */
     t_end = t + h;
     if (inst->stop_time_defined && t_end > inst->stop_time + TIME_TOL(inst->stop_time)) {
-        fmu_log_warning(inst, "%s: t + h = %.17g is beyond stopTime = %.17g", fn, t_end,
-                        inst->stop_time);
-        st = ST_WARNING;
+        /* FMI 3.0 fmi3EnterInitializationMode / FMI 2.0 fmi2SetupExperiment: computing past
+         * stopTime must return Error */
+        fmu_log_error(inst, "%s(%.17g, %.17g): t + h = %.17g is beyond stopTime = %.17g", fn, t,
+                      h, t_end, inst->stop_time);
+        return ST_ERROR;
     }
+    inst->s.time = t; /* adopt the master's value (within the tolerance) */
 #if MODEL_HAS_CLOCK
     {
         double ts, eps;
@@ -669,11 +720,11 @@ static Status check_clock_vr(Instance *inst, const char *fn, const uint32_t *vr,
 Status fmu_set_clock(Instance *inst, const char *fn, const uint32_t *vr, size_t nvr,
                      const bool *values) {
     if (check_clock_vr(inst, fn, vr, nvr) != ST_OK) return ST_ERROR;
+    if (fmu_check_mode(inst, fn, M_EVENT) != ST_OK) return ST_ERROR;
 #if MODEL_HAS_CLOCK
     {
         size_t i;
         double ts;
-        if (fmu_check_mode(inst, fn, M_EVENT) != ST_OK) return ST_ERROR;
         if (!values) return fmu_check_array(inst, fn, vr, nvr, values, nvr);
         if (!period_ok(inst, fn, &ts)) return ST_ERROR;
         for (i = 0; i < nvr; ++i) {
@@ -711,7 +762,7 @@ Status fmu_set_clock(Instance *inst, const char *fn, const uint32_t *vr, size_t 
     }
 #else
     (void)values;
-    return ST_ERROR;
+    return ST_OK; /* no clocks: check_clock_vr let only nvr = 0 through */
 #endif
 }
 

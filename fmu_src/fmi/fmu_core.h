@@ -24,6 +24,7 @@ struct Instance {
     GenericFn log_cb;        /* the importer's logger, cast back by the API file */
     LogSink sink;
     bool logging_on;         /* debug (OK-status) messages; errors and warnings are always logged */
+    unsigned log_off;        /* bit k set: FMU_LOG_CATEGORIES[k] switched off (SetDebugLogging) */
     bool event_mode_used;    /* FMI 3 eventModeUsed */
     bool early_return_allowed;
     bool stop_time_defined;
@@ -38,6 +39,17 @@ struct Instance {
 #define M_TERM (1u << MODE_TERMINATED)
 #define M_ERR (1u << MODE_ERROR)
 #define M_ANY (M_INST | M_INIT | M_EVENT | M_STEP | M_TERM | M_ERR)
+
+/* The log categories the FMU uses (declared in modelDescription.xml <LogCategories>, kept equal
+ * to robotfmu.builder.modeldesc.LOG_CATEGORIES). */
+#define FMU_N_LOG_CATEGORIES 3
+extern const char *const FMU_LOG_CATEGORIES[FMU_N_LOG_CATEGORIES];
+
+/* fmi*SetDebugLogging: nCategories = 0 switches debug logging (all categories) on or off;
+ * otherwise each named category is switched on or off; an unknown category is an error (and
+ * nothing changes). Errors and warnings stay logged unless their category is switched off. */
+Status fmu_set_debug_logging(Instance *inst, const char *fn, bool logging_on, size_t n,
+                             const char *const categories[]);
 
 const char *fmu_mode_name(const Instance *inst, Mode mode);
 const char *fmu_type_name(const Instance *inst, VarType type);

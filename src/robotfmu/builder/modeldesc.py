@@ -9,7 +9,22 @@ from dataclasses import dataclass, field
 
 from .variables import Variable
 
-__all__ = ["ModelInfo", "model_description_xml", "build_description_xml", "SI_UNITS", "fmt"]
+__all__ = [
+    "ModelInfo",
+    "model_description_xml",
+    "build_description_xml",
+    "SI_UNITS",
+    "LOG_CATEGORIES",
+    "fmt",
+]
+
+# <LogCategories>: the categories the generic C layer logs with (FMU_LOG_CATEGORIES in
+# fmu_src/fmi/fmu_core.c, same order); fmi*SetDebugLogging accepts exactly these.
+LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
+    ("logStatusWarning", "warnings (status Warning)"),
+    ("logStatusDiscard", "status Discard (FMI 2.0 status information not available)"),
+    ("logStatusError", "errors (status Error): the function, the variable and the value"),
+)
 
 # unit name -> SI base-unit exponents (FMI <BaseUnit> attributes)
 SI_UNITS: dict[str, dict[str, int]] = {
@@ -78,6 +93,12 @@ def _unit_definitions(root: ET.Element, table: Sequence[Variable]) -> None:
         ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in SI_UNITS[u].items()})
 
 
+def _log_categories(root: ET.Element) -> None:
+    lc = ET.SubElement(root, "LogCategories")
+    for name, description in LOG_CATEGORIES:
+        ET.SubElement(lc, "Category", name=name, description=description)
+
+
 def _clock_vr(table: Sequence[Variable]) -> int | None:
     for vr, v in enumerate(table):
         if v.type == "Clock":
@@ -122,9 +143,12 @@ def _fmi3(table: Sequence[Variable], info: ModelInfo) -> str:
         "providesIntermediateUpdate": "false",
     }
     if clock_vr is not None:
+        # with earlyReturnAllowed, fmi3DoStep returns early at a tick of the clock
+        cs["mightReturnEarlyFromDoStep"] = "true"
         cs["hasEventMode"] = "true"
     ET.SubElement(root, "CoSimulation", cs)
     _unit_definitions(root, table)
+    _log_categories(root)
     ET.SubElement(
         root,
         "DefaultExperiment",
@@ -218,6 +242,7 @@ def _fmi2(table: Sequence[Variable], info: ModelInfo) -> str:
     # FMI 2 has no clocks: the clock is left out, clocked variables become ordinary ones
     rows = [(vr, v) for vr, v in enumerate(table) if v.type != "Clock"]
     _unit_definitions(root, [v for _, v in rows])
+    _log_categories(root)
     ET.SubElement(
         root,
         "DefaultExperiment",
