@@ -687,3 +687,38 @@ def test_set_debug_logging_honours_and_checks_categories(plant):
     plant.fmu.setDebugLogging(True, ["logStatusError"])
     msg = error_message(plant, plant.set, "q1", 0.5)
     assert "'q1'" in msg and "cannot be set" in msg
+
+
+def test_null_pointers_and_sizes_on_get_and_set(plant):
+    """Every get/set: nValueReferences = 0 is a no-op (NULL arrays allowed), a NULL array with
+    nValueReferences > 0 and (FMI 3) nValues != nValueReferences are errors with a message; the
+    String/Binary functions of an FMU without such variables name the variable's type."""
+    from ctypes import c_char_p, c_double, c_size_t, c_uint
+
+    plant.initialize()
+    c, f = plant.fmu.component, plant.fmu
+    vr = (c_uint * 1)(plant.vr("q1"))
+    two, text = (c_double * 2)(), (c_char_p * 1)()
+    if plant.version == 3:
+        f.fmi3GetFloat64(c, None, 0, None, 0)
+        f.fmi3SetFloat64(c, None, 0, None, 0)
+        f.fmi3GetString(c, None, 0, None, 0)
+        msg = error_message(plant, f.fmi3GetFloat64, c, vr, 1, two, 2)
+        assert "nValues = 2 differs from nValueReferences = 1" in msg
+        msg = error_message(plant, f.fmi3SetFloat64, c, None, 1, two, 1)
+        assert "NULL array argument with 1 value references" in msg
+        msg = error_message(plant, f.fmi3GetString, c, vr, 1, text, 1)
+        assert "variable 'q1' (vr 7) is of type Float64, not String" in msg
+        msg = error_message(plant, f.fmi3GetBinary, c, vr, 1, (c_size_t * 1)(), None, 1)
+        assert "variable 'q1' (vr 7) is of type Float64, not Binary" in msg
+    else:
+        f.fmi2GetReal(c, None, 0, None)
+        f.fmi2SetReal(c, None, 0, None)
+        f.fmi2GetString(c, None, 0, None)
+        msg = error_message(plant, f.fmi2GetReal, c, vr, 1, None)
+        assert "NULL array argument with 1 value references" in msg
+        msg = error_message(plant, f.fmi2GetString, c, None, 1, text)
+        assert msg == "fmi2GetString: valueReferences is NULL with 1 values"
+        msg = error_message(plant, f.fmi2SetString, c, vr, 1, text)
+        assert "variable 'q1' (vr 7) is of type Real, not String" in msg
+    plant.do_step(0.0, 0.01)  # none of it changed the instance

@@ -152,14 +152,16 @@ static fmi2Status no_strings(fmi2Component c, const char *fn, const fmi2ValueRef
                              size_t nvr) {
     NULL_GUARD();
     if (nvr == 0) return fmi2OK;
-    if (vr && vr[0] < (fmi2ValueReference)N_VARS)
+    if (!vr)
+        fmu_log_error(INST, "%s: valueReferences is NULL with %lu values", fn,
+                      (unsigned long)nvr);
+    else if (vr[0] < (fmi2ValueReference)N_VARS)
         fmu_log_error(INST, "%s: variable '%s' (vr %u) is of type %s, not String (this FMU has "
                             "no String variables)",
                       fn, VAR_TABLE[vr[0]].name, (unsigned)vr[0],
                       fmu_type_name(INST, VAR_TABLE[vr[0]].type));
     else
-        fmu_log_error(INST, "%s: value reference %u does not exist", fn,
-                      vr ? (unsigned)vr[0] : 0u);
+        fmu_log_error(INST, "%s: value reference %u does not exist", fn, (unsigned)vr[0]);
     return fmi2Error;
 }
 
