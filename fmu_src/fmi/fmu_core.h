@@ -23,7 +23,7 @@ struct Instance {
     void *env;               /* instanceEnvironment / componentEnvironment */
     GenericFn log_cb;        /* the importer's logger, cast back by the API file */
     LogSink sink;
-    bool logging_on;         /* debug (OK-status) messages; errors and warnings are always logged */
+    bool logging_on;         /* debug (OK-status) messages; errors, warnings: see log_off */
     unsigned log_off;        /* bit k set: FMU_LOG_CATEGORIES[k] switched off (SetDebugLogging) */
     bool event_mode_used;    /* FMI 3 eventModeUsed */
     bool early_return_allowed;
