@@ -324,7 +324,7 @@ def test_ssp_measured_velocity_and_all_parameters(fmus, tmp_path):
         ({"step_size": 0.0}, "step_size = 0.0 s: must be finite and > 0"),
         ({"stop_time": -1.0}, "need start < stop"),
         ({"controller_parameters": {"Kq": 1.0}}, "controller has no variable 'Kq'"),
-        ({"controller_parameters": {"Kp": "fast"}}, "could not convert string to float"),
+        ({"controller_parameters": {"Kp": "fast"}}, "controller.Kp = 'fast': expected a number"),
         ({"controller_parameters": {"delay": 0.5}}, "controller.delay = 0.5: expected an integer"),
         ({"plant_parameters": {"q1": 0.0}}, "plant.q1: causality 'output' cannot be"),
     ],

@@ -43,9 +43,22 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, RuntimeError, FileNotFoundError) as exc:
-        print(f"robotfmu {args.command}: error: {exc}", file=sys.stderr)
+    except (ValueError, RuntimeError, OSError) as exc:
+        print(f"robotfmu {args.command}: error: {_message(exc)}", file=sys.stderr)
         return 2
+
+
+def _message(exc: BaseException) -> str:
+    """The error line: for an OS error on a path, the path, the reason and (for a file in the
+    way of a directory) what to do."""
+    if not isinstance(exc, OSError) or exc.filename is None or exc.strerror is None:
+        return str(exc)
+    msg = f"{exc.filename}: {exc.strerror}"
+    if isinstance(exc, FileExistsError | NotADirectoryError):
+        msg += " (a file is where a directory is needed: give another output path)"
+    elif isinstance(exc, IsADirectoryError):
+        msg += " (a directory is where a file is needed)"
+    return msg
 
 
 if __name__ == "__main__":

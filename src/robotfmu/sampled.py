@@ -397,7 +397,15 @@ def alternating_growth(V: np.ndarray, ts: float, t_from: float, t_to: float) -> 
 
 
 # -- simulations ---------------------------------------------------------------------------------
+def _check_number(value, name: str) -> None:
+    """A real number (not a bool, a string or None), else TypeError naming the argument."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise TypeError(f"{name} = {value!r}: must be a number [s]")
+
+
 def _check_times(ts: float, t_end: float) -> int:
+    _check_number(ts, "sampling period ts")
+    _check_number(t_end, "t_end")
     if not (math.isfinite(ts) and ts > 0):
         raise ValueError(f"sampling period ts = {ts!r} s: must be > 0")
     if not (math.isfinite(t_end) and t_end >= 0):
@@ -434,11 +442,16 @@ def simulate_sampled(
     stops early; the remaining samples are NaN and ``info["diverged_at"]`` says when.
     """
     steps = _check_times(ts, t_end)
+    if not isinstance(controller, ControllerConfig):
+        raise TypeError(f"controller = {controller!r}: must be a ControllerConfig")
     nominal = controller.nominal if controller.nominal is not None else plant
     if nominal.n != plant.n:
         raise ValueError(f"nominal model has {nominal.n} joints, the plant {plant.n}")
     ctrl = DiscreteController(controller, nominal, ts)
     n = plant.n
+    for name, x in (("q0", q0), ("qd0", qd0)):
+        if x is not None and np.size(x) != n:
+            raise ValueError(f"{name} has {np.size(x)} values: the robot has {n} joints")
     q_ref0 = ctrl.trajectory(0.0)[0]
     q = np.array(q_ref0 if q0 is None else q0, dtype=float).reshape(n)
     qd = np.zeros(n) if qd0 is None else np.array(qd0, dtype=float).reshape(n)
@@ -529,8 +542,13 @@ def simulate_analog(
 
     The result uses the ``output_step`` grid (or ``t_eval``); V, i, tau are evaluated on it.
     """
+    _check_number(t_end, "t_end")
     if not (math.isfinite(t_end) and t_end > 0):
         raise ValueError(f"t_end = {t_end!r} s: must be > 0")
+    if t_eval is None:
+        _check_number(output_step, "output_step")
+        if not (math.isfinite(output_step) and output_step > 0):
+            raise ValueError(f"output_step = {output_step!r} s: must be a finite number > 0")
     nominal = plant if nominal is None else nominal
     traj = trajectory or QuinticTrajectory.default(plant.n)
     n = plant.n

@@ -135,7 +135,10 @@ def _fmu_interface(path: str | os.PathLike) -> tuple[str, dict[str, _Var]]:
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"FMU {path!r} does not exist (build it with `robotfmu build`)")
-    md = read_model_description(path, validate=False)
+    try:
+        md = read_model_description(path, validate=False)
+    except Exception as exc:  # not a zip, no modelDescription.xml, bad XML
+        raise ValueError(f"{path}: not a readable FMU ({exc})") from exc
     if md.coSimulation is None:
         raise ValueError(f"{path}: not a Co-Simulation FMU (SSP importers run Co-Simulation)")
     out: dict[str, _Var] = {}
@@ -151,9 +154,13 @@ def _fmu_interface(path: str | os.PathLike) -> tuple[str, dict[str, _Var]]:
 # --------------------------------------------------------------------------------------------
 def _format_value(ssp_type: str, value: Any, where: str) -> str:
     """The XML literal of ``value`` for an SSP type, checked (repr precision for reals)."""
+    if isinstance(value, str) and ssp_type in ("Real", "Integer"):
+        try:
+            value = float(value) if ssp_type == "Real" else int(value)
+        except ValueError:
+            kind = "a number" if ssp_type == "Real" else "an integer"
+            raise ValueError(f"{where} = {value!r}: expected {kind}") from None
     if ssp_type == "Real":
-        if isinstance(value, str):
-            value = float(value)
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ValueError(f"{where} = {value!r}: expected a number")
         x = float(value)
@@ -161,8 +168,6 @@ def _format_value(ssp_type: str, value: Any, where: str) -> str:
             raise ValueError(f"{where} = {value!r}: must be finite")
         return repr(x)
     if ssp_type == "Integer":
-        if isinstance(value, str):
-            value = int(value)
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         if isinstance(value, bool) or not isinstance(value, int):
@@ -363,6 +368,8 @@ def write_ssp(
     ssd = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"the output {path} is a directory: give the path of a .ssp file")
     path.parent.mkdir(parents=True, exist_ok=True)
     part = path.with_name(path.name + ".part")
     with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
@@ -441,6 +448,34 @@ def _default_parameters(interface: Mapping[str, _Var], all_parameters: bool) -> 
     return out
 
 
+def _check_steps(
+    cparams: Mapping[str, Any], ctrl_if: Mapping[str, _Var], step_size: float, stop_time: float
+) -> None:
+    """The communication step divides the controller's Ts (else it samples stale measurements)
+    and the stop time (else masters disagree on the last step); ValueError otherwise."""
+    if not (isinstance(step_size, int | float) and math.isfinite(step_size) and step_size > 0):
+        return  # write_ssp reports it
+    ts_start = ctrl_if["Ts"].start if "Ts" in ctrl_if else None
+    if "Ts" in cparams or ts_start is not None:
+        ts = float(_format_value("Real", cparams.get("Ts", ts_start), "controller.Ts"))
+        if ts <= 0:
+            raise ValueError(f"controller.Ts = {ts!r} s: must be > 0")
+        m = round(ts / step_size)
+        if m < 1 or abs(m * step_size - ts) > 1e-9 * ts:
+            raise ValueError(
+                f"step_size = {step_size!r} s does not divide the controller's sample period "
+                f"Ts = {ts!r} s: the controller would sample on stale measurements; give "
+                "step_size = Ts / m (m = 1, 2, ...)"
+            )
+    if isinstance(stop_time, int | float) and math.isfinite(stop_time) and stop_time > 0:
+        m = round(stop_time / step_size)
+        if m < 1 or abs(m * step_size - stop_time) > 1e-9 * max(1.0, stop_time):
+            raise ValueError(
+                f"stop_time = {stop_time!r} s is not an integer multiple of step_size = "
+                f"{step_size!r} s: give stop_time = m * step_size"
+            )
+
+
 def export_ssp(
     path: str | os.PathLike,
     plant_fmu: str | os.PathLike,
@@ -477,6 +512,17 @@ def export_ssp(
         n += 1
     if n == 0:
         raise ValueError(f"{plant_fmu}: no inputs V1.. / outputs q1..: not a robotfmu plant")
+    for role, fmu, itf, inputs, outputs in (
+        ("plant", plant_fmu, plant_if, "V", "q"),
+        ("controller", controller_fmu, ctrl_if, "q", "V"),
+    ):
+        for prefix, causality in ((inputs, "input"), (outputs, "output")):
+            v = itf.get(f"{prefix}1")
+            if v is not None and v.causality != causality:
+                raise ValueError(
+                    f"{fmu} as the {role}: {prefix}1 has causality {v.causality!r}, not "
+                    f"{causality!r} (plant and controller FMUs swapped?)"
+                )
     for j in range(1, n + 1):
         for var in (f"V{j}", f"q{j}") + ((f"qd{j}",) if measured_velocity else ()):
             if var not in ctrl_if:
@@ -501,7 +547,8 @@ def export_ssp(
             cparams["Ts"] = float(ctrl_if["Ts"].start)
         if "Ts" not in cparams:
             raise ValueError(f"{controller_fmu}: no parameter 'Ts': give step_size")
-        step_size = float(cparams["Ts"])
+        step_size = float(_format_value("Real", cparams["Ts"], "controller.Ts"))
+    _check_steps(cparams, ctrl_if, step_size, stop_time)
     outputs_plant = [
         v
         for v in plant_if.values()

@@ -289,9 +289,17 @@ def build_fmus(
     """Build the FMUs of ``robot`` (a name, a TOML path or a description) for every FMI version
     in ``fmi_versions`` (``"2.0"``, ``"3.0"``) and every kind in ``which``; a kind whose sources
     are not there (the controller before it exists) is skipped. Returns the .fmu paths."""
+    # a single "plant" / "3.0" means that one (not the characters of the string)
+    which = (which,) if isinstance(which, str) else tuple(which)
+    fmi_versions = (fmi_versions,) if isinstance(fmi_versions, str | int) else fmi_versions
+    if Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise NotADirectoryError(f"out_dir = {str(out_dir)!r} is a file, not a directory")
     desc = robot if isinstance(robot, RobotDescription) else load_robot(robot)
     specs = known_specs()
     versions = [_norm_version(v) for v in fmi_versions]
+    for kind in which:
+        if kind not in ("plant", "controller"):
+            raise ValueError(f"unknown FMU kind {kind!r}: expected 'plant' or 'controller'")
     out: list[Path] = []
     for kind in which:
         if kind not in ("plant", "controller"):

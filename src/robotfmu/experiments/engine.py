@@ -28,6 +28,7 @@ from robotfmu.sampled import (
 
 __all__ = [
     "ENGINES",
+    "check_times",
     "METHOD_CODES",
     "fmu_status",
     "ensure_fmus",
@@ -42,6 +43,27 @@ ENGINES = ("auto", "fmu", "sampled")
 METHOD_CODES = {"tustin": 0, "prewarp": 1, "backward": 2, "matched": 3}
 ENGINE_FMU = "FMU co-simulation (robotfmu.master, FMI {v})"
 ENGINE_SAMPLED = "sampled.py (numpy/scipy, ZOH)"
+
+
+def check_times(ts: float | None = None, t_end: float | None = None) -> None:
+    """Check the sampling period ``ts`` = T_s [s] and the horizon ``t_end`` [s] of a run: both
+    finite and > 0, and t_end an integer multiple of T_s (the runs tick at t_k = k T_s up to
+    t_end); else a ValueError naming the value. ``None`` skips a check."""
+    for name, x in (("T_s (sampling period, ts)", ts), ("t_end (horizon)", t_end)):
+        if x is None:
+            continue
+        if isinstance(x, bool) or not isinstance(x, int | float | np.integer | np.floating):
+            raise ValueError(f"{name} = {x!r}: must be a number [s]")
+        if not (math.isfinite(x) and x > 0):
+            raise ValueError(f"{name} = {x!r} s: must be a finite number > 0")
+    if ts is not None and t_end is not None:
+        m = round(t_end / ts)
+        if m < 1 or abs(m * ts - t_end) > 1e-9 * max(1.0, t_end):
+            raise ValueError(
+                f"t_end = {t_end!r} s is not an integer multiple of T_s = {ts!r} s "
+                f"(t_end / T_s = {t_end / ts:.6g}): the runs tick at t_k = k T_s; choose "
+                "t_end = m T_s"
+            )
 
 
 def fmu_status() -> tuple[bool, str]:
@@ -159,6 +181,7 @@ def simulate_fmu(
     (the tick grid t_k = k T_s)."""
     from robotfmu.master import cosimulate
 
+    check_times(ts, t_end)
     nominal = controller.nominal if controller.nominal is not None else plant
     traj = controller.trajectory or QuinticTrajectory.default(plant.n)
     n = plant.n
@@ -243,6 +266,7 @@ def simulate(
     at rtol 1e-10). ``result.info["engine"]`` says which one ran."""
     if engine not in ENGINES:
         raise ValueError(f"engine = {engine!r}: choose one of {ENGINES}")
+    check_times(ts, t_end)
     if engine == "auto":
         ok, _ = fmu_status()
         engine = "fmu" if ok else "sampled"

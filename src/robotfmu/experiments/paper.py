@@ -10,12 +10,13 @@ the PUMA 560 description are ASSUMED values (see the description's [electrical] 
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from robotfmu.description import RobotDescription
-from robotfmu.experiments.engine import ENGINE_SAMPLED, max_difference, simulate
+from robotfmu.experiments.engine import ENGINE_SAMPLED, check_times, max_difference, simulate
 from robotfmu.experiments.results import ExperimentOutput, plot_joints, row_from_result
 from robotfmu.sampled import (
     ControllerConfig,
@@ -217,6 +218,11 @@ def paper_scenario(
     """The analog reference and the digital runs of :func:`_scenarios` with their figures and
     table rows; notes: the co-simulation vs sampled.py difference (if the FMUs ran), the growth
     factor of the alternating (z = -1) voltage component, analog vs default digital."""
+    check_times(ts, t_end)
+    if not (math.isfinite(cross_check_horizon) and cross_check_horizon >= 0):
+        raise ValueError(
+            f"cross_check_horizon = {cross_check_horizon!r} s: must be a finite number >= 0"
+        )
     out = Path(out)
     result, ana = analog(out, robot, t_end=t_end)
     runs: dict[str, SampledResult] = {}

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
 from robotfmu.description import RobotDescription, load_robot
-from robotfmu.experiments.engine import ensure_fmus, fmu_status
+from robotfmu.experiments.engine import ENGINES, check_times, ensure_fmus, fmu_status
 from robotfmu.experiments.results import ExperimentOutput, write_results_table
 
 __all__ = ["run_all"]
@@ -38,6 +39,11 @@ def run_all(
     from robotfmu.experiments import sweeps as sw
     from robotfmu.experiments.design_figures import design_figures
 
+    check_times(ts, t_end)
+    if not (math.isfinite(check_horizon) and check_horizon >= 0):
+        raise ValueError(f"check_horizon = {check_horizon!r} s: must be a finite number >= 0")
+    if engine not in ENGINES:
+        raise ValueError(f"engine = {engine!r}: choose one of {ENGINES}")
     robot = load_robot(robot) if isinstance(robot, str) else robot
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from robotfmu.description import RobotDescription
+from robotfmu.experiments.engine import check_times
 from robotfmu.experiments.results import ExperimentOutput, new_figure, save_figure
 from robotfmu.sampled import (
     METHODS,
@@ -64,6 +65,7 @@ def backemf_sweep(
     """Max |e| (over joints) and peak |V| per method with Kb -> scale * Kb (plant and nominal
     model alike: the controller knows the motor). Figure ``backemf_sweep.png``, data
     ``backemf_sweep.csv``."""
+    check_times(ts, t_end)
     out = Path(out)
     plants, cfgs, keys = [], [], []
     for s in scales:
@@ -145,6 +147,7 @@ def ts_sweep(
     with the sampling-rule band of the design toolkit shaded. ``ts_sweep.png``/``.csv``."""
     from robotfmu.design import closed_loop_bandwidth, sampling_period_range
 
+    check_times(t_end=t_end)
     out = Path(out)
     wb = closed_loop_bandwidth(kp, kd)
     lo, hi = sampling_period_range(wb)
@@ -233,6 +236,7 @@ def pid_speed(
 ) -> ExperimentOutput:
     """PID baseline vs feedback linearization (``method``) on 0 -> 1 rad in each duration [s];
     every run lasts max(durations) + ``hold``. ``pid_speed.png``/``.csv``."""
+    check_times(ts)
     out = Path(out)
     t_end = round((max(durations) + hold) / ts) * ts
     pid = pid or ControllerConfig(law="pid")

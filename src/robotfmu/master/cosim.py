@@ -240,12 +240,13 @@ def _describe(
     for out in itf.outputs:  # not listed in ModelStructure: conservatively depends on all
         itf.dependencies.setdefault(out, None)
 
-    for key in start_values:
+    for key, value in start_values.items():
         if key not in variables:
             raise ConfigurationError(
                 unknown_name_message("variable", key, variables, where=f"FMU {name!r} ({path})")
                 + " (start_values)"
             )
+        _check_start_value(variables[key], value, f"FMU {name!r}")
     for cname, interval in clock_intervals.items():
         if cname not in clocks:
             raise ConfigurationError(
@@ -271,6 +272,61 @@ def _describe(
         clocks=clocks,
         interface=itf,
     )
+
+
+def _finite_float(value: Any, what: str) -> float:
+    """``float(value)`` for a finite real number, else :class:`ConfigurationError` naming it."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ConfigurationError(f"{what} = {value!r}: must be a number")
+    x = float(value)
+    if not np.isfinite(x):
+        raise ConfigurationError(f"{what} = {value!r}: must be a finite number")
+    return x
+
+
+_INT_RANGES = {
+    "Integer": (-(2**31), 2**31 - 1),
+    "Enumeration": (-(2**31), 2**31 - 1),
+    "Int8": (-(2**7), 2**7 - 1),
+    "UInt8": (0, 2**8 - 1),
+    "Int16": (-(2**15), 2**15 - 1),
+    "UInt16": (0, 2**16 - 1),
+    "Int32": (-(2**31), 2**31 - 1),
+    "UInt32": (0, 2**32 - 1),
+    "Int64": (-(2**63), 2**63 - 1),
+    "UInt64": (0, 2**64 - 1),
+}
+
+
+def _check_start_value(var: _Var, value: Any, where: str) -> None:
+    """A start value that the FMU type takes without silent conversion, else
+    :class:`ConfigurationError` naming the variable, its type and the value (fmpy would turn
+    1.7 into the Integer 1, 0.5 into the Boolean true, and wrap 2**40 into an Int32)."""
+    if not var.scalar or var.conv is str:
+        return
+    v = value[0] if isinstance(value, tuple) and len(value) == 2 else value  # (value, unit)
+    what = f"{where}: start value {var.name} ({var.type}) = {v!r}"
+    if var.conv is bool:
+        if isinstance(v, str) and v.lower() in ("true", "false"):
+            return
+        if isinstance(v, bool | np.bool_) or (
+            isinstance(v, int | float | np.integer | np.floating) and v in (0, 1)
+        ):
+            return
+        raise ConfigurationError(f"{what}: expected True or False")
+    if var.conv is int:
+        if var.type not in _INT_RANGES:  # e.g. Binary: left to fmpy
+            return
+        if isinstance(v, float | np.floating) and np.isfinite(v) and float(v).is_integer():
+            v = int(v)
+        if isinstance(v, bool | np.bool_) or not isinstance(v, int | np.integer):
+            raise ConfigurationError(f"{what}: expected an integer")
+        lo, hi = _INT_RANGES[var.type]
+        if not lo <= int(v) <= hi:
+            raise ConfigurationError(f"{what}: out of the {var.type} range [{lo}, {hi}]")
+        return
+    if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.integer | np.floating):
+        raise ConfigurationError(f"{what}: expected a number")
 
 
 def _split(qualified: str) -> tuple[str, str]:
@@ -331,9 +387,17 @@ class CoSimulation:
         start_time: float = 0.0,
         relative_tolerance: float | None = None,
     ) -> None:
-        self.step_size = float(step_size)
-        self.start_time = float(start_time)
-        self.stop_time = float(stop_time)
+        self.step_size = _finite_float(step_size, "step_size")
+        self.start_time = _finite_float(start_time, "start_time")
+        self.stop_time = _finite_float(stop_time, "stop_time")
+        if self.step_size <= 0:
+            raise ConfigurationError(f"step_size = {step_size!r} s: must be > 0")
+        if relative_tolerance is not None:
+            tol = _finite_float(relative_tolerance, "relative_tolerance")
+            if tol <= 0:
+                raise ConfigurationError(
+                    f"relative_tolerance = {relative_tolerance!r}: must be > 0 (or None)"
+                )
         self.relative_tolerance = relative_tolerance
         if self.stop_time < self.start_time:
             raise ConfigurationError(f"stop_time {stop_time} s is before start_time {start_time} s")
@@ -392,7 +456,17 @@ class CoSimulation:
             raise ConfigurationError(f"instance name {name!r} must be a non-empty name without '.'")
         if name in self._specs:
             raise ConfigurationError(f"an FMU instance named {name!r} was already added")
+        if not isinstance(path, str | os.PathLike):
+            raise ConfigurationError(
+                f"FMU {name!r}: path = {path!r} must be the path (str or os.PathLike) of a .fmu "
+                "file or of an extracted FMU directory"
+            )
         path = os.fspath(path)
+        for arg, value in (("start_values", start_values), ("clock_intervals", clock_intervals)):
+            if value is not None and not isinstance(value, Mapping):
+                raise ConfigurationError(
+                    f"FMU {name!r}: {arg} = {value!r} must be a mapping variable name -> value"
+                )
         spec = _describe(name, path, start_values or {}, clock_intervals or {})
         spec.debug_logging = debug_logging
         spec.validate = validate
@@ -555,8 +629,15 @@ class CoSimulation:
         """
         if not self._specs:
             raise ConfigurationError("no FMU was added")
+        if isinstance(record_every, bool) or not isinstance(record_every, int | np.integer):
+            raise ConfigurationError(f"record_every = {record_every!r}: must be an integer >= 1")
         if record_every < 1:
             raise ConfigurationError(f"record_every must be >= 1, not {record_every}")
+        if isinstance(record, str):
+            raise ConfigurationError(
+                f"record = {record!r} must be a list of 'instance.variable' names, e.g. "
+                f"[{record!r}]"
+            )
         actions = self.schedule()
         h = self.step_size
         for spec in self._specs.values():
@@ -1124,6 +1205,16 @@ def cosimulate(
     ``start_values``: instance -> {variable: value}; ``clock_intervals``: instance ->
     {clock: interval [s]}. Other keyword arguments go to :meth:`CoSimulation.run`.
     """
+    for arg, value in (
+        ("fmus", fmus),
+        ("start_values", start_values),
+        ("clock_intervals", clock_intervals),
+    ):
+        if value is not None and not isinstance(value, Mapping):
+            raise ConfigurationError(
+                f"{arg} = {value!r} must be a mapping instance name -> "
+                + ("FMU path" if arg == "fmus" else "{name: value}")
+            )
     sim = CoSimulation(
         step_size=step_size,
         stop_time=stop_time,

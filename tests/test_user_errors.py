@@ -1,0 +1,382 @@
+"""Bad input from a user, on the CLI and the Python APIs: a Python exception whose message names
+the argument and the value (the CLI: an ``error:`` line and exit code 2), never a traceback and
+never a silently wrong result. Each test here failed before the fix it goes with.
+
+Fast: no FMU is built beyond the session fixtures of conftest.py, and every bad value is
+rejected before anything is simulated.
+"""
+
+from __future__ import annotations
+
+import math
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robotfmu.cli import main
+from robotfmu.master import ConfigurationError, CoSimulation, cosimulate
+
+
+def _cli_error(capsys, argv: list[str]) -> str:
+    """Run ``robotfmu argv``; assert exit code 2 and one ``error:`` line; return stderr."""
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert f"robotfmu {argv[0]}: error: " in err
+    assert "Traceback" not in err
+    return err
+
+
+@pytest.fixture()
+def a_file(tmp_path) -> Path:
+    f = tmp_path / "afile"
+    f.write_text("not a directory")
+    return f
+
+
+@pytest.fixture()
+def corrupt_fmu(tmp_path) -> Path:
+    f = tmp_path / "corrupt.fmu"
+    f.write_bytes(b"this is not a zip archive")
+    return f
+
+
+@pytest.fixture()
+def empty_fmu(tmp_path) -> Path:
+    f = tmp_path / "empty.fmu"
+    with zipfile.ZipFile(f, "w") as z:
+        z.writestr("readme.txt", "no modelDescription.xml here")
+    return f
+
+
+# --------------------------------------------------------------------------------------------
+# CLI
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["build", "--which", "plant", "--fmi-version", "2"],
+        ["experiment", "analog", "--t-end", "0.02"],
+        ["run", "--no-sweeps"],
+    ],
+)
+def test_cli_output_dir_is_a_file(capsys, a_file, argv):
+    """--out naming a file: an error line saying so (was a FileExistsError traceback)."""
+    err = _cli_error(capsys, [*argv, "--out", str(a_file)])
+    assert str(a_file) in err
+    assert "a file is where a directory is needed" in err or "is a file, not a directory" in err
+
+
+def test_cli_output_dir_below_a_file(capsys, a_file):
+    err = _cli_error(capsys, ["experiment", "analog", "--t-end", "0.02", "--out", f"{a_file}/x"])
+    assert f"{a_file}/x: Not a directory" in err
+
+
+def test_cli_robot_is_a_directory(capsys, tmp_path):
+    """--robot naming a directory (was an IsADirectoryError traceback)."""
+    err = _cli_error(capsys, ["build", "--robot", str(tmp_path), "--out", str(tmp_path)])
+    assert f"{tmp_path}: Is a directory" in err
+
+
+@pytest.mark.parametrize("engine", ["fmu", "sampled"])
+def test_cli_zero_horizon_is_an_error(capsys, tmp_path, engine):
+    """--t-end 0 gave a results table of zeros and exit code 0."""
+    err = _cli_error(
+        capsys,
+        ["experiment", "digital", "--t-end", "0", "--engine", engine, "--out", str(tmp_path)],
+    )
+    assert "t_end (horizon) = 0.0 s: must be a finite number > 0" in err
+
+
+@pytest.mark.parametrize("name", ["backemf", "ts-sweep"])
+def test_cli_zero_horizon_sweeps(capsys, tmp_path, name):
+    err = _cli_error(capsys, ["experiment", name, "--t-end", "0", "--out", str(tmp_path)])
+    assert "t_end (horizon) = 0.0 s" in err
+
+
+@pytest.mark.parametrize("ts", ["0", "nan"])
+def test_cli_pid_speed_bad_ts(capsys, tmp_path, ts):
+    """--ts 0 was a ZeroDivisionError traceback, --ts nan 'cannot convert float NaN'."""
+    err = _cli_error(capsys, ["experiment", "pid-speed", "--ts", ts, "--out", str(tmp_path)])
+    assert f"T_s (sampling period, ts) = {float(ts)} s: must be a finite number > 0" in err
+
+
+def test_cli_fmu_engine_names_ts(capsys, tmp_path):
+    """--ts 0 on the FMU engine named only the master's 'step size'."""
+    err = _cli_error(capsys, ["experiment", "digital", "--ts", "0", "--out", str(tmp_path)])
+    assert "T_s (sampling period, ts) = 0.0 s" in err
+
+
+def test_cli_run_non_multiple_ts_before_any_work(capsys, tmp_path):
+    """A T_s that does not divide the horizon: reported up front, naming t_end and T_s (was
+    the master's message after the design figures and the analog run)."""
+    err = _cli_error(capsys, ["run", "--ts", "0.0123", "--out", str(tmp_path)])
+    assert "t_end = 3.0 s is not an integer multiple of T_s = 0.0123 s" in err
+    assert not any(tmp_path.iterdir())  # nothing was computed or written
+
+
+@pytest.mark.parametrize("value", ["nan", "-1"])
+def test_cli_run_bad_check_horizon(capsys, tmp_path, value):
+    """--check-horizon nan silently checked the whole horizon; -1 failed late as 't_end'."""
+    err = _cli_error(capsys, ["run", "--check-horizon", value, "--out", str(tmp_path)])
+    assert f"check_horizon = {float(value)} s: must be a finite number >= 0" in err
+
+
+# -- export-ssp (FMI 2 FMUs of the session fixture)
+@pytest.fixture()
+def fmu2(plant_fmu_paths, controller_fmu_paths) -> list[str]:
+    return ["--plant", plant_fmu_paths[2], "--controller", controller_fmu_paths[2]]
+
+
+@pytest.mark.parametrize("which", ["corrupt_fmu", "empty_fmu"])
+def test_cli_export_ssp_unreadable_fmu(capsys, request, tmp_path, controller_fmu_paths, which):
+    """A corrupt zip / a zip without modelDescription.xml: was a BadZipFile/KeyError traceback."""
+    bad = request.getfixturevalue(which)
+    argv = ["export-ssp", "--plant", str(bad), "--controller", controller_fmu_paths[2]]
+    err = _cli_error(capsys, [*argv, "--out", str(tmp_path / "x.ssp")])
+    assert f"{bad}: not a readable FMU" in err
+
+
+def test_cli_export_ssp_out_is_a_directory(capsys, tmp_path, fmu2):
+    """--out naming a directory: was an IsADirectoryError traceback (and a stray .part)."""
+    err = _cli_error(capsys, ["export-ssp", *fmu2, "--out", str(tmp_path)])
+    assert f"the output {tmp_path} is a directory" in err
+    assert not Path(f"{tmp_path}.part").exists()
+
+
+@pytest.mark.parametrize(
+    "setting, message",
+    [
+        ("controller.Kp=abc", "controller.Kp = 'abc': expected a number"),
+        ("controller.method=1.5", "controller.method = '1.5': expected an integer"),
+        ("controller.Ts=abc", "controller.Ts = 'abc': expected a number"),
+    ],
+)
+def test_cli_export_ssp_bad_set_value_names_the_variable(capsys, tmp_path, fmu2, setting, message):
+    """Was 'could not convert string to float: 'abc'' without the variable."""
+    argv = ["export-ssp", *fmu2, "--set", setting, "--out", str(tmp_path / "x.ssp")]
+    assert message in _cli_error(capsys, argv)
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--step-size", "0.003"], "step_size = 0.003 s does not divide the controller's"),
+        (["--step-size", "0.02"], "step_size = 0.02 s does not divide the controller's"),
+        (["--stop-time", "0.055"], "stop_time = 0.055 s is not an integer multiple of step_size"),
+    ],
+)
+def test_cli_export_ssp_inconsistent_steps(capsys, tmp_path, fmu2, extra, message):
+    """Was exported without complaint (the controller then samples stale measurements)."""
+    argv = ["export-ssp", *fmu2, *extra, "--out", str(tmp_path / "x.ssp")]
+    assert message in _cli_error(capsys, argv)
+
+
+def test_cli_export_ssp_dividing_step_still_works(capsys, tmp_path, fmu2):
+    out = tmp_path / "x.ssp"
+    assert main(["export-ssp", *fmu2, "--step-size", "0.005", "--out", str(out)]) == 0
+    assert out.is_file()
+
+
+# --------------------------------------------------------------------------------------------
+# robotfmu.ssp.export_ssp with the wrong FMUs
+# --------------------------------------------------------------------------------------------
+def test_export_ssp_swapped_fmus(tmp_path, plant_fmu_paths, controller_fmu_paths):
+    """Plant and controller swapped: was "no parameter 'delay'" (or a causality error deep in
+    write_ssp); now says which FMU has which causality."""
+    from robotfmu.ssp import export_ssp
+
+    p, c = plant_fmu_paths[2], controller_fmu_paths[2]
+    with pytest.raises(
+        ValueError, match=r"as the plant: V1 has causality 'output', not 'input' .*swapped"
+    ):
+        export_ssp(tmp_path / "x.ssp", c, p)
+    with pytest.raises(
+        ValueError, match=r"as the controller: q1 has causality 'output', not 'input'"
+    ):
+        export_ssp(tmp_path / "x.ssp", p, p, delay=None)
+    assert not (tmp_path / "x.ssp").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# robotfmu.master
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"step_size": math.inf}, "step_size = inf: must be a finite number"),
+        ({"step_size": "0.01"}, "step_size = '0.01': must be a number"),
+        ({"step_size": None}, "step_size = None: must be a number"),
+        ({"stop_time": math.inf}, "stop_time = inf: must be a finite number"),
+        ({"start_time": math.inf, "stop_time": math.inf}, "start_time = inf"),
+        ({"relative_tolerance": -1.0}, "relative_tolerance = -1.0: must be > 0"),
+        ({"relative_tolerance": math.nan}, "relative_tolerance = nan: must be a finite"),
+    ],
+)
+def test_cosimulation_bad_times(kwargs, message):
+    """stop_time inf was an OverflowError, start = stop = inf a 1-tick run, inf step a
+    misleading 'not an integer multiple', a bad tolerance was passed on silently."""
+    args = {"step_size": 0.01, "stop_time": 0.05} | kwargs
+    with pytest.raises(ConfigurationError, match=message.replace("(", r"\(")):
+        CoSimulation(**args)
+
+
+@pytest.mark.parametrize(
+    "name, value, message",
+    [
+        ("enc_counts", 1.7, r"enc_counts \((Integer|Int32)\) = 1.7: expected an integer"),
+        ("enc_counts", 2**40, r"enc_counts \((Integer|Int32)\) = 1099511627776: out of the"),
+        ("enc_counts", "12", r"enc_counts \((Integer|Int32)\) = '12': expected an integer"),
+        ("dh_modified", 0.5, r"dh_modified \(Boolean\) = 0.5: expected True or False"),
+        ("dh_modified", 2, r"dh_modified \(Boolean\) = 2: expected True or False"),
+        ("q_start1", "abc", r"q_start1 \((Real|Float64)\) = 'abc': expected a number"),
+        ("q_start1", "0.5", r"q_start1 \((Real|Float64)\) = '0.5': expected a number"),
+        ("q_start1", None, r"q_start1 \((Real|Float64)\) = None: expected a number"),
+    ],
+)
+@pytest.mark.parametrize("version", [2, 3])
+def test_start_value_of_the_wrong_type(plant_fmu_paths, version, name, value, message):
+    """fmpy converts silently: 1.7 -> Integer 1, 0.5 -> Boolean true, 2**40 -> Int32 0; 'abc'
+    failed at run time without naming the variable. Now add_fmu rejects them."""
+    sim = CoSimulation(step_size=0.01, stop_time=0.05)
+    with pytest.raises(ConfigurationError, match=r"FMU 'plant': start value " + message):
+        sim.add_fmu("plant", plant_fmu_paths[version], start_values={name: value})
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        {"enc_counts": 4.0, "dh_modified": 1, "q_start1": 1},
+        {"enc_counts": np.int64(4), "dh_modified": np.bool_(True), "q_start1": np.float32(0.5)},
+        {"dh_modified": "false", "q_start1": (0.5, "rad")},
+    ],
+)
+def test_start_values_of_the_right_type_are_accepted(plant_fmu_paths, values):
+    sim = CoSimulation(step_size=0.01, stop_time=0.05)
+    sim.add_fmu("plant", plant_fmu_paths[3], start_values=values)
+
+
+def test_master_argument_types(plant_fmu_paths):
+    """Were TypeError/AttributeError messages that named neither argument nor value."""
+    sim = CoSimulation(step_size=0.01, stop_time=0.05)
+    with pytest.raises(ConfigurationError, match=r"FMU 'p': path = None must be the path"):
+        sim.add_fmu("p", None)
+    with pytest.raises(ConfigurationError, match=r"start_values = \[1\] must be a mapping"):
+        sim.add_fmu("p", plant_fmu_paths[3], start_values=[1])
+    with pytest.raises(ConfigurationError, match=r"fmus = \[.*\] must be a mapping instance"):
+        cosimulate([plant_fmu_paths[3]], [], step_size=0.01, stop_time=0.05)
+    sim.add_fmu("plant", plant_fmu_paths[3])
+    with pytest.raises(ConfigurationError, match=r"record_every = 1.5: must be an integer"):
+        sim.run(record_every=1.5)
+    with pytest.raises(ConfigurationError, match=r"record = 'plant.q1' must be a list"):
+        sim.run(record="plant.q1")
+
+
+# --------------------------------------------------------------------------------------------
+# robotfmu.sampled, robotfmu.experiments
+# --------------------------------------------------------------------------------------------
+def test_sampled_bad_arguments():
+    from robotfmu.description import load_robot
+    from robotfmu.sampled import ControllerConfig, simulate_analog, simulate_sampled
+
+    robot, cfg = load_robot("planar2"), ControllerConfig()
+    for ts in ("0.01", None, True):  # "must be real number, not str"; True ran at T_s = 1 s
+        with pytest.raises(TypeError, match=rf"sampling period ts = {ts!r}: must be a number"):
+            simulate_sampled(robot, cfg, ts, 0.02)
+    with pytest.raises(TypeError, match=r"t_end = '1': must be a number"):
+        simulate_sampled(robot, cfg, 0.01, "1")
+    with pytest.raises(ValueError, match=r"q0 has 3 values: the robot has 2 joints"):
+        simulate_sampled(robot, cfg, 0.01, 0.02, q0=np.zeros(3))
+    with pytest.raises(TypeError, match=r"controller = 'tustin': must be a ControllerConfig"):
+        simulate_sampled(robot, "tustin", 0.01, 0.02)
+    for step in (0.0, math.nan):  # ZeroDivisionError, 'cannot convert float NaN to integer'
+        with pytest.raises(ValueError, match=rf"output_step = {step} s: must be a finite"):
+            simulate_analog(robot, 0.1, output_step=step)
+
+
+def test_experiments_check_times_before_work(tmp_path):
+    from robotfmu.description import load_robot
+    from robotfmu.experiments.engine import check_times
+    from robotfmu.experiments.paper import paper_scenario
+    from robotfmu.experiments.runner import run_all
+
+    check_times(0.01, 3.0)
+    check_times(0.001, 0.5)
+    with pytest.raises(ValueError, match=r"t_end = 0.001 s is not an integer multiple of T_s"):
+        check_times(0.01, 0.001)
+    robot = load_robot("planar2")
+    with pytest.raises(ValueError, match=r"cross_check_horizon = nan s"):
+        paper_scenario(tmp_path, robot, cross_check_horizon=math.nan)
+    with pytest.raises(ValueError, match=r"engine = 'fmus': choose one of"):
+        run_all(tmp_path, robot, engine="fmus")
+    assert not any(tmp_path.iterdir())
+
+
+# --------------------------------------------------------------------------------------------
+# robotfmu.builder.build_fmus
+# --------------------------------------------------------------------------------------------
+def test_build_fmus_arguments(tmp_path, a_file, monkeypatch):
+    """which="plant" built kind 'p' ("unknown FMU kind 'p'"), fmi_versions="3.0" version '.';
+    a typo in the second kind failed after the first was built; out_dir a file was a bare
+    FileExistsError."""
+    from robotfmu.builder import compile as comp
+
+    built = []
+    monkeypatch.setattr(comp, "build_fmu", lambda spec, desc, v, **kw: built.append((spec, v)))
+    comp.build_fmus("planar2", fmi_versions="3.0", which="plant", out_dir=tmp_path)
+    assert [(s.kind, v) for s, v in built] == [("plant", "3.0")]
+    built.clear()
+    with pytest.raises(ValueError, match=r"unknown FMU kind 'contrller'"):
+        comp.build_fmus("planar2", which=["plant", "contrller"], out_dir=tmp_path)
+    assert built == []
+    with pytest.raises(ValueError, match=r"FMI version '4.0': expected '2.0' or '3.0'"):
+        comp.build_fmus("planar2", fmi_versions=["4.0"], out_dir=tmp_path)
+    with pytest.raises(NotADirectoryError, match=rf"out_dir = '{a_file}' is a file"):
+        comp.build_fmus("planar2", which="plant", out_dir=a_file)
+
+
+# --------------------------------------------------------------------------------------------
+# checked and already right (kept so they stay right)
+# --------------------------------------------------------------------------------------------
+def test_master_setup_errors_already_right(
+    tmp_path, plant_fmu_paths, controller_fmu_paths, corrupt_fmu, empty_fmu
+):
+    p, c = plant_fmu_paths[3], controller_fmu_paths[3]
+    me = tmp_path / "me.fmu"  # a model-exchange-only FMU
+    with zipfile.ZipFile(plant_fmu_paths[2]) as z:
+        xml = z.read("modelDescription.xml").decode()
+    with zipfile.ZipFile(me, "w") as z:
+        z.writestr("modelDescription.xml", xml.replace("CoSimulation", "ModelExchange"))
+    sim = CoSimulation(step_size=0.01, stop_time=0.05)
+    cases = [
+        (lambda: sim.add_fmu("x", tmp_path / "no.fmu"), "no such file or directory"),
+        (lambda: sim.add_fmu("x", corrupt_fmu), "cannot read the model description"),
+        (lambda: sim.add_fmu("x", empty_fmu), "cannot read the model description"),
+        (lambda: sim.add_fmu("x", me), "has no Co-Simulation interface"),
+        (lambda: sim.add_fmu("x", p, start_values={"nosuch": 1}), "unknown variable 'nosuch'"),
+    ]
+    for f, message in cases:
+        with pytest.raises(ConfigurationError, match=message):
+            f()
+    sim.add_fmu("plant", p)
+    sim.add_fmu("ctrl", c)
+    for f, message in [
+        (lambda: sim.add_fmu("plant", p), "already added"),
+        (lambda: sim.connect("plant.q1", "ctrl.V1"), "ctrl.V1 cannot be a connection target"),
+        (lambda: sim.connect("ctrl.q1", "plant.V1"), "ctrl.q1 cannot be a connection source"),
+    ]:
+        with pytest.raises(ConfigurationError, match=message):
+            f()
+    sim.connect("ctrl.V1", "plant.V1")
+    with pytest.raises(ConfigurationError, match=r"plant.V1 is already connected"):
+        sim.connect("ctrl.V2", "plant.V1")
+    for kwargs, message in [
+        ({"step_size": 0.0}, "step size 0.0 s must be positive|step_size = 0.0 s: must be > 0"),
+        ({"step_size": -0.01}, "step size -0.01 s must be positive|step_size = -0.01 s: must be"),
+        ({"start_time": 1.0, "stop_time": 0.5}, "stop_time 0.5 s is before start_time 1.0 s"),
+        ({"step_size": 0.003, "stop_time": 0.01}, "not an integer multiple"),
+    ]:
+        with pytest.raises(ConfigurationError, match=message):
+            CoSimulation(**({"step_size": 0.01, "stop_time": 0.05} | kwargs))
