@@ -197,6 +197,8 @@ def test_export_ssp_swapped_fmus(tmp_path, plant_fmu_paths, controller_fmu_paths
         ValueError, match=r"as the controller: q1 has causality 'output', not 'input'"
     ):
         export_ssp(tmp_path / "x.ssp", p, p, delay=None)
+    with pytest.raises(TypeError, match=r"FMU path = None: must be a str or os.PathLike"):
+        export_ssp(tmp_path / "x.ssp", p, None)
     assert not (tmp_path / "x.ssp").exists()
 
 
@@ -258,6 +260,14 @@ def test_start_values_of_the_right_type_are_accepted(plant_fmu_paths, values):
     sim.add_fmu("plant", plant_fmu_paths[3], start_values=values)
 
 
+@pytest.mark.parametrize("interval", ["x", math.nan, None])
+def test_clock_interval_not_a_number(controller_fmu_paths, interval):
+    """'x' was "could not convert string to float" (a plain ValueError, no clock named)."""
+    sim = CoSimulation(step_size=0.01, stop_time=0.05)
+    with pytest.raises(ConfigurationError, match=r"FMU 'c': clock_intervals\['sample'\] = "):
+        sim.add_fmu("c", controller_fmu_paths[3], clock_intervals={"sample": interval})
+
+
 def test_master_argument_types(plant_fmu_paths):
     """Were TypeError/AttributeError messages that named neither argument nor value."""
     sim = CoSimulation(step_size=0.01, stop_time=0.05)
@@ -267,6 +277,8 @@ def test_master_argument_types(plant_fmu_paths):
         sim.add_fmu("p", plant_fmu_paths[3], start_values=[1])
     with pytest.raises(ConfigurationError, match=r"fmus = \[.*\] must be a mapping instance"):
         cosimulate([plant_fmu_paths[3]], [], step_size=0.01, stop_time=0.05)
+    with pytest.raises(ConfigurationError, match=r"connections = 'plant.q1' must be \(source"):
+        cosimulate({"plant": plant_fmu_paths[3]}, "plant.q1", step_size=0.01, stop_time=0.05)
     sim.add_fmu("plant", plant_fmu_paths[3])
     with pytest.raises(ConfigurationError, match=r"record_every = 1.5: must be an integer"):
         sim.run(record_every=1.5)

@@ -132,6 +132,8 @@ def _fmu_interface(path: str | os.PathLike) -> tuple[str, dict[str, _Var]]:
     """(fmiVersion, name -> variable) of a Co-Simulation FMU; errors name the file."""
     from fmpy import read_model_description
 
+    if not isinstance(path, str | os.PathLike):
+        raise TypeError(f"FMU path = {path!r}: must be a str or os.PathLike (a .fmu file)")
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"FMU {path!r} does not exist (build it with `robotfmu build`)")

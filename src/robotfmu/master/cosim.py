@@ -253,6 +253,7 @@ def _describe(
                 unknown_name_message("input clock", cname, clocks, where=f"FMU {name!r}")
             )
         c = clocks[cname]
+        interval = _finite_float(interval, f"FMU {name!r}: clock_intervals[{cname!r}]")
         if c.interval_variability == "constant" and c.interval is not None:
             if abs(float(interval) - c.interval) > 1e-12 * c.interval:
                 raise ConfigurationError(
@@ -538,6 +539,11 @@ class CoSimulation:
 
     def connect_all(self, connections: ConnectionsLike) -> None:
         """Add connections given as (src, dst) pairs or a dict src -> dst (or list of dst)."""
+        if isinstance(connections, str):
+            raise ConfigurationError(
+                f"connections = {connections!r} must be (source, destination) pairs or a dict "
+                "source -> destination, e.g. [('controller.V1', 'plant.V1')]"
+            )
         if isinstance(connections, Mapping):
             for src, dst in connections.items():
                 for d in [dst] if isinstance(dst, str) else dst:
