@@ -3,21 +3,15 @@
  *
  * C(s) = Kd s + Kp, discretized to C(z) = (b0 z + b1) / (z + a1), i.e. the difference equation
  *     w_k = b0 e_k + b1 e_{k-1} - a1 w_{k-1}.
- * The coefficient formulas mirror robotfmu.design.pd_coefficients (Python) one for one; the
- * test tests/test_controller_fmu.py checks this FMU's compensator step response against the
- * toolkit's C(z) (scipy dlsim) to 1e-12 for every method, so the two definitions cannot drift.
+ * The coefficient formulas are not written here: the builder generates pd_formulas.h from
+ * robotfmu.design.discretize.PD_FORMULAS, the one definition that robotfmu.design.pd_coefficients
+ * evaluates too (methods in the order of robotfmu.design.METHODS: 0 tustin (paper eq. 26),
+ * 1 prewarp (Fig. 11), 2 backward, 3 matched).
  */
 #ifndef ROBOTFMU_COMPENSATOR_H
 #define ROBOTFMU_COMPENSATOR_H
 
-typedef enum {
-    PD_TUSTIN = 0,   /* s = (2/T)(z-1)/(z+1)                        (paper eq. 26) */
-    PD_PREWARP = 1,  /* s = (w/tan(wT/2))(z-1)/(z+1), exact at w     (paper Fig. 11) */
-    PD_BACKWARD = 2, /* s = (z-1)/(T z)                                               */
-    PD_MATCHED = 3   /* matched pole-zero                                             */
-} PdMethod;
-
-#define PD_N_METHODS 4
+#include "pd_formulas.h" /* generated: PdMethod (PD_TUSTIN ...), PD_N_METHODS, the formulas */
 
 typedef struct {
     double b0, b1, a1;

@@ -77,6 +77,8 @@ class FmuSpec:
     shared_dirs: tuple[str, ...] = _SHARED_DIRS
     stop_time: float = 10.0
     step_size: float = 0.01
+    #: further generated sources, file name -> text (e.g. the controller's pd_formulas.h)
+    generated_sources: Callable[[], dict[str, str]] | None = None
 
 
 def fmu_src_dir() -> Path:
@@ -141,6 +143,7 @@ def _controller_spec() -> FmuSpec | None:
         shared_dirs=tuple(getattr(mod, "SHARED_DIRS", _SHARED_DIRS)),
         stop_time=float(getattr(mod, "STOP_TIME", 10.0)),
         step_size=float(getattr(mod, "STEP_SIZE", 0.01)),
+        generated_sources=getattr(mod, "generated_sources", None),
     )
 
 
@@ -254,6 +257,10 @@ def build_fmu(
             shutil.copyfile(path, sources / name)
         (sources / "fmu_vars.h").write_text(fmu_vars_h(table, ident, token, robot.n))
         (sources / "fmu_vars.c").write_text(fmu_vars_c(table))
+        for name, text in (spec.generated_sources() if spec.generated_sources else {}).items():
+            if name in files or name.startswith("fmu_vars."):
+                raise BuildError(f"{spec.kind}: generated source {name!r} clashes with a file")
+            (sources / name).write_text(text)
         c_files = sorted(p.name for p in sources.glob("*.c"))
         info = ModelInfo(
             model_identifier=ident,

@@ -61,6 +61,7 @@ import math
 from dataclasses import replace
 
 from robotfmu.description import RobotDescription
+from robotfmu.design.discretize import METHODS as _DESIGN_METHODS
 
 from .robot_params import robot_parameters
 from .variables import Variable, check_table, joint_family, time_variable
@@ -74,8 +75,16 @@ DESCRIPTION = (
 #: shared C directories compiled into the controller (no integrator: it has no continuous part)
 SHARED_DIRS = ("fmi", "robot")
 
-#: discretization methods in the order of the ``method`` parameter
-METHODS = ("tustin", "prewarp", "backward", "matched")
+
+def generated_sources() -> dict[str, str]:
+    """``pd_formulas.h``: the C(z) formulas of the design toolkit (one definition, written as C)."""
+    from robotfmu.design.discretize import pd_formulas_c
+
+    return {"pd_formulas.h": pd_formulas_c()}
+
+
+#: discretization methods in the order of the ``method`` parameter (the design toolkit's)
+METHODS = _DESIGN_METHODS
 
 #: default parameter values (also the start values in the table)
 DEFAULTS = {
@@ -200,7 +209,11 @@ def controller_table(robot: RobotDescription) -> list[Variable]:
             variability="tunable",
             unit="1/s",
         ),
-        _switch("method", 3, "discretization of C(s): 0 tustin, 1 prewarp, 2 backward, 3 matched"),
+        _switch(
+            "method",
+            len(METHODS) - 1,
+            "discretization of C(s): " + ", ".join(f"{i} {m}" for i, m in enumerate(METHODS)),
+        ),
         _param(
             "prewarp_omega",
             "prewarping frequency of method 1 (0 < omega Ts < pi)",

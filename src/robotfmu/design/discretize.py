@@ -26,6 +26,7 @@ matters); backward difference and matched pole-zero put it at z = 0.
 
 from __future__ import annotations
 
+import ast
 import math
 from dataclasses import dataclass
 
@@ -36,6 +37,8 @@ from robotfmu.design._checks import finite, positive
 
 __all__ = [
     "METHODS",
+    "PD_FORMULAS",
+    "pd_formulas_c",
     "DiscretePD",
     "pd_coefficients",
     "discretize_pd",
@@ -45,6 +48,61 @@ __all__ = [
 METHODS = ("tustin", "prewarp", "backward", "matched")
 
 
+#: The one definition of C(z) per method (the docstring above derives them): named intermediate
+#: quantities, then (b0, b1, a1), as arithmetic in kp, kd, ts and w (the prewarping frequency)
+#: with exp and tan. :func:`pd_coefficients` evaluates these expressions; the FMU builder writes
+#: the same expressions into the controller's C code (:func:`pd_formulas_c`, generated
+#: ``pd_formulas.h``), so the toolkit and the FMU compute C(z) with identical arithmetic.
+PD_FORMULAS: dict[str, tuple[tuple[tuple[str, str], ...], tuple[str, str, str]]] = {
+    "tustin": ((("c", "2.0 / ts"),), ("kp + c * kd", "kp - c * kd", "1.0")),
+    "prewarp": ((("c", "w / tan(w * ts / 2.0)"),), ("kp + c * kd", "kp - c * kd", "1.0")),
+    "backward": ((), ("kp + kd / ts", "-kd / ts", "0.0")),
+    "matched": (
+        (("alpha", "exp(-(kp / kd) * ts)"), ("k", "kp / (1.0 - alpha)")),
+        ("k", "-k * alpha", "0.0"),
+    ),
+}
+assert tuple(PD_FORMULAS) == METHODS
+
+_ARGS = ("kp", "kd", "ts", "w")
+_FUNCS = {"exp": math.exp, "tan": math.tan}
+_NODES = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Add, ast.Sub, ast.Mult, ast.Div, ast.USub,
+          ast.Name, ast.Load, ast.Constant, ast.Call)  # fmt: skip
+
+
+def _checked(expr: str, known: set[str]) -> ast.Expression:
+    """Parse a formula and allow only what reads the same in Python and C99: + - * /, unary
+    minus, float literals, the names defined so far, exp() and tan()."""
+    tree = ast.parse(expr, mode="eval")
+    for node in ast.walk(tree):
+        ok = isinstance(node, _NODES)
+        if isinstance(node, ast.Constant):
+            ok = isinstance(node.value, float)
+        elif isinstance(node, ast.Call):
+            ok = isinstance(node.func, ast.Name) and node.func.id in _FUNCS and len(node.args) == 1
+        elif isinstance(node, ast.Name):
+            ok = node.id in known or node.id in _FUNCS
+        if not ok:
+            allowed = "only + - * /, float literals, exp, tan and known names"
+            raise ValueError(f"PD formula {expr!r}: {ast.dump(node)} is not allowed ({allowed})")
+    return tree
+
+
+def _compile_formulas() -> dict[str, tuple[list[tuple[str, object]], list[object]]]:
+    out = {}
+    for method, (steps, result) in PD_FORMULAS.items():
+        known = set(_ARGS)
+        code = []
+        for name, expr in steps:
+            code.append((name, compile(_checked(expr, known), f"<{method}:{name}>", "eval")))
+            known.add(name)
+        out[method] = (code, [compile(_checked(e, known), f"<{method}>", "eval") for e in result])
+    return out
+
+
+_COMPILED = _compile_formulas()
+
+
 def pd_coefficients(
     kp: float, kd: float, ts: float, method: str, prewarp_omega: float | None = None
 ) -> tuple[float, float, float]:
@@ -52,16 +110,14 @@ def pd_coefficients(
 
     kp [1/s^2], kd [1/s], ts = sampling period T_s [s], method one of :data:`METHODS`,
     prewarp_omega [rad/s] (required for ``"prewarp"``, ignored by the others). The controller
-    evaluates u_k = b0 e_k + b1 e_{k-1} - a1 u_{k-1}.
+    evaluates u_k = b0 e_k + b1 e_{k-1} - a1 u_{k-1}. The formulas are :data:`PD_FORMULAS`.
     """
     kp = positive("Kp (proportional gain)", kp, "1/s^2")
     kd = positive("Kd (derivative gain)", kd, "1/s")
     ts = positive("T_s (sampling period)", ts, "s")
     if method not in METHODS:
         raise ValueError(f"discretization method {method!r} unknown: choose one of {METHODS}")
-    if method == "tustin":
-        c = 2.0 / ts
-        return kp + c * kd, kp - c * kd, 1.0
+    w = 0.0
     if method == "prewarp":
         if prewarp_omega is None:
             raise ValueError("method 'prewarp' needs prewarp_omega [rad/s] (the paper uses 20)")
@@ -71,13 +127,47 @@ def pd_coefficients(
                 f"prewarp_omega = {w} rad/s with T_s = {ts} s: omega*T_s = {w * ts:.4g} must be "
                 f"below pi (prewarp below the Nyquist frequency {math.pi / ts:.4g} rad/s)"
             )
-        c = w / math.tan(w * ts / 2.0)
-        return kp + c * kd, kp - c * kd, 1.0
-    if method == "backward":
-        return kp + kd / ts, -kd / ts, 0.0
-    alpha = math.exp(-(kp / kd) * ts)
-    k = kp / (1.0 - alpha)
-    return k, -k * alpha, 0.0
+    env: dict[str, object] = {"__builtins__": {}, **_FUNCS, "kp": kp, "kd": kd, "ts": ts, "w": w}
+    steps, result = _COMPILED[method]
+    for name, code in steps:
+        env[name] = eval(code, env)  # noqa: S307 -- our own checked constant formulas
+    b0, b1, a1 = (float(eval(code, env)) for code in result)  # noqa: S307
+    return b0, b1, a1
+
+
+def pd_formulas_c() -> str:
+    """C99 source of ``pd_formulas.h`` for the controller FMU: the method enum in the order of
+    :data:`METHODS` and one ``pd_formula_<method>(kp, kd, ts, w, &b0, &b1, &a1)`` per method,
+    written from :data:`PD_FORMULAS` (the C compiler sees the same arithmetic as Python)."""
+    lines = [
+        "/* pd_formulas.h -- GENERATED by the robotfmu builder from",
+        " * robotfmu.design.discretize.PD_FORMULAS (the one definition of C(z)); do not edit. */",
+        "#ifndef ROBOTFMU_PD_FORMULAS_H",
+        "#define ROBOTFMU_PD_FORMULAS_H",
+        "",
+        "#include <math.h>",
+        "",
+        "typedef enum {",
+        *(f"    PD_{m.upper()} = {i}," for i, m in enumerate(METHODS)),
+        "} PdMethod;",
+        "",
+        f"#define PD_N_METHODS {len(METHODS)}",
+        "",
+    ]
+    for method, (steps, (b0, b1, a1)) in PD_FORMULAS.items():
+        used = set()
+        for expr in [e for _, e in steps] + [b0, b1, a1]:
+            used |= {
+                n.id for n in ast.walk(ast.parse(expr, mode="eval")) if isinstance(n, ast.Name)
+            }
+        lines.append(f"static inline void pd_formula_{method}(double kp, double kd, double ts,")
+        lines.append("    double w, double *b0, double *b1, double *a1)")
+        lines.append("{")
+        lines += [f"    (void){a};" for a in _ARGS if a not in used]
+        lines += [f"    const double {name} = {expr};" for name, expr in steps]
+        lines += [f"    *b0 = {b0};", f"    *b1 = {b1};", f"    *a1 = {a1};", "}", ""]
+    lines.append("#endif")
+    return "\n".join(lines) + "\n"
 
 
 @dataclass(frozen=True)
