@@ -131,7 +131,7 @@ def test_bad_input_messages(puma):
         ControllerConfig(kp=float("nan"))
     with pytest.raises(ValueError, match="ts = 0"):
         simulate_sampled(puma, ControllerConfig(), 0.0, 1.0)
-    with pytest.raises(ValueError, match="not a multiple"):
+    with pytest.raises(ValueError, match="not an integer multiple"):
         simulate_sampled(puma, ControllerConfig(), 0.01, 0.015)
     ctrl = DiscreteController(ControllerConfig(), puma, TS)
     with pytest.raises(ValueError, match="not finite"):

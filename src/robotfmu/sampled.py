@@ -39,6 +39,7 @@ __all__ = [
     "DiscreteController",
     "SampledResult",
     "simulate_sampled",
+    "tick_count",
     "simulate_analog",
     "simulate_batch",
     "alternating_component",
@@ -403,17 +404,24 @@ def _check_number(value, name: str) -> None:
         raise TypeError(f"{name} = {value!r}: must be a number [s]")
 
 
-def _check_times(ts: float, t_end: float) -> int:
+def tick_count(ts: float, t_end: float, *, min_ticks: int = 0) -> int:
+    """m = t_end / ts for a run that ticks at t_k = k ts [s] up to t_end [s], checked: both real
+    numbers (TypeError), ts finite > 0, t_end finite >= 0, t_end an integer multiple of ts with
+    m >= ``min_ticks`` (ValueError naming the values). Shared by every run of the package."""
     _check_number(ts, "sampling period ts")
     _check_number(t_end, "t_end")
     if not (math.isfinite(ts) and ts > 0):
         raise ValueError(f"sampling period ts = {ts!r} s: must be > 0")
     if not (math.isfinite(t_end) and t_end >= 0):
         raise ValueError(f"t_end = {t_end!r} s: must be >= 0")
-    steps = round(t_end / ts)
-    if abs(steps * ts - t_end) > 1e-9 * max(1.0, t_end):
-        raise ValueError(f"t_end = {t_end} s is not a multiple of ts = {ts} s")
-    return int(steps)
+    m = round(t_end / ts)
+    if m < min_ticks or abs(m * ts - t_end) > 1e-9 * max(1.0, t_end):
+        raise ValueError(
+            f"t_end = {t_end!r} s is not an integer multiple of T_s = {ts!r} s "
+            f"(t_end / T_s = {t_end / ts:.6g}): the runs tick at t_k = k T_s; choose "
+            "t_end = m T_s"
+        )
+    return int(m)
 
 
 def simulate_sampled(
@@ -441,7 +449,7 @@ def simulate_sampled(
     co-simulation; sweeps may loosen them). A run whose |q| exceeds ``stop_on_divergence`` rad
     stops early; the remaining samples are NaN and ``info["diverged_at"]`` says when.
     """
-    steps = _check_times(ts, t_end)
+    steps = tick_count(ts, t_end)
     if not isinstance(controller, ControllerConfig):
         raise TypeError(f"controller = {controller!r}: must be a ControllerConfig")
     nominal = controller.nominal if controller.nominal is not None else plant
@@ -651,7 +659,7 @@ def simulate_batch(
     ts_list = [float(ts)] * B if np.isscalar(ts) else [float(x) for x in ts]
     if len(ts_list) != B:
         raise ValueError(f"simulate_batch: {len(ts_list)} sampling periods for {B} runs")
-    ticks = [_check_times(x, t_end) for x in ts_list]
+    ticks = [tick_count(x, t_end) for x in ts_list]
     if not (math.isfinite(max_step) and max_step > 0):
         raise ValueError(f"max_step = {max_step!r} s: must be > 0")
     ns = [round(x * 1e9) for x in ts_list]  # common step: gcd of the periods in nanoseconds

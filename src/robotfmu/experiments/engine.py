@@ -24,6 +24,7 @@ from robotfmu.sampled import (
     SampledResult,
     simulate_batch,
     simulate_sampled,
+    tick_count,
 )
 
 __all__ = [
@@ -57,13 +58,7 @@ def check_times(ts: float | None = None, t_end: float | None = None) -> None:
         if not (math.isfinite(x) and x > 0):
             raise ValueError(f"{name} = {x!r} s: must be a finite number > 0")
     if ts is not None and t_end is not None:
-        m = round(t_end / ts)
-        if m < 1 or abs(m * ts - t_end) > 1e-9 * max(1.0, t_end):
-            raise ValueError(
-                f"t_end = {t_end!r} s is not an integer multiple of T_s = {ts!r} s "
-                f"(t_end / T_s = {t_end / ts:.6g}): the runs tick at t_k = k T_s; choose "
-                "t_end = m T_s"
-            )
+        tick_count(ts, t_end, min_ticks=1)
 
 
 def fmu_status() -> tuple[bool, str]:
