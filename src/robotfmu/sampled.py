@@ -44,6 +44,8 @@ __all__ = [
     "simulate_batch",
     "alternating_component",
     "alternating_growth",
+    "AlternatingSummary",
+    "alternating_summary",
     "tracking_metrics",
 ]
 
@@ -395,6 +397,52 @@ def alternating_growth(V: np.ndarray, ts: float, t_from: float, t_to: float) -> 
     env = np.array([a[s : s + 10].max() for s in starts])
     slope = np.polyfit(starts, np.log(np.maximum(env, 1e-300)), 1)[0]
     return float(np.exp(slope))
+
+
+#: |rho - 1| within this margin per tick is "marginal" (a mode on the unit circle)
+GROWTH_MARGIN = 0.01
+
+
+@dataclass(frozen=True)
+class AlternatingSummary:
+    """The z = -1 mode of a run's voltages: ``growth`` rho per tick over the window
+    (:func:`alternating_growth`), the envelope max_j |a_k| over the window's first and last 10
+    ticks (``window_start_amplitude``, ``window_end_amplitude``) and over the run's last
+    max(10, N/20) ticks (``end_amplitude``) [V], and the verdict: "grows" (rho > 1 +
+    GROWTH_MARGIN), "marginal" or "decays" (rho < 1 - GROWTH_MARGIN); "unknown" (growth nan)
+    if the window is too short for an estimate."""
+
+    growth: float
+    window_start_amplitude: float
+    window_end_amplitude: float
+    end_amplitude: float
+    verdict: str
+
+
+def alternating_summary(V: np.ndarray, ts: float, t_from: float, t_to: float) -> AlternatingSummary:
+    """:class:`AlternatingSummary` of ``V`` (ticks x joints) over [t_from, t_to] [s]."""
+    try:
+        rho = alternating_growth(V, ts, t_from, t_to)
+    except ValueError:  # fewer than two 10-tick windows
+        rho = math.nan
+    a = np.abs(alternating_component(V))
+    a = np.max(a, axis=1) if a.ndim > 1 else a
+    k0, k1 = round(t_from / ts), round(t_to / ts)
+    if not math.isfinite(rho):
+        verdict = "unknown"
+    elif rho > 1 + GROWTH_MARGIN:
+        verdict = "grows"
+    else:
+        verdict = "marginal" if rho > 1 - GROWTH_MARGIN else "decays"
+    if len(a) == 0:
+        return AlternatingSummary(rho, math.nan, math.nan, math.nan, verdict)
+    return AlternatingSummary(
+        growth=rho,
+        window_start_amplitude=float(a[k0 : k0 + 10].max(initial=0.0)),
+        window_end_amplitude=float(a[max(k0, k1 - 10) : k1 + 1].max(initial=0.0)),
+        end_amplitude=float(a[-max(10, len(a) // 20) :].max()),
+        verdict=verdict,
+    )
 
 
 # -- simulations ---------------------------------------------------------------------------------

@@ -21,8 +21,7 @@ from robotfmu.experiments.results import ExperimentOutput, plot_joints, row_from
 from robotfmu.sampled import (
     ControllerConfig,
     SampledResult,
-    alternating_component,
-    alternating_growth,
+    alternating_summary,
     simulate_analog,
     simulate_batch,
     simulate_sampled,
@@ -273,17 +272,14 @@ def paper_scenario(
             )
     t_to = min(0.5, t_end)
     for name, tag, *_ in scen:
-        try:
-            rho = alternating_growth(runs[tag].V, ts, 0.0, t_to)
-        except ValueError:
+        alt = alternating_summary(runs[tag].V, ts, 0.0, t_to)
+        if alt.verdict == "unknown":
             continue
-        a = np.max(np.abs(alternating_component(runs[tag].V)), axis=1)
-        k = round(t_to / ts)
-        verdict = "grows" if rho > 1.01 else ("marginal" if rho > 0.99 else "decays")
         result.notes.append(
             f"alternating (z = -1) voltage component, {name}: factor per tick over "
-            f"[0, {t_to:g}] s = {rho:.4f} ({verdict}); envelope {a[:10].max():.2g} V in the "
-            f"first 10 ticks, {a[max(0, k - 10) : k + 1].max():.2g} V at {t_to:g} s"
+            f"[0, {t_to:g}] s = {alt.growth:.4f} ({alt.verdict}); envelope "
+            f"{alt.window_start_amplitude:.2g} V in the first 10 ticks, "
+            f"{alt.window_end_amplitude:.2g} V at {t_to:g} s"
         )
     # analog vs the default digital run on the common grid
     dflt = runs[DEFAULT_METHOD]

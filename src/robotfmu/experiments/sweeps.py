@@ -29,8 +29,7 @@ from robotfmu.sampled import (
     METHODS,
     ControllerConfig,
     QuinticTrajectory,
-    alternating_component,
-    alternating_growth,
+    alternating_summary,
     simulate_batch,
 )
 
@@ -167,12 +166,8 @@ def ts_sweep(
         err = float(np.max(met["max_error"]))
         sat = float(np.max(met["saturation_time"]))
         data[(t_ms, m)] = (err, sat)
-        a = np.max(np.abs(alternating_component(res.V)), axis=1)
-        end_amp = float(a[-max(10, len(a) // 20) :].max())
-        try:
-            rho = alternating_growth(res.V, res.ts, min(0.3, t_end / 2), t_end)
-        except ValueError:
-            rho = math.nan
+        alt = alternating_summary(res.V, res.ts, min(0.3, t_end / 2), t_end)
+        rho, end_amp = alt.growth, alt.end_amplitude
         growth[(t_ms, m)] = (rho, end_amp)
         rows.append([t_ms * 1e-3, m, err, float(np.max(met["peak_voltage"])), sat, rho, end_amp])
     csv_path = _write_csv(

@@ -1,0 +1,26 @@
+"""Robustness studies on the FMUs, at scale: the same closed loop (plant FMU + controller FMU
+through :mod:`robotfmu.master`) over a grid or a Monte-Carlo sample of what is uncertain, run
+on Dask distributed. ``robotfmu study NAME | PATH.toml``.
+
+- :mod:`~robotfmu.study.spec`: the spec (TOML or a dict), validated before any run;
+- :mod:`~robotfmu.study.factors`: what can vary, and lists / ranges / distributions;
+- :mod:`~robotfmu.study.runs`: run index -> factor values (reproducible draws);
+- :mod:`~robotfmu.study.scenario`: factor values -> plant, nominal model, FMU start values;
+- :mod:`~robotfmu.study.metrics`: a run's row from its recorded ticks;
+- :mod:`~robotfmu.study.worker`: the FMUs on the workers, the batch task;
+- :mod:`~robotfmu.study.runner`: the client: cluster, batches, progress, resume;
+- :mod:`~robotfmu.study.table`: ``runs.csv`` and the output folder;
+- :mod:`~robotfmu.study.figures`, :mod:`~robotfmu.study.summary`: figures and summary.md;
+- :mod:`~robotfmu.study.cli`: ``robotfmu study``.
+"""
+
+from .spec import StudyError, StudySpec, list_studies, load_study, study_from_dict
+
+__all__ = ["StudyError", "StudySpec", "list_studies", "load_study", "study_from_dict", "run_study"]
+
+
+def run_study(*args, **kwargs):
+    """:func:`robotfmu.study.runner.run_study` (imported on first use: it needs Dask)."""
+    from .runner import run_study as _run
+
+    return _run(*args, **kwargs)

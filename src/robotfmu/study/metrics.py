@@ -1,0 +1,87 @@
+"""A run's numbers (one table row) from the recorded ticks of the co-simulation.
+
+- max |e|, RMS e, peak |V| and time in saturation per joint:
+  :func:`robotfmu.sampled.tracking_metrics` (the experiments' definitions);
+- the z = -1 mode: :func:`robotfmu.sampled.alternating_summary` (growth factor per tick of the
+  alternating voltage component over the first 0.5 s, the paper scenario's window; its
+  amplitude at the end; grows / marginal / decays -> unstable / marginal / stable);
+- energy drawn from the amplifiers, E = int sum_j V_j i_j dt [J]: V_j is held over each tick
+  (clipped at the amplifier), the current i = (V - Kb G qd) / R moves with qd inside the tick,
+  so each tick is integrated by the trapezoid between i just after t_k (recorded) and i just
+  before t_{k+1}, i_{k+1} - (V_{k+1} - V_k) / R.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from robotfmu.sampled import alternating_summary, tracking_metrics
+
+__all__ = ["GROWTH_WINDOW_S", "VERDICTS", "energy_drawn", "metric_columns", "run_metrics"]
+
+#: the window [0, t] [s] of the growth estimate (at least 30 ticks for long T_s)
+GROWTH_WINDOW_S = 0.5
+#: the alternating mode's verdict -> the study's
+VERDICTS = {"grows": "unstable", "marginal": "marginal", "decays": "stable", "unknown": "unknown"}
+
+
+def metric_columns(n: int) -> list[str]:
+    """The metric columns of the table, in order, for ``n`` joints."""
+    cols = ["max_error_rad", "rms_error_rad", "peak_voltage_V", "saturation_time_s"]
+    for prefix in ("max_error", "rms_error", "peak_voltage", "saturation_time"):
+        unit = {"max_error": "rad", "rms_error": "rad", "peak_voltage": "V"}.get(prefix, "s")
+        cols += [f"{prefix}_j{j}_{unit}" for j in range(1, n + 1)]
+    cols += ["growth_per_tick", "alternating_amplitude_V", "verdict", "energy_J"]
+    return cols
+
+
+def energy_drawn(V: np.ndarray, i: np.ndarray, resistance: np.ndarray, ts: float) -> float:
+    """int sum_j V_j i_j dt over the recorded ticks [J] (see the module docstring); V the held
+    voltages at the motor (after the amplifier), i the currents just after each tick."""
+    V, i = np.asarray(V, dtype=float), np.asarray(i, dtype=float)
+    if len(V) < 2:
+        return 0.0
+    i_end = i[1:] - (V[1:] - V[:-1]) / np.asarray(resistance, dtype=float)
+    return float(np.sum(V[:-1] * 0.5 * (i[:-1] + i_end)) * ts)
+
+
+def run_metrics(
+    arrays: Mapping[str, np.ndarray],
+    *,
+    ts: float,
+    voltage_limit: np.ndarray,
+    amplifier_limit: np.ndarray,
+    resistance: np.ndarray,
+) -> dict[str, float | str]:
+    """The metric columns from the recorded ``arrays`` "t", "e", "V", "i" (ticks x joints):
+    ``voltage_limit`` counts saturation (min of amplifier and controller limit),
+    ``amplifier_limit`` clips V at the motor (the plant's), ``resistance`` the plant's R."""
+    t, e, V, i = (np.asarray(arrays[k], dtype=float) for k in ("t", "e", "V", "i"))
+    n = e.shape[1]
+    m = tracking_metrics(t, e, V, voltage_limit, ts)
+    row: dict[str, float | str] = {
+        "max_error_rad": float(np.max(m["max_error"])),
+        "rms_error_rad": float(np.max(m["rms_error"])),
+        "peak_voltage_V": float(np.max(m["peak_voltage"])),
+        "saturation_time_s": float(np.max(m["saturation_time"])),
+    }
+    for key, unit in (
+        ("max_error", "rad"),
+        ("rms_error", "rad"),
+        ("peak_voltage", "V"),
+        ("saturation_time", "s"),
+    ):
+        for j in range(n):
+            row[f"{key}_j{j + 1}_{unit}"] = float(m[key][j])
+    t_to = min(float(t[-1]), max(GROWTH_WINDOW_S, 30 * ts))
+    alt = alternating_summary(V, ts, 0.0, t_to)
+    row["growth_per_tick"] = alt.growth
+    row["alternating_amplitude_V"] = alt.end_amplitude
+    row["verdict"] = VERDICTS[alt.verdict]
+    if m.get("diverged"):
+        row["verdict"] = "unstable"
+    v_motor = np.clip(V, -np.asarray(amplifier_limit), np.asarray(amplifier_limit))
+    row["energy_J"] = energy_drawn(v_motor, i, resistance, ts)
+    return row

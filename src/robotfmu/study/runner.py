@@ -1,0 +1,318 @@
+"""Running a study on Dask distributed: the client builds the FMUs once, ships them to every
+worker once (:class:`~robotfmu.study.worker.FmuPlugin`), submits the runs in batches, writes
+each finished batch's rows (only the client writes: :class:`~robotfmu.study.table.StudyTable`)
+and shows the progress: runs done, failed, the time left.
+
+A worker that dies takes its batch with it; Dask re-runs the lost task elsewhere, and its rows
+are written when it finishes, once (the table skips a run index already written). A batch that
+keeps killing workers (Dask's ``KilledWorker``) is split into single runs, so only the run that
+kills a worker becomes an error row.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .runs import run_point
+from .scenario import scenario
+from .spec import StudyError, StudySpec
+from .table import StudyTable
+
+__all__ = ["Progress", "StudyResult", "check_against_fmus", "run_study", "batches"]
+
+MAX_BATCH = 100
+
+
+@dataclass
+class Progress:
+    """Counts of a running study, for the progress line."""
+
+    total: int
+    done: int = 0
+    failed: int = 0
+    new: int = 0
+    t0: float = field(default_factory=time.perf_counter)
+
+    @property
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    @property
+    def left_s(self) -> float:
+        """Estimated seconds left from this session's rate (nan before the first batch)."""
+        if self.new == 0:
+            return math.nan
+        return (self.total - self.done) * self.elapsed / self.new
+
+    def line(self) -> str:
+        left = self.left_s
+        eta = "?" if not math.isfinite(left) else _clock(left)
+        pct = 100.0 * self.done / self.total if self.total else 100.0
+        return (
+            f"runs {self.done}/{self.total} ({pct:.0f} %), failed {self.failed}, "
+            f"elapsed {_clock(self.elapsed)}, left {eta}"
+        )
+
+
+def _clock(s: float) -> str:
+    s = int(round(s))
+    return (
+        f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+    )
+
+
+class _ProgressPrinter:
+    """The progress line on stderr: rewritten in place on a terminal, else a line per 5 s."""
+
+    def __init__(self, stream=None) -> None:
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.last = 0.0
+
+    def __call__(self, p: Progress, final: bool = False) -> None:
+        now = time.perf_counter()
+        if self.tty:
+            self.stream.write("\r" + p.line() + ("\n" if final else ""))
+            self.stream.flush()
+        elif final or now - self.last >= 5.0:
+            self.stream.write(p.line() + "\n")
+            self.stream.flush()
+            self.last = now
+
+
+@dataclass
+class StudyResult:
+    """What a study left in ``out``: the table, the counts and the figures."""
+
+    out: Path
+    table: Path
+    total: int
+    done: int
+    failed: int
+    new: int
+    elapsed_s: float
+    workers: int
+    figures: list[Path] = field(default_factory=list)
+    summary: Path | None = None
+
+
+def batches(
+    indices: Sequence[int], n_workers: int, batch_size: int | None = None
+) -> list[list[int]]:
+    """Split ``indices`` into tasks: ``batch_size`` runs each, or (None) about four tasks per
+    worker, at most :data:`MAX_BATCH` runs, so the scheduler's cost per task is shared by many
+    runs while a lost task loses little and the last tasks balance the workers."""
+    if batch_size is None:
+        batch_size = max(1, min(MAX_BATCH, math.ceil(len(indices) / (4 * max(1, n_workers)))))
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ValueError(f"batch_size = {batch_size!r}: must be a whole number >= 1")
+    idx = list(indices)
+    return [idx[k : k + batch_size] for k in range(0, len(idx), batch_size)]
+
+
+def check_against_fmus(spec: StudySpec, plant_fmu: Path, controller_fmu: Path) -> None:
+    """Before any run: every start value the scenario sets (one run per variant) and every
+    ``plant.*`` / ``controller.*`` factor exists in the built FMUs with a fitting type."""
+    import difflib
+
+    from fmpy import read_model_description
+
+    kinds = {}
+    for key, path in (("plant", plant_fmu), ("controller", controller_fmu)):
+        kinds[key] = {v.name: v.type for v in read_model_description(str(path)).modelVariables}
+    per_variant = spec.grid_size * spec.samples
+    for v in range(len(spec.variants)):
+        point = run_point(spec, v * per_variant)
+        try:
+            scen = scenario(spec.robot, point.values)
+        except ValueError as exc:
+            raise StudyError(
+                f"{spec.origin}: variant {point.variant!r} (run {point.index}): {exc}"
+            ) from None
+        for fmu, values in scen.start_values.items():
+            for name, value in values.items():
+                if name not in kinds[fmu]:
+                    close = difflib.get_close_matches(name, list(kinds[fmu]), n=3)
+                    raise StudyError(
+                        f"{spec.origin}: the {fmu} FMU ({plant_fmu if fmu == 'plant' else controller_fmu}) "  # noqa: E501
+                        f"has no variable {name!r}"
+                        + (f" (closest: {close})" if close else "")
+                        + "; an FMU parameter is given as plant.<name> / controller.<name>, "
+                        "or rebuild the FMUs (robotfmu build) if they are older than the package"
+                    )
+                typ = kinds[fmu][name]
+                if typ == "Boolean" and not isinstance(value, bool):
+                    raise StudyError(
+                        f"{spec.origin}: {fmu}.{name} = {value!r}: it is a Boolean (true/false)"
+                    )
+                if typ in ("Integer", "Int32") and (
+                    isinstance(value, bool) or not float(value).is_integer()
+                ):
+                    raise StudyError(
+                        f"{spec.origin}: {fmu}.{name} = {value!r}: it is an integer variable"
+                    )
+                if typ in ("Real", "Float64") and isinstance(value, bool):
+                    raise StudyError(f"{spec.origin}: {fmu}.{name} = {value!r}: it is a number")
+
+
+def _connect(workers: int | None, scheduler: str | None):
+    """(client, cluster or None, number of worker threads)."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        client = Client(scheduler)
+        return client, None
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"workers = {workers!r}: must be a whole number >= 1")
+    cluster = LocalCluster(
+        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    return Client(cluster), cluster
+
+
+def run_study(
+    spec: StudySpec,
+    out: str | Path,
+    *,
+    limit: int | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    client=None,
+    fmu_dir: str | Path = "dist",
+    batch_size: int | None = None,
+    figures: bool = True,
+    progress: Callable[..., None] | None = None,
+    on_batch: Callable[[list[dict[str, Any]]], None] | None = None,
+) -> StudyResult:
+    """Run ``spec`` into ``out`` (``runs.csv``, ``spec.toml``, figures, ``summary.md``).
+
+    ``limit``: only runs 0..limit-1. The cluster: ``client`` (a ``distributed.Client``), else
+    ``scheduler`` (an address, e.g. "tcp://host:8786"), else a LocalCluster of ``workers``
+    processes (default: one per core), one thread each. ``fmu_dir``: where the FMUs are built
+    if missing. ``progress(Progress, final=False)``: the progress callback (default: a line on
+    stderr); ``on_batch(rows)`` sees each batch's rows after they are written. Runs already in
+    ``out/runs.csv`` are skipped. Ctrl-C stops the study with a consistent table (rerun to go
+    on)."""
+    from robotfmu.experiments.engine import ensure_fmus
+
+    from .worker import FmuPair, FmuPlugin, run_batch
+
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
+        raise ValueError(f"limit = {limit!r}: must be a whole number >= 1")
+    total = spec.n_runs if limit is None else min(limit, spec.n_runs)
+    if batch_size is not None:
+        batches([0], 1, batch_size)  # checks it before anything runs
+    fmi = spec.base["fmi_version"]
+    plant_fmu, ctrl_fmu = ensure_fmus(spec.robot, fmu_dir, fmi)
+    check_against_fmus(spec, plant_fmu, ctrl_fmu)
+    table = StudyTable(out, spec)
+    todo = [i for i in range(total) if i not in table.done]
+    for i in todo:  # every drawn value checked before any run starts
+        run_point(spec, i)
+    prog = Progress(total=total, done=total - len(todo))
+    prog.failed = table.failed
+    show = progress or _ProgressPrinter()
+    own = client is None
+    cluster = None
+    n_workers = 0
+    try:
+        if todo:
+            if own:
+                client, cluster = _connect(workers, scheduler)
+            n_workers = sum(client.nthreads().values()) or 1
+            fmus = FmuPair.from_files(plant_fmu, ctrl_fmu, spec.robot.n, fmi)
+            plugin = FmuPlugin(fmus)
+            client.register_plugin(plugin, name=plugin.name)
+            _execute(client, spec, todo, plugin.name, n_workers, batch_size, table, prog,
+                     show, on_batch, run_batch)  # fmt: skip
+        show(prog, final=True)
+    except KeyboardInterrupt:
+        show(prog, final=True)
+        table.close()
+        raise
+    finally:
+        table.close()
+        if own and client is not None:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    result = StudyResult(
+        out=Path(out),
+        table=table.path,
+        total=total,
+        done=prog.done,
+        failed=prog.failed,
+        new=prog.new,
+        elapsed_s=prog.elapsed,
+        workers=n_workers,
+    )
+    if figures:
+        from .figures import study_figures
+        from .summary import write_summary
+
+        result.figures = study_figures(spec, table.path, Path(out))
+        result.summary = write_summary(spec, table.path, Path(out), result)
+    return result
+
+
+def _execute(client, spec, todo, name, n_workers, batch_size, table, prog, show, on_batch, task):
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+
+    def submit(batch: list[int]):
+        f = client.submit(task, spec, batch, name, pure=False)
+        pending[f.key] = batch
+        submitted.append(f)
+        return f
+
+    pending: dict[str, list[int]] = {}
+    submitted: list = []
+    futures = [submit(b) for b in batches(todo, n_workers, batch_size)]
+    ac = as_completed(futures)
+    try:
+        for fut in ac:
+            batch = pending.pop(fut.key)
+            if fut.status == "finished":
+                rows = fut.result()
+            else:
+                exc = fut.exception()
+                if isinstance(exc, KilledWorker) and len(batch) > 1:
+                    for i in batch:  # find the run that kills workers: one run per task
+                        ac.add(submit([i]))
+                    continue
+                rows = [_failed_row(spec, i, exc) for i in batch]
+            new = table.append(rows)
+            prog.done += new
+            prog.new += new
+            prog.failed = table.failed
+            fut.release()
+            if on_batch is not None:
+                on_batch(rows)
+            show(prog)
+    except BaseException:
+        client.cancel(submitted)
+        raise
+
+
+def _failed_row(spec: StudySpec, index: int, exc: BaseException) -> dict[str, Any]:
+    from .worker import one_line
+
+    point = run_point(spec, index)
+    what = "the worker running it died" if type(exc).__name__ == "KilledWorker" else "task failed"
+    return {
+        "run": index,
+        "variant": point.variant,
+        "sample": point.sample,
+        "seed": spec.seed,
+        **point.varied(spec),
+        "status": "error",
+        "error": f"{what}: {one_line(exc)}",
+    }

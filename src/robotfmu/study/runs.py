@@ -1,0 +1,89 @@
+"""The runs of a study: run index -> (variant, factor values), reproducibly.
+
+Run i of ``spec.n_runs`` = variant v (slowest), grid point g (the lists and ranges in spec
+order, first slowest), sample s (fastest): i = (v G + g) S + s. A distribution factor's draw
+comes from its own stream, ``numpy.random.SeedSequence(seed, spawn_key=(key, crc32(name)))``
+with key = s when ``paired`` (the same draws at every grid point and variant: common random
+numbers, so differences between grid points are not sampling noise) and key = i otherwise. So
+a run's values depend only on the spec, the seed and i: never on the workers or the order in
+which runs complete.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .factors import Distribution, Levels, factor_def, is_raw
+from .spec import StudyError, StudySpec
+
+__all__ = ["RunPoint", "run_point", "run_points"]
+
+
+@dataclass(frozen=True)
+class RunPoint:
+    """One run: its index, variant, sample number and every value of the scenario (the base
+    with the variant's and the factors' values applied)."""
+
+    index: int
+    variant: str
+    sample: int
+    values: dict[str, Any]
+
+    def varied(self, spec: StudySpec) -> dict[str, Any]:
+        """The values of the table's factor columns."""
+        return {k: self.values[k] for k in spec.varied}
+
+
+def _stream(spec: StudySpec, name: str, dist: Distribution, key: int) -> np.random.Generator:
+    seed = spec.seed if dist.seed is None else dist.seed
+    ss = np.random.SeedSequence(seed, spawn_key=(key, zlib.crc32(name.encode())))
+    return np.random.default_rng(ss)
+
+
+def run_point(spec: StudySpec, index: int) -> RunPoint:
+    """Run ``index`` (0-based) of ``spec``; its drawn values are checked like the spec's."""
+    if isinstance(index, bool) or not isinstance(index, int | np.integer):
+        raise TypeError(f"run index {index!r}: must be an integer")
+    index = int(index)
+    if not 0 <= index < spec.n_runs:
+        raise IndexError(f"run index {index}: the study has runs 0..{spec.n_runs - 1}")
+    s = index % spec.samples
+    rest = index // spec.samples
+    g = rest % spec.grid_size
+    v = rest // spec.grid_size
+    variant = spec.variants[v]
+    values = dict(spec.base)
+    values.update(dict(variant.values))
+    # grid coordinates: mixed radix, the last list fastest
+    sizes = [len(f.values) for f in spec.factors.values() if isinstance(f, Levels)]
+    coords, r = [], g
+    for size in reversed(sizes):
+        coords.append(r % size)
+        r //= size
+    coords.reverse()
+    it = iter(coords)
+    for name, f in spec.factors.items():
+        if isinstance(f, Levels):
+            values[name] = f.values[next(it)]
+        else:
+            key = s if spec.paired else index
+            x = f.draw(_stream(spec, name, f, key))
+            if not is_raw(name):
+                where = f"[factors] {name} (draw for run {index})"
+                try:
+                    x = factor_def(name, spec.robot.n).check(x, where)
+                except ValueError as exc:
+                    raise StudyError(
+                        f"{spec.origin}: {exc}; truncate the distribution with low/high"
+                    ) from None
+            values[name] = x
+    return RunPoint(index=index, variant=variant.name, sample=s, values=values)
+
+
+def run_points(spec: StudySpec, indices: Iterable[int]) -> list[RunPoint]:
+    return [run_point(spec, i) for i in indices]

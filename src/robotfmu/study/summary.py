@@ -1,0 +1,181 @@
+"""``summary.md`` of a study, from ``runs.csv``:
+
+- per variant: runs, failed, max |e| (median and worst), P(max |e| > limit), P(saturation),
+  the stability verdicts;
+- tolerance per variant and grid factor: the range of the factor's levels around its base value
+  over which every run (the other grid factors at their base values when those are levels,
+  every Monte-Carlo sample) stays within the error limit, and the first level beyond;
+- the worst max |e| over the samples on the stability map's two factors, per variant [mrad].
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .factors import Levels
+from .figures import stability_pair
+from .spec import StudySpec
+from .table import read_rows
+
+__all__ = ["tolerance", "write_summary"]
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    if isinstance(x, str):
+        return x
+    if not math.isfinite(x):
+        return "-" if math.isnan(x) else "inf"
+    return f"{x:.{digits}g}"
+
+
+def _at_base(spec: StudySpec, rows: list[dict], *keep: str) -> list[dict]:
+    """Rows with every grid factor but those in ``keep`` at its base value (when that is one of
+    its levels)."""
+    out = rows
+    for name in spec.grid_factors:
+        if name in keep:
+            continue
+        base = spec.base.get(name)
+        if base in spec.factors[name].values:
+            out = [r for r in out if r[name] == base]
+    return out
+
+
+def tolerance(spec: StudySpec, rows: list[dict], factor: str) -> dict[str, Any]:
+    """For grid factor ``factor`` over ``rows`` (one variant, status ok): the contiguous levels
+    around the base value at which every run stays within ``spec.error_limit``, as
+    {"lo", "hi", "below", "above", "worst"}: lo/hi the tolerated range (nan if even the level
+    nearest the base exceeds the limit), below/above the first exceeding levels (nan: none),
+    worst the largest max |e| inside the range."""
+    f = spec.factors[factor]
+    assert isinstance(f, Levels)
+    levels = sorted(f.values)
+    sel = _at_base(spec, rows, factor)
+    worst = {v: max((r["max_error_rad"] for r in sel if r[factor] == v), default=math.nan)
+             for v in levels}  # fmt: skip
+    base = spec.base.get(factor)
+    if base is None or isinstance(base, str):
+        base = levels[0]
+    start = int(np.argmin([abs(v - base) for v in levels]))
+    ok = [not (worst[v] > spec.error_limit) and math.isfinite(worst[v]) for v in levels]
+    nan = math.nan
+    if not ok[start]:
+        return {"lo": nan, "hi": nan, "below": nan, "above": levels[start], "worst": nan}
+    i = j = start
+    while i > 0 and ok[i - 1]:
+        i -= 1
+    while j < len(levels) - 1 and ok[j + 1]:
+        j += 1
+    return {
+        "lo": levels[i],
+        "hi": levels[j],
+        "below": levels[i - 1] if i > 0 else nan,
+        "above": levels[j + 1] if j < len(levels) - 1 else nan,
+        "worst": max(worst[v] for v in levels[i : j + 1]),
+    }
+
+
+def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=None) -> Path:
+    """Write ``out/summary.md``; returns its path."""
+    rows = read_rows(table)
+    ok = [r for r in rows if r["status"] == "ok"]
+    lim = spec.error_limit
+    lines = [f"# Study {spec.name}: {spec.title}", ""]
+    if spec.description:
+        lines += [spec.description.strip(), ""]
+    lines += [
+        f"{len(rows)} of {spec.n_runs} runs in the table, {len(rows) - len(ok)} failed. Robot "
+        f"{spec.robot.name}, FMI {spec.base['fmi_version']} FMU co-simulation through "
+        f"robotfmu.master, horizon {spec.base['t_end']:g} s, seed {spec.seed}, "
+        f"{spec.samples} sample(s) per grid point. Error limit {lim:g} rad.",
+    ]
+    if result is not None:
+        lines += [
+            "",
+            f"This session: {result.new} runs in {result.elapsed_s:.1f} s on {result.workers} "
+            "worker(s).",
+        ]
+    lines += [
+        "",
+        "| variant | runs | failed | median max abs(e) [mrad] | worst max abs(e) [mrad] "
+        f"| P(max abs(e) > {lim:g} rad) | P(saturation) | stable / marginal / unstable |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for v in spec.variants:
+        vr = [r for r in rows if r["variant"] == v.name]
+        vo = [r for r in vr if r["status"] == "ok"]
+        if not vr:
+            continue
+        e = np.asarray([r["max_error_rad"] for r in vo], dtype=float)
+        c = Counter(r["verdict"] for r in vo)
+        p_e = np.mean(e > lim) if len(e) else math.nan
+        p_s = np.mean([r["saturation_time_s"] > 0 for r in vo]) if vo else math.nan
+        lines.append(
+            f"| {v.name} | {len(vr)} | {len(vr) - len(vo)} "
+            f"| {_fmt(1e3 * float(np.median(e))) if len(e) else '-'} "
+            f"| {_fmt(1e3 * float(np.max(e))) if len(e) else '-'} "
+            f"| {_fmt(float(p_e), 2)} | {_fmt(float(p_s), 2)} "
+            f"| {c['stable']} / {c['marginal']} / {c['unstable']} |"
+        )
+    grid = [k for k in spec.grid_factors if spec.value_type(k) in (int, float)]
+    if grid and ok:
+        lines += [
+            "",
+            f"## Tolerated ranges (every run within {lim:g} rad)",
+            "",
+            "Each factor's levels around its base value at which every run stays within the "
+            "limit, the other grid factors at their base values; in brackets the first level "
+            "beyond, where the limit is exceeded.",
+            "",
+            "| variant | "
+            + " | ".join(f"{k} (base {_fmt(spec.base.get(k))})" for k in grid)
+            + " |",
+            "|---|" + "---|" * len(grid),
+        ]
+        for v in spec.variants:
+            vo = [r for r in ok if r["variant"] == v.name]
+            cells = []
+            for k in grid:
+                t = tolerance(spec, vo, k)
+                if math.isnan(t["lo"]):
+                    cells.append(f"none (exceeded at {_fmt(t['above'])})")
+                    continue
+                cell = f"{_fmt(t['lo'])} .. {_fmt(t['hi'])}"
+                beyond = [_fmt(t[s]) for s in ("below", "above") if not math.isnan(t[s])]
+                cells.append(cell + (f" ({', '.join(beyond)})" if beyond else ""))
+            lines.append(f"| {v.name} | " + " | ".join(cells) + " |")
+    pair = stability_pair(spec)
+    if pair and all(isinstance(spec.factors[p], Levels) for p in pair) and ok:
+        fx, fy = pair
+        xs, ys = spec.factors[fx].values, spec.factors[fy].values
+        lines += [
+            "",
+            f"## Worst max abs(e) over the samples [mrad]: {fy} (rows) x {fx} (columns)",
+            "",
+            "Other grid factors at their base values where those are levels; bold: above "
+            f"{lim:g} rad.",
+        ]
+        for v in spec.variants:
+            vo = _at_base(spec, [r for r in ok if r["variant"] == v.name], fx, fy)
+            lines += ["", f"**{v.name}**", "", f"| {fy} \\ {fx} | " + " | ".join(map(_fmt, xs))
+                      + " |", "|---|" + "---|" * len(xs)]  # fmt: skip
+            for y in ys:
+                cells = []
+                for x in xs:
+                    e = [r["max_error_rad"] for r in vo if r[fx] == x and r[fy] == y]
+                    w = max(e) if e else math.nan
+                    cell = _fmt(1e3 * w)
+                    cells.append(f"**{cell}**" if w > lim else cell)
+                lines.append(f"| {_fmt(y)} | " + " | ".join(cells) + " |")
+    failed = [r for r in rows if r["status"] != "ok"]
+    if failed:
+        lines += ["", "## Failed runs (first 20)", ""]
+        lines += [f"- run {r['run']} ({r['variant']}): {r['error']}" for r in failed[:20]]
+    path = Path(out) / "summary.md"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path

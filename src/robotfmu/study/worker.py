@@ -1,0 +1,208 @@
+"""What runs on a Dask worker: the FMUs shipped once, unzipped once, a loaded runner per worker
+thread reused across runs, and the task that turns a batch of run indices into table rows.
+
+- :class:`FmuPair`: the plant and controller FMU files as bytes (built once, in the client);
+- :class:`FmuPlugin`: a ``distributed.WorkerPlugin`` carrying the pair; Dask sends it to every
+  worker once (and to workers that join or restart later), and its ``setup`` unzips it once
+  into the worker's local directory;
+- :class:`FmuRunner`: the unzipped FMUs in one process; :meth:`FmuRunner.simulate` is the one
+  function that co-simulates a scenario through :mod:`robotfmu.master`;
+- :func:`run_batch`: the Dask task; every run's failure (an FMU error, a bad value) becomes
+  that run's row with status "error" and the message, never a failed task.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import shutil
+import tempfile
+import threading
+import time
+import warnings
+import zipfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from distributed import WorkerPlugin, get_worker
+
+from .metrics import run_metrics
+from .runs import run_point
+from .scenario import Scenario, scenario
+from .spec import StudySpec
+
+__all__ = ["FmuPair", "FmuPlugin", "FmuRunner", "execute_run", "run_batch", "one_line"]
+
+#: recorded families: controller.e{j}, controller.V{j}, plant.i{j}
+RECORD = (("e", "controller.e"), ("V", "controller.V"), ("i", "plant.i"))
+
+
+@dataclass(frozen=True, eq=False)
+class FmuPair:
+    """The study's two FMUs as bytes, with the number of joints and a digest of both."""
+
+    plant: bytes
+    controller: bytes
+    n: int
+    fmi_version: str
+
+    @classmethod
+    def from_files(cls, plant: str | Path, controller: str | Path, n: int, fmi_version: str):
+        return cls(Path(plant).read_bytes(), Path(controller).read_bytes(), n, fmi_version)
+
+    @property
+    def digest(self) -> str:
+        h = hashlib.sha256(self.plant)
+        h.update(self.controller)
+        return h.hexdigest()[:16]
+
+    def extract(self, folder: str | Path) -> tuple[Path, Path]:
+        """Unzip both FMUs into ``folder`` (plant/, controller/); returns the two folders."""
+        out = []
+        for kind, data in (("plant", self.plant), ("controller", self.controller)):
+            target = Path(folder) / kind
+            with zipfile.ZipFile(io.BytesIO(data)) as zf:
+                zf.extractall(target)
+            out.append(target)
+        return out[0], out[1]
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception's message on one line (the FMU's log lines joined by ' | ')."""
+    text = str(exc) or type(exc).__name__
+    return " | ".join(line.strip() for line in text.splitlines() if line.strip())
+
+
+class FmuRunner:
+    """The unzipped FMU pair in one process (one thread), co-simulating scenarios."""
+
+    def __init__(self, plant_dir: str | Path, controller_dir: str | Path, n: int) -> None:
+        self.plant_dir, self.controller_dir, self.n = str(plant_dir), str(controller_dir), n
+        self.connections = []
+        for j in range(1, n + 1):
+            self.connections += [
+                (f"plant.q_enc{j}", f"controller.q{j}"),
+                (f"plant.qd{j}", f"controller.qd{j}"),
+                (f"controller.V{j}", f"plant.V{j}"),
+            ]
+        self.record = [f"{prefix}{j}" for _, prefix in RECORD for j in range(1, n + 1)]
+
+    def simulate(self, scen: Scenario) -> dict[str, np.ndarray]:
+        """Co-simulate ``scen`` through :mod:`robotfmu.master`: the arrays "t", "e", "V", "i"
+        (ticks x joints). Raises the master's CoSimulationError if an FMU fails."""
+        from robotfmu.master import CoSimulation, CoSimulationWarning
+
+        sim = CoSimulation(step_size=scen.ts, stop_time=scen.t_end)
+        sim.add_fmu("plant", self.plant_dir, start_values=scen.start_values["plant"])
+        sim.add_fmu("controller", self.controller_dir, start_values=scen.start_values["controller"])
+        sim.connect_all(self.connections)
+        with warnings.catch_warnings():
+            # the controller's external-reference inputs stay unconnected on purpose
+            warnings.simplefilter("ignore", CoSimulationWarning)
+            res = sim.run(record=self.record)
+        if res.terminated_by is not None:
+            raise RuntimeError(
+                f"the run was stopped early at t = {res.time[-1]:g} s by {res.terminated_by}"
+            )
+        out = {"t": np.asarray(res.time, dtype=float)}
+        for key, prefix in RECORD:
+            out[key] = np.column_stack(
+                [np.asarray(res[f"{prefix}{j}"], dtype=float) for j in range(1, self.n + 1)]
+            )
+        return out
+
+    def close(self) -> None:
+        """Free what the runner holds (nothing kept between runs yet)."""
+
+
+def execute_run(runner: FmuRunner, spec: StudySpec, index: int) -> dict[str, Any]:
+    """Run ``index`` of ``spec`` on ``runner``: its table row (factor values, metrics, status
+    "ok", or status "error" with the message and NaN metrics)."""
+    t0 = time.perf_counter()
+    point = run_point(spec, index)
+    row: dict[str, Any] = {
+        "run": index,
+        "variant": point.variant,
+        "sample": point.sample,
+        "seed": spec.seed,
+        **point.varied(spec),
+    }
+    try:
+        scen = scenario(spec.robot, point.values)
+        arrays = runner.simulate(scen)
+        row.update(
+            run_metrics(
+                arrays,
+                ts=scen.ts,
+                voltage_limit=scen.voltage_limit,
+                amplifier_limit=scen.plant.voltage_limit,
+                resistance=scen.plant.resistance,
+            )
+        )
+        row["status"], row["error"] = "ok", ""
+    except Exception as exc:  # an FMU error or a value the models refuse: the run's row says so
+        row["status"], row["error"] = "error", one_line(exc)
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def plugin_name(digest: str) -> str:
+    return f"robotfmu-study-fmus-{digest}"
+
+
+class FmuPlugin(WorkerPlugin):
+    """A Dask worker plugin with the FMU pair: ``setup`` unzips it once per worker; the tasks
+    get a runner per worker thread from :meth:`runner` (loaded once, reused across runs)."""
+
+    def __init__(self, fmus: FmuPair) -> None:
+        self.fmus = fmus
+        self.name = plugin_name(fmus.digest)
+        self._folder: Path | None = None
+        self._local: threading.local | None = None
+        self._runners: list[FmuRunner] = []
+        self._lock = threading.Lock()
+
+    def __getstate__(self) -> dict[str, Any]:  # only the bytes travel
+        return {"fmus": self.fmus, "name": self.name}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["fmus"])
+
+    def setup(self, worker=None) -> None:
+        root = getattr(worker, "local_directory", None) or tempfile.gettempdir()
+        self._folder = Path(tempfile.mkdtemp(prefix=f"{self.name}-", dir=root))
+        self._dirs = self.fmus.extract(self._folder)
+        self._local = threading.local()
+
+    def runner(self) -> FmuRunner:
+        """This thread's runner (created on first use)."""
+        if self._local is None:
+            self.setup()
+        r = getattr(self._local, "runner", None)
+        if r is None:
+            r = FmuRunner(self._dirs[0], self._dirs[1], self.fmus.n)
+            self._local.runner = r
+            with self._lock:
+                self._runners.append(r)
+        return r
+
+    def teardown(self, worker=None) -> None:
+        with self._lock:
+            for r in self._runners:
+                r.close()
+            self._runners.clear()
+        if self._folder is not None:
+            shutil.rmtree(self._folder, ignore_errors=True)
+
+
+def run_batch(spec: StudySpec, indices: Sequence[int], name: str) -> list[dict[str, Any]]:
+    """The Dask task: the rows of runs ``indices`` of ``spec``, on this worker's runner from the
+    plugin ``name`` (:class:`FmuPlugin`)."""
+    plugin = get_worker().plugins.get(name)
+    if plugin is None:
+        raise RuntimeError(f"this worker has no plugin {name!r}: the FMUs were not shipped to it")
+    runner = plugin.runner()
+    return [execute_run(runner, spec, int(i)) for i in indices]
