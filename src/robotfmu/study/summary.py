@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .factors import Levels
+from .factors import Levels, is_raw
 from .figures import stability_pair
 from .spec import StudySpec
 from .table import read_rows
@@ -26,6 +26,8 @@ __all__ = ["tolerance", "write_summary"]
 
 
 def _fmt(x: float, digits: int = 3) -> str:
+    if x is None:
+        return "-"
     if isinstance(x, str):
         return x
     if not math.isfinite(x):
@@ -122,7 +124,9 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
             f"| {_fmt(float(p_e), 2)} | {_fmt(float(p_s), 2)} "
             f"| {c['stable']} / {c['marginal']} / {c['unstable']} |"
         )
-    grid = [k for k in spec.grid_factors if spec.value_type(k) in (int, float)]
+    grid = [  # an FMU parameter's base is the FMU's own start value: no range around it
+        k for k in spec.grid_factors if not is_raw(k) and spec.value_type(k) in (int, float)
+    ]
     if grid and ok:
         lines += [
             "",

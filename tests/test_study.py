@@ -1,0 +1,269 @@
+"""robotfmu.study on Dask: one LocalCluster of 2 worker processes for the module.
+
+- a 12-run study equals the same 12 runs done one by one through ``robotfmu.master.cosimulate``,
+  row for row, and the table is the same for other task sizes (completion orders);
+- a run the FMU refuses is a row with status "error" and the FMU's message;
+- a worker killed mid-study still gives every row exactly once, with the same numbers;
+- a rerun into the same folder runs only the missing runs (after a cut-off last line);
+- a bad FMU parameter name is refused before any run;
+- the energy drawn closes the energy balance of the arm (physics, not the same formula).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+from robotfmu.study import StudyError, study_from_dict  # noqa: E402
+from robotfmu.study.runs import run_point  # noqa: E402
+from robotfmu.study.scenario import scenario  # noqa: E402
+from robotfmu.study.table import read_rows  # noqa: E402
+
+SPEC = {
+    "name": "twelve",
+    "seed": 7,
+    "samples": 3,
+    "base": {"t_end": 1.0, "duration": 0.8, "goal": 0.4},  # the paper's speeds
+    "factors": {
+        "payload_mass": [0.0, 1.5],
+        "nominal_km_scale": {
+            "distribution": "normal",
+            "mean": 1.0,
+            "std": 0.05,
+            "low": 0.9,
+            "high": 1.1,
+        },  # fmt: skip
+    },
+    "variants": [{"name": "backward"}, {"name": "tustin", "method": "tustin", "delay": 1}],
+}
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory, built_fmus) -> Path:
+    """The session's FMI 3 pair in one folder (what robotfmu.study builds into --fmu-dir)."""
+    d = tmp_path_factory.mktemp("study_fmus")
+    for kind in ("plant", "controller"):
+        src = Path(built_fmus.kind("puma560", kind)[3])
+        shutil.copy(src, d / src.name)
+    return d
+
+
+@pytest.fixture(scope="module")
+def client():
+    from distributed import Client, LocalCluster
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cluster = LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+    c = Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return study_from_dict(SPEC)
+
+
+@pytest.fixture(scope="module")
+def study(spec, client, fmu_dir, tmp_path_factory):
+    """The 12-run study, run once for the module: (output folder, rows)."""
+    from robotfmu.study.runner import run_study
+
+    out = tmp_path_factory.mktemp("study12")
+    res = run_study(spec, out, client=client, fmu_dir=fmu_dir, progress=lambda *a, **k: None)
+    assert res.done == 12 and res.new == 12 and res.failed == 0
+    return out, read_rows(res.table)
+
+
+def _numbers(rows):
+    """The rows without the wall time (the only column that depends on the machine)."""
+    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+
+def test_study_equals_runs_one_by_one_through_the_master(spec, study, fmu_dir):
+    from robotfmu.master import cosimulate
+    from robotfmu.study.metrics import run_metrics
+
+    out, rows = study
+    assert [r["run"] for r in rows] == list(range(12))
+    assert {r["variant"] for r in rows} == {"backward", "tustin"}
+    assert (out / "spec.toml").is_file() and (out / "summary.md").is_file()
+    assert (out / "stability_map.png").is_file() and (out / "metrics_vs_payload_mass.png").is_file()
+    n = spec.robot.n
+    conn = []
+    for j in range(1, n + 1):
+        conn += [
+            (f"plant.q_enc{j}", f"controller.q{j}"),
+            (f"plant.qd{j}", f"controller.qd{j}"),
+            (f"controller.V{j}", f"plant.V{j}"),
+        ]
+    fams = {"e": "controller.e", "V": "controller.V", "i": "plant.i"}
+    record = [f"{p}{j}" for p in fams.values() for j in range(1, n + 1)]
+    paths = {k: str(next(fmu_dir.glob(f"*_{k}_fmi3.fmu"))) for k in ("plant", "controller")}
+    for row in rows:
+        point = run_point(spec, row["run"])
+        assert row["payload_mass"] == point.values["payload_mass"]
+        assert row["nominal_km_scale"] == point.values["nominal_km_scale"]
+        scen = scenario(spec.robot, point.values)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = cosimulate(
+                paths, conn, scen.ts, scen.t_end, start_values=scen.start_values, record=record
+            )
+        arrays = {"t": res.time}
+        for key, prefix in fams.items():
+            arrays[key] = np.column_stack([res[f"{prefix}{j}"] for j in range(1, n + 1)])
+        ref = run_metrics(
+            arrays,
+            ts=scen.ts,
+            voltage_limit=scen.voltage_limit,
+            amplifier_limit=scen.plant.voltage_limit,
+            resistance=scen.plant.resistance,
+        )
+        assert row["status"] == "ok" and row["error"] == ""
+        for key, value in ref.items():
+            assert row[key] == value, f"run {row['run']} {key}: {row[key]!r} != {value!r}"
+    # the factors matter: the payload raises the error, Tustin + delay grows its z = -1 mode
+    e = {(r["variant"], r["payload_mass"]): r["max_error_rad"] for r in rows}
+    assert e[("backward", 1.5)] > 3 * e[("backward", 0.0)]
+    assert {r["verdict"] for r in rows if r["variant"] == "backward"} == {"stable"}
+    assert all(r["growth_per_tick"] < 1.0 for r in rows if r["variant"] == "backward")
+
+
+def test_same_table_for_other_task_sizes(spec, study, client, fmu_dir, tmp_path):
+    from robotfmu.study.runner import run_study
+
+    res = run_study(spec, tmp_path, client=client, fmu_dir=fmu_dir, batch_size=1, figures=False,
+                    progress=lambda *a, **k: None)  # fmt: skip
+    assert _numbers(read_rows(res.table)) == _numbers(study[1])
+
+
+def test_a_killed_worker_still_gives_every_row_once(spec, study, client, fmu_dir, tmp_path):
+    from robotfmu.study.runner import run_study
+
+    pids = client.run(os.getpid)
+    killed = []
+
+    def kill_a_busy_worker(rows):
+        if killed:
+            return
+        busy = [w for w, keys in client.processing().items() if keys and w in pids]
+        if busy:
+            os.kill(pids[busy[0]], signal.SIGKILL)
+            killed.append(busy[0])
+
+    res = run_study(spec, tmp_path, client=client, fmu_dir=fmu_dir, batch_size=1, figures=False,
+                    progress=lambda *a, **k: None, on_batch=kill_a_busy_worker)  # fmt: skip
+    assert killed, "no worker was busy to kill"
+    rows = read_rows(res.table)
+    assert [r["run"] for r in rows] == list(range(12))  # every row, once, in order
+    assert _numbers(rows) == _numbers(study[1])
+    text = res.table.read_text().splitlines()
+    assert len(text) == 13 and len(set(text[1:])) == 12
+    client.wait_for_workers(2, timeout=60)  # the nanny restarted it
+
+
+def test_rerun_resumes(spec, study, client, fmu_dir, tmp_path):
+    from robotfmu.study.runner import run_study
+
+    quiet = {"client": client, "fmu_dir": fmu_dir, "figures": False,
+             "progress": lambda *a, **k: None}  # fmt: skip
+    first = run_study(spec, tmp_path, limit=5, **quiet)
+    assert first.done == 5 and len(read_rows(first.table)) == 5
+    with first.table.open("a") as fh:  # a write cut short by a killed client
+        fh.write("5,backward,0.0,0.98")
+    seen = []
+    again = run_study(spec, tmp_path, on_batch=lambda rows: seen.extend(r["run"] for r in rows),
+                      **quiet)  # fmt: skip
+    assert sorted(seen) == list(range(5, 12)) and again.new == 7
+    assert _numbers(read_rows(again.table)) == _numbers(study[1])
+    nothing = run_study(spec, tmp_path, **quiet)
+    assert nothing.new == 0 and nothing.done == 12
+    other = study_from_dict({**SPEC, "seed": 8})
+    with pytest.raises(StudyError, match="holds the runs of another study.*seed"):
+        run_study(other, tmp_path, **quiet)
+
+
+def test_a_failing_run_is_a_row_with_the_fmu_message(client, fmu_dir, tmp_path):
+    from robotfmu.study.runner import run_study
+
+    spec = study_from_dict({"name": "err", "base": {"t_end": 0.2},
+                            "factors": {"plant.rtol": [1e-10, 1e-15, 1e-9]}})  # fmt: skip
+    res = run_study(spec, tmp_path, client=client, fmu_dir=fmu_dir, progress=lambda *a, **k: None)
+    rows = read_rows(res.table)
+    assert [r["status"] for r in rows] == ["ok", "error", "ok"] and res.failed == 1
+    bad = rows[1]
+    assert bad["plant.rtol"] == 1e-15
+    assert "rtol = 1.0000000000000001e-15 is below its minimum 1e-14" in bad["error"]
+    assert "fmi3SetFloat64" in bad["error"] and np.isnan(bad["max_error_rad"])
+    assert "run 1 (base): FMU instance 'plant'" in (tmp_path / "summary.md").read_text()
+
+
+def test_unknown_fmu_parameter_is_refused_before_any_run(client, fmu_dir, tmp_path):
+    from robotfmu.study.runner import run_study
+
+    spec = study_from_dict({"name": "typo", "base": {"t_end": 0.2},
+                            "factors": {"controller.Kpp": [1.0, 2.0]}})  # fmt: skip
+    with pytest.raises(StudyError, match=r"controller FMU .* has no variable 'Kpp'.*'Kp'"):
+        run_study(spec, tmp_path, client=client, fmu_dir=fmu_dir)
+    assert not (tmp_path / "runs.csv").exists()
+    spec = study_from_dict({"name": "typo", "base": {"t_end": 0.2, "plant.enc_counts": 1.5}})
+    with pytest.raises(StudyError, match=r"plant.enc_counts = 1.5: it is an integer"):
+        run_study(spec, tmp_path, client=client, fmu_dir=fmu_dir)
+
+
+def test_energy_drawn_closes_the_energy_balance(fmu_dir):
+    """E = int sum V i dt (the study's column) against the arm's energy balance from the same
+    run's other signals: Joule losses int i^2 R, viscous losses int G^2 Bm qd^2, and the change of
+    potential and kinetic energy (robotfmu.dynamics). Km = Kb (SI) on the PUMA 560, so the
+    back-EMF's electrical power is the motors' mechanical power."""
+    from robotfmu import dynamics
+    from robotfmu.master import cosimulate
+    from robotfmu.study.metrics import run_metrics
+
+    spec = study_from_dict({"name": "energy", "base": {"t_end": 2.5, "ts": 0.0025}})
+    robot = spec.robot
+    assert np.array_equal(robot.torque_constant, robot.back_emf_constant)
+    scen = scenario(robot, dict(spec.base))
+    n = robot.n
+    conn = [(f"plant.q_enc{j}", f"controller.q{j}") for j in range(1, n + 1)]
+    conn += [(f"plant.qd{j}", f"controller.qd{j}") for j in range(1, n + 1)]
+    conn += [(f"controller.V{j}", f"plant.V{j}") for j in range(1, n + 1)]
+    fams = {"e": "controller.e", "V": "controller.V", "i": "plant.i", "q": "plant.q",
+            "qd": "plant.qd"}  # fmt: skip
+    record = [f"{p}{j}" for p in fams.values() for j in range(1, n + 1)]
+    paths = {k: str(next(fmu_dir.glob(f"*_{k}_fmi3.fmu"))) for k in ("plant", "controller")}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = cosimulate(paths, conn, scen.ts, scen.t_end, start_values=scen.start_values,
+                         record=record)  # fmt: skip
+    a = {k: np.column_stack([res[f"{p}{j}"] for j in range(1, n + 1)]) for k, p in fams.items()}
+    a["t"] = res.time
+    row = run_metrics(a, ts=scen.ts, voltage_limit=scen.voltage_limit,
+                      amplifier_limit=robot.voltage_limit, resistance=robot.resistance)  # fmt: skip
+    h, R, V = scen.ts, robot.resistance, a["V"]
+    i_end = a["i"][1:] - (V[1:] - V[:-1]) / R
+    joule = float(np.sum(0.5 * (a["i"][:-1] ** 2 + i_end**2) * R) * h)
+    b = robot.gear_ratio**2 * robot.viscous_friction
+    visc = float(np.sum(0.5 * (a["qd"][:-1] ** 2 + a["qd"][1:] ** 2) * b) * h)
+    mech = float(
+        dynamics.potential_energy(robot, a["q"][-1])
+        - dynamics.potential_energy(robot, a["q"][0])
+        + dynamics.kinetic_energy(robot, a["q"][-1], a["qd"][-1])
+        - dynamics.kinetic_energy(robot, a["q"][0], a["qd"][0])
+    )
+    balance = joule + visc + mech
+    assert mech > 10.0  # the arm is lifted: a real term, not a rounding
+    assert row["energy_J"] == pytest.approx(balance, rel=5e-4), (row["energy_J"], balance)
