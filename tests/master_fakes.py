@@ -98,10 +98,12 @@ def write_fakes(folder: Path, interval: float = 0.02, shift: float = 0.0) -> dic
 
 
 class FakeBase:
-    """Common bookkeeping: every instance ever created, its calls, freed flag."""
+    """Common bookkeeping: every instance ever created, its calls, freed flag. ``reset`` brings
+    an instance back to its instantiated state, or fails for the names in ``reset_fails``."""
 
     created: list[FakeBase] = []
     calls: list[tuple[str, str]] = []  # (instance, function) in call order, all instances
+    reset_fails: set[str] = set()
 
     def __init__(
         self,
@@ -136,6 +138,17 @@ class FakeBase:
         self._c("freeInstance")
         self.freed = True
 
+    def reset(self):
+        self._c("reset")
+        if self.name in FakeBase.reset_fails:
+            raise FMICallException(function="fmi3Reset", status=3)
+        self.mode = "instantiated"
+        self.terminated = False
+        self._restart()
+
+    def _restart(self):
+        raise NotImplementedError
+
     def freeLibrary(self):
         self.freed = True
 
@@ -156,6 +169,9 @@ class FakeIntegrator3(FakeBase):
     ):
         self._c("instantiate")
         self.log_cb = logMessage
+        self._restart()
+
+    def _restart(self):
         self.values = {1: 0.0, 2: 0.0, 4: 0.0, 5: 1e300, 6: 0.0, 7: -1e300}
 
     def setupExperiment(self, tolerance=None, startTime=0.0, stopTime=None):
@@ -203,6 +219,9 @@ class FakeIntegrator2(FakeIntegrator3):
 
     def instantiate(self, visible=False, callbacks=None, loggingOn=False):
         self._c("instantiate")
+        self._restart()
+
+    def _restart(self):
         self.values = {1: 0.0, 2: 0.0, 4: 0.0, 5: 1e300, 6: 0.0}
 
     def setReal(self, vr, values):
@@ -233,6 +252,9 @@ class FakeSampler3(FakeBase):
         if not eventModeUsed:
             raise Exception("sampler needs eventModeUsed")
         self.log_cb = logMessage
+        self._restart()
+
+    def _restart(self):
         self.values = {1: 0.0, 2: 0.0, 3: 1.0, 4: 0}
         self.active = False
         self.interval = None
@@ -305,6 +327,19 @@ class FakeSampler3(FakeBase):
         if self.mode != "step":
             self._error("fmi3DoStep", f"doStep in mode {self.mode}")
         return False, False, False, t + h
+
+
+def install_fakes(monkeypatch, folder: Path, **xml) -> dict[str, Path]:
+    """Replace fmpy's FMU2Slave / FMU3Slave in the master's FMI call layer by the fakes, clear
+    the bookkeeping and write the fakes' XML into ``folder`` (see :func:`write_fakes`)."""
+    from robotfmu.master import fmi_calls
+
+    monkeypatch.setattr(fmi_calls, "FMU2Slave", fake_factory)
+    monkeypatch.setattr(fmi_calls, "FMU3Slave", fake_factory)
+    FakeBase.created.clear()
+    FakeBase.calls.clear()
+    FakeBase.reset_fails.clear()
+    return write_fakes(folder, **xml)
 
 
 def fake_factory(**kwargs):

@@ -12,7 +12,7 @@ import warnings
 
 import numpy as np
 import pytest
-from master_fakes import FakeBase, fake_factory, write_fakes
+from master_fakes import FakeBase, fake_factory, install_fakes, write_fakes
 
 from robotfmu.master import (
     AlgebraicLoopError,
@@ -25,7 +25,7 @@ from robotfmu.master import (
     build_schedule,
     cosimulate,
 )
-from robotfmu.master import cosim as cosim_module
+from robotfmu.master import fmi_calls as fmi_calls_module
 from robotfmu.master.graph import (
     tick_due,
     ticks_per_interval,
@@ -191,11 +191,7 @@ def test_result_csv_structured(tmp_path):
 
 @pytest.fixture
 def fakes(tmp_path, monkeypatch):
-    monkeypatch.setattr(cosim_module, "FMU2Slave", fake_factory)
-    monkeypatch.setattr(cosim_module, "FMU3Slave", fake_factory)
-    FakeBase.created.clear()
-    FakeBase.calls.clear()
-    return write_fakes(tmp_path, interval=0.02)
+    return install_fakes(monkeypatch, tmp_path, interval=0.02)
 
 
 def _loop(fakes, h=0.01, stop=0.1, gain=2.0, x0=1.0, plant="integrator", w=None, **kw):
@@ -265,7 +261,7 @@ def test_clock_interval_override_and_errors(fakes):
 
 def test_clock_shift(tmp_path, monkeypatch):
     """shiftDecimal = T_s: ticks at k = 1, 3, 5, ...; v holds its start (0) until then."""
-    monkeypatch.setattr(cosim_module, "FMU3Slave", fake_factory)
+    monkeypatch.setattr(fmi_calls_module, "FMU3Slave", fake_factory)
     paths = write_fakes(tmp_path, interval=0.02, shift=0.01)
     res = _loop(paths, w=0.0).run(strict=True)
     assert res.clock_ticks == {"ctrl.tick": 5}

@@ -1,8 +1,10 @@
 """Co-simulation master: FMI 2.0 / 3.0 Co-Simulation FMUs, ZOH exchange, clocked FMI 3 FMUs.
 
-``CoSimulation`` (add_fmu / connect / connect_by_name / run) and the one-call ``cosimulate``;
-results as :class:`Result`. See :mod:`robotfmu.master.cosim` for the step algorithm and
-:mod:`robotfmu.master.graph` for the evaluation order and algebraic-loop detection.
+``CoSimulation`` (add_fmu / connect / connect_by_name / run / session) and the one-call
+``cosimulate``; results as :class:`Result`. See :mod:`robotfmu.master.cosim` for the step
+algorithm, :mod:`robotfmu.master.graph` for the evaluation order and algebraic-loop detection,
+:mod:`robotfmu.master.schedule` for the exchange schemes and :mod:`robotfmu.master.session` for
+many runs on the same loaded FMUs.
 """
 
 from .cosim import CoSimulation, CoSimulationWarning, cosimulate
@@ -15,6 +17,7 @@ from .graph import (
     build_schedule,
 )
 from .result import LogRecord, Result
+from .session import Session
 
 __all__ = [
     "Action",
@@ -26,6 +29,7 @@ __all__ = [
     "FMUInterface",
     "LogRecord",
     "Result",
+    "Session",
     "build_schedule",
     "cosimulate",
 ]

@@ -12,50 +12,41 @@ connection graph and the FMUs' declared output dependencies (see :mod:`.graph`):
 3. pass outputs on to the connected inputs,
 4. record, then ``doStep`` every FMU over [t_k, t_k + T_s] (not after the last tick).
 
-A run over [start_time, stop_time] makes N = (stop_time - start_time) / T_s + 1 exchanges.
-Nothing here knows about robots: FMUs, variables and connections are given by name.
+That is the "same-step" exchange; ``exchange="jacobi"`` reads every output at t_k before any
+input is written, as ecos and fmpy.ssp do (:mod:`.schedule`). A run over [start_time, stop_time]
+makes N = (stop_time - start_time) / T_s + 1 exchanges. Nothing here knows about robots: FMUs,
+variables and connections are given by name.
+
+The parts: :mod:`.modeldesc` (reading model descriptions, checking start values),
+:mod:`.graph` (evaluation order), :mod:`.schedule` (the precomputed plan of a run),
+:mod:`.fmi_calls` (loading, initializing, freeing, errors), :mod:`.session` (many runs on the
+loaded FMUs), and the two stepping engines :mod:`.engine_python` and :mod:`.engine_native`
+(a C loop over the FMUs' own entry points; ``engine="auto"`` picks it when the run allows).
 """
 
 from __future__ import annotations
 
-import functools
 import os
-import shutil
-import tempfile
-import time
 import warnings
-import zipfile
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from ctypes import byref
-from dataclasses import dataclass, field
 from typing import Any
-from xml.etree import ElementTree
 
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
-from fmpy.fmi3 import FMU3Slave
 
 from .graph import (
     Action,
     AlgebraicLoopError,
     ConfigurationError,
     CoSimulationError,
-    FMUInterface,
+    CoSimulationWarning,
     build_schedule,
-    tick_due,
     ticks_per_interval,
     unconnected_inputs,
     unknown_name_message,
 )
+from .modeldesc import FMUSpec, VarInfo, check_start_values, describe, finite_float
 from .result import LogRecord, Result
+from .session import CallLoggerArg, RunSetup, Session, check_engine_args
 
 __all__ = [
     "CoSimulation",
@@ -63,271 +54,11 @@ __all__ = [
     "ConfigurationError",
     "AlgebraicLoopError",
     "CoSimulationWarning",
+    "Session",
     "cosimulate",
 ]
 
-_STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
-_FATAL = 4
-
 ConnectionsLike = Iterable[tuple[str, str]] | Mapping[str, str | Sequence[str]]
-
-
-class CoSimulationWarning(UserWarning):
-    """Non-fatal setup problems (e.g. unconnected inputs when not ``strict``)."""
-
-
-# --------------------------------------------------------------------------------------------
-# static description of one FMU instance
-# --------------------------------------------------------------------------------------------
-
-_FMI2_ACCESS = {
-    "Real": ("getReal", "setReal", float),
-    "Integer": ("getInteger", "setInteger", int),
-    "Enumeration": ("getInteger", "setInteger", int),
-    "Boolean": ("getBoolean", "setBoolean", bool),
-    "String": ("getString", "setString", str),
-}
-
-
-def _fmi3_access(vtype: str) -> tuple[str, str, type]:
-    if vtype == "Enumeration":
-        return "getInt64", "setInt64", int
-    conv: type = float if vtype.startswith("Float") else bool if vtype == "Boolean" else int
-    if vtype == "String":
-        conv = str
-    return "get" + vtype, "set" + vtype, conv
-
-
-_DTYPES = {float: np.float64, int: np.int64, bool: np.bool_}
-
-
-@dataclass
-class _Var:
-    name: str
-    vr: int
-    type: str
-    causality: str
-    variability: str | None
-    clock: str | None  # name of the input clock it belongs to
-    getter: str
-    setter: str
-    conv: type
-    scalar: bool
-
-
-@dataclass
-class _Clock:
-    name: str
-    vr: int
-    interval_variability: str | None
-    interval: float | None  # from the XML (intervalDecimal) or the user
-    shift: float
-    user_interval: bool = False
-
-
-@dataclass
-class _FMUSpec:
-    name: str
-    path: str
-    md: Any
-    version: int  # 2 or 3
-    start_values: dict[str, Any]
-    variables: dict[str, _Var]
-    clocks: dict[str, _Clock]
-    interface: FMUInterface
-    debug_logging: bool = False
-    validate: bool = False
-    query_clock_intervals: bool = True
-
-
-def _xml_clock_attributes(path: str) -> dict[str, dict[str, str]]:
-    """Attributes of every <Clock> element of an FMI 3 modelDescription.xml.
-
-    fmpy's read_model_description does not fill ``intervalDecimal``/``shiftDecimal``.
-    """
-    if os.path.isdir(path):
-        with open(os.path.join(path, "modelDescription.xml"), "rb") as f:
-            xml = f.read()
-    else:
-        with zipfile.ZipFile(path) as z:
-            xml = z.read("modelDescription.xml")
-    root = ElementTree.fromstring(xml)
-    return {e.get("name", ""): dict(e.attrib) for e in root.iter("Clock")}
-
-
-def _describe(
-    name: str, path: str, start_values: Mapping[str, Any], clock_intervals: Mapping[str, float]
-) -> _FMUSpec:
-    if not (os.path.isfile(path) or os.path.isdir(path)):
-        raise ConfigurationError(f"FMU {name!r}: no such file or directory: {path}")
-    try:
-        md = read_model_description(path, validate=False)
-    except Exception as e:
-        raise ConfigurationError(
-            f"FMU {name!r}: cannot read the model description of {path}: {e}"
-        ) from e
-    if md.coSimulation is None:
-        raise ConfigurationError(f"FMU {name!r} ({path}) has no Co-Simulation interface")
-    if md.fmiVersion == "2.0":
-        version = 2
-    elif md.fmiVersion.startswith("3."):
-        version = 3
-    else:
-        raise ConfigurationError(
-            f"FMU {name!r}: FMI version {md.fmiVersion} is not supported (2.0 and 3.0 are)"
-        )
-    clock_xml = _xml_clock_attributes(path) if version == 3 else {}
-    by_vr = {v.valueReference: v for v in md.modelVariables}
-    clocks: dict[str, _Clock] = {}
-    for v in md.modelVariables:
-        if v.type == "Clock" and v.causality == "input":
-            a = clock_xml.get(v.name, {})
-            iv = a.get("intervalDecimal")
-            clocks[v.name] = _Clock(
-                name=v.name,
-                vr=v.valueReference,
-                interval_variability=a.get("intervalVariability", v.intervalVariability),
-                interval=float(iv) if iv is not None else None,
-                shift=float(a.get("shiftDecimal", 0.0)),
-            )
-    variables: dict[str, _Var] = {}
-    for v in md.modelVariables:
-        if v.type == "Clock":
-            continue
-        clock = None
-        for c in v.clocks or []:
-            c = by_vr.get(c, c) if isinstance(c, int) else c
-            if getattr(c, "name", None) in clocks:
-                clock = c.name
-                break
-        if version == 2:
-            getter, setter, conv = _FMI2_ACCESS.get(v.type, ("getReal", "setReal", float))
-        else:
-            getter, setter, conv = _fmi3_access(v.type)
-        variables[v.name] = _Var(
-            name=v.name,
-            vr=v.valueReference,
-            type=v.type,
-            causality=v.causality,
-            variability=v.variability,
-            clock=clock,
-            getter=getter,
-            setter=setter,
-            conv=conv,
-            scalar=not v.shape,
-        )
-    itf = FMUInterface(name=name, clocks=list(clocks))
-    for var in variables.values():
-        if not var.scalar or var.conv is str:
-            continue
-        if var.causality == "input":
-            itf.inputs.append(var.name)
-        elif var.causality == "output":
-            itf.outputs.append(var.name)
-        if var.clock is not None:
-            itf.clock_of[var.name] = var.clock
-    for u in md.outputs:
-        if u.variable.name in variables:
-            deps = u.dependencies
-            itf.dependencies[u.variable.name] = (
-                None
-                if deps is None
-                else [d.name for d in deps if d.causality == "input" and d.type != "Clock"]
-            )
-            itf.clock_dependencies[u.variable.name] = [
-                d.name for d in deps or [] if d.type == "Clock" and d.name in clocks
-            ]
-    for out in itf.outputs:  # not listed in ModelStructure: conservatively depends on all
-        itf.dependencies.setdefault(out, None)
-
-    for key, value in start_values.items():
-        if key not in variables:
-            raise ConfigurationError(
-                unknown_name_message("variable", key, variables, where=f"FMU {name!r} ({path})")
-                + " (start_values)"
-            )
-        _check_start_value(variables[key], value, f"FMU {name!r}")
-    for cname, interval in clock_intervals.items():
-        if cname not in clocks:
-            raise ConfigurationError(
-                unknown_name_message("input clock", cname, clocks, where=f"FMU {name!r}")
-            )
-        c = clocks[cname]
-        interval = _finite_float(interval, f"FMU {name!r}: clock_intervals[{cname!r}]")
-        if c.interval_variability == "constant" and c.interval is not None:
-            if abs(float(interval) - c.interval) > 1e-12 * c.interval:
-                raise ConfigurationError(
-                    f"FMU {name!r}: clock {cname!r} has intervalVariability='constant' with "
-                    f"intervalDecimal={c.interval}; it cannot be run at {interval} s "
-                    f"(rebuild the FMU or use a clock with intervalVariability='fixed')"
-                )
-        c.interval = float(interval)
-        c.user_interval = True
-    return _FMUSpec(
-        name=name,
-        path=str(path),
-        md=md,
-        version=version,
-        start_values=dict(start_values),
-        variables=variables,
-        clocks=clocks,
-        interface=itf,
-    )
-
-
-def _finite_float(value: Any, what: str) -> float:
-    """``float(value)`` for a finite real number, else :class:`ConfigurationError` naming it."""
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ConfigurationError(f"{what} = {value!r}: must be a number")
-    x = float(value)
-    if not np.isfinite(x):
-        raise ConfigurationError(f"{what} = {value!r}: must be a finite number")
-    return x
-
-
-_INT_RANGES = {
-    "Integer": (-(2**31), 2**31 - 1),
-    "Enumeration": (-(2**31), 2**31 - 1),
-    "Int8": (-(2**7), 2**7 - 1),
-    "UInt8": (0, 2**8 - 1),
-    "Int16": (-(2**15), 2**15 - 1),
-    "UInt16": (0, 2**16 - 1),
-    "Int32": (-(2**31), 2**31 - 1),
-    "UInt32": (0, 2**32 - 1),
-    "Int64": (-(2**63), 2**63 - 1),
-    "UInt64": (0, 2**64 - 1),
-}
-
-
-def _check_start_value(var: _Var, value: Any, where: str) -> None:
-    """A start value that the FMU type takes without silent conversion, else
-    :class:`ConfigurationError` naming the variable, its type and the value (fmpy would turn
-    1.7 into the Integer 1, 0.5 into the Boolean true, and wrap 2**40 into an Int32)."""
-    if not var.scalar or var.conv is str:
-        return
-    v = value[0] if isinstance(value, tuple) and len(value) == 2 else value  # (value, unit)
-    what = f"{where}: start value {var.name} ({var.type}) = {v!r}"
-    if var.conv is bool:
-        if isinstance(v, str) and v.lower() in ("true", "false"):
-            return
-        if isinstance(v, bool | np.bool_) or (
-            isinstance(v, int | float | np.integer | np.floating) and v in (0, 1)
-        ):
-            return
-        raise ConfigurationError(f"{what}: expected True or False")
-    if var.conv is int:
-        if var.type not in _INT_RANGES:  # e.g. Binary: left to fmpy
-            return
-        if isinstance(v, float | np.floating) and np.isfinite(v) and float(v).is_integer():
-            v = int(v)
-        if isinstance(v, bool | np.bool_) or not isinstance(v, int | np.integer):
-            raise ConfigurationError(f"{what}: expected an integer")
-        lo, hi = _INT_RANGES[var.type]
-        if not lo <= int(v) <= hi:
-            raise ConfigurationError(f"{what}: out of the {var.type} range [{lo}, {hi}]")
-        return
-    if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.integer | np.floating):
-        raise ConfigurationError(f"{what}: expected a number")
 
 
 def _split(qualified: str) -> tuple[str, str]:
@@ -339,29 +70,15 @@ def _split(qualified: str) -> tuple[str, str]:
     return inst, var
 
 
-# --------------------------------------------------------------------------------------------
-# run-time state of one FMU instance
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass
-class _Instance:
-    spec: _FMUSpec
-    unzip_dir: str
-    fmu: Any = None
-    log: list[LogRecord] = field(default_factory=list)
-    instantiated: bool = False
-    failed_status: int | None = None
-    in_event_mode: bool = False
-    pending_event: bool = False
-    clock_interval: dict[str, float] = field(default_factory=dict)  # [s], this run
-    clock_every: dict[str, int] = field(default_factory=dict)  # ticks per clock period
-    clock_offset: dict[str, int] = field(default_factory=dict)  # first tick (shift / T_s)
-    keepalive: list[Any] = field(default_factory=list)
-
-    @property
-    def name(self) -> str:
-        return self.spec.name
+def _n_steps(step_size: float, start_time: float, stop_time: float) -> int:
+    """Communication steps over [start_time, stop_time] (an integer multiple of step_size)."""
+    if step_size <= 0:
+        raise ConfigurationError(f"step_size = {step_size!r} s: must be > 0")
+    if stop_time < start_time:
+        raise ConfigurationError(f"stop_time {stop_time} s is before start_time {start_time} s")
+    if stop_time == start_time:
+        return 0
+    return ticks_per_interval(stop_time - start_time, step_size, "simulated time span")
 
 
 class CoSimulation:
@@ -388,28 +105,18 @@ class CoSimulation:
         start_time: float = 0.0,
         relative_tolerance: float | None = None,
     ) -> None:
-        self.step_size = _finite_float(step_size, "step_size")
-        self.start_time = _finite_float(start_time, "start_time")
-        self.stop_time = _finite_float(stop_time, "stop_time")
-        if self.step_size <= 0:
-            raise ConfigurationError(f"step_size = {step_size!r} s: must be > 0")
+        self.step_size = finite_float(step_size, "step_size")
+        self.start_time = finite_float(start_time, "start_time")
+        self.stop_time = finite_float(stop_time, "stop_time")
         if relative_tolerance is not None:
-            tol = _finite_float(relative_tolerance, "relative_tolerance")
+            tol = finite_float(relative_tolerance, "relative_tolerance")
             if tol <= 0:
                 raise ConfigurationError(
                     f"relative_tolerance = {relative_tolerance!r}: must be > 0 (or None)"
                 )
         self.relative_tolerance = relative_tolerance
-        if self.stop_time < self.start_time:
-            raise ConfigurationError(f"stop_time {stop_time} s is before start_time {start_time} s")
-        self.n_steps = (
-            0
-            if self.stop_time == self.start_time
-            else ticks_per_interval(
-                self.stop_time - self.start_time, self.step_size, "simulated time span"
-            )
-        )
-        self._specs: dict[str, _FMUSpec] = {}
+        self.n_steps = _n_steps(self.step_size, self.start_time, self.stop_time)
+        self._specs: dict[str, FMUSpec] = {}
         self._connections: list[tuple[str, str, str, str]] = []
         self.active_instances: list[str] = []
         """Names of FMU instances currently instantiated (empty outside :meth:`run`)."""
@@ -468,7 +175,7 @@ class CoSimulation:
                 raise ConfigurationError(
                     f"FMU {name!r}: {arg} = {value!r} must be a mapping variable name -> value"
                 )
-        spec = _describe(name, path, start_values or {}, clock_intervals or {})
+        spec = describe(name, path, start_values or {}, clock_intervals or {})
         spec.debug_logging = debug_logging
         spec.validate = validate
         spec.query_clock_intervals = query_clock_intervals
@@ -482,7 +189,7 @@ class CoSimulation:
                 )
         self._specs[name] = spec
 
-    def _lookup(self, qualified: str, role: str) -> tuple[str, _Var]:
+    def _lookup(self, qualified: str, role: str) -> tuple[str, VarInfo]:
         inst, var = _split(qualified)
         if inst not in self._specs:
             raise ConfigurationError(
@@ -606,7 +313,23 @@ class CoSimulation:
             {n: s.start_values for n, s in self._specs.items()},
         )
 
-    # ---------------------------------------------------------------- run
+    # ---------------------------------------------------------------- runs
+    def session(
+        self,
+        *,
+        logger: Callable[[LogRecord], None] | None = None,
+        fmi_call_logger: CallLoggerArg = None,
+    ) -> Session:
+        """Many runs on the same loaded FMUs (unzipped, loaded and instantiated once)::
+
+            with sim.session() as s:
+                for kp in (800.0, 1000.0):
+                    res = s.run(start_values={"controller": {"Kp": kp}}, record=["plant.q2"])
+
+        See :class:`~.session.Session` and :meth:`Session.run <.session.Session.run>`.
+        """
+        return Session(self, logger=logger, fmi_call_logger=fmi_call_logger)
+
     def run(
         self,
         record: Sequence[str] | None = None,
@@ -615,8 +338,11 @@ class CoSimulation:
         strict: bool = False,
         step_callback: Callable[[int, float], bool | None] | None = None,
         logger: Callable[[LogRecord], None] | None = None,
-        fmi_call_logger: Callable[[str], None] | bool | None = None,
+        fmi_call_logger: CallLoggerArg = None,
         profile: bool = False,
+        engine: str = "auto",
+        exchange: str = "same-step",
+        initial_exchange: bool = True,
     ) -> Result:
         """Run the co-simulation and return a :class:`Result`.
 
@@ -628,11 +354,57 @@ class CoSimulation:
         ``Result.logs``). ``fmi_call_logger``: True collects every FMI call in
         ``Result.fmi_calls``; a callable receives each call as a string. ``profile``: measure
         wall time in the FMI calls per instance vs. the master's own overhead
-        (``Result.timing``, seconds; includes fmpy's ctypes wrappers in the FMU share).
+        (``Result.timing``, seconds; the python engine's FMU share includes fmpy's ctypes
+        wrappers; with ``engine="native"`` the kernel times each FMI call in C).
+
+        ``engine``: "auto" (the native C loop when the run allows it: no step_callback, no
+        fmi_call_logger, no profile, types it exchanges, a C compiler or a cached build; else
+        python, ``Result.engine_reason`` says why), "native" (error if it cannot) or "python".
+        ``exchange``: "same-step" (outputs at t_k reach the inputs that depend on them at t_k)
+        or "jacobi" (every output is read before any input is written: ecos, fmpy.ssp);
+        ``initial_exchange=False`` (Jacobi only) keeps the connected inputs at their start
+        values over the first step, as fmpy.ssp does. Both engines give the same numbers bit
+        for bit.
 
         An FMU call that fails raises :class:`CoSimulationError` naming the instance, the FMI
-        function, the time and the FMU's log; the FMUs are terminated and freed in any case.
+        function, the time and the FMU's log; the FMUs are terminated and freed in any case
+        (also on KeyboardInterrupt).
         """
+        setup = self._prepare(
+            record=record,
+            record_every=record_every,
+            strict=strict,
+            engine=engine,
+            exchange=exchange,
+            initial_exchange=initial_exchange,
+            step_callback=step_callback,
+            fmi_call_logger=fmi_call_logger,
+        )
+        with self.session(logger=logger, fmi_call_logger=fmi_call_logger) as s:
+            return s._run(
+                setup,
+                step_callback=step_callback,
+                logger=None,
+                fmi_call_logger=None,
+                profile=profile,
+            )
+
+    def _prepare(
+        self,
+        *,
+        start_values: Mapping[str, Mapping[str, Any]] | None = None,
+        step_size: float | None = None,
+        stop_time: float | None = None,
+        record: Sequence[str] | None,
+        record_every: int,
+        strict: bool,
+        engine: str,
+        exchange: str,
+        initial_exchange: bool,
+        step_callback: Any,
+        fmi_call_logger: Any,
+    ) -> RunSetup:
+        """Validate a run's settings before any FMU is touched."""
         if not self._specs:
             raise ConfigurationError("no FMU was added")
         if isinstance(record_every, bool) or not isinstance(record_every, int | np.integer):
@@ -644,8 +416,51 @@ class CoSimulation:
                 f"record = {record!r} must be a list of 'instance.variable' names, e.g. "
                 f"[{record!r}]"
             )
+        check_engine_args(engine, exchange, initial_exchange)
+        if engine == "native":
+            if step_callback is not None:
+                raise ConfigurationError(
+                    "engine='native' runs no Python per step: step_callback needs "
+                    "engine='python' (or 'auto')"
+                )
+            if fmi_call_logger is not None and fmi_call_logger is not False:
+                raise ConfigurationError(
+                    "engine='native' calls the FMUs from C: fmi_call_logger needs "
+                    "engine='python' (or 'auto')"
+                )
+            from . import engine_native
+
+            reason = engine_native.kernel_obstacle()
+            if reason is not None:
+                raise ConfigurationError(f"engine='native' is not available: {reason}")
+        h = self.step_size if step_size is None else finite_float(step_size, "step_size")
+        t_end = self.stop_time if stop_time is None else finite_float(stop_time, "stop_time")
+        t0 = self.start_time
+        n_steps = _n_steps(h, t0, t_end)
+
+        if start_values is not None and not isinstance(start_values, Mapping):
+            raise ConfigurationError(
+                f"start_values = {start_values!r} must be a mapping instance name -> "
+                "{variable: value}"
+            )
+        merged = {n: dict(s.start_values) for n, s in self._specs.items()}
+        for name, values in (start_values or {}).items():
+            if name not in self._specs:
+                raise ConfigurationError(
+                    unknown_name_message("FMU instance", name, self._specs) + " (start_values)"
+                )
+            if not isinstance(values, Mapping):
+                raise ConfigurationError(
+                    f"FMU {name!r}: start_values = {values!r} must be a mapping variable name "
+                    "-> value"
+                )
+            spec = self._specs[name]
+            check_start_values(
+                spec.variables, values, f"FMU {name!r}", f"FMU {name!r} ({spec.path})"
+            )
+            merged[name].update(values)
+
         actions = self.schedule()
-        h = self.step_size
         for spec in self._specs.values():
             for c in spec.clocks.values():
                 if c.interval_variability not in (None, "constant", "fixed", "calculated"):
@@ -659,7 +474,6 @@ class CoSimulation:
                 if c.shift != 0:
                     ticks_per_interval(c.shift, h, f"{spec.name}.{c.name} shift")
 
-        # record list
         if record is None:
             rec_vars = [(n, v) for n, s in self._specs.items() for v in s.interface.outputs]
         else:
@@ -670,7 +484,9 @@ class CoSimulation:
                     raise ConfigurationError(f"{q} is a String variable; it cannot be recorded")
                 rec_vars.append((inst, var.name))
 
-        missing = self.unconnected_inputs()
+        missing = unconnected_inputs(
+            {n: s.interface for n, s in self._specs.items()}, self._connections, merged
+        )
         if missing:
             msg = (
                 f"{len(missing)} input(s) neither connected nor given a start value (they keep "
@@ -678,517 +494,20 @@ class CoSimulation:
             )
             if strict:
                 raise ConfigurationError(msg)
-            warnings.warn(msg, CoSimulationWarning, stacklevel=2)
-
-        calls: list[str] = []
-        call_logger: Callable[[str], None] | None
-        if fmi_call_logger is True:
-            call_logger = calls.append
-        elif callable(fmi_call_logger):
-            call_logger = fmi_call_logger
-        else:
-            call_logger = None
-
-        insts: dict[str, _Instance] = {}
-        tmpdirs: list[str] = []
-        unzip_cache: dict[str, str] = {}
-        state = {"t": self.start_time, "k": -1, "phase": "instantiation"}
-
-        def fail(inst: _Instance, function: str, exc: BaseException) -> CoSimulationError:
-            status = getattr(exc, "status", None)
-            if status is not None:
-                inst.failed_status = status
-            lines = [str(r) for r in inst.log]
-            where = (
-                f"at t = {state['t']:.10g} s (tick k = {state['k']})"
-                if state["k"] >= 0
-                else f"at t = {state['t']:.10g} s during {state['phase']}"
-            )
-            label = f" with status {status} ({_STATUS[status]})" if status in range(6) else ""
-            msg = f"FMU instance {inst.name!r}: {function} failed{label} {where}"
-            if not isinstance(exc, FMICallException):
-                msg += f": {exc}"
-            if lines:
-                shown = lines[-20:]
-                msg += "\nFMU log" + (" (last 20 lines)" if len(lines) > 20 else "") + ":\n  "
-                msg += "\n  ".join(shown)
-            else:
-                msg += "\n(the FMU logged nothing; try add_fmu(..., debug_logging=True))"
-            return CoSimulationError(
-                msg,
-                instance=inst.name,
-                function=function,
-                time=state["t"],
-                status=status,
-                log=lines,
-            )
-
-        fmu_seconds: dict[str, float] = dict.fromkeys(self._specs, 0.0)
-
-        def call(inst: _Instance, function: str, f: Callable[..., Any], *args: Any) -> Any:
-            try:
-                if not profile:
-                    return f(*args)
-                t_call = time.perf_counter()
-                try:
-                    return f(*args)
-                finally:
-                    fmu_seconds[inst.name] += time.perf_counter() - t_call
-            except FMICallException as e:
-                raise fail(inst, e.function, e) from e
-            except CoSimulationError:
-                raise
-            except Exception as e:  # e.g. "Failed to instantiate FMU"
-                raise fail(inst, function, e) from e
-
-        def make_call_logger(name: str) -> Callable[[str], None] | None:
-            if call_logger is None:
-                return None
-            return lambda m: call_logger(f"[{name}] {m}")
-
-        # one FMI 2 logger for all instances: messages are routed by instance name
-        def fmi2_log(env: Any, instance_name: bytes, status: int, category: bytes, msg: bytes):
-            iname = instance_name.decode("utf-8", "replace") if instance_name else "?"
-            rec = LogRecord(
-                iname,
-                _STATUS[status] if 0 <= status < 6 else str(status),
-                category.decode("utf-8", "replace") if category else "",
-                msg.decode("utf-8", "replace") if msg else "",
-            )
-            target = insts.get(iname)
-            (target.log if target is not None else orphan_log).append(rec)
-            if logger is not None:
-                logger(rec)
-
-        orphan_log: list[LogRecord] = []
-        fmi2_callbacks = None
-
-        def fmi3_logger(inst: _Instance) -> Callable[..., None]:
-            def log(env: Any, status: int, category: bytes, msg: bytes) -> None:
-                rec = LogRecord(
-                    inst.name,
-                    _STATUS[status] if 0 <= status < 6 else str(status),
-                    category.decode("utf-8", "replace") if category else "",
-                    msg.decode("utf-8", "replace") if msg else "",
-                )
-                inst.log.append(rec)
-                if logger is not None:
-                    logger(rec)
-
-            return log
-
-        try:
-            # ---------------- instantiate and initialize
-            for name, spec in self._specs.items():
-                src = os.path.abspath(spec.path)
-                if os.path.isdir(src):
-                    unzip = src
-                elif src in unzip_cache:
-                    unzip = unzip_cache[src]
-                else:
-                    unzip = extract(src, unzipdir=tempfile.mkdtemp(prefix=f"robotfmu_{name}_"))
-                    tmpdirs.append(unzip)
-                    unzip_cache[src] = unzip
-                inst = _Instance(spec=spec, unzip_dir=unzip)
-                insts[name] = inst
-                md = spec.md
-                state["phase"] = "instantiation"
-                common = dict(
-                    guid=md.guid,
-                    unzipDirectory=unzip,
-                    modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName=name,
-                    fmiCallLogger=make_call_logger(name),
-                )
-                cls = FMU2Slave if spec.version == 2 else FMU3Slave
-                inst.fmu = call(
-                    inst, "loading the shared library", functools.partial(cls, **common)
-                )
-                if spec.version == 2:
-                    if fmi2_callbacks is None:
-                        fmi2_callbacks = fmi2CallbackFunctions()
-                        fmi2_callbacks.logger = fmi2CallbackLoggerTYPE(fmi2_log)
-                        from fmpy import calloc, free
-
-                        fmi2_callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-                        fmi2_callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-                        from fmpy.logging import addLoggerProxy
-
-                        addLoggerProxy(byref(fmi2_callbacks))
-                    call(
-                        inst,
-                        "fmi2Instantiate",
-                        functools.partial(
-                            inst.fmu.instantiate,
-                            callbacks=fmi2_callbacks,
-                            loggingOn=spec.debug_logging,
-                        ),
-                    )
-                else:
-                    cb = fmi3_logger(inst)
-                    inst.keepalive.append(cb)
-                    call(
-                        inst,
-                        "fmi3InstantiateCoSimulation",
-                        functools.partial(
-                            inst.fmu.instantiate,
-                            loggingOn=spec.debug_logging,
-                            eventModeUsed=bool(spec.clocks),
-                            earlyReturnAllowed=False,
-                            logMessage=cb,
-                        ),
-                    )
-                inst.instantiated = True
-                self.active_instances.append(name)
-                self._initialize(inst, call, state)
-
-            # ---------------- clock intervals: the FMU's answer, else the XML / the user's
-            for inst in insts.values():
-                for c in inst.spec.clocks.values():
-                    interval = c.interval
-                    if c.interval_variability != "constant" and inst.spec.query_clock_intervals:
-                        asked = self._ask_interval(inst, c, call)
-                        if asked is not None:
-                            if c.user_interval and abs(asked - c.interval) > 1e-12 * c.interval:
-                                raise ConfigurationError(
-                                    f"FMU {inst.name!r}: clock {c.name!r} was set to "
-                                    f"{c.interval} s but the FMU reports {asked} s"
-                                )
-                            interval = asked
-                    if interval is None:
-                        raise ConfigurationError(
-                            f"FMU {inst.name!r}: the interval of clock {c.name!r} is neither "
-                            "in the XML (intervalDecimal) nor known to the FMU after "
-                            "initialization; pass clock_intervals={...} to add_fmu"
-                        )
-                    inst.clock_interval[c.name] = interval
-                    inst.clock_every[c.name] = ticks_per_interval(
-                        interval, h, f"{inst.name}.{c.name} interval"
-                    )
-                    inst.clock_offset[c.name] = (
-                        0 if c.shift == 0 else ticks_per_interval(c.shift, h, "clock shift")
-                    )
-                if inst.spec.clocks:
-                    inst.in_event_mode = True  # the Event Mode after fmi3ExitInitializationMode
-
-            t_loop = time.perf_counter()
-            fmu_seconds.update(dict.fromkeys(fmu_seconds, 0.0))  # count the loop only
-            result = self._loop(
-                insts, actions, rec_vars, record_every, step_callback, call, state, calls
-            )
-            if profile:
-                total = time.perf_counter() - t_loop
-                result.timing = {
-                    "loop_total": total,
-                    "fmu_total": sum(fmu_seconds.values()),
-                    "master_overhead": total - sum(fmu_seconds.values()),
-                    **{f"fmu:{n}": v for n, v in fmu_seconds.items()},
-                }
-            return result
-        finally:
-            self._free(insts)
-            for d in tmpdirs:
-                shutil.rmtree(d, ignore_errors=True)
-
-    # ------------------------------------------------------------------ internals
-    def _initialize(self, inst: _Instance, call: Callable[..., Any], state: dict) -> None:
-        from fmpy.simulation import (
-            apply_start_values,
-            settable_in_initialization_mode,
-            settable_in_instantiated,
+            warnings.warn(msg, CoSimulationWarning, stacklevel=3)
+        return RunSetup(
+            h=h,
+            t0=t0,
+            t_end=t_end,
+            n_steps=n_steps,
+            record_every=int(record_every),
+            rec_vars=rec_vars,
+            actions=actions,
+            start_values=merged,
+            engine=engine,
+            exchange=exchange,
+            initial_exchange=initial_exchange,
         )
-
-        spec, fmu, md = inst.spec, inst.fmu, inst.spec.md
-        tol = self.relative_tolerance
-        if tol is None and md.defaultExperiment is not None:
-            if md.defaultExperiment.tolerance is not None:
-                tol = float(md.defaultExperiment.tolerance)
-        pending = dict(spec.start_values)
-        state["phase"] = "setting start values (instantiated)"
-
-        def apply(settable):
-            nonlocal pending
-            try:
-                pending = apply_start_values(fmu, md, pending, settable=settable)
-            except FMICallException:
-                raise
-            except Exception as e:  # conversion errors etc.
-                raise ConfigurationError(f"FMU {inst.name!r}: start values: {e}") from e
-
-        if spec.version == 2:
-            call(
-                inst,
-                "fmi2SetupExperiment",
-                fmu.setupExperiment,
-                tol,
-                self.start_time,
-                self.stop_time,
-            )
-            call(inst, "fmi2SetXXX (start values)", apply, settable_in_instantiated)
-            state["phase"] = "initialization"
-            call(inst, "fmi2EnterInitializationMode", fmu.enterInitializationMode)
-            state["phase"] = "setting start values (initialization mode)"
-            call(inst, "fmi2SetXXX (start values)", apply, settable_in_initialization_mode)
-            state["phase"] = "initialization"
-            call(inst, "fmi2ExitInitializationMode", fmu.exitInitializationMode)
-        else:
-            call(inst, "fmi3SetXXX (start values)", apply, settable_in_instantiated)
-            state["phase"] = "initialization"
-            call(
-                inst,
-                "fmi3EnterInitializationMode",
-                lambda: fmu.enterInitializationMode(
-                    tolerance=tol, startTime=self.start_time, stopTime=self.stop_time
-                ),
-            )
-            state["phase"] = "setting start values (initialization mode)"
-            call(inst, "fmi3SetXXX (start values)", apply, settable_in_initialization_mode)
-            for c in spec.clocks.values():
-                if c.user_interval and c.interval_variability != "constant":
-                    from ctypes import c_double, c_uint
-
-                    call(
-                        inst,
-                        "fmi3SetIntervalDecimal",
-                        fmu.setIntervalDecimal,
-                        (c_uint * 1)(c.vr),
-                        (c_double * 1)(c.interval),
-                    )
-            state["phase"] = "initialization"
-            call(inst, "fmi3ExitInitializationMode", fmu.exitInitializationMode)
-        if pending:
-            raise ConfigurationError(
-                f"FMU {inst.name!r}: start values could not be set (not settable before or "
-                f"during initialization: constant or calculated?): {', '.join(pending)}"
-            )
-
-    @staticmethod
-    def _ask_interval(inst: _Instance, c: _Clock, call: Callable[..., Any]) -> float | None:
-        """fmi3GetIntervalDecimal in the Event Mode after initialization (None: not known)."""
-        from ctypes import c_double, c_int, c_uint
-
-        vrs, iv, q = (c_uint * 1)(c.vr), (c_double * 1)(), (c_int * 1)()
-        try:
-            call(inst, "fmi3GetIntervalDecimal", inst.fmu.getIntervalDecimal, vrs, iv, q)
-        except CoSimulationError as e:
-            e.args = (
-                e.args[0] + "\n(if the FMU does not implement fmi3GetIntervalDecimal, pass "
-                "add_fmu(..., query_clock_intervals=False))",
-            )
-            raise
-        if q[0] == 0 or not iv[0] > 0:  # fmi3IntervalNotYetKnown
-            return None
-        return float(iv[0])
-
-    def _loop(
-        self,
-        insts: dict[str, _Instance],
-        actions: list[Action],
-        rec_vars: list[tuple[str, str]],
-        record_every: int,
-        step_callback: Callable[[int, float], bool | None] | None,
-        call: Callable[..., Any],
-        state: dict,
-        calls: list[str],
-    ) -> Result:
-        h, t0, n_steps = self.step_size, self.start_time, self.n_steps
-        store: dict[tuple[str, str], Any] = {}
-        src_of = {(df, dv): (sf, sv) for sf, sv, df, dv in self._connections}
-        fired: set[tuple[str, str]] = set()  # (fmu, clock) ticked at this k
-        # clocked variables hold their XML start (else 0) until their clock first ticks
-        for inst in insts.values():
-            md_vars = {v.name: v for v in inst.spec.md.modelVariables}
-            for var in inst.spec.variables.values():
-                if var.clock is not None and var.scalar and var.conv is not str:
-                    start = md_vars[var.name].start
-                    try:
-                        store[(inst.name, var.name)] = var.conv(
-                            float(start) if start not in (None, "") else 0
-                        )
-                    except (TypeError, ValueError):
-                        store[(inst.name, var.name)] = var.conv(0)
-        clock_ticks = {f"{i.name}.{c}": 0 for i in insts.values() for c in i.spec.clocks}
-
-        def groups(inst: _Instance, names: Iterable[str], setter: bool):
-            """[(bound method, vrs, names, conv, clock)] batched per type and clock."""
-            out: dict[tuple[str, str | None], list[_Var]] = {}
-            for n in names:
-                v = inst.spec.variables[n]
-                out.setdefault((v.setter if setter else v.getter, v.clock), []).append(v)
-            return [
-                (getattr(inst.fmu, m), [v.vr for v in vs], [v.name for v in vs], vs[0].conv, clk)
-                for (m, clk), vs in out.items()
-            ]
-
-        # compile the schedule into closures over batched calls
-        compiled: list[tuple[str, _Instance, Any]] = []
-        for a in actions:
-            inst = insts[a.fmu]
-            if a.kind == "get":
-                compiled.append(("get", inst, groups(inst, a.names, setter=False)))
-            elif a.kind == "set":
-                compiled.append(("set", inst, groups(inst, a.names, setter=True)))
-            else:
-                clk = inst.spec.clocks[a.names[0]]
-                clocked_inputs = [
-                    v
-                    for v in inst.spec.interface.inputs
-                    if inst.spec.variables[v].clock == clk.name and (a.fmu, v) in src_of
-                ]
-                compiled.append(("tick", inst, (clk, groups(inst, clocked_inputs, setter=True))))
-
-        # extra reads for recorded variables that are not outputs
-        outputs = {(n, v) for n, i in insts.items() for v in i.spec.interface.outputs}
-        extra: dict[str, list[str]] = {}
-        for n, v in rec_vars:
-            if (n, v) not in outputs:
-                extra.setdefault(n, []).append(v)
-        extra_groups = [(insts[n], groups(insts[n], vs, setter=False)) for n, vs in extra.items()]
-
-        n_rec = len(range(0, n_steps + 1, record_every)) + (1 if n_steps % record_every else 0)
-        rec = {}
-        for n, v in rec_vars:
-            var = insts[n].spec.variables[v]
-            rec[f"{n}.{v}"] = np.zeros(n_rec, dtype=_DTYPES.get(var.conv, np.float64))
-        rec_keys = [((n, v), rec[f"{n}.{v}"]) for n, v in rec_vars]
-        times = np.zeros(n_rec)
-        i_rec = 0
-        n_done = 0
-        terminated_by = None
-        clocked = [i for i in insts.values() if i.spec.clocks]
-        stepping = list(insts.values())
-
-        for k in range(n_steps + 1):
-            t = t0 + k * h
-            state["t"], state["k"] = t, k
-            fired.clear()
-            for inst in clocked:  # event requested by the last doStep, no clock due
-                if inst.pending_event and not inst.in_event_mode:
-                    call(inst, "fmi3EnterEventMode", inst.fmu.enterEventMode)
-                    inst.in_event_mode = True
-                inst.pending_event = False
-            for kind, inst, payload in compiled:
-                if kind == "get":
-                    for f, vrs, names, _conv, clk in payload:
-                        if clk is not None and (inst.name, clk) not in fired:
-                            continue  # clocked output: held since its last tick
-                        vals = call(inst, f.__name__, f, vrs)
-                        for nm, val in zip(names, vals, strict=True):
-                            store[(inst.name, nm)] = val
-                elif kind == "set":
-                    for f, vrs, names, conv, _clk in payload:
-                        vals = [conv(store[src_of[(inst.name, nm)]]) for nm in names]
-                        call(inst, f.__name__, f, vrs, vals)
-                else:
-                    clk, setters = payload
-                    if not tick_due(k, inst.clock_every[clk.name], inst.clock_offset[clk.name]):
-                        continue
-                    if not inst.in_event_mode:
-                        call(inst, "fmi3EnterEventMode", inst.fmu.enterEventMode)
-                        inst.in_event_mode = True
-                    call(inst, "fmi3SetClock", inst.fmu.setClock, [clk.vr], [True])
-                    fired.add((inst.name, clk.name))
-                    clock_ticks[f"{inst.name}.{clk.name}"] += 1
-                    for f, vrs, names, conv, _clk in setters:
-                        vals = [conv(store[src_of[(inst.name, nm)]]) for nm in names]
-                        call(inst, f.__name__, f, vrs, vals)
-            # recorded non-outputs (clocked ones while their clock is active)
-            for inst, gs in extra_groups:
-                for f, vrs, names, _conv, clk in gs:
-                    if clk is not None and (inst.name, clk) not in fired:
-                        continue
-                    vals = call(inst, f.__name__, f, vrs)
-                    for nm, val in zip(names, vals, strict=True):
-                        store[(inst.name, nm)] = val
-            for inst in clocked:
-                if inst.in_event_mode:
-                    while True:
-                        upd = call(inst, "fmi3UpdateDiscreteStates", inst.fmu.updateDiscreteStates)
-                        if upd[1]:
-                            terminated_by = f"{inst.name} (fmi3UpdateDiscreteStates at t = {t} s)"
-                        if not upd[0] or upd[1]:
-                            break
-                    call(inst, "fmi3EnterStepMode", inst.fmu.enterStepMode)
-                    inst.in_event_mode = False
-            n_done = k + 1
-            if k % record_every == 0 or k == n_steps:
-                times[i_rec] = t
-                for key, arr in rec_keys:
-                    val = store.get(key)
-                    if val is None and key in src_of:
-                        val = store.get(src_of[key])
-                    arr[i_rec] = (np.nan if arr.dtype.kind == "f" else 0) if val is None else val
-                i_rec += 1
-            if step_callback is not None and step_callback(k, t) is False:
-                terminated_by = f"step_callback at t = {t} s"
-            if terminated_by is not None or k == n_steps:
-                break
-            for inst in stepping:
-                if inst.spec.version == 2:
-                    call(inst, "fmi2DoStep", inst.fmu.doStep, t, h)
-                else:
-                    ev, term, early, _ = call(inst, "fmi3DoStep", inst.fmu.doStep, t, h)
-                    if early:
-                        raise CoSimulationError(
-                            f"FMU instance {inst.name!r}: fmi3DoStep returned early at t = {t} s "
-                            "although early return was not allowed",
-                            instance=inst.name,
-                            function="fmi3DoStep",
-                            time=t,
-                            log=[str(r) for r in inst.log],
-                        )
-                    if term:
-                        terminated_by = f"{inst.name} (fmi3DoStep at t = {t} s)"
-                    if ev:
-                        inst.pending_event = True
-            if terminated_by is not None:
-                break  # stop at the last completed exchange
-        if terminated_by is not None:
-            warnings.warn(
-                f"co-simulation stopped early by {terminated_by}", CoSimulationWarning, stacklevel=3
-            )
-        values = {k: v[:i_rec] for k, v in rec.items()}
-        return Result(
-            time=times[:i_rec],
-            values=values,
-            step_size=h,
-            start_time=t0,
-            stop_time=self.stop_time,
-            n_ticks=n_done,
-            clock_ticks=clock_ticks,
-            clock_intervals={
-                f"{i.name}.{c}": v for i in insts.values() for c, v in i.clock_interval.items()
-            },
-            logs={n: list(i.log) for n, i in insts.items()},
-            fmi_calls=calls,
-            terminated_by=terminated_by,
-        )
-
-    def _free(self, insts: Mapping[str, _Instance]) -> None:
-        """Terminate and free every instance (also after errors); never raises."""
-        for inst in reversed(list(insts.values())):
-            fmu = inst.fmu
-            if fmu is None:
-                continue
-            try:
-                if inst.instantiated:
-                    if inst.failed_status is None:
-                        try:
-                            fmu.terminate()
-                        except Exception:
-                            pass
-                    if inst.failed_status != _FATAL:
-                        try:
-                            fmu.freeInstance()  # frees the library too
-                            continue
-                        except Exception:
-                            pass
-                fmu.freeLibrary()
-            except Exception:
-                pass
-            finally:
-                if inst.name in self.active_instances:
-                    self.active_instances.remove(inst.name)
 
 
 def cosimulate(

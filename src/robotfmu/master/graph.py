@@ -30,6 +30,7 @@ __all__ = [
     "AlgebraicLoopError",
     "ConfigurationError",
     "CoSimulationError",
+    "CoSimulationWarning",
     "Action",
     "FMUInterface",
     "build_schedule",
@@ -65,6 +66,10 @@ class CoSimulationError(RuntimeError):
         self.time = time
         self.status = status
         self.log = list(log)
+
+
+class CoSimulationWarning(UserWarning):
+    """Non-fatal setup problems (e.g. unconnected inputs when not ``strict``)."""
 
 
 class ConfigurationError(CoSimulationError, ValueError):

@@ -36,7 +36,9 @@ class Result:
     ``clock_intervals`` gives the interval [s] each clock was ticked at;
     ``logs`` holds the FMUs' log messages per instance, ``fmi_calls`` the FMI call log if enabled,
     ``timing`` the wall-time split if ``run(profile=True)``; ``terminated_by`` says who stopped
-    a run early (an FMU's terminateSimulation or the step callback), else None.
+    a run early (an FMU's terminateSimulation or the step callback), else None; ``engine`` the
+    stepping engine that ran ("native" or "python"), ``engine_reason`` why not the native one
+    (None when it was), ``exchange`` the exchange scheme ("same-step" or "jacobi").
     """
 
     time: np.ndarray
@@ -51,6 +53,9 @@ class Result:
     fmi_calls: list[str] = field(default_factory=list)
     terminated_by: str | None = None
     timing: dict[str, float] = field(default_factory=dict)
+    engine: str = "python"
+    engine_reason: str | None = None
+    exchange: str = "same-step"
 
     def __repr__(self) -> str:
         span = f"{self.time[0]:g}..{self.time[-1]:g} s" if len(self.time) else "empty"

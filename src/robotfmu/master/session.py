@@ -1,0 +1,382 @@
+"""Many runs on the same loaded FMUs: :meth:`CoSimulation.session <.cosim.CoSimulation.session>`.
+
+A :class:`Session` unzips, loads and instantiates every FMU once. Each :meth:`Session.run`
+after the first resets the instances (``fmi2Reset`` / ``fmi3Reset``; if that fails or an
+instance returned Fatal, it is freed and instantiated again) and initializes them with the
+base start values of ``add_fmu`` overlaid by the run's own. A run equals a fresh
+``CoSimulation.run`` with the same settings bit for bit (tests/test_session.py). A failed run
+raises the usual :class:`~.graph.CoSimulationError` and leaves the session usable; leaving the
+``with`` block terminates and frees everything.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from fmpy import extract
+
+from . import fmi_calls
+from .engine_python import run_python
+from .fmi_calls import Caller, Instance, LogRouter
+from .graph import Action, ConfigurationError, CoSimulationWarning, ticks_per_interval
+from .result import LogRecord, Result
+from .schedule import EXCHANGES, Plan, build_plan
+
+if TYPE_CHECKING:
+    from .cosim import CoSimulation
+
+__all__ = ["ENGINES", "RunSetup", "Session"]
+
+ENGINES = ("auto", "native", "python")
+CallLoggerArg = Callable[[str], None] | bool | None
+
+
+@dataclass
+class RunSetup:
+    """A run's settings, validated before any FMU is touched (see CoSimulation._prepare)."""
+
+    h: float
+    t0: float
+    t_end: float
+    n_steps: int
+    record_every: int
+    rec_vars: list[tuple[str, str]]
+    actions: list[Action]
+    start_values: dict[str, dict[str, Any]]
+    engine: str
+    exchange: str
+    initial_exchange: bool
+
+
+class Session:
+    """Loaded, instantiated FMUs of a :class:`~.cosim.CoSimulation` for many runs.
+
+    Use it as a context manager (``with sim.session() as s: s.run(...)``). ``logger`` and
+    ``fmi_call_logger`` are the defaults of every run (and see the loading and freeing calls);
+    a run's own arguments override them for that run.
+    """
+
+    def __init__(
+        self,
+        sim: CoSimulation,
+        *,
+        logger: Callable[[LogRecord], None] | None = None,
+        fmi_call_logger: CallLoggerArg = None,
+    ) -> None:
+        self._sim = sim
+        self._insts: dict[str, Instance] = {}
+        self._tmpdirs: list[str] = []
+        self._router = LogRouter(self._insts)
+        self._logger = logger
+        self._call_logger = fmi_call_logger
+        self._calls: list[str] = []
+        self._sink: Callable[[str], None] | None = None
+        self._open = False
+        self.runs = 0
+        """Number of runs started in this session."""
+
+    # ------------------------------------------------------------------ lifetime
+    def __enter__(self) -> Session:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    @property
+    def is_open(self) -> bool:
+        return self._open
+
+    def open(self) -> None:
+        """Unzip, load and instantiate every FMU (once; :meth:`close` undoes it)."""
+        if self._open:
+            return
+        sim = self._sim
+        if not sim._specs:
+            raise ConfigurationError("no FMU was added")
+        self._router.logger = self._logger
+        self._set_sink(self._call_logger)
+        caller = Caller()
+        unzip_cache: dict[str, str] = {}
+        self._open = True
+        try:
+            for name, spec in sim._specs.items():
+                src = os.path.abspath(spec.path)
+                if os.path.isdir(src):
+                    unzip = src
+                elif src in unzip_cache:
+                    unzip = unzip_cache[src]
+                else:
+                    unzip = extract(src, unzipdir=tempfile.mkdtemp(prefix=f"robotfmu_{name}_"))
+                    self._tmpdirs.append(unzip)
+                    unzip_cache[src] = unzip
+                inst = Instance(spec=spec, unzip_dir=unzip)
+                self._insts[name] = inst
+                fmi_calls.instantiate(inst, caller, self._router, self._fmu_sink(name))
+                sim.active_instances.append(name)
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Terminate and free every instance and remove the unzipped FMUs; never raises."""
+        for inst in reversed(list(self._insts.values())):
+            fmi_calls.free(inst)
+            if inst.name in self._sim.active_instances:
+                self._sim.active_instances.remove(inst.name)
+        self._insts.clear()
+        for d in self._tmpdirs:
+            shutil.rmtree(d, ignore_errors=True)
+        self._tmpdirs.clear()
+        self._open = False
+
+    # ------------------------------------------------------------------ call logging
+    def _set_sink(self, arg: CallLoggerArg) -> None:
+        """Where FMI calls go from now on: a new list (True), a callable, or nowhere."""
+        self._calls = []
+        self._sink = self._calls.append if arg is True else arg if callable(arg) else None
+
+    def _fmu_sink(self, name: str) -> Callable[[str], None] | None:
+        sink = self._sink
+        if sink is None:
+            return None
+        return lambda m: sink(f"[{name}] {m}")
+
+    # ------------------------------------------------------------------ runs
+    def run(
+        self,
+        start_values: Mapping[str, Mapping[str, Any]] | None = None,
+        *,
+        step_size: float | None = None,
+        stop_time: float | None = None,
+        record: Sequence[str] | None = None,
+        record_every: int = 1,
+        strict: bool = False,
+        engine: str = "auto",
+        exchange: str = "same-step",
+        initial_exchange: bool = True,
+        step_callback: Callable[[int, float], bool | None] | None = None,
+        logger: Callable[[LogRecord], None] | None = None,
+        fmi_call_logger: CallLoggerArg = None,
+        profile: bool = False,
+    ) -> Result:
+        """One run on the loaded FMUs; arguments as :meth:`CoSimulation.run
+        <.cosim.CoSimulation.run>`, plus ``start_values`` (instance -> {variable: value},
+        overlaid on the base start values of ``add_fmu``, checked as ``add_fmu`` checks them)
+        and ``step_size`` / ``stop_time`` [s] (None: the CoSimulation's)."""
+        setup = self._sim._prepare(
+            start_values=start_values,
+            step_size=step_size,
+            stop_time=stop_time,
+            record=record,
+            record_every=record_every,
+            strict=strict,
+            engine=engine,
+            exchange=exchange,
+            initial_exchange=initial_exchange,
+            step_callback=step_callback,
+            fmi_call_logger=fmi_call_logger if fmi_call_logger is not None else self._call_logger,
+        )
+        return self._run(
+            setup,
+            step_callback=step_callback,
+            logger=logger,
+            fmi_call_logger=fmi_call_logger,
+            profile=profile,
+        )
+
+    def _run(
+        self,
+        setup: RunSetup,
+        *,
+        step_callback: Callable[[int, float], bool | None] | None,
+        logger: Callable[[LogRecord], None] | None,
+        fmi_call_logger: CallLoggerArg,
+        profile: bool,
+    ) -> Result:
+        if not self._open:
+            raise ConfigurationError(
+                "the session is not open: use `with sim.session() as s: s.run(...)`"
+            )
+        sim, insts = self._sim, self._insts
+        self._router.logger = logger if logger is not None else self._logger
+        call_arg = fmi_call_logger if fmi_call_logger is not None else self._call_logger
+        if self.runs > 0 or fmi_call_logger is not None:  # (the first run keeps the loading calls)
+            self._set_sink(call_arg)
+        self.runs += 1
+        calls = self._calls
+        native_profile = profile and setup.engine == "native"
+        native_wanted = (
+            setup.engine != "python"
+            and step_callback is None
+            and self._sink is None
+            and (native_profile or not profile)
+        )
+        caller = Caller(profile=profile and not native_profile)
+        caller.t, caller.k = setup.t0, -1
+        try:
+            for name, inst in insts.items():
+                if inst.used or inst.fmu is None:
+                    fmi_calls.reset(inst, caller, self._router, self._fmu_sink(name))
+                    if name not in sim.active_instances:
+                        sim.active_instances.append(name)
+                if inst.fmu is not None:
+                    inst.fmu.fmiCallLogger = self._fmu_sink(name)
+            for name, inst in insts.items():
+                fmi_calls.initialize(
+                    inst,
+                    caller,
+                    setup.start_values[name],
+                    sim.relative_tolerance,
+                    setup.t0,
+                    setup.t_end,
+                )
+            self._clock_intervals(setup.h, caller)
+            plan = self._plan(setup)
+
+            engine, reason = "python", "engine='python'"
+            if native_wanted:
+                from . import engine_native
+
+                reason = plan.native_obstacle() or engine_native.instance_obstacle(
+                    list(insts.values())
+                )
+                if reason is None:
+                    reason = engine_native.kernel_obstacle()
+                if reason is None:
+                    engine = "native"
+                elif setup.engine == "native":
+                    raise ConfigurationError(f"engine='native' cannot run this: {reason}")
+            elif setup.engine == "auto":
+                reason = (
+                    "step_callback needs the python engine"
+                    if step_callback is not None
+                    else "fmi_call_logger needs the python engine"
+                    if self._sink is not None
+                    else "profile needs the python engine"
+                )
+
+            caller.fmu_seconds = dict.fromkeys(insts, 0.0)
+            t_loop = time.perf_counter()
+            if engine == "native":
+                from . import engine_native
+
+                outcome = engine_native.run_native(
+                    plan, list(insts.values()), caller, profile=native_profile
+                )
+            else:
+                outcome = run_python(plan, list(insts.values()), caller, step_callback)
+            total = time.perf_counter() - t_loop
+        finally:
+            for inst in insts.values():
+                fmi_calls.terminate(inst)
+
+        timing = dict(outcome.timing)
+        if profile and engine == "python":
+            fmu_total = sum(caller.fmu_seconds.values())
+            timing = {
+                "loop_total": total,
+                "fmu_total": fmu_total,
+                "master_overhead": total - fmu_total,
+                **{f"fmu:{n}": v for n, v in caller.fmu_seconds.items()},
+            }
+        if outcome.terminated_by is not None:
+            warnings.warn(
+                f"co-simulation stopped early by {outcome.terminated_by}",
+                CoSimulationWarning,
+                stacklevel=3,
+            )
+        return Result(
+            time=outcome.time,
+            values=outcome.values,
+            step_size=setup.h,
+            start_time=setup.t0,
+            stop_time=setup.t_end,
+            n_ticks=outcome.n_done,
+            clock_ticks={
+                f"{plan.fmus[c.fmu]}.{c.name}": n
+                for c, n in zip(plan.clocks, outcome.clock_ticks, strict=True)
+            },
+            clock_intervals={
+                f"{i.name}.{c}": v for i in insts.values() for c, v in i.clock_interval.items()
+            },
+            logs={n: list(i.log) for n, i in insts.items()},
+            fmi_calls=calls,
+            terminated_by=outcome.terminated_by,
+            timing=timing,
+            engine=engine,
+            engine_reason=None if engine == "native" else reason,
+            exchange=setup.exchange,
+        )
+
+    def _clock_intervals(self, h: float, caller: Caller) -> None:
+        """Each input clock's interval: the FMU's answer, else the XML's / the user's."""
+        for inst in self._insts.values():
+            inst.clock_interval.clear()
+            inst.clock_every.clear()
+            inst.clock_offset.clear()
+            for c in inst.spec.clocks.values():
+                interval = c.interval
+                if c.interval_variability != "constant" and inst.spec.query_clock_intervals:
+                    asked = fmi_calls.ask_interval(inst, c, caller)
+                    if asked is not None:
+                        if c.user_interval and abs(asked - c.interval) > 1e-12 * c.interval:
+                            raise ConfigurationError(
+                                f"FMU {inst.name!r}: clock {c.name!r} was set to "
+                                f"{c.interval} s but the FMU reports {asked} s"
+                            )
+                        interval = asked
+                if interval is None:
+                    raise ConfigurationError(
+                        f"FMU {inst.name!r}: the interval of clock {c.name!r} is neither "
+                        "in the XML (intervalDecimal) nor known to the FMU after "
+                        "initialization; pass clock_intervals={...} to add_fmu"
+                    )
+                inst.clock_interval[c.name] = interval
+                inst.clock_every[c.name] = ticks_per_interval(
+                    interval, h, f"{inst.name}.{c.name} interval"
+                )
+                inst.clock_offset[c.name] = (
+                    0 if c.shift == 0 else ticks_per_interval(c.shift, h, "clock shift")
+                )
+            inst.in_event_mode = bool(inst.spec.clocks)  # Event Mode after initialization
+            inst.pending_event = False
+
+    def _plan(self, setup: RunSetup) -> Plan:
+        every = {(i.name, c): m for i in self._insts.values() for c, m in i.clock_every.items()}
+        offset = {(i.name, c): m for i in self._insts.values() for c, m in i.clock_offset.items()}
+        return build_plan(
+            self._sim._specs,
+            self._sim._connections,
+            setup.actions,
+            setup.rec_vars,
+            every,
+            offset,
+            t0=setup.t0,
+            h=setup.h,
+            n_steps=setup.n_steps,
+            record_every=setup.record_every,
+            exchange=setup.exchange,
+            initial_exchange=setup.initial_exchange,
+        )
+
+
+def check_engine_args(engine: str, exchange: str, initial_exchange: Any) -> None:
+    """``engine`` / ``exchange`` / ``initial_exchange`` are among the accepted values."""
+    if engine not in ENGINES:
+        raise ConfigurationError(
+            f"engine = {engine!r}: must be one of {', '.join(map(repr, ENGINES))}"
+        )
+    if exchange not in EXCHANGES:
+        raise ConfigurationError(
+            f"exchange = {exchange!r}: must be one of {', '.join(map(repr, EXCHANGES))}"
+        )
+    if not isinstance(initial_exchange, bool):
+        raise ConfigurationError(f"initial_exchange = {initial_exchange!r}: must be True or False")
