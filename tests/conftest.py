@@ -8,6 +8,8 @@
   controller fixture skips the test when the controller cannot be built yet).
 - ``clocked_test_fmu_paths``: ``{2: path, 3: path}`` of the tiny clocked test model in
   tests/fmu_models/clocked (exercises the layer's clock code independently of the controller).
+- ``pd_fmu_paths``: ``{2: path, 3: path}`` of the independent-joint PD test controller in
+  tests/fmu_models/pd_joint (puma560), a genuinely different controller with our names.
 """
 
 from __future__ import annotations
@@ -86,3 +88,21 @@ def clocked_test_fmu_paths(tmp_path_factory) -> dict[int, str]:
     out = tmp_path_factory.mktemp("fmus_clocked")
     robot = load_robot("planar2")
     return {int(v[0]): str(build_fmu(SPEC, robot, v, out)) for v in ("2.0", "3.0")}
+
+
+@pytest.fixture(scope="session")
+def pd_fmu_paths(tmp_path_factory) -> dict[int, str]:
+    """The independent-joint PD test controller (tests/fmu_models/pd_joint), built by the
+    project's builder: a separate model file and variable table, not a parameter of ours."""
+    import importlib.util
+
+    from robotfmu.builder.compile import build_fmu
+    from robotfmu.description import load_robot
+
+    path = TESTS / "fmu_models" / "pd_joint" / "pd_table.py"
+    spec = importlib.util.spec_from_file_location("pd_joint_table", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path_factory.mktemp("fmus_pd_joint")
+    robot = load_robot("puma560")
+    return {int(v[0]): str(build_fmu(mod.SPEC, robot, v, out)) for v in ("2.0", "3.0")}

@@ -10,7 +10,10 @@ V(t_k) is read *before* q(t_k) reaches it. Consequences, asserted below:
   from q(t_{k-1}), independent of q(t_k), so every engine computes the same run as the master
   (to rounding);
 - delay = 0: each engine equals an explicit Jacobi loop written here on fmpy's low-level API
-  (`_jacobi`), which differs from the master by a few hundredths of a radian.
+  (`_jacobi`), which differs from the master's same-step run by a few hundredths of a radian,
+  and the master's own Jacobi exchange (``exchange="jacobi"``; ``initial_exchange=False`` for
+  fmpy.ssp, which starts every connected input at 0.0) equals them to 1e-12 -- the explicit
+  loop bit for bit, on both stepping engines, FMI 2 and the FMI 3 clock ticked in Event Mode.
 """
 
 from __future__ import annotations
@@ -46,7 +49,19 @@ def _q_columns(get, names=("q",)) -> np.ndarray:
     return np.array([[get(f"{n}{j}") for n in names for j in range(1, N_JOINTS + 1)]]).ravel()
 
 
-def _master(plant: str, controller: str, *, stop=STOP, measured=False, **controller_params):
+def _master(
+    plant: str,
+    controller: str,
+    *,
+    stop=STOP,
+    measured=False,
+    exchange="same-step",
+    initial_exchange=True,
+    engine="auto",
+    **controller_params,
+):
+    """The robotfmu master (``exchange="jacobi"``: ecos' scheme; with ``initial_exchange=False``
+    fmpy.ssp's). Returns (q, e), rows t_0 .. t_N."""
     from robotfmu.master import cosimulate
 
     with warnings.catch_warnings():
@@ -57,6 +72,9 @@ def _master(plant: str, controller: str, *, stop=STOP, measured=False, **control
             step_size=TS,
             stop_time=stop,
             start_values={"controller": controller_params},
+            exchange=exchange,
+            initial_exchange=initial_exchange,
+            engine=engine,
         )
     q = np.array([r[f"plant.q{j}"] for j in range(1, N_JOINTS + 1)]).T
     e = np.array([r[f"controller.e{j}"] for j in range(1, N_JOINTS + 1)]).T
@@ -249,6 +267,38 @@ def master_runs(fmus):
     """robotfmu master, FMI 2: {delay: (q, e)}; q rows are t_0 .. t_N."""
     p, c = fmus[("plant", 2)], fmus[("controller", 2)]
     return {d: _master(p, c, delay=d) for d in (0, 1)}
+
+
+@pytest.fixture(scope="module")
+def jacobi_runs(fmus):
+    """robotfmu master with the Jacobi exchange, FMI 2: {(delay, initial_exchange): q}."""
+    p, c = fmus[("plant", 2)], fmus[("controller", 2)]
+    return {
+        (d, ie): _master(p, c, delay=d, exchange="jacobi", initial_exchange=ie)[0]
+        for d in (0, 1)
+        for ie in (True, False)
+    }
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_master_jacobi_is_the_explicit_jacobi_loop(fmus, jacobi_runs, delay):
+    """The master's Jacobi exchange is the explicit loop `_jacobi` bit for bit: with and
+    without the initial exchange, python and native engine, and with the FMI 3 pair (clock
+    ticked in Event Mode: the clocked outputs are read before the clocked inputs are set)."""
+    p2, c2, p3, c3 = (
+        fmus[("plant", 2)],
+        fmus[("controller", 2)],
+        fmus[("plant", 3)],
+        fmus[("controller", 3)],
+    )
+    for ie in (True, False):
+        ref = _jacobi(p2, c2, initial_exchange=ie, delay=delay)
+        np.testing.assert_array_equal(jacobi_runs[(delay, ie)], ref)
+        py = _master(p2, c2, delay=delay, exchange="jacobi", initial_exchange=ie, engine="python")
+        np.testing.assert_array_equal(py[0], ref)
+        q3, _ = _master(p3, c3, delay=delay, exchange="jacobi", initial_exchange=ie)
+        np.testing.assert_array_equal(q3, ref)
+    assert np.abs(ref[-1] - 1.0).max() < 0.01  # the arm reached the goal
 
 
 # --------------------------------------------------------------------------------------------
@@ -446,11 +496,12 @@ def test_fmpy_simulate_fmu_event_mode_never_ticks_the_clock(fmus):
 # --------------------------------------------------------------------------------------------
 # fmpy.ssp.simulate_ssp
 # --------------------------------------------------------------------------------------------
-def test_fmpy_simulate_ssp_equals_master_with_delay(ssp_fmi2, master_runs):
+def test_fmpy_simulate_ssp_equals_master_with_delay(ssp_fmi2, master_runs, jacobi_runs):
     q_master, e_master = master_runs[1]
     q, e = _fmpy_ssp(ssp_fmi2)
     assert q.shape == (N_STEPS, N_JOINTS)
     np.testing.assert_allclose(q, q_master[1:], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(q, jacobi_runs[(1, False)][1:], rtol=0, atol=1e-12)
     assert np.abs(q[-1] - 1.0).max() < 1e-3  # the arm reached the goal
     assert np.abs(e_master).max() < 0.008  # within the paper's digital tracking spec
     # The e{j} a Jacobi master records is read after doStep, before q(t_{k+1}) arrives: the
@@ -460,12 +511,16 @@ def test_fmpy_simulate_ssp_equals_master_with_delay(ssp_fmi2, master_runs):
     assert np.abs(e).max() > 0.008  # ~ q_ref' T_s = 0.9375 rad/s * 0.01 s at mid-move
 
 
-def test_fmpy_simulate_ssp_delay0_is_the_jacobi_exchange(ssp_fmi2_delay0, fmus, master_runs):
+def test_fmpy_simulate_ssp_delay0_is_the_jacobi_exchange(
+    ssp_fmi2_delay0, fmus, master_runs, jacobi_runs
+):
     """delay = 0 under fmpy.ssp: V(t_k) is read before q(t_k) arrives (and every connected
-    input starts at 0.0). That run equals the explicit Jacobi loop and is NOT the master's."""
+    input starts at 0.0). That run equals the explicit Jacobi loop and the master's Jacobi
+    exchange without the initial exchange, and is NOT the master's same-step run."""
     q, _ = _fmpy_ssp(ssp_fmi2_delay0)
     ref = _jacobi(fmus[("plant", 2)], fmus[("controller", 2)], initial_exchange=False, delay=0)
     np.testing.assert_allclose(q, ref[1:], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(q, jacobi_runs[(0, False)][1:], rtol=0, atol=1e-12)
     dev = np.abs(q - master_runs[0][0][1:]).max()
     assert 0.01 < dev < 0.1, dev  # 0.031 rad measured
 
@@ -521,13 +576,15 @@ def test_fmpy_simulate_ssp_runs_fmi2_only(fmus, tmp_path):
 # --------------------------------------------------------------------------------------------
 # ecos
 # --------------------------------------------------------------------------------------------
-def test_ecos_own_api_fmi2(fmus, master_runs, tmp_path):
+def test_ecos_own_api_fmi2(fmus, master_runs, jacobi_runs, tmp_path):
     p, c = fmus[("plant", 2)], fmus[("controller", 2)]
     q1 = _ecos(tmp_path, plant=p, controller=c, controller_params={"delay": 1})
     np.testing.assert_allclose(q1, master_runs[1][0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(q1, jacobi_runs[(1, True)], rtol=0, atol=1e-12)
     q0 = _ecos(tmp_path, plant=p, controller=c)
     ref = _jacobi(p, c, initial_exchange=True, delay=0)
     np.testing.assert_allclose(q0, ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(q0, jacobi_runs[(0, True)], rtol=0, atol=1e-12)
     dev = np.abs(q0 - master_runs[0][0]).max()
     assert 0.01 < dev < 0.1, dev  # 0.031 rad measured
 
@@ -538,11 +595,14 @@ def test_ecos_own_api_fmi3(fmus, tmp_path):
     q = _ecos(tmp_path, plant=p, controller=c, controller_params={"delay": 1})
     q_master, _ = _master(p, c, delay=1)  # the master ticks the FMI 3 clock
     np.testing.assert_allclose(q, q_master, rtol=0, atol=1e-9)
+    q_jacobi, _ = _master(p, c, delay=1, exchange="jacobi")
+    np.testing.assert_allclose(q, q_jacobi, rtol=0, atol=1e-12)
 
 
-def test_ecos_loads_the_ssp_archive(ssp_fmi2, master_runs, tmp_path):
+def test_ecos_loads_the_ssp_archive(ssp_fmi2, master_runs, jacobi_runs, tmp_path):
     q = _ecos(tmp_path, ssp=str(ssp_fmi2), parameter_set=ssp.PARAMETER_SET_NAME)
     np.testing.assert_allclose(q, master_runs[1][0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(q, jacobi_runs[(1, True)], rtol=0, atol=1e-12)
 
 
 def test_ecos_loads_the_fmi3_ssp_archive(fmus, tmp_path):

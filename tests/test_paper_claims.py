@@ -14,7 +14,6 @@ Run with ``pytest -s`` to see the measured numbers; every assertion message carr
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import warnings
 from pathlib import Path
@@ -43,7 +42,6 @@ pytestmark = pytest.mark.skipif(not fmu_status()[0], reason="FMU sources/master 
 TS = 0.01  # s, the paper's sampling period
 T_END = 2.5  # s: the 2 s move + 0.5 s hold
 SPEC = 0.008  # rad, the paper's digital tracking error ("under about 0.008 rad")
-PD_MODEL = Path(__file__).resolve().parent / "fmu_models" / "pd_joint"
 
 
 def _mrad(x) -> str:
@@ -264,20 +262,6 @@ def test_analog_and_default_digital_do_not_differ_significantly(runs, analog):
 
 
 # -- (f) a swapped controller -----------------------------------------------------------------
-@pytest.fixture(scope="module")
-def pd_fmu_paths(tmp_path_factory) -> dict[int, str]:
-    """The independent-joint PD test controller (tests/fmu_models/pd_joint), built by the
-    project's builder: a separate model file and variable table, not a parameter of ours."""
-    from robotfmu.builder.compile import build_fmu
-
-    spec = importlib.util.spec_from_file_location("pd_joint_table", PD_MODEL / "pd_table.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    out = tmp_path_factory.mktemp("fmus_pd_joint")
-    robot = load_robot("puma560")
-    return {int(v[0]): str(build_fmu(mod.SPEC, robot, v, out)) for v in ("2.0", "3.0")}
-
-
 def _pd_reference(robot, goal, kp, kd, n_ticks):
     """Independent closed loop: the PD law in numpy, the plant by robotfmu.dynamics + scipy
     DOP853 over each ZOH interval."""

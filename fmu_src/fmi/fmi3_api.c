@@ -523,9 +523,10 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     bool changed = false;
     Status st;
     NULL_GUARD();
+    INST->terminate_requested = false;
     st = fmu_update_discrete_states(INST, "fmi3UpdateDiscreteStates", &changed);
     if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
-    if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (terminateSimulation) *terminateSimulation = INST->terminate_requested;
     if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
     if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3False;
     if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
@@ -640,10 +641,11 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     Status st;
     (void)noSetFMUStatePriorToCurrentPoint;
     NULL_GUARD();
+    INST->terminate_requested = false;
     st = fmu_do_step(INST, "fmi3DoStep", currentCommunicationPoint, communicationStepSize, &ev,
                      &early, &last);
     if (eventHandlingNeeded) *eventHandlingNeeded = ev;
-    if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (terminateSimulation) *terminateSimulation = INST->terminate_requested;
     if (earlyReturn) *earlyReturn = early;
     if (lastSuccessfulTime) *lastSuccessfulTime = last;
     return ST(st);

@@ -109,6 +109,10 @@ void fmu_log(Instance *inst, Status status, const char *category, const char *fm
 InstanceState *fmu_state(Instance *inst);
 const InstanceState *fmu_cstate(const Instance *inst); /* read-only, e.g. in model_sample_period */
 bool fmu_event_mode_used(const Instance *inst); /* FMI 3 eventModeUsed; false for FMI 2 */
+/* The model asks the importer to end the simulation: FMI 3 reports terminateSimulation = true
+ * from the fmi3DoStep / fmi3UpdateDiscreteStates during which it was called; FMI 2.0, whose
+ * fmi2DoStep has no such flag, logs the request as a warning. */
+void fmu_request_termination(Instance *inst);
 
 /* ---- implemented by each model file -------------------------------------------------------- */
 

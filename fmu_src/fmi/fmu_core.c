@@ -60,6 +60,13 @@ const InstanceState *fmu_cstate(const Instance *inst) { return &inst->s; }
 
 bool fmu_event_mode_used(const Instance *inst) { return inst->event_mode_used; }
 
+void fmu_request_termination(Instance *inst) {
+    if (inst->fmi_version == 2)
+        fmu_log_warning(inst, "t = %.17g: the model asks to end the simulation (FMI 2.0 "
+                              "fmi2DoStep cannot report terminateSimulation)", inst->s.time);
+    inst->terminate_requested = true;
+}
+
 const char *fmu_mode_name(const Instance *inst, Mode mode) {
     switch (mode) {
         case MODE_INSTANTIATED: return "Instantiated";

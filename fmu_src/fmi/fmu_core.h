@@ -27,6 +27,7 @@ struct Instance {
     unsigned log_off;        /* bit k set: FMU_LOG_CATEGORIES[k] switched off (SetDebugLogging) */
     bool event_mode_used;    /* FMI 3 eventModeUsed */
     bool early_return_allowed;
+    bool terminate_requested; /* fmu_request_termination during the current DoStep / update */
     bool stop_time_defined;
     double stop_time;
 };

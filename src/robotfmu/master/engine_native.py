@@ -1,20 +1,419 @@
-"""The native stepping engine (a C loop over the FMUs' entry points): not in this commit yet;
-engine="auto" runs the python engine and engine="native" is refused with this reason."""
+"""The native stepping engine: the :class:`~.schedule.Plan` executed by a C loop
+(``native_kernel.c``) that calls the loaded FMUs' own entry points for the whole run.
+
+The FMUs stay what fmpy loaded: the kernel gets fmpy's instance pointers and the addresses of
+the entry points in the libraries fmpy opened, so the log callbacks installed at instantiation
+still deliver every FMU message to the master's logger. No Python runs per communication step;
+the kernel returns to Python after :data:`CHUNK_SECONDS` of wall time, so a Ctrl-C
+(KeyboardInterrupt) stops a native run between chunks and the master frees everything as
+after any error.
+
+Build: the kernel is compiled with the toolchain the FMU builder uses (gcc, against the FMI
+headers inside the installed fmpy) on first use, into a per-user cache keyed by the hash of
+its source, the flags and the headers: ``$ROBOTFMU_CACHE_DIR``, else
+``$XDG_CACHE_HOME/robotfmu``, else ``~/.cache/robotfmu``. Several processes building at once
+(e.g. Dask workers) serialize on a lock file and install the library by an atomic rename, so
+each loads a complete file. Without a compiler (and no cached build), ``engine="auto"`` runs
+the python engine and says why in ``Result.engine_reason``; ``engine="native"`` is an error.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+import ctypes
+import hashlib
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from ctypes import (
+    POINTER,
+    Structure,
+    byref,
+    c_double,
+    c_int,
+    c_int32,
+    c_int64,
+    c_size_t,
+    c_uint8,
+    c_uint32,
+    c_void_p,
+)
+from pathlib import Path
 
-_REASON = "the native engine is not part of this version of robotfmu yet"
+import numpy as np
+from fmpy.fmi1 import FMICallException
+
+from .engine_python import early_return_error
+from .fmi_calls import Caller, Instance
+from .modeldesc import NATIVE_BOOL, NATIVE_INT, NATIVE_REAL
+from .schedule import Outcome, Plan
+
+__all__ = ["CHUNK_SECONDS", "kernel_library", "kernel_obstacle", "instance_obstacle", "run_native"]
+
+SOURCE = Path(__file__).with_name("native_kernel.c")
+CC = "gcc"
+CFLAGS = (
+    "-std=c99",
+    "-O2",
+    "-fPIC",
+    "-shared",
+    "-ffp-contract=off",  # no fused multiply-add: the same doubles as Python's arithmetic
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+)
+CHUNK_SECONDS = 0.05
+_ABI_VERSION = 1
+_HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "fmi3FunctionTypes.h")
+_HEADERS += ("fmi3PlatformTypes.h",)
+
+# kernel enums (native_kernel.c)
+_OP = {"get": 0, "set": 1, "tick": 2}
+_RUNNING, _ERROR, _EARLY = 1, 2, 3
+_FN3 = (
+    "fmi3GetFloat64",
+    "fmi3GetInt32",
+    "fmi3GetBoolean",
+    "fmi3SetFloat64",
+    "fmi3SetInt32",
+    "fmi3SetBoolean",
+    "fmi3DoStep",
+    "fmi3EnterEventMode",
+    "fmi3SetClock",
+    "fmi3UpdateDiscreteStates",
+    "fmi3EnterStepMode",
+)
+_FN2 = (
+    "fmi2GetReal",
+    "fmi2GetInteger",
+    "fmi2GetBoolean",
+    "fmi2SetReal",
+    "fmi2SetInteger",
+    "fmi2SetBoolean",
+    "fmi2DoStep",
+)
+_N_FN = len(_FN3)
+assert (NATIVE_REAL, NATIVE_INT, NATIVE_BOOL) == (0, 1, 2)  # kernel's RK_REAL, RK_INT, RK_BOOL
+
+
+class _Fmu(Structure):
+    _fields_ = [
+        ("component", c_void_p),
+        ("fn", c_void_p * _N_FN),
+        ("fmi_version", c_int32),
+        ("clocked", c_int32),
+    ]
+
+
+class _Op(Structure):
+    _fields_ = [
+        ("vr", POINTER(c_uint32)),
+        ("slot", POINTER(c_int32)),
+        ("kind", c_int32),
+        ("fmu", c_int32),
+        ("type", c_int32),
+        ("clock", c_int32),
+        ("n", c_int32),
+        ("skip_first", c_int32),
+    ]
+
+
+class _Clock(Structure):
+    _fields_ = [("every", c_int64), ("offset", c_int64), ("vr", c_uint32), ("fmu", c_int32)]
+
+
+_PD = POINTER(c_double)
+_PU8 = POINTER(c_uint8)
+
+
+class _Run(Structure):
+    _fields_ = [
+        ("fmus", POINTER(_Fmu)),
+        ("ops", POINTER(_Op)),
+        ("clocks", POINTER(_Clock)),
+        ("rec_slot", POINTER(c_int32)),
+        ("slots", _PD),
+        ("rec", _PD),
+        ("rec_time", _PD),
+        ("scratch", c_void_p),
+        ("in_event_mode", _PU8),
+        ("pending_event", _PU8),
+        ("fired", _PU8),
+        ("clock_ticks", POINTER(c_int64)),
+        ("call_seconds", _PD),
+        ("step_seconds", _PD),
+        ("t0", c_double),
+        ("h", c_double),
+        ("n_steps", c_int64),
+        ("record_every", c_int64),
+        ("k", c_int64),
+        ("i_rec", c_int64),
+        ("n_done", c_int64),
+        ("n_fmus", c_int32),
+        ("n_ops", c_int32),
+        ("n_extra", c_int32),
+        ("n_clocks", c_int32),
+        ("n_rec", c_int32),
+        ("profile", c_int32),
+        ("err_fmu", c_int32),
+        ("err_fn", c_int32),
+        ("err_status", c_int32),
+        ("term_fmu", c_int32),
+        ("term_fn", c_int32),
+        ("pad_", c_int32),
+        ("err_k", c_int64),
+        ("term_k", c_int64),
+    ]
+
+
+class NativeUnavailable(RuntimeError):
+    """The native kernel cannot be built or loaded here (the message says why)."""
+
+
+def cache_dir() -> Path:
+    """Where compiled kernels are kept (per user; see the module docstring)."""
+    env = os.environ.get("ROBOTFMU_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "robotfmu"
+
+
+def _key(cc: str) -> str:
+    from robotfmu.builder.compile import fmi_include_dir
+
+    h = hashlib.sha256()
+    h.update(SOURCE.read_bytes())
+    h.update(repr((cc, CFLAGS, platform.machine(), sys.platform)).encode())
+    inc = fmi_include_dir()
+    for name in _HEADERS:
+        h.update((inc / name).read_bytes())
+    return h.hexdigest()[:20]
+
+
+def _compile(cc: str, target: Path) -> None:
+    """Compile the kernel into ``target`` (atomically: a temporary file, then a rename)."""
+    from robotfmu.builder.compile import fmi_include_dir
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
+    os.close(fd)
+    cmd = [cc, *CFLAGS, f"-I{fmi_include_dir()}", str(SOURCE), "-o", tmp]
+    try:
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        except FileNotFoundError:
+            raise NativeUnavailable(
+                f"C compiler {cc!r} not found and no compiled kernel in {target.parent} "
+                "(install gcc, as for building the FMUs)"
+            ) from None
+        if proc.returncode != 0:
+            raise NativeUnavailable(
+                f"compiling the native kernel failed:\n  {' '.join(cmd)}\n{proc.stderr.strip()}"
+            )
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+_LOADED: dict[str, ctypes.CDLL] = {}
+_FAILED: dict[str, str] = {}
+
+
+def kernel_library(cc: str | None = None, directory: str | os.PathLike | None = None):
+    """The loaded kernel (compiled on first use; :class:`NativeUnavailable` if impossible)."""
+    cc = cc or CC
+    folder = Path(directory) if directory is not None else cache_dir()
+    try:
+        target = folder / f"robotfmu_native_kernel_{_key(cc)}.so"
+    except Exception as e:  # no fmpy headers
+        raise NativeUnavailable(f"cannot hash the native kernel's sources: {e}") from e
+    path = str(target)
+    if path in _LOADED:
+        return _LOADED[path]
+    if path in _FAILED:
+        raise NativeUnavailable(_FAILED[path])
+    try:
+        if not target.is_file():
+            _build_locked(cc, target)
+        lib = ctypes.CDLL(path)
+        lib.rk_abi_version.restype = c_int
+        lib.rk_sizeof_run.restype = c_size_t
+        if lib.rk_abi_version() != _ABI_VERSION or lib.rk_sizeof_run() != ctypes.sizeof(_Run):
+            raise NativeUnavailable(f"{path}: the kernel does not match this robotfmu")
+        lib.rk_run.argtypes = [POINTER(_Run), c_double]
+        lib.rk_run.restype = c_int
+    except NativeUnavailable as e:
+        _FAILED[path] = str(e)
+        raise
+    except OSError as e:
+        _FAILED[path] = f"cannot build or load the native kernel at {path}: {e}"
+        raise NativeUnavailable(_FAILED[path]) from e
+    _LOADED[path] = lib
+    return lib
+
+
+def _build_locked(cc: str, target: Path) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+
+        lock = open(str(target) + ".lock", "w")  # noqa: SIM115
+    except (ImportError, OSError):
+        _compile(cc, target)
+        return
+    with lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # another process may be compiling it
+        if not target.is_file():
+            _compile(cc, target)
 
 
 def kernel_obstacle() -> str | None:
-    return _REASON
+    """Why the native kernel is not available (None: it is)."""
+    try:
+        kernel_library()
+    except NativeUnavailable as e:
+        return str(e)
+    return None
 
 
-def instance_obstacle(insts: Any) -> str | None:
-    return _REASON
+def instance_obstacle(insts: Sequence[Instance]) -> str | None:
+    """Why the native engine cannot call these instances (None: it can)."""
+    from fmpy.fmi2 import _FMU2
+    from fmpy.fmi3 import _FMU3
+
+    for inst in insts:
+        fmu = inst.fmu
+        if not isinstance(fmu, _FMU2 | _FMU3) or not getattr(fmu, "component", None):
+            return f"FMU {inst.name!r} is not an instance of a library loaded by fmpy"
+    return None
 
 
-def run_native(*args: Any, **kwargs: Any) -> Any:
-    raise NotImplementedError(_REASON)
+def _array(values, dtype):
+    return np.ascontiguousarray(np.asarray(values, dtype=dtype))
+
+
+def run_native(
+    plan: Plan, insts: Sequence[Instance], caller: Caller, *, profile: bool = False
+) -> Outcome:
+    """Run ``plan`` over the initialized instances ``insts`` (in ``plan.fmus`` order) in C."""
+    lib = kernel_library()
+    keep: list[object] = []  # every buffer the kernel points into
+
+    def ptr(a: np.ndarray, ctype):
+        keep.append(a)
+        return a.ctypes.data_as(POINTER(ctype))
+
+    n_fmus = len(insts)
+    fmus = (_Fmu * n_fmus)()
+    for i, inst in enumerate(insts):
+        f = fmus[i]
+        v = inst.spec.version
+        comp = inst.fmu.component
+        f.component = comp.value if isinstance(comp, c_void_p) else comp
+        for j, name in enumerate(_FN2 if v == 2 else _FN3):
+            f.fn[j] = ctypes.cast(getattr(inst.fmu.dll, name), c_void_p).value
+        f.fmi_version = v
+        f.clocked = 1 if inst.spec.clocks else 0
+
+    all_ops = [*plan.ops, *plan.extra]
+    ops = (_Op * max(1, len(all_ops)))()
+    for i, op in enumerate(all_ops):
+        o = ops[i]
+        o.kind, o.fmu, o.clock, o.n = _OP[op.kind], op.fmu, op.clock, len(op.vrs)
+        o.type = op.native if op.native is not None else 0
+        o.skip_first = 1 if op.skip_first else 0
+        o.vr = ptr(_array(op.vrs or [0], np.uint32), c_uint32)
+        o.slot = ptr(_array(op.slots or [0], np.int32), c_int32)
+    clocks = (_Clock * max(1, len(plan.clocks)))()
+    for i, c in enumerate(plan.clocks):
+        clocks[i].every, clocks[i].offset, clocks[i].vr, clocks[i].fmu = (
+            c.every,
+            c.offset,
+            c.vr,
+            c.fmu,
+        )
+
+    n_rec_rows, n_rec = plan.n_rec, len(plan.rec_slots)
+    slots = _array([np.nan if v is None else float(v) for v in plan.slot_init] or [0.0], float)
+    rec = np.zeros((n_rec_rows, max(1, n_rec)))
+    rec_time = np.zeros(max(1, n_rec_rows))
+    scratch = np.zeros(max([1, *(len(op.vrs) for op in all_ops)]), dtype=np.float64)
+    in_event = _array([inst.in_event_mode for inst in insts], np.uint8)
+    pending = _array([inst.pending_event for inst in insts], np.uint8)
+    fired = np.zeros(max(1, len(plan.clocks)), dtype=np.uint8)
+    ticks = np.zeros(max(1, len(plan.clocks)), dtype=np.int64)
+    call_s, step_s = np.zeros(n_fmus), np.zeros(n_fmus)
+
+    run = _Run()
+    run.fmus, run.ops, run.clocks = fmus, ops, clocks
+    run.rec_slot = ptr(_array(plan.rec_slots or [0], np.int32), c_int32)
+    run.slots, run.rec, run.rec_time = (
+        ptr(slots, c_double),
+        ptr(rec, c_double),
+        ptr(rec_time, c_double),
+    )
+    keep.append(scratch)
+    run.scratch = scratch.ctypes.data
+    run.in_event_mode, run.pending_event = ptr(in_event, c_uint8), ptr(pending, c_uint8)
+    run.fired, run.clock_ticks = ptr(fired, c_uint8), ptr(ticks, c_int64)
+    run.call_seconds, run.step_seconds = ptr(call_s, c_double), ptr(step_s, c_double)
+    run.t0, run.h, run.n_steps, run.record_every = plan.t0, plan.h, plan.n_steps, plan.record_every
+    run.n_fmus, run.n_ops, run.n_extra = n_fmus, len(plan.ops), len(plan.extra)
+    run.n_clocks, run.n_rec, run.profile = len(plan.clocks), n_rec, 1 if profile else 0
+    run.term_fmu = run.err_fmu = -1
+    keep += [fmus, ops, clocks]
+
+    t_begin = time.perf_counter()
+    try:
+        while True:  # a KeyboardInterrupt lands between two chunks
+            rc = lib.rk_run(byref(run), CHUNK_SECONDS)
+            if rc != _RUNNING:
+                break
+    finally:
+        for i, inst in enumerate(insts):
+            inst.in_event_mode, inst.pending_event = bool(in_event[i]), bool(pending[i])
+    wall = time.perf_counter() - t_begin
+
+    if rc in (_ERROR, _EARLY):
+        inst = insts[run.err_fmu]
+        caller.k = int(run.err_k)
+        caller.t = plan.t0 + caller.k * plan.h
+        if rc == _EARLY:
+            raise early_return_error(inst, caller.t)
+        names = _FN2 if inst.spec.version == 2 else _FN3
+        function = names[run.err_fn]
+        raise caller.fail(inst, function, FMICallException(function, int(run.err_status)))
+
+    terminated_by = None
+    if run.term_fmu >= 0:
+        inst = insts[run.term_fmu]
+        t = plan.t0 + int(run.term_k) * plan.h
+        terminated_by = f"{inst.name} ({_FN3[run.term_fn]} at t = {t} s)"
+    i_rec = int(run.i_rec)
+    values = {
+        name: np.ascontiguousarray(rec[:i_rec, j], dtype=dt)
+        for j, (name, dt) in enumerate(zip(plan.rec_names, plan.rec_dtypes, strict=True))
+    }
+    timing: dict[str, float] = {}
+    if profile:
+        fmu_total = float(call_s.sum() + step_s.sum())
+        timing = {
+            "loop_total": wall,
+            "fmu_total": fmu_total,
+            "master_overhead": wall - fmu_total,
+            **{f"fmu:{inst.name}": float(call_s[i] + step_s[i]) for i, inst in enumerate(insts)},
+            **{f"do_step:{inst.name}": float(step_s[i]) for i, inst in enumerate(insts)},
+        }
+    return Outcome(
+        time=rec_time[:i_rec].copy(),
+        values=values,
+        n_done=int(run.n_done),
+        clock_ticks=[int(x) for x in ticks[: len(plan.clocks)]],
+        terminated_by=terminated_by,
+        timing=timing,
+    )

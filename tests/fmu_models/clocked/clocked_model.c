@@ -1,6 +1,8 @@
 /* Clocked test model: at every tick k, y_k = u_k + acc_k and acc_{k+1} = acc_k + u_k (so y is
  * the running sum including the current input), ticks counts commits, t_last is the time of the
- * last commit; between ticks x integrates the held input exactly: x(t+h) = x(t) + u h. */
+ * last commit; between ticks x integrates the held input exactly: x(t+h) = x(t) + u h.
+ * It asks to end the simulation (fmu_request_termination) when a committed tick has
+ * y >= y_stop, or a step ends with x >= x_stop. */
 #include "fmu.h"
 
 void model_reset(Instance *inst) {
@@ -46,6 +48,7 @@ Status model_do_step(Instance *inst, double t, double h) {
     }
     s->model.x += s->values[VR_u] * h;
     s->values[VR_x] = s->model.x;
+    if (s->model.x >= s->values[VR_x_stop]) fmu_request_termination(inst);
     return ST_OK;
 }
 
@@ -65,5 +68,6 @@ Status model_sample_commit(Instance *inst) {
     s->model.acc += s->values[VR_u];
     s->values[VR_ticks] += 1.0;
     s->values[VR_t_last] = s->time;
+    if (s->values[VR_y] >= s->values[VR_y_stop]) fmu_request_termination(inst);
     return ST_OK;
 }

@@ -71,6 +71,20 @@ def clocked_table(robot) -> list[Variable]:
                 description="sample period",
             ),
             Variable("x_start", causality="parameter", variability="fixed", start=0.0),
+            Variable(
+                "x_stop",
+                causality="parameter",
+                variability="fixed",
+                start=1e300,
+                description="a step ending with x >= x_stop asks to end the simulation",
+            ),
+            Variable(
+                "y_stop",
+                causality="parameter",
+                variability="fixed",
+                start=1e300,
+                description="a committed tick with y >= y_stop asks to end the simulation",
+            ),
         ]
     )
 

@@ -1,0 +1,279 @@
+"""The native stepping engine (robotfmu.master.engine_native, a C loop over the FMUs' own
+entry points) equals the python engine bit for bit, in every recorded variable: FMI 3 and FMI 2
+pairs, every controller method and law, delay 0 and 1, same-step and Jacobi exchange, the PD
+test controller, record_every > 1, runs ended by an FMU's terminateSimulation, FMU errors mid
+run (the same CoSimulationError). Ctrl-C stops a native run cleanly; without a compiler
+engine="auto" falls back to python and says why, engine="native" refuses.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from cosim_helpers import assert_same_run, paper_pair, quiet_run
+from master_fakes import install_fakes
+
+from robotfmu.design.discretize import METHODS
+from robotfmu.master import (
+    ConfigurationError,
+    CoSimulation,
+    CoSimulationError,
+    CoSimulationWarning,
+    cosimulate,
+    engine_native,
+)
+
+ENGINES = ("python", "native")
+EXCHANGES = ("same-step", "jacobi")
+
+
+@pytest.fixture(scope="module")
+def native():
+    reason = engine_native.kernel_obstacle()
+    if reason is not None:
+        pytest.skip(f"native kernel unavailable: {reason}")
+
+
+def _both(run, **kw):
+    """{engine: result} of the same run on both engines (checked to be what was asked)."""
+    out = {e: quiet_run(run, engine=e, **kw) for e in ENGINES}
+    assert out["native"].engine == "native", out["native"].engine_reason
+    assert out["python"].engine == "python"
+    return out
+
+
+@pytest.mark.parametrize("vp, vc", [(3, 3), (2, 2), (3, 2)])
+def test_native_equals_python_paper_pair(built_fmus, native, vp, vc):
+    """Every output of both FMUs, over 0.3 s: every method, the PID law, measured velocity,
+    delay 0 and 1, both exchange schemes; one session for all (reset between runs)."""
+    fmus = built_fmus("puma560")
+    sim = paper_pair(fmus[("plant", vp)], fmus[("controller", vc)], stop=0.3)
+    cases = [{"method": m, "delay": d} for m in range(len(METHODS)) for d in (0, 1)]
+    cases += [{"law": 1, "delay": 0}, {"velocity_source": 1, "delay": 1}]
+    with sim.session() as s:
+        for cv in cases:
+            for exchange in EXCHANGES:
+                r = _both(s.run, start_values={"controller": cv}, exchange=exchange)
+                assert_same_run(r["python"], r["native"], f"{cv}, {exchange}")
+                assert r["native"].exchange == exchange
+        assert np.ptp(r["native"]["plant.q2"]) > 1e-4  # the arm moves
+        # Jacobi without the initial exchange, record_every > 1, non-outputs recorded
+        record = ["plant.q1", "plant.V1", "controller.q1", "controller.Kp", "controller.V1"]
+        for kw in (
+            {"exchange": "jacobi", "initial_exchange": False},
+            {"record_every": 7, "record": record},
+            {"record_every": 30, "exchange": "jacobi", "record": record},
+        ):
+            r = _both(s.run, **kw)
+            assert_same_run(r["python"], r["native"], str(kw))
+    assert len(r["native"]) == 2 and r["native"].n_ticks == 31  # t = 0 and the last tick
+    assert len(_both(sim.run, record_every=7)["native"].time) == 6  # k = 0, 7, 14, 21, 28, 30
+    np.testing.assert_array_equal(r["native"]["controller.Kp"], [1000.0, 1000.0])
+
+
+def test_jacobi_differs_from_same_step(built_fmus, native):
+    """The two exchange schemes are different runs (delay 0): the comparison above is not
+    between two names for one thing."""
+    fmus = built_fmus("puma560")
+    sim = paper_pair(fmus[("plant", 3)], fmus[("controller", 3)], stop=0.3, delay=0)
+    with sim.session() as s:
+        same = quiet_run(s.run, record=["plant.q2", "controller.V2"])
+        jac = quiet_run(s.run, record=["plant.q2", "controller.V2"], exchange="jacobi")
+    # V(t_k) from q(t_k) or from q(t_{k-1}); equal while the arm still rests (k = 0, 1)
+    assert np.all(same["controller.V2"][2:] != jac["controller.V2"][2:])
+    assert np.abs(same["plant.q2"] - jac["plant.q2"]).max() > 1e-6
+
+
+def test_native_equals_python_pd_joint(built_fmus, pd_fmu_paths, native):
+    plants = built_fmus.kind("puma560", "plant")
+    goal = {f"q_goal{j}": 0.1 * j for j in range(1, 7)}
+    for version in (3, 2):
+        sim = CoSimulation(step_size=0.01, stop_time=0.3)
+        sim.add_fmu("plant", plants[version])
+        sim.add_fmu("controller", pd_fmu_paths[version], start_values=goal)
+        sim.connect_by_name("plant", "controller")
+        sim.connect_by_name("controller", "plant")
+        with sim.session() as s:
+            for exchange in EXCHANGES:
+                r = _both(s.run, exchange=exchange, strict=True)
+                assert_same_run(r["python"], r["native"], f"FMI {version}, {exchange}")
+        assert r["native"]["controller.ticks"][-1] == 30  # committed before t_30 is read
+        assert np.ptp(r["native"]["plant.q6"]) > 1e-3
+
+
+@pytest.mark.parametrize(
+    "stop, expected_by, n_ticks",
+    [
+        ({"x_stop": 0.05}, "a (fmi3DoStep at t = 0.02 s)", 3),  # x = 2 t >= 0.05 at t = 0.03
+        ({"y_stop": 7.0}, "a (fmi3UpdateDiscreteStates at t = 0.03 s)", 4),  # y_k = 2 (k + 1)
+    ],
+)
+def test_terminate_simulation_native_equals_python(
+    clocked_test_fmu_paths, native, stop, expected_by, n_ticks
+):
+    sim = CoSimulation(step_size=0.01, stop_time=0.1)
+    sim.add_fmu("a", clocked_test_fmu_paths[3], start_values={"u": 2.0} | stop)
+    r = {}
+    for e in ENGINES:
+        with pytest.warns(CoSimulationWarning, match=r"stopped early by a \(fmi3"):
+            r[e] = sim.run(engine=e, strict=True)
+    assert_same_run(r["python"], r["native"])
+    assert r["native"].terminated_by == expected_by and r["native"].n_ticks == n_ticks
+    assert len(r["native"]) == n_ticks and r["native"].engine == "native"
+
+
+@pytest.mark.parametrize("version", [3, 2])
+@pytest.mark.parametrize("u, where", [(6.5, "set"), (99.0, "doStep")])
+def test_fmu_error_mid_run_native_equals_python(clocked_test_fmu_paths, native, version, u, where):
+    """src.y = 6.5 (k + 1) reaches 13 at k = 1, which dst refuses (a set); u = 99 fails the
+    first doStep. Same error from both engines: FMU, function, time, status, message, log; the
+    FMUs are freed (they run again in this process)."""
+    path = clocked_test_fmu_paths[version]
+    fmus, conns = {"src": path, "dst": path}, [("src.y", "dst.u")]
+    errors, seen = {}, {}
+    for e in ENGINES:
+        seen[e] = []
+        with pytest.raises(CoSimulationError) as exc:
+            cosimulate(
+                fmus,
+                conns,
+                0.01,
+                0.1,
+                start_values={"src": {"u": u}},
+                strict=True,
+                engine=e,
+                logger=seen[e].append,
+            )
+        errors[e] = exc.value
+    a, b = errors["python"], errors["native"]
+    assert (str(a), a.instance, a.function, a.time, a.status, a.log) == (
+        str(b),
+        b.instance,
+        b.function,
+        b.time,
+        b.status,
+        b.log,
+    )
+    fn = {("set", 2): "fmi2SetReal", ("set", 3): "fmi3SetFloat64"}.get((where, version))
+    fn = fn or f"fmi{version}DoStep"
+    assert b.function == fn and b.status == 3
+    assert (b.instance, b.time) == (("dst", 0.01) if where == "set" else ("src", 0.0))
+    assert b.log and ("unlucky input" in b.log[-1] or "fails its step" in b.log[-1])
+    assert [str(x) for x in seen["native"]] == [str(x) for x in seen["python"]] != []
+    ok = cosimulate(fmus, conns, 0.01, 0.1, start_values={"src": {"u": 1.0}}, engine="native")
+    np.testing.assert_array_equal(ok["dst.y"][:3], [1.0, 3.0, 6.0])
+
+
+def test_ctrl_c_stops_a_native_run_cleanly(built_fmus, native):
+    """SIGINT during a long native run: KeyboardInterrupt within a chunk (50 ms), FMUs
+    terminated, the session usable afterwards, everything freed at the end."""
+    plant = built_fmus.kind("puma560", "plant")[3]
+    sim = CoSimulation(step_size=0.01, stop_time=3000.0)  # ~3e5 steps: tens of seconds
+    sim.add_fmu("plant", plant, start_values={f"V{j}": 0.0 for j in range(1, 7)})
+    with sim.session() as s:
+        s.run(stop_time=0.1, strict=True)  # warm: load, compile, page in
+        timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+        t0 = time.perf_counter()
+        timer.start()
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                s.run(strict=True, record=["plant.q2"], engine="native")
+        finally:
+            timer.cancel()
+        elapsed = time.perf_counter() - t0
+        assert elapsed < 2.0, elapsed  # stopped at the signal, not at t = 3000 s
+        r = s.run(stop_time=0.1, strict=True, engine="native")
+        assert r.n_ticks == 11
+    assert sim.active_instances == []
+
+
+def test_engine_choice_and_reasons(built_fmus, native, tmp_path, monkeypatch):
+    plant = built_fmus.kind("puma560", "plant")[3]
+    sim = CoSimulation(step_size=0.01, stop_time=0.05)
+    sim.add_fmu("plant", plant, start_values={f"V{j}": 0.5 for j in range(1, 7)})
+    assert sim.run().engine == "native" and sim.run().engine_reason is None
+    r = sim.run(step_callback=lambda k, t: None)
+    assert (r.engine, r.engine_reason) == ("python", "step_callback needs the python engine")
+    assert sim.run(fmi_call_logger=True).engine_reason == "fmi_call_logger needs the python engine"
+    assert sim.run(profile=True).engine == "python"
+    tm = sim.run(engine="native", profile=True).timing  # timed in C
+    assert set(tm) >= {"loop_total", "fmu_total", "do_step:plant", "fmu:plant"}
+    assert 0 < tm["do_step:plant"] <= tm["fmu:plant"] <= tm["fmu_total"] <= tm["loop_total"]
+    with pytest.raises(ConfigurationError, match="step_callback needs engine='python'"):
+        sim.run(engine="native", step_callback=lambda k, t: None)
+    with pytest.raises(ConfigurationError, match="fmi_call_logger needs engine='python'"):
+        sim.run(engine="native", fmi_call_logger=True)
+    with pytest.raises(ConfigurationError, match="engine = 'c': must be one of 'auto', 'native'"):
+        sim.run(engine="c")
+    with pytest.raises(ConfigurationError, match="exchange = 'gauss-seidel': must be one of"):
+        sim.run(exchange="gauss-seidel")
+    # no compiler and no cached kernel: auto falls back with the reason, native refuses
+    monkeypatch.setattr(engine_native, "CC", str(tmp_path / "no-such-gcc"))
+    monkeypatch.setenv("ROBOTFMU_CACHE_DIR", str(tmp_path / "cache"))
+    r = sim.run()
+    assert r.engine == "python" and "no-such-gcc' not found" in r.engine_reason
+    assert "install gcc" in r.engine_reason
+    with pytest.raises(ConfigurationError, match="engine='native' is not available: C compiler"):
+        sim.run(engine="native")
+
+
+def test_fakes_run_on_python_under_auto(tmp_path, monkeypatch):
+    """Python stand-ins are no loaded libraries: auto runs python and says so."""
+    fakes = install_fakes(monkeypatch, tmp_path)
+    sim = CoSimulation(step_size=0.01, stop_time=0.05)
+    sim.add_fmu("plant", fakes["integrator"], start_values={"w": 0.0, "u": 1.0})
+    r = sim.run(strict=True)
+    assert r.engine == "python" and "not an instance of a library loaded by fmpy" in (
+        r.engine_reason or ""
+    )
+    with pytest.raises(ConfigurationError, match="engine='native' cannot run this: FMU 'plant'"):
+        sim.run(strict=True, engine="native")
+
+
+_BUILD = """
+import json, sys
+from robotfmu.master import engine_native
+lib = engine_native.kernel_library(directory=sys.argv[1])
+print(json.dumps(lib._name))
+"""
+
+
+def test_kernel_build_is_safe_with_concurrent_processes(tmp_path, native):
+    """Three processes build the kernel into one empty cache at once: each loads a complete
+    library, one file results, no temporary file is left."""
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _BUILD, str(tmp_path)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(3)
+    ]
+    outs = [p.communicate(timeout=120) for p in procs]
+    assert all(p.returncode == 0 for p in procs), outs
+    names = {json.loads(o) for o, _ in outs}
+    assert len(names) == 1
+    files = sorted(f.name for f in tmp_path.iterdir())
+    assert [f for f in files if f.endswith(".so")] == [os.path.basename(names.pop())]
+    assert not [f for f in files if f.endswith(".tmp")], files
+
+
+def test_fmi2_cannot_terminate_and_says_so(clocked_test_fmu_paths, native):
+    """FMI 2.0's fmi2DoStep has no terminateSimulation: the model's request is a logged warning
+    and the run goes on (both engines alike)."""
+    sim = CoSimulation(step_size=0.01, stop_time=0.05)
+    sim.add_fmu("a", clocked_test_fmu_paths[2], start_values={"u": 2.0, "x_stop": 0.05})
+    r = _both(sim.run, strict=True)
+    assert_same_run(r["python"], r["native"])
+    assert r["native"].terminated_by is None and r["native"].n_ticks == 6
+    log = [str(x) for x in r["native"].logs["a"]]
+    assert len(log) == 3 and "asks to end the simulation (FMI 2.0" in log[0], log  # t = .03-.05
