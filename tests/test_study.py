@@ -132,7 +132,7 @@ def test_study_equals_runs_one_by_one_through_the_master(spec, study, fmu_dir):
             amplifier_limit=scen.plant.voltage_limit,
             resistance=scen.plant.resistance,
         )
-        assert row["status"] == "ok" and row["error"] == ""
+        assert row["status"] == "ok" and row["error"] == "" and row["engine"] == res.engine
         for key, value in ref.items():
             assert row[key] == value, f"run {row['run']} {key}: {row[key]!r} != {value!r}"
     # the factors matter: the payload raises the error, Tustin + delay grows its z = -1 mode

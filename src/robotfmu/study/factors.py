@@ -28,7 +28,9 @@ Factors (every one also a ``[base]`` field; units SI):
   against the built FMUs before any run).
 
 Base-only fields: ``robot``, ``t_end`` [s], ``fmi_version`` ("3.0" or "2.0"), ``payload_com``,
-``payload_radius``, ``rtol``, ``atol`` (the plant's integrator).
+``payload_radius``, ``rtol``, ``atol`` (the plant's integrator; default 1e-8 and 1e-10, the
+FMU's own: on the paper scenario max |e| differs from ``robotfmu run``'s rtol 1e-10 by 7e-12 rad
+at 0.57 of the cost per run).
 """
 
 from __future__ import annotations
@@ -177,8 +179,8 @@ BASE_ONLY: dict[str, tuple[str, Any, str, str]] = {
     "fmi_version": ("str", "3.0", "", "FMI version of the FMU pair: 3.0 or 2.0"),
     "payload_com": ("vec3", (0.0, 0.0, 0.0), "m", "payload centre in the last link's frame"),
     "payload_radius": ("float", 0.0, "m", "payload is a uniform sphere of this radius"),
-    "rtol": ("float", 1e-10, "1", "plant integrator relative tolerance"),
-    "atol": ("float", 1e-12, "1", "plant integrator absolute tolerance"),
+    "rtol": ("float", 1e-8, "1", "plant integrator relative tolerance (the FMU's default)"),
+    "atol": ("float", 1e-10, "1", "plant integrator absolute tolerance (the FMU's default)"),
 }
 
 _PER_JOINT = re.compile(r"^(nominal_(?:mass|km|kb|r)_scale)_j(\d+)$")

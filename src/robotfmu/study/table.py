@@ -26,12 +26,12 @@ from .spec import StudyError, StudySpec
 __all__ = ["StudyTable", "columns", "read_rows", "RUNS_CSV", "SPEC_TOML", "STUDY_JSON"]
 
 RUNS_CSV, SPEC_TOML, STUDY_JSON = "runs.csv", "spec.toml", "study.json"
-_TEXT = {"variant", "status", "verdict", "error"}
+_TEXT = {"variant", "status", "verdict", "engine", "error"}
 
 
 def columns(spec: StudySpec) -> list[str]:
     """The table's columns: run, variant, the varied factors, sample, seed, status, the metrics,
-    wall time, error message."""
+    the master's engine that ran it (native or python), wall time, error message."""
     return [
         "run",
         "variant",
@@ -40,6 +40,7 @@ def columns(spec: StudySpec) -> list[str]:
         "seed",
         "status",
         *metric_columns(spec.robot.n),
+        "engine",
         "wall_time_s",
         "error",
     ]

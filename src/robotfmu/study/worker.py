@@ -77,7 +77,9 @@ def one_line(exc: BaseException) -> str:
 
 
 class FmuRunner:
-    """The unzipped FMU pair in one process (one thread), co-simulating scenarios."""
+    """The unzipped FMU pair in one process (one thread): a :mod:`robotfmu.master` session,
+    loaded and instantiated on the first run and reused by every later run (fmi Reset and the
+    run's start values), closed by :meth:`close`."""
 
     def __init__(self, plant_dir: str | Path, controller_dir: str | Path, n: int) -> None:
         self.plant_dir, self.controller_dir, self.n = str(plant_dir), str(controller_dir), n
@@ -89,20 +91,37 @@ class FmuRunner:
                 (f"controller.V{j}", f"plant.V{j}"),
             ]
         self.record = [f"{prefix}{j}" for _, prefix in RECORD for j in range(1, n + 1)]
+        self._session = None
 
-    def simulate(self, scen: Scenario) -> dict[str, np.ndarray]:
-        """Co-simulate ``scen`` through :mod:`robotfmu.master`: the arrays "t", "e", "V", "i"
-        (ticks x joints). Raises the master's CoSimulationError if an FMU fails."""
-        from robotfmu.master import CoSimulation, CoSimulationWarning
+    def _open(self, scen: Scenario):
+        from robotfmu.master import CoSimulation
 
         sim = CoSimulation(step_size=scen.ts, stop_time=scen.t_end)
-        sim.add_fmu("plant", self.plant_dir, start_values=scen.start_values["plant"])
-        sim.add_fmu("controller", self.controller_dir, start_values=scen.start_values["controller"])
+        sim.add_fmu("plant", self.plant_dir)
+        sim.add_fmu("controller", self.controller_dir)
         sim.connect_all(self.connections)
+        session = sim.session()
+        session.open()
+        self._session = session
+        return session
+
+    def simulate(self, scen: Scenario) -> tuple[dict[str, np.ndarray], str]:
+        """Co-simulate ``scen`` through :mod:`robotfmu.master` (its fastest engine): the arrays
+        "t", "e", "V", "i" (ticks x joints) and the engine that ran. Raises the master's
+        CoSimulationError if an FMU fails (the session stays usable)."""
+        from robotfmu.master import CoSimulationWarning
+
+        session = self._session or self._open(scen)
         with warnings.catch_warnings():
             # the controller's external-reference inputs stay unconnected on purpose
             warnings.simplefilter("ignore", CoSimulationWarning)
-            res = sim.run(record=self.record)
+            res = session.run(
+                start_values=scen.start_values,
+                step_size=scen.ts,
+                stop_time=scen.t_end,
+                record=self.record,
+                engine="auto",
+            )
         if res.terminated_by is not None:
             raise RuntimeError(
                 f"the run was stopped early at t = {res.time[-1]:g} s by {res.terminated_by}"
@@ -112,10 +131,13 @@ class FmuRunner:
             out[key] = np.column_stack(
                 [np.asarray(res[f"{prefix}{j}"], dtype=float) for j in range(1, self.n + 1)]
             )
-        return out
+        return out, res.engine
 
     def close(self) -> None:
-        """Free what the runner holds (nothing kept between runs yet)."""
+        """Terminate and free the FMU instances."""
+        if self._session is not None:
+            self._session.close()
+            self._session = None
 
 
 def execute_run(runner: FmuRunner, spec: StudySpec, index: int) -> dict[str, Any]:
@@ -132,7 +154,7 @@ def execute_run(runner: FmuRunner, spec: StudySpec, index: int) -> dict[str, Any
     }
     try:
         scen = scenario(spec.robot, point.values)
-        arrays = runner.simulate(scen)
+        arrays, row["engine"] = runner.simulate(scen)
         row.update(
             run_metrics(
                 arrays,
@@ -145,6 +167,7 @@ def execute_run(runner: FmuRunner, spec: StudySpec, index: int) -> dict[str, Any
         row["status"], row["error"] = "ok", ""
     except Exception as exc:  # an FMU error or a value the models refuse: the run's row says so
         row["status"], row["error"] = "error", one_line(exc)
+        row.setdefault("engine", "")
     row["wall_time_s"] = time.perf_counter() - t0
     return row
 

@@ -1,0 +1,164 @@
+"""Benchmark of ``robotfmu.study`` on Dask: many runs of the 3 s paper scenario.
+
+    python bench/study_speed.py [--runs 10000] [--runs-1 2000] [--serial 200] [--batch N]
+                                [--fmu-dir DIR] [--tasks-1 400]
+
+The paper scenario (PUMA 560, default backward-difference controller, every joint 0 -> 1 rad
+in 2 s, T_s = 0.01 s, 3 s, FMI 3.0 pair through robotfmu.master's fastest engine) with the
+controller's link masses drawn per run (normal, 1 %), so no two runs are the same. Measured:
+
+1. serial: ``--serial`` runs in this process on one FmuRunner (one master session reused) --
+   the per-run cost without Dask, split into the master's run (FMUs + stepping engine) and the
+   study's Python around it (scenario -> start values, metrics);
+2. 1 worker: ``--runs-1`` runs on a LocalCluster of 1 worker process (1 thread);
+3. 2 workers: ``--runs`` runs on a LocalCluster of 2 worker processes (1 thread each) -- the
+   issue's target is 10,000 runs in <= 120 s wall;
+4. the scheduler's overhead per run: (1-worker wall - serial time of the same number of runs)
+   / runs, with the automatic task size and with one run per task (``--tasks-1`` runs).
+
+Speed-up = rate on 2 workers / rate on 1 worker (target >= 1.8). The clusters are started
+before the clock starts (their start-up is printed apart). Run by hand, not in CI; numbers
+depend on the machine's load: ``uptime`` is printed before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+
+def spec_for(runs: int):
+    from robotfmu.study import study_from_dict
+
+    return study_from_dict(
+        {
+            "name": "bench",
+            "title": "3 s paper scenario, nominal link masses drawn (1 %)",
+            "seed": 1,
+            "samples": runs,
+            "base": {"t_end": 3.0, "ts": 0.01},
+            "factors": {
+                "nominal_mass_scale": {
+                    "distribution": "normal",
+                    "mean": 1.0,
+                    "std": 0.01,
+                    "low": 0.95,
+                    "high": 1.05,
+                },  # fmt: skip
+            },
+        }
+    )
+
+
+def uptime() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+
+
+def serial(spec, fmu_dir: Path, runs: int) -> dict:
+    from robotfmu.experiments.engine import ensure_fmus
+    from robotfmu.study.runs import run_point
+    from robotfmu.study.scenario import scenario
+    from robotfmu.study.worker import FmuPair, FmuPlugin, execute_run
+
+    pf, cf = ensure_fmus(spec.robot, fmu_dir, "3.0")
+    plugin = FmuPlugin(FmuPair.from_files(pf, cf, spec.robot.n, "3.0"))
+    plugin.setup()
+    runner = plugin.runner()
+    execute_run(runner, spec, 0)  # warm-up: loads and instantiates the FMUs, compiles nothing
+    t0 = time.perf_counter()
+    rows = [execute_run(runner, spec, i) for i in range(runs)]
+    total = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    scens = [scenario(spec.robot, run_point(spec, i).values) for i in range(runs)]
+    t_scen = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for s in scens:
+        runner.simulate(s)
+    t_sim = time.perf_counter() - t0
+    plugin.teardown()
+    return {
+        "per_run": total / runs,
+        "scenario": t_scen / runs,
+        "master": t_sim / runs,
+        "engine": rows[-1]["engine"],
+        "max_error": max(r["max_error_rad"] for r in rows),
+        "failed": sum(r["status"] != "ok" for r in rows),
+    }
+
+
+def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) -> dict:
+    from distributed import Client, LocalCluster
+
+    from robotfmu.study.runner import run_study
+
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+    client = Client(cluster)
+    startup = time.perf_counter() - t0
+    try:
+        with tempfile.TemporaryDirectory() as out:
+            t0 = time.perf_counter()
+            res = run_study(spec, out, limit=runs, client=client, fmu_dir=fmu_dir,
+                            batch_size=batch, figures=False)  # fmt: skip
+            wall = time.perf_counter() - t0
+    finally:
+        client.close()
+        cluster.close()
+    return {"startup": startup, "wall": wall, "done": res.done, "failed": res.failed}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=10_000, help="runs on 2 workers (10000)")
+    ap.add_argument("--runs-1", type=int, default=2000, help="runs on 1 worker (2000)")
+    ap.add_argument("--serial", type=int, default=200, help="runs in this process (200)")
+    ap.add_argument("--tasks-1", type=int, default=400, help="runs with one run per task (400)")
+    ap.add_argument("--batch", type=int, default=None, help="runs per task (default: automatic)")
+    ap.add_argument("--fmu-dir", default=None, help="FMU folder (default: a temporary one)")
+    args = ap.parse_args()
+    print(f"before: {uptime()}")
+    tmp = tempfile.TemporaryDirectory()
+    fmu_dir = Path(args.fmu_dir or tmp.name)
+    spec = spec_for(max(args.runs, args.runs_1, args.serial, args.tasks_1))
+    s = serial(spec, fmu_dir, args.serial)
+    print(
+        f"serial ({args.serial} runs, one process): {1e3 * s['per_run']:.2f} ms per run = "
+        f"master run {1e3 * s['master']:.2f} ms (engine {s['engine']}) + scenario -> start "
+        f"values {1e3 * s['scenario']:.2f} ms + metrics/rest "
+        f"{1e3 * (s['per_run'] - s['master'] - s['scenario']):.2f} ms; max |e| over the runs "
+        f"{s['max_error']:.3g} rad, {s['failed']} failed"
+    )
+    one = on_cluster(spec, fmu_dir, 1, args.runs_1, args.batch)
+    rate1 = one["done"] / one["wall"]
+    print(
+        f"1 worker: {one['done']} runs in {one['wall']:.1f} s ({1e3 / rate1:.2f} ms per run; "
+        f"cluster start-up {one['startup']:.1f} s), {one['failed']} failed"
+    )
+    two = on_cluster(spec, fmu_dir, 2, args.runs, args.batch)
+    rate2 = two["done"] / two["wall"]
+    print(
+        f"2 workers: {two['done']} runs in {two['wall']:.1f} s ({1e3 / rate2:.2f} ms per run; "
+        f"cluster start-up {two['startup']:.1f} s), {two['failed']} failed; target <= 120 s for "
+        "10,000 runs"
+    )
+    print(f"speed-up 1 -> 2 workers: {rate2 / rate1:.2f} (target >= 1.8)")
+    over = (one["wall"] - one["done"] * s["per_run"]) / one["done"]
+    print(
+        f"scheduler + client overhead per run (1 worker, automatic task size): {1e3 * over:.2f} ms"
+    )
+    single = on_cluster(spec, fmu_dir, 1, args.tasks_1, 1)
+    over1 = (single["wall"] - single["done"] * s["per_run"]) / single["done"]
+    print(f"... with one run per task ({single['done']} runs): {1e3 * over1:.2f} ms per run")
+    print(f"after: {uptime()}")
+
+
+if __name__ == "__main__":
+    main()
