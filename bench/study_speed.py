@@ -59,7 +59,10 @@ def uptime() -> str:
 
 
 def serial(spec, fmu_dir: Path, runs: int) -> dict:
+    """Runs in this process, each split into scenario -> start values, the master's run and
+    the metrics (the same steps as robotfmu.study.worker.execute_run)."""
     from robotfmu.experiments.engine import ensure_fmus
+    from robotfmu.study.metrics import run_metrics
     from robotfmu.study.runs import run_point
     from robotfmu.study.scenario import scenario
     from robotfmu.study.worker import FmuPair, FmuPlugin, execute_run
@@ -68,25 +71,29 @@ def serial(spec, fmu_dir: Path, runs: int) -> dict:
     plugin = FmuPlugin(FmuPair.from_files(pf, cf, spec.robot.n, "3.0"))
     plugin.setup()
     runner = plugin.runner()
-    execute_run(runner, spec, 0)  # warm-up: loads and instantiates the FMUs, compiles nothing
-    t0 = time.perf_counter()
-    rows = [execute_run(runner, spec, i) for i in range(runs)]
-    total = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    scens = [scenario(spec.robot, run_point(spec, i).values) for i in range(runs)]
-    t_scen = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for s in scens:
-        runner.simulate(s)
-    t_sim = time.perf_counter() - t0
+    execute_run(runner, spec, 0)  # warm-up: loads and instantiates the FMUs once
+    t_scen = t_sim = t_met = 0.0
+    errors, engine = [], ""
+    for i in range(runs):
+        t0 = time.perf_counter()
+        scen = scenario(spec.robot, run_point(spec, i).values)
+        t1 = time.perf_counter()
+        arrays, engine = runner.simulate(scen)
+        t2 = time.perf_counter()
+        m = run_metrics(arrays, ts=scen.ts, voltage_limit=scen.voltage_limit,
+                        amplifier_limit=scen.plant.voltage_limit,
+                        resistance=scen.plant.resistance)  # fmt: skip
+        t3 = time.perf_counter()
+        t_scen, t_sim, t_met = t_scen + t1 - t0, t_sim + t2 - t1, t_met + t3 - t2
+        errors.append(m["max_error_rad"])
     plugin.teardown()
     return {
-        "per_run": total / runs,
+        "per_run": (t_scen + t_sim + t_met) / runs,
         "scenario": t_scen / runs,
         "master": t_sim / runs,
-        "engine": rows[-1]["engine"],
-        "max_error": max(r["max_error_rad"] for r in rows),
-        "failed": sum(r["status"] != "ok" for r in rows),
+        "metrics": t_met / runs,
+        "engine": engine,
+        "max_error": max(errors),
     }
 
 
@@ -132,31 +139,36 @@ def main() -> None:
     print(
         f"serial ({args.serial} runs, one process): {1e3 * s['per_run']:.2f} ms per run = "
         f"master run {1e3 * s['master']:.2f} ms (engine {s['engine']}) + scenario -> start "
-        f"values {1e3 * s['scenario']:.2f} ms + metrics/rest "
-        f"{1e3 * (s['per_run'] - s['master'] - s['scenario']):.2f} ms; max |e| over the runs "
-        f"{s['max_error']:.3g} rad, {s['failed']} failed"
+        f"values {1e3 * s['scenario']:.2f} ms + metrics {1e3 * s['metrics']:.2f} ms; max |e| "
+        f"over the runs {s['max_error']:.3g} rad"
     )
-    one = on_cluster(spec, fmu_dir, 1, args.runs_1, args.batch)
-    rate1 = one["done"] / one["wall"]
-    print(
-        f"1 worker: {one['done']} runs in {one['wall']:.1f} s ({1e3 / rate1:.2f} ms per run; "
-        f"cluster start-up {one['startup']:.1f} s), {one['failed']} failed"
-    )
-    two = on_cluster(spec, fmu_dir, 2, args.runs, args.batch)
-    rate2 = two["done"] / two["wall"]
-    print(
-        f"2 workers: {two['done']} runs in {two['wall']:.1f} s ({1e3 / rate2:.2f} ms per run; "
-        f"cluster start-up {two['startup']:.1f} s), {two['failed']} failed; target <= 120 s for "
-        "10,000 runs"
-    )
-    print(f"speed-up 1 -> 2 workers: {rate2 / rate1:.2f} (target >= 1.8)")
-    over = (one["wall"] - one["done"] * s["per_run"]) / one["done"]
-    print(
-        f"scheduler + client overhead per run (1 worker, automatic task size): {1e3 * over:.2f} ms"
-    )
-    single = on_cluster(spec, fmu_dir, 1, args.tasks_1, 1)
-    over1 = (single["wall"] - single["done"] * s["per_run"]) / single["done"]
-    print(f"... with one run per task ({single['done']} runs): {1e3 * over1:.2f} ms per run")
+    rate1 = None
+    if args.runs_1 > 0:
+        one = on_cluster(spec, fmu_dir, 1, args.runs_1, args.batch)
+        rate1 = one["done"] / one["wall"]
+        print(
+            f"1 worker: {one['done']} runs in {one['wall']:.1f} s ({1e3 / rate1:.2f} ms per run; "
+            f"cluster start-up {one['startup']:.1f} s), {one['failed']} failed"
+        )
+        over = (one["wall"] - one["done"] * s["per_run"]) / one["done"]
+        print(
+            f"scheduler + client overhead per run (1 worker, automatic task size): "
+            f"{1e3 * over:.2f} ms"
+        )
+    if args.runs > 0:
+        two = on_cluster(spec, fmu_dir, 2, args.runs, args.batch)
+        rate2 = two["done"] / two["wall"]
+        print(
+            f"2 workers: {two['done']} runs in {two['wall']:.1f} s ({1e3 / rate2:.2f} ms per "
+            f"run; cluster start-up {two['startup']:.1f} s), {two['failed']} failed; target "
+            "<= 120 s for 10,000 runs"
+        )
+        if rate1:
+            print(f"speed-up 1 -> 2 workers: {rate2 / rate1:.2f} (target >= 1.8)")
+    if args.tasks_1 > 0:
+        single = on_cluster(spec, fmu_dir, 1, args.tasks_1, 1)
+        over1 = (single["wall"] - single["done"] * s["per_run"]) / single["done"]
+        print(f"one run per task ({single['done']} runs, 1 worker): {1e3 * over1:.2f} ms per run")
     print(f"after: {uptime()}")
 
 

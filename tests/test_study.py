@@ -224,6 +224,31 @@ def test_unknown_fmu_parameter_is_refused_before_any_run(client, fmu_dir, tmp_pa
         run_study(spec, tmp_path, client=client, fmu_dir=fmu_dir)
 
 
+def test_cli_on_an_existing_scheduler(client, fmu_dir, tmp_path, capsys):
+    """``robotfmu study PATH.toml --scheduler ADDRESS``: the existing cluster's workers run it."""
+    from robotfmu.cli import main
+
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(
+        'name = "tiny"\n[base]\nt_end = 0.2\n[factors]\nts = [0.01, 0.005]\n'
+        "encoder_counts = [0, 4096]\n"
+    )
+    out = tmp_path / "out"
+    argv = ["study", str(spec), "--scheduler", client.scheduler.address, "--out", str(out),
+            "--fmu-dir", str(fmu_dir), "--no-figures"]  # fmt: skip
+    assert main(argv) == 0
+    assert f"table: {out / 'runs.csv'} (4 runs, 0 failed)" in capsys.readouterr().out
+    rows = read_rows(out / "runs.csv")
+    assert [(r["ts"], r["encoder_counts"]) for r in rows] == [
+        (0.01, 0), (0.01, 4096), (0.005, 0), (0.005, 4096)
+    ]  # fmt: skip
+    # a 4096-count encoder quantizes q: the error differs from the ideal encoder's
+    assert rows[1]["max_error_rad"] != rows[0]["max_error_rad"]
+    assert (out / "spec.toml").read_text() == spec.read_text()
+    assert main(argv) == 0  # a rerun: nothing left to do
+    assert "(4 runs, 0 failed)" in capsys.readouterr().out
+
+
 def test_energy_drawn_closes_the_energy_balance(fmu_dir):
     """E = int sum V i dt (the study's column) against the arm's energy balance from the same
     run's other signals: Joule losses int i^2 R, viscous losses int G^2 Bm qd^2, and the change of
