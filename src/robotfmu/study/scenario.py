@@ -98,13 +98,48 @@ def _per_joint(values: dict[str, Any], name: str, n: int) -> np.ndarray:
     return s
 
 
+def _digest(robot: RobotDescription) -> bytes:
+    """A key equal for two descriptions with the same numbers."""
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    h.update(robot.name.encode() + robot.convention.encode())
+    for v in (robot.gravity, *robot.joint_values().values()):
+        h.update(np.ascontiguousarray(v, dtype=float).tobytes())
+    return h.digest()
+
+
+class _PlantValues:
+    """plant_start_values, remembered per plant (a study repeats few plants: the Monte-Carlo
+    draws are in the controller's model)."""
+
+    def __init__(self, size: int = 64) -> None:
+        self.size, self.cache = size, {}
+
+    def __call__(self, plant, q0, qd0, rtol, atol) -> dict[str, Any]:
+        from robotfmu.experiments.engine import plant_start_values
+
+        key = (_digest(plant), q0.tobytes(), qd0.tobytes(), rtol, atol)
+        hit = self.cache.get(key)
+        if hit is None:
+            if len(self.cache) >= self.size:
+                self.cache.pop(next(iter(self.cache)))
+            hit = self.cache[key] = plant_start_values(plant, q0, qd0, rtol=rtol, atol=atol)
+        return dict(hit)
+
+
+_plant_values = _PlantValues()
+
+
 def scenario(robot: RobotDescription, values: dict[str, Any]) -> Scenario:
     """The scenario of one run of ``robot`` with the resolved factor ``values`` (a
     :class:`~robotfmu.study.runs.RunPoint`'s)."""
-    from robotfmu.experiments.engine import controller_start_values, plant_start_values
+    from robotfmu.experiments.engine import controller_start_values
 
     n = robot.n
-    motor = robot.replace(back_emf_constant=robot.back_emf_constant * values["kb_scale"])
+    motor = robot
+    if values["kb_scale"] != 1.0:
+        motor = motor.replace(back_emf_constant=robot.back_emf_constant * values["kb_scale"])
     if values.get("voltage_limit") is not None:
         motor = motor.replace(voltage_limit=values["voltage_limit"])
     plant = motor
@@ -119,14 +154,18 @@ def scenario(robot: RobotDescription, values: dict[str, Any]) -> Scenario:
         plant = with_payload(
             plant, mp, values["payload_com"], sphere_inertia(mp, values["payload_radius"])
         )
-    ms = _per_joint(values, "nominal_mass_scale", n)
-    nominal = motor.replace(
-        mass=motor.mass * ms,
-        inertia=motor.inertia * ms[:, None],
-        torque_constant=motor.torque_constant * _per_joint(values, "nominal_km_scale", n),
-        back_emf_constant=motor.back_emf_constant * _per_joint(values, "nominal_kb_scale", n),
-        resistance=motor.resistance * _per_joint(values, "nominal_r_scale", n),
-    )
+    scales = {
+        name: _per_joint(values, f"nominal_{name}_scale", n) for name in ("mass", "km", "kb", "r")
+    }
+    nominal = motor
+    if any(np.any(s != 1.0) for s in scales.values()):
+        nominal = motor.replace(
+            mass=motor.mass * scales["mass"],
+            inertia=motor.inertia * scales["mass"][:, None],
+            torque_constant=motor.torque_constant * scales["km"],
+            back_emf_constant=motor.back_emf_constant * scales["kb"],
+            resistance=motor.resistance * scales["r"],
+        )
     traj = QuinticTrajectory.default(n, goal_rad=values["goal"], duration_s=values["duration"])
     config = ControllerConfig(
         law=values["law"],
@@ -140,9 +179,7 @@ def scenario(robot: RobotDescription, values: dict[str, Any]) -> Scenario:
         trajectory=traj,
     )
     ts, t_end = float(values["ts"]), float(values["t_end"])
-    pv = plant_start_values(
-        plant, traj(0.0)[0], np.zeros(n), rtol=values["rtol"], atol=values["atol"]
-    )
+    pv = _plant_values(plant, traj(0.0)[0], np.zeros(n), values["rtol"], values["atol"])
     pv["enc_counts"] = int(values["encoder_counts"])
     pv["coulomb_friction"] = fric > 0
     cv = controller_start_values(config, nominal, ts)
