@@ -249,6 +249,42 @@ def test_cli_on_an_existing_scheduler(client, fmu_dir, tmp_path, capsys):
     assert "(4 runs, 0 failed)" in capsys.readouterr().out
 
 
+def test_base_runs_reproduce_the_experiments_engine(fmu_dir):
+    """The study's runs (plant q_enc wired, one master session reused) against
+    robotfmu.experiments.engine.simulate_fmu (fresh co-simulation per run, plant q wired) at the
+    same tolerances: Tustin, backward, Tustin with Kb = 0 -- the README's 91.1 / 1.23 / 0.066
+    mrad, and the z = -1 verdicts grows / decays / marginal."""
+    from robotfmu.experiments.engine import simulate_fmu
+    from robotfmu.sampled import ControllerConfig
+    from robotfmu.study.worker import FmuPair, FmuPlugin, execute_run
+
+    variants = [
+        {"name": "tustin", "method": "tustin"},
+        {"name": "backward"},
+        {"name": "kb0", "method": "tustin", "kb_scale": 0.0},
+    ]
+    base = {"t_end": 3.0, "rtol": 1e-10, "atol": 1e-12}
+    spec = study_from_dict({"name": "paper", "base": base, "variants": variants})
+    paths = [next(fmu_dir.glob(f"*_{k}_fmi3.fmu")) for k in ("plant", "controller")]
+    plugin = FmuPlugin(FmuPair.from_files(*paths, spec.robot.n, "3.0"))
+    plugin.setup()
+    try:
+        rows = [execute_run(plugin.runner(), spec, i) for i in range(3)]
+    finally:
+        plugin.teardown()
+    robot = spec.robot
+    plants = [robot, robot, robot.replace(back_emf_constant=0.0)]
+    for row, plant, method in zip(rows, plants, ("tustin", "backward", "tustin"), strict=True):
+        ref = simulate_fmu(plant, ControllerConfig(method=method), 0.01, 3.0, fmu_dir=fmu_dir)
+        m = ref.metrics()
+        assert row["max_error_rad"] == pytest.approx(float(np.max(m["max_error"])), rel=1e-9)
+        assert row["peak_voltage_V"] == pytest.approx(float(np.max(m["peak_voltage"])), rel=1e-9)
+        assert row["saturation_time_s"] == pytest.approx(float(np.max(m["saturation_time"])))
+    assert [round(1e3 * r["max_error_rad"], 3) for r in rows] == [91.141, 1.229, 0.066]
+    assert [r["verdict"] for r in rows] == ["unstable", "stable", "marginal"]
+    assert rows[0]["growth_per_tick"] == pytest.approx(1.0433, abs=1e-4)
+
+
 def test_energy_drawn_closes_the_energy_balance(fmu_dir):
     """E = int sum V i dt (the study's column) against the arm's energy balance from the same
     run's other signals: Joule losses int i^2 R, viscous losses int G^2 Bm qd^2, and the change of

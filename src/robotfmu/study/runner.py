@@ -213,15 +213,16 @@ def run_study(
     fmi = spec.base["fmi_version"]
     plant_fmu, ctrl_fmu = ensure_fmus(spec.robot, fmu_dir, fmi)
     check_against_fmus(spec, plant_fmu, ctrl_fmu)
+    for i in range(total):  # every drawn value checked before anything is written or run
+        run_point(spec, i)
     table = StudyTable(out, spec)
     todo = [i for i in range(total) if i not in table.done]
-    for i in todo:  # every drawn value checked before any run starts
-        run_point(spec, i)
     prog = Progress(total=total, done=total - len(todo))
     prog.failed = table.failed
     show = progress or _ProgressPrinter()
     own = client is None
     cluster = None
+    plugin_name = None
     n_workers = 0
     try:
         if todo:
@@ -231,6 +232,7 @@ def run_study(
             fmus = FmuPair.from_files(plant_fmu, ctrl_fmu, spec.robot.n, fmi)
             plugin = FmuPlugin(fmus)
             client.register_plugin(plugin, name=plugin.name)
+            plugin_name = plugin.name
             _execute(client, spec, todo, plugin.name, n_workers, batch_size, table, prog,
                      show, on_batch, run_batch)  # fmt: skip
         show(prog, final=True)
@@ -240,6 +242,11 @@ def run_study(
         raise
     finally:
         table.close()
+        if plugin_name is not None and cluster is None:
+            try:  # free the workers' FMU sessions and unzipped files (an existing cluster)
+                client.unregister_worker_plugin(plugin_name)
+            except Exception:  # a worker gone away has nothing left to free
+                pass
         if own and client is not None:
             client.close()
             if cluster is not None:

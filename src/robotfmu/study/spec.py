@@ -212,17 +212,20 @@ def _is_default(key: str, value: Any) -> bool:
 
 
 # -- parsing ---------------------------------------------------------------------------------
-def study_from_dict(data: dict[str, Any], origin: str = "<dict>") -> StudySpec:
-    """Validate a spec given as a dict (the TOML layout); StudyError naming field and value."""
+def study_from_dict(
+    data: dict[str, Any], origin: str = "<dict>", root: str | Path | None = None
+) -> StudySpec:
+    """Validate a spec given as a dict (the TOML layout); StudyError naming field and value.
+    ``root``: the folder a relative ``[base] robot`` path is taken from (the spec file's)."""
     try:
-        return _parse(data, origin)
+        return _parse(data, origin, root)
     except StudyError:
         raise
     except (ValueError, RobotDescriptionError) as exc:
         raise StudyError(f"{origin}: {exc}") from None
 
 
-def _parse(data: dict[str, Any], origin: str) -> StudySpec:
+def _parse(data: dict[str, Any], origin: str, root: str | Path | None = None) -> StudySpec:
     if not isinstance(data, dict):
         raise ValueError(f"a study spec is a table, not {type(data).__name__}")
     unknown = [k for k in data if k not in _TOP]
@@ -255,6 +258,11 @@ def _parse(data: dict[str, Any], origin: str) -> StudySpec:
 
     base_raw = _table(data, "base")
     base = _parse_base(base_raw)
+    robot_path = Path(base["robot"])
+    if root is not None and robot_path.suffix == ".toml" and not robot_path.is_absolute():
+        if (Path(root) / robot_path).is_file():
+            robot_path = Path(root) / robot_path
+            base["robot"] = str(robot_path)
     robot = load_robot(base["robot"])
     n = robot.n
     for key, val in base_raw.items():
@@ -364,8 +372,8 @@ def _parse_variants(raw: Any, factors: dict, n: int) -> tuple[Variant, ...]:
         if not isinstance(v, dict):
             raise ValueError(f"{where} = {v!r}: must be a table with a name")
         vname = v.get("name")
-        if not isinstance(vname, str) or not vname.strip():
-            raise ValueError(f"{where}.name = {vname!r}: every variant needs a name")
+        if not isinstance(vname, str) or not vname.strip() or "\n" in vname:
+            raise ValueError(f"{where}.name = {vname!r}: every variant needs a name (one line)")
         if vname in names:
             raise ValueError(f"{where}.name = {vname!r}: two variants have this name")
         names.add(vname)
@@ -514,7 +522,7 @@ def load_study(name_or_path: str | Path) -> StudySpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise StudyError(f"{origin}: not valid TOML: {exc}") from None
-    spec = study_from_dict(data, origin)
+    spec = study_from_dict(data, origin, root=path.parent if path.is_file() else None)
     return _with_source(spec, text)
 
 
