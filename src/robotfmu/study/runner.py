@@ -203,7 +203,9 @@ def run_study(
     on)."""
     from robotfmu.experiments.engine import ensure_fmus
 
-    from .worker import FmuPair, FmuPlugin, run_batch
+    import robotfmu
+
+    from .worker import FmuPair, FmuPlugin, one_line, run_batch
 
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
         raise ValueError(f"limit = {limit!r}: must be a whole number >= 1")
@@ -231,7 +233,14 @@ def run_study(
             n_workers = sum(client.nthreads().values()) or 1
             fmus = FmuPair.from_files(plant_fmu, ctrl_fmu, spec.robot.n, fmi)
             plugin = FmuPlugin(fmus)
-            client.register_plugin(plugin, name=plugin.name)
+            try:
+                client.register_plugin(plugin, name=plugin.name)
+            except Exception as exc:  # e.g. a worker without robotfmu
+                raise RuntimeError(
+                    f"the Dask workers could not take the FMUs ({one_line(exc)}): every worker "
+                    f"needs robotfmu {robotfmu.__version__} installed, in the Python that runs "
+                    "dask worker"
+                ) from None
             plugin_name = plugin.name
             _execute(client, spec, todo, plugin.name, n_workers, batch_size, table, prog,
                      show, on_batch, run_batch)  # fmt: skip
