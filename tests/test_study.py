@@ -175,6 +175,39 @@ def test_a_killed_worker_still_gives_every_row_once(spec, study, client, fmu_dir
     client.wait_for_workers(2, timeout=60)  # the nanny restarted it
 
 
+def test_a_run_that_kills_its_worker_is_an_error_row(spec, study, fmu_dir, tmp_path):
+    """A task whose run 5 kills the worker process (as a crashing FMU would): Dask gives up on
+    it (KilledWorker; allowed-failures = 0 here to keep it short), its batch is split into
+    single runs, and only run 5 becomes an error row; every other row is there, once."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    from robotfmu.study.runner import run_study
+    from robotfmu.study.worker import run_batch
+
+    def deadly(spec, indices, name):
+        if 5 in indices:
+            os._exit(1)
+        return run_batch(spec, indices, name)
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cluster = LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+        with Client(cluster) as c:
+            res = run_study(spec, tmp_path, limit=8, client=c, fmu_dir=fmu_dir, batch_size=4,
+                            figures=False, progress=lambda *a, **k: None, task=deadly)  # fmt: skip
+        cluster.close()
+    rows = read_rows(res.table)
+    assert [r["run"] for r in rows] == list(range(8)) and res.failed == 1
+    assert rows[5]["status"] == "error"
+    assert rows[5]["error"].startswith("the worker running it died")
+    ok = [r for r in rows if r["run"] != 5]
+    assert all(r["status"] == "ok" for r in ok)
+    assert _numbers(ok) == _numbers([r for r in study[1][:8] if r["run"] != 5])
+
+
 def test_rerun_resumes(spec, study, client, fmu_dir, tmp_path):
     from robotfmu.study.runner import run_study
 

@@ -5,8 +5,8 @@ and shows the progress: runs done, failed, the time left.
 
 A worker that dies takes its batch with it; Dask re-runs the lost task elsewhere, and its rows
 are written when it finishes, once (the table skips a run index already written). A batch that
-keeps killing workers (Dask's ``KilledWorker``) is split into single runs, so only the run that
-kills a worker becomes an error row.
+keeps killing workers (Dask's ``KilledWorker``) is split into single runs, each given one more
+chance alone, so only a run that kills its worker itself becomes an error row.
 """
 
 from __future__ import annotations
@@ -191,6 +191,7 @@ def run_study(
     figures: bool = True,
     progress: Callable[..., None] | None = None,
     on_batch: Callable[[list[dict[str, Any]]], None] | None = None,
+    task: Callable[..., list[dict[str, Any]]] | None = None,
 ) -> StudyResult:
     """Run ``spec`` into ``out`` (``runs.csv``, ``spec.toml``, figures, ``summary.md``).
 
@@ -200,10 +201,10 @@ def run_study(
     if missing. ``progress(Progress, final=False)``: the progress callback (default: a line on
     stderr); ``on_batch(rows)`` sees each batch's rows after they are written. Runs already in
     ``out/runs.csv`` are skipped. Ctrl-C stops the study with a consistent table (rerun to go
-    on)."""
-    from robotfmu.experiments.engine import ensure_fmus
-
+    on). ``task(spec, indices, plugin_name) -> rows``: the Dask task (default
+    :func:`~robotfmu.study.worker.run_batch`; the tests give one that kills its worker)."""
     import robotfmu
+    from robotfmu.experiments.engine import ensure_fmus
 
     from .worker import FmuPair, FmuPlugin, one_line, run_batch
 
@@ -243,7 +244,7 @@ def run_study(
                 ) from None
             plugin_name = plugin.name
             _execute(client, spec, todo, plugin.name, n_workers, batch_size, table, prog,
-                     show, on_batch, run_batch)  # fmt: skip
+                     show, on_batch, task or run_batch)  # fmt: skip
         show(prog, final=True)
     except KeyboardInterrupt:
         show(prog, final=True)
@@ -283,19 +284,28 @@ def _execute(client, spec, todo, name, n_workers, batch_size, table, prog, show,
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
-    def submit(batch: list[int]):
+    def submit(batch: list[int], attempt: int = 0):
         f = client.submit(task, spec, batch, name, pure=False)
-        pending[f.key] = batch
+        pending[f.key] = (batch, attempt)
         submitted.append(f)
         return f
 
-    pending: dict[str, list[int]] = {}
+    pending: dict[str, tuple[list[int], int]] = {}
+    retry: list[list[int]] = []  # single runs waiting for their second chance
+    retrying: list = []  # the second chance running (at most one at a time)
+
+    def next_retry() -> None:
+        if retry:
+            f = submit(retry.pop(0), 1)
+            retrying.append(f)
+            ac.add(f)
+
     submitted: list = []
     futures = [submit(b) for b in batches(todo, n_workers, batch_size)]
     ac = as_completed(futures)
     try:
         for fut in ac:
-            batch = pending.pop(fut.key)
+            batch, attempt = pending.pop(fut.key)
             if fut.status == "finished":
                 rows = fut.result()
             else:
@@ -304,7 +314,17 @@ def _execute(client, spec, todo, name, n_workers, batch_size, table, prog, show,
                     for i in batch:  # find the run that kills workers: one run per task
                         ac.add(submit([i]))
                     continue
+                if isinstance(exc, KilledWorker) and attempt == 0:
+                    # once more, alone (one retry in flight at a time): it may only have been
+                    # queued on a worker that another run killed
+                    retry.append(batch)
+                    if not retrying:
+                        next_retry()
+                    continue
                 rows = [_failed_row(spec, i, exc) for i in batch]
+            if attempt == 1:
+                retrying.clear()
+                next_retry()
             new = table.append(rows)
             prog.done += new
             prog.new += new
