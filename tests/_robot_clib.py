@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from robotfmu.description import RobotDescription
+from robotfmu.joint_model import rpy_to_matrix
 
 ROOT = Path(__file__).resolve().parents[1]
 FMU_SRC = ROOT / "fmu_src"
@@ -76,6 +77,13 @@ int shim_fd_loop(const RobotParams *p, const double *q, const double *qd, const 
     return rc;
 }
 
+/* rb_mass_matrix called `count` times (benchmark) */
+void shim_mm_loop(const RobotParams *p, const double *q, double *D, long count)
+{
+    RobotWork w;
+    for (long k = 0; k < count; k++) rb_mass_matrix(p, q, D, &w);
+}
+
 /* dopri5 on a scalar test equation x' = lam x, for the integrator's own tests */
 static int lin_rhs(double t, const double *x, double *dx, void *ctx)
 {
@@ -111,13 +119,13 @@ class RobotParams(ctypes.Structure):
 
     _fields_ = [
         ("n", ctypes.c_int),
-        ("modified_dh", ctypes.c_bool),
         ("coulomb_friction", ctypes.c_bool),
         ("gravity", _D * 3),
-        ("d", _DA),
-        ("a", _DA),
-        ("alpha", _DA),
-        ("offset", _DA),
+        ("xyz", (_D * 3) * RB_MAX_JOINTS),
+        ("rpy", (_D * 3) * RB_MAX_JOINTS),
+        ("axis", (_D * 3) * RB_MAX_JOINTS),
+        ("E", (_D * 9) * RB_MAX_JOINTS),
+        ("ax", (_D * 3) * RB_MAX_JOINTS),
         ("m", _DA),
         ("r", (_D * 3) * RB_MAX_JOINTS),
         ("I", (_D * 6) * RB_MAX_JOINTS),
@@ -134,18 +142,21 @@ class RobotParams(ctypes.Structure):
 
 
 def params_from_description(robot: RobotDescription, coulomb: bool = False) -> RobotParams:
-    """RobotParams holding the numbers of a robot description."""
+    """RobotParams holding the numbers of a robot description, with the derived placement
+    rotations E and unit axes ax computed in numpy (the C rb_params_prepare is checked against
+    them in test_c_dynamics.py)."""
     p = RobotParams()
     n = robot.n
     p.n = n
-    p.modified_dh = robot.modified_dh
     p.coulomb_friction = coulomb
     p.gravity[:] = [float(g) for g in robot.gravity]
+    for j in range(n):
+        p.xyz[j][:] = [float(c) for c in robot.joint_xyz[j]]
+        p.rpy[j][:] = [float(c) for c in robot.joint_rpy[j]]
+        p.axis[j][:] = [float(c) for c in robot.joint_axis[j]]
+        p.ax[j][:] = [float(c) for c in robot.joint_axis[j]]
+        p.E[j][:] = [float(c) for c in rpy_to_matrix(robot.joint_rpy[j]).ravel()]
     fields = {
-        "d": robot.d,
-        "a": robot.a,
-        "alpha": robot.alpha,
-        "offset": robot.offset,
         "m": robot.mass,
         "G": robot.gear_ratio,
         "Jm": robot.motor_inertia,
@@ -185,6 +196,7 @@ class CRobotLib:
             )
         self.work = ctypes.create_string_buffer(int(self.lib.shim_sizeof_work()))
         for name in ("rb_forward_dynamics", "rb_forward_dynamics_stick", "rb_cholesky",
+                     "rb_params_prepare",
                      "shim_simulate", "shim_fd_loop"):  # fmt: skip
             getattr(self.lib, name).restype = ctypes.c_int
         self.lib.shim_dp5_linear.restype = ctypes.c_int
@@ -284,6 +296,15 @@ class CRobotLib:
             ctypes.c_long(max_steps), ctypes.byref(h), stats,
         )  # fmt: skip
         return rc, x, h.value, np.array(stats[:])
+
+    def prepare(self, p: RobotParams) -> int:
+        """rb_params_prepare on p (in place): E and ax from rpy and axis; 0 or joint + 1."""
+        return int(self.lib.rb_params_prepare(ctypes.byref(p)))
+
+    def mm_loop(self, p: RobotParams, q, count: int) -> None:
+        q = np.ascontiguousarray(q, float)
+        D = np.zeros((p.n, p.n))
+        self.lib.shim_mm_loop(ctypes.byref(p), _ptr(q), _ptr(D), ctypes.c_long(count))
 
     def fd_loop(self, p: RobotParams, q, qd, u, count: int) -> None:
         q, qd, u = (np.ascontiguousarray(v, float) for v in (q, qd, u))

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _reference_dynamics import dh_rne, dh_table
 from _robot_clib import build_clib, params_from_description
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from robotfmu.description import load_robot
+from robotfmu.joint_model import rpy_to_matrix
 
 ROBOTS = ("puma560", "puma560_akb", "planar2")
 
@@ -34,7 +36,7 @@ def test_planar2_closed_form(clib):
     r = load_robot("planar2")
     p = params_from_description(r)
     m1, m2 = r.mass
-    l1, l2 = r.a
+    l1, l2 = r.dh.a
     iz1, iz2 = r.inertia[:, 2]
     g = 9.81
     for q, qd, qdd in random_states(2, 20, seed=1):
@@ -63,38 +65,41 @@ def test_planar2_closed_form(clib):
         np.testing.assert_allclose(clib.forward_dynamics(p, q, qd, u), qdd, atol=1e-11)
 
 
-# -- the two DH conventions describe the same arm ---------------------------------------------
-def _rx(alpha: float) -> np.ndarray:
-    c, s = np.cos(alpha), np.sin(alpha)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+# -- the general joint model: DH descriptions, rb_params_prepare ------------------------------
+@pytest.mark.parametrize("name", ["puma560", "puma560_akb"])
+def test_dh_descriptions_equal_dh_path(clib, name):
+    """The C dynamics of a DH description in general form (placements + axes) equal the DH
+    chain's own Newton-Euler (tests/_reference_dynamics.py) to 1e-12, torques and mass matrix."""
+    r = load_robot(name)
+    p = params_from_description(r)
+    tab = dh_table(name)
+    for q, qd, qdd in random_states(6, 30, seed=2):
+        ref = dh_rne(tab, q, qd, qdd)
+        np.testing.assert_allclose(clib.rne(p, q, qd, qdd), ref, atol=1e-12 * np.abs(ref).max())
+        A = np.column_stack([dh_rne(tab, q, 0 * q, e, gravity=False) for e in np.eye(6)])
+        D = A + np.diag(r.reflected_motor_inertia)
+        np.testing.assert_allclose(clib.mass_matrix(p, q), D, atol=1e-12 * np.abs(D).max())
 
 
-def _as_modified(robot):
-    """The standard-DH consensus PUMA 560 rewritten in modified (Craig) DH: modified frame j is
-    standard frame j-1 turned by theta_j and shifted by d_j, so COM and inertia move by
-    Tx(a_j) Rx(alpha_j)."""
-    n = robot.n
-    a_mod = np.concatenate([[0.0], robot.a[:-1]])
-    alpha_mod = np.concatenate([[0.0], robot.alpha[:-1]])
-    com = np.zeros((n, 3))
-    inertia = np.zeros((n, 6))
-    for j in range(n):
-        R = _rx(robot.alpha[j])
-        com[j] = np.array([robot.a[j], 0, 0]) + R @ robot.com[j]
-        Im = R @ robot.inertia_matrix(j) @ R.T
-        inertia[j] = [Im[0, 0], Im[1, 1], Im[2, 2], Im[0, 1], Im[1, 2], Im[0, 2]]
-    assert robot.a[-1] == 0 and robot.alpha[-1] == 0  # no tail transform to carry
-    return robot.replace(convention="modified", a=a_mod, alpha=alpha_mod, com=com, inertia=inertia)
-
-
-def test_standard_and_modified_dh_agree(clib):
-    std = load_robot("puma560")
-    ps = params_from_description(std)
-    pm = params_from_description(_as_modified(std))
-    assert pm.modified_dh and not ps.modified_dh
-    for q, qd, qdd in random_states(6, 20, seed=2):
-        np.testing.assert_allclose(clib.rne(pm, q, qd, qdd), clib.rne(ps, q, qd, qdd), atol=1e-12)
-        np.testing.assert_allclose(clib.mass_matrix(pm, q), clib.mass_matrix(ps, q), atol=1e-13)
+def test_params_prepare_matches_numpy(clib):
+    """rb_params_prepare: placement rotations Rz(yaw) Ry(pitch) Rx(roll) and unit axes equal
+    the numpy model's; a non-unit axis is normalized, a zero or NaN axis is reported."""
+    r = load_robot("puma560")
+    p = params_from_description(r)
+    rng = np.random.default_rng(31)
+    for j in range(6):
+        p.rpy[j][:] = rng.uniform(-np.pi, np.pi, 3)
+        p.axis[j][:] = rng.normal(size=3) * 3.0
+    assert clib.prepare(p) == 0
+    for j in range(6):
+        E = np.array(p.E[j][:]).reshape(3, 3)
+        np.testing.assert_allclose(E, rpy_to_matrix(list(p.rpy[j])), atol=2e-16)
+        a = np.array(p.axis[j][:])
+        np.testing.assert_allclose(p.ax[j][:], a / np.linalg.norm(a), atol=2e-16)
+    p.axis[3][:] = [0.0, 0.0, 0.0]
+    assert clib.prepare(p) == 4
+    p.axis[3][:] = [np.nan, 0.0, 1.0]
+    assert clib.prepare(p) == 4
 
 
 # -- structure ---------------------------------------------------------------------------------
@@ -106,10 +111,15 @@ def test_mass_matrix_symmetric_positive_definite_and_inverse(clib, name):
         D = clib.mass_matrix(p, q)
         np.testing.assert_array_equal(D, D.T)
         assert np.linalg.eigvalsh(D).min() > 0
-        # D qdd = rne(qdd) - rne(0): the mass matrix columns are Newton-Euler passes
+        # D qdd = rne(qdd) - rne(0): the composite-rigid-body mass matrix against Newton-Euler
         a = clib.rne(p, q, qd, qdd) - clib.rne(p, q, qd, None)
         np.testing.assert_allclose(D @ qdd - np.diag(r.reflected_motor_inertia) @ qdd, a,
-                                   atol=1e-11 * (1 + np.abs(a).max()))  # fmt: skip
+                                   atol=1e-12 * (1 + np.abs(a).max()))  # fmt: skip
+        # and column by column (qd = 0, no gravity): the n-column Newton-Euler mass matrix
+        p0 = params_from_description(r.replace(gravity=[0.0, 0.0, 0.0]))
+        cols = np.column_stack([clib.rne(p0, q, None, e) for e in np.eye(r.n)])
+        A = D - np.diag(r.reflected_motor_inertia)
+        np.testing.assert_allclose(A, cols, rtol=0, atol=1e-12 * np.abs(cols).max())
         u = clib.inverse_dynamics(p, q, qd, qdd)
         np.testing.assert_allclose(clib.forward_dynamics(p, q, qd, u), qdd, rtol=1e-10, atol=1e-10)
 

@@ -27,7 +27,7 @@ def test_puma560_numbers():
     )
     # b = G^2 (Bm + Km Kb / R), joint 2: 107.815^2 * (0.817e-3 + 0.228^2/2.1)
     assert r.electrical_damping[1] == pytest.approx(107.815**2 * (0.817e-3 + 0.228**2 / 2.1))
-    assert r.alpha[0] == np.pi / 2 and r.alpha[2] == -np.pi / 2
+    assert r.dh.alpha[0] == np.pi / 2 and r.dh.alpha[2] == -np.pi / 2
     np.testing.assert_array_equal(r.pose("qr"), [0, np.pi / 2, -np.pi / 2, 0, 0, 0])
     assert r.assumed["electrical"] and not r.assumed["links"]
     assert "ASSUMED" in r.sources["electrical"]

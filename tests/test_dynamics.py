@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
+from _reference_dynamics import column_mass_matrix, dh_frames, dh_rne, dh_table
 
 from robotfmu import dynamics as dy
 from robotfmu import load_robot
-from robotfmu.description import RobotDescription
+from robotfmu.description import RobotDescription, from_dict
 
 
 @pytest.fixture(scope="module")
@@ -20,14 +21,99 @@ def puma(request) -> RobotDescription:
 
 def random_poses(robot: RobotDescription, count: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    return rng.uniform(robot.q_min, robot.q_max, size=(count, robot.n))
+    lo, hi = robot.sampling_limits()
+    return rng.uniform(lo, hi, size=(count, robot.n))
+
+
+DH_RANDOM: dict = {}
+
+
+def _blocks(n: int) -> dict:
+    """[drive], [electrical], [limits], [poses] of a test robot with n joints."""
+    return {
+        "drive": {
+            "source": "test",
+            "gear_ratio": [50.0] * n,
+            "motor_inertia": [1e-4] * n,
+            "viscous_friction": [1e-3] * n,
+            "coulomb_friction_pos": [0.0] * n,
+            "coulomb_friction_neg": [0.0] * n,
+        },
+        "electrical": {
+            "source": "test",
+            "torque_constant": [0.1] * n,
+            "back_emf_constant": [0.1] * n,
+            "resistance": [1.0] * n,
+            "voltage_limit": [24.0] * n,
+        },
+        "limits": {"source": "test", "q_min_deg": [-180.0] * n, "q_max_deg": [180.0] * n},
+        "poses": {"source": "test"},
+    }
+
+
+def dh_robot(convention, *, d, a, alpha, offset, mass, com, inertia, gravity) -> RobotDescription:
+    """A DH description built through from_dict (the file layout), COM/inertia in DH frames."""
+    DH_RANDOM.update(com=np.asarray(com).tolist(), inertia=np.asarray(inertia).tolist())
+    n = len(d)
+    return from_dict(
+        {
+            "name": "dh_test",
+            "gravity": list(gravity),
+            "kinematics": {
+                "source": "test",
+                "convention": convention,
+                "d": list(d),
+                "a": list(a),
+                "alpha_deg": np.rad2deg(alpha).tolist(),
+                "offset_deg": np.rad2deg(offset).tolist(),
+            },
+            "links": {
+                "source": "test",
+                "mass": list(mass),
+                "com": DH_RANDOM["com"],
+                "inertia": DH_RANDOM["inertia"],
+            },
+            **_blocks(n),
+        }
+    )
+
+
+def random_general_robot(rng, n: int) -> RobotDescription:
+    """A general-form chain: random placements (xyz, rpy), random unit axes, random inertias."""
+    inertia = []
+    for _ in range(n):
+        M = rng.normal(size=(3, 3))
+        J = M @ M.T * 0.05 + 0.005 * np.eye(3)
+        inertia.append([J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[1, 2], J[0, 2]])
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    return from_dict(
+        {
+            "name": "general_test",
+            "gravity": [0.5, -1.0, -9.7],
+            "kinematics": {
+                "source": "test",
+                "convention": "general",
+                "xyz": rng.uniform(-0.4, 0.4, (n, 3)).tolist(),
+                "rpy": rng.uniform(-np.pi, np.pi, (n, 3)).tolist(),
+                "axis": axes.tolist(),
+            },
+            "links": {
+                "source": "test",
+                "mass": rng.uniform(0.2, 4.0, n).tolist(),
+                "com": rng.uniform(-0.2, 0.2, (n, 3)).tolist(),
+                "inertia": inertia,
+            },
+            **_blocks(n),
+        }
+    )
 
 
 # -- planar2 against the textbook closed form -----------------------------------------------------
 def planar2_closed_form(robot, q, qd):
     """Two-link planar arm, point masses m1, m2 at the link tips plus Izz about each COM,
     joints about z, gravity g along -y (Spong & Vidyasagar sec. 6.4 with l_c = l)."""
-    l1, l2 = robot.a
+    l1, l2 = robot.dh.a
     m1, m2 = robot.mass
     iz1, iz2 = robot.inertia[:, 2]
     g = -robot.gravity[1]
@@ -74,7 +160,7 @@ def test_planar2_closed_form(planar2):
         # energies: point masses at the tips, PE = g * (height of each mass)
         ke = 0.5 * qd @ D @ qd
         assert dy.kinetic_energy(planar2, q, qd) == pytest.approx(ke, rel=1e-13)
-        l1, l2 = planar2.a
+        l1, l2 = planar2.dh.a
         y1 = l1 * np.sin(q[0])
         y2 = y1 + l2 * np.sin(q[0] + q[1])
         pe = 9.81 * (planar2.mass[0] * y1 + planar2.mass[1] * y2)
@@ -229,11 +315,62 @@ def test_energy_dissipated_with_damping(puma):
     assert E[0] - E[-1] == pytest.approx(simpson(power, x=t), rel=1e-6)
 
 
-# -- standard vs modified DH ----------------------------------------------------------------------
+# -- the general joint model: DH descriptions, CRBA ----------------------------------------------
+@pytest.mark.parametrize("name", ["puma560", "puma560_akb", "planar2"])
+def test_dh_description_in_general_form_equals_dh_path(name):
+    """The description (written in DH, converted into placements + axes when loaded) gives the
+    torques, frames and mass matrix of the DH chain itself (tests/_reference_dynamics.py builds
+    the DH frames from the file's rows and runs its own Newton-Euler on them), to 1e-12."""
+    r = load_robot(name)
+    assert r.convention in ("standard", "modified") and r.dh is not None
+    tab = dh_table(name)
+    rng = np.random.default_rng(21)
+    worst = 0.0
+    for _ in range(100):
+        q, qd, qdd = rng.uniform(-np.pi, np.pi, (3, r.n)) * [[1], [0.7], [2]]
+        ref = dh_rne(tab, q, qd, qdd)
+        worst = max(worst, np.abs(dy.rne(r, q, qd, qdd) - ref).max() / np.abs(ref).max())
+        np.testing.assert_allclose(dy.link_transforms(r, q), dh_frames(tab, q), atol=1e-14)
+        g_ref = dh_rne(tab, q, 0 * q, 0 * q)
+        np.testing.assert_allclose(dy.gravity_torque(r, q), g_ref, atol=1e-12 * np.abs(g_ref).max())
+        A_ref = np.column_stack([dh_rne(tab, q, 0 * q, e, gravity=False) for e in np.eye(r.n)])
+        np.testing.assert_allclose(dy.inertia_matrix(r, q), A_ref, atol=1e-12 * np.abs(A_ref).max())
+    assert worst < 1e-12
+
+
+@pytest.mark.parametrize("name", ["puma560", "puma560_akb", "planar2"])
+def test_crba_equals_column_newton_euler(name):
+    """A(q) by the composite-rigid-body algorithm equals the n-column Newton-Euler mass matrix
+    (the previous production path, kept in tests/_reference_dynamics.py) to 1e-12, batched."""
+    r = load_robot(name)
+    q = random_poses(r, 100, seed=22)
+    A = dy.inertia_matrix(r, q)
+    ref = column_mass_matrix(r, q)
+    scale = np.abs(ref).max(axis=(-1, -2), keepdims=True)
+    assert np.abs(A - ref).max() > 0 or r.n == 2  # two different algorithms, not a copy
+    assert (np.abs(A - ref) / scale).max() < 1e-12
+    np.testing.assert_array_equal(A, np.swapaxes(A, -1, -2))  # exactly symmetric by construction
+
+
+def test_general_chain_crba_and_energy():
+    """A random general chain (rotated axes, non-zero rpy, products of inertia, gravity off the
+    axes): CRBA == columns, qd^T D qd / 2 == kinetic energy from link velocities, D SPD."""
+    r = random_general_robot(np.random.default_rng(23), 7)
+    q = random_poses(r, 50, seed=24)
+    qd = np.random.default_rng(25).uniform(-2, 2, q.shape)
+    A = dy.inertia_matrix(r, q)
+    ref = column_mass_matrix(r, q)
+    assert np.abs(A - ref).max() < 1e-12 * np.abs(ref).max()
+    ke = dy.kinetic_energy(r, q, qd)
+    quad = 0.5 * np.einsum("...i,...ij,...j->...", qd, dy.mass_matrix(r, q), qd)
+    np.testing.assert_allclose(ke, quad, rtol=1e-12)
+    assert np.linalg.eigvalsh(A).min() > 0
+
+
 def test_standard_to_modified_same_torques():
     std = load_robot("puma560")
     mod = dy.standard_to_modified(std)
-    assert mod.convention == "modified"
+    assert mod.convention == "modified" and mod.dh.convention == "modified"
     rng = np.random.default_rng(8)
     q = random_poses(std, 200, seed=8)
     qd = rng.uniform(-2, 2, q.shape)
@@ -242,22 +379,31 @@ def test_standard_to_modified_same_torques():
     assert np.abs(t_std).max() > 10
     np.testing.assert_allclose(dy.rne(mod, q, qd, qdd), t_std, rtol=0, atol=1e-10)
     np.testing.assert_allclose(dy.mass_matrix(mod, q), dy.mass_matrix(std, q), rtol=0, atol=1e-10)
+    # the modified rows of the rewritten description are the DH path of the same arm
+    tab = dh_table("puma560")
+    tab_mod = dict(tab, convention="modified", a=mod.dh.a, alpha=mod.dh.alpha)
+    tab_mod["com"], tab_mod["inertia"] = mod.com, mod.inertia
+    for k in range(5):
+        np.testing.assert_allclose(
+            dh_rne(tab_mod, q[k], qd[k], qdd[k]), t_std[k], atol=1e-12 * np.abs(t_std[k]).max()
+        )
     # kinematics: standard frame n = modified frame n * tool
     tool = dy.standard_to_modified_tool(std)
     np.testing.assert_allclose(dy.fkine(mod, q) @ tool, dy.fkine(std, q), atol=1e-14)
 
 
 def test_standard_to_modified_general_chain():
-    """A random chain with offsets, products of inertia and a nonzero last a_n, alpha_n."""
-    base = load_robot("puma560")
+    """A random standard-DH chain with offsets, products of inertia and a nonzero last a_n,
+    alpha_n: the modified rewrite has the same torques, energies and (with the tool) frames."""
     rng = np.random.default_rng(9)
-    n = base.n
+    n = 6
     inertia = []
     for _ in range(n):
         M = rng.normal(size=(3, 3))
         J = M @ M.T * 0.1 + 0.01 * np.eye(3)
         inertia.append([J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[1, 2], J[0, 2]])
-    std = base.replace(
+    std = dh_robot(
+        "standard",
         d=rng.uniform(-0.3, 0.3, n),
         a=rng.uniform(-0.5, 0.5, n),
         alpha=rng.uniform(-np.pi, np.pi, n),
@@ -265,7 +411,7 @@ def test_standard_to_modified_general_chain():
         mass=rng.uniform(0.5, 5, n),
         com=rng.uniform(-0.2, 0.2, (n, 3)),
         inertia=np.array(inertia),
-        gravity=np.array([1.0, -2.0, -9.0]),
+        gravity=[1.0, -2.0, -9.0],
     )
     mod = dy.standard_to_modified(std)
     q = random_poses(std, 50, seed=10)
@@ -278,6 +424,20 @@ def test_standard_to_modified_general_chain():
     np.testing.assert_allclose(dy.potential_energy(mod, q), dy.potential_energy(std, q), atol=1e-12)
     tool = dy.standard_to_modified_tool(std)
     np.testing.assert_allclose(dy.fkine(mod, q) @ tool, dy.fkine(std, q), atol=1e-14)
+    # the general form equals the DH path of this chain too
+    tab = {
+        "convention": "standard",
+        **{k: std.dh.__dict__[k] for k in ("d", "a", "alpha", "offset")},
+        "mass": std.mass,
+        "com": np.asarray(DH_RANDOM["com"]),
+        "inertia": np.asarray(DH_RANDOM["inertia"]),
+        "gravity": std.gravity,
+    }
+    for k in range(10):
+        ref = dh_rne(tab, q[k], qd[k], qdd[k])
+        np.testing.assert_allclose(
+            dy.rne(std, q[k], qd[k], qdd[k]), ref, atol=1e-12 * abs(ref).max()
+        )
     # a general chain: gravity on joint 1 no longer vanishes, and Ddot - 2C is still skew
     q0, qd0 = q[0], qd[0]
     eps = 1e-6

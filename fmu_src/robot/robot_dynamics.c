@@ -1,5 +1,6 @@
 /*
- * robot_dynamics.c -- recursive Newton-Euler, mass matrix, eq. (13)-(15) of the seed paper.
+ * robot_dynamics.c -- recursive Newton-Euler, composite-rigid-body mass matrix, eq. (13)-(15) of
+ * the seed paper.
  * See robot_dynamics.h for the conventions.
  */
 #include "robot_dynamics.h"
@@ -48,44 +49,51 @@ static void inertia_mul(const double I[6], const double x[3], double y[3])
     y[2] = I[5] * x[0] + I[4] * x[1] + I[2] * x[2];
 }
 
-/* ---- kinematics: rotations and link offsets at q (shared by every RNE pass at this q) ------- */
+/* C = A B for row-major 3x3 matrices (C may not alias A or B) */
+static void mat_mul(const double A[9], const double B[9], double C[9])
+{
+    for (int i = 0; i < 3; i++)
+        for (int k = 0; k < 3; k++)
+            C[3 * i + k] = A[3 * i] * B[k] + A[3 * i + 1] * B[3 + k] + A[3 * i + 2] * B[6 + k];
+}
+
+int rb_params_prepare(RobotParams *p)
+{
+    for (int j = 0; j < p->n; j++) {
+        const double *a = p->axis[j];
+        const double norm = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+        if (!(norm > 0.0) || !isfinite(norm)) return j + 1;
+        for (int k = 0; k < 3; k++) p->ax[j][k] = a[k] / norm;
+        /* Rz(yaw) Ry(pitch) Rx(roll) */
+        const double cr = cos(p->rpy[j][0]), sr = sin(p->rpy[j][0]);
+        const double cp = cos(p->rpy[j][1]), sp = sin(p->rpy[j][1]);
+        const double cy = cos(p->rpy[j][2]), sy = sin(p->rpy[j][2]);
+        double *E = p->E[j];
+        E[0] = cy * cp; E[1] = cy * sp * sr - sy * cr; E[2] = cy * sp * cr + sy * sr;
+        E[3] = sy * cp; E[4] = sy * sp * sr + cy * cr; E[5] = sy * sp * cr - cy * sr;
+        E[6] = -sp;     E[7] = cp * sr;                E[8] = cp * cr;
+    }
+    return 0;
+}
+
+/* ---- kinematics: rotations frame j-1 <- j at q (shared by every pass at this q) ------------ */
 static void kinematics(const RobotParams *p, const double *q, RobotWork *w)
 {
     for (int j = 0; j < p->n; j++) {
-        double th = q[j] + p->offset[j];
-        double ct = cos(th), st = sin(th);
-        double ca = cos(p->alpha[j]), sa = sin(p->alpha[j]);
-        double *R = w->Rot[j];
-        if (!p->modified_dh) {
-            /* Rz(theta) Rx(alpha); joint j turns about z_{j-1} */
-            R[0] = ct; R[1] = -st * ca; R[2] = st * sa;
-            R[3] = st; R[4] = ct * ca;  R[5] = -ct * sa;
-            R[6] = 0.0; R[7] = sa;      R[8] = ca;
-            /* O_{j-1} -> O_j expressed in frame j */
-            w->pstar[j][0] = p->a[j];
-            w->pstar[j][1] = p->d[j] * sa;
-            w->pstar[j][2] = p->d[j] * ca;
-            /* z_{j-1} in frame j: third row of R */
-            w->zaxis[j][0] = 0.0;
-            w->zaxis[j][1] = sa;
-            w->zaxis[j][2] = ca;
-        } else {
-            /* Rx(alpha_{j-1}) Rz(theta_j); joint j turns about z_j */
-            R[0] = ct;      R[1] = -st;      R[2] = 0.0;
-            R[3] = ca * st; R[4] = ca * ct;  R[5] = -sa;
-            R[6] = sa * st; R[7] = sa * ct;  R[8] = ca;
-            /* O_{j-1} -> O_j expressed in frame j-1 */
-            w->pstar[j][0] = p->a[j];
-            w->pstar[j][1] = -sa * p->d[j];
-            w->pstar[j][2] = ca * p->d[j];
-            w->zaxis[j][0] = 0.0;
-            w->zaxis[j][1] = 0.0;
-            w->zaxis[j][2] = 1.0;
-        }
+        /* Rodrigues: Rot(a, q) = c I + s [a]x + (1 - c) a a^T */
+        const double *a = p->ax[j];
+        const double c = cos(q[j]), s = sin(q[j]), v = 1.0 - c;
+        const double A[9] = {
+            c + v * a[0] * a[0],        v * a[0] * a[1] - s * a[2], v * a[0] * a[2] + s * a[1],
+            v * a[1] * a[0] + s * a[2], c + v * a[1] * a[1],        v * a[1] * a[2] - s * a[0],
+            v * a[2] * a[0] - s * a[1], v * a[2] * a[1] + s * a[0], c + v * a[2] * a[2],
+        };
+        mat_mul(p->E[j], A, w->Rot[j]);
     }
 }
 
-/* One Newton-Euler pass on the kinematics in w.  qd, qdd non-NULL; grav NULL = no gravity. */
+/* One Newton-Euler pass on the kinematics in w.  qd, qdd non-NULL; grav NULL = no gravity.
+ * Link j's origin lies on joint j's axis; moments are taken about it. */
 static void rne_core(const RobotParams *p, RobotWork *w, const double *qd, const double *qdd,
                      const double *grav, double *tau)
 {
@@ -99,46 +107,24 @@ static void rne_core(const RobotParams *p, RobotWork *w, const double *qd, const
     }
     /* outward recursion: velocities and accelerations of every link in its own frame */
     for (int j = 0; j < n; j++) {
-        const double *R = w->Rot[j];
-        const double *ps = w->pstar[j];
+        const double *R = w->Rot[j], *ps = p->xyz[j], *a = p->ax[j];
         double *wj = w->w[j], *wdj = w->wd[j], *vdj = w->vd[j];
-        double t[3], u[3];
-        if (!p->modified_dh) {
-            double a[3] = {wp[0], wp[1], wp[2] + qd[j]};
-            double b[3];
-            /* w_{j-1} x (z qd_j) = qd_j [w_y, -w_x, 0] */
-            b[0] = wdp[0] + qd[j] * wp[1];
-            b[1] = wdp[1] - qd[j] * wp[0];
-            b[2] = wdp[2] + qdd[j];
-            rot_tmul(R, a, wj);
-            rot_tmul(R, b, wdj);
-            rot_tmul(R, vdp, vdj);
-            cross(wdj, ps, t);
-            cross(wj, ps, u);
-            cross(wj, u, u);
-            vdj[0] += t[0] + u[0];
-            vdj[1] += t[1] + u[1];
-            vdj[2] += t[2] + u[2];
-        } else {
-            double s[3];
-            /* linear acceleration of O_j from link j-1 */
-            cross(wdp, ps, t);
-            cross(wp, ps, u);
-            cross(wp, u, u);
-            s[0] = t[0] + u[0] + vdp[0];
-            s[1] = t[1] + u[1] + vdp[1];
-            s[2] = t[2] + u[2] + vdp[2];
-            rot_tmul(R, s, vdj);
-            double wr[3];
-            rot_tmul(R, wp, wr);
-            rot_tmul(R, wdp, wdj);
-            /* (R^T w_{j-1}) x (z qd_j) = qd_j [wr_y, -wr_x, 0] */
-            wdj[0] += qd[j] * wr[1];
-            wdj[1] += -qd[j] * wr[0];
-            wdj[2] += qdd[j];
-            wj[0] = wr[0];
-            wj[1] = wr[1];
-            wj[2] = wr[2] + qd[j];
+        double t[3], u[3], s[3], wr[3];
+        /* acceleration of the new origin, a point of link j-1 */
+        cross(wdp, ps, t);
+        cross(wp, ps, u);
+        cross(wp, u, u);
+        s[0] = vdp[0] + t[0] + u[0];
+        s[1] = vdp[1] + t[1] + u[1];
+        s[2] = vdp[2] + t[2] + u[2];
+        rot_tmul(R, s, vdj);
+        rot_tmul(R, wp, wr);
+        rot_tmul(R, wdp, wdj);
+        const double za[3] = {a[0] * qd[j], a[1] * qd[j], a[2] * qd[j]};
+        cross(wr, za, t); /* (R^T w_{j-1}) x (a qd_j) */
+        for (int k = 0; k < 3; k++) {
+            wj[k] = wr[k] + za[k];
+            wdj[k] += a[k] * qdd[j] + t[k];
         }
         /* COM acceleration, inertial force and moment */
         const double *r = p->r[j];
@@ -162,37 +148,26 @@ static void rne_core(const RobotParams *p, RobotWork *w, const double *qd, const
         wdp[0] = wdj[0]; wdp[1] = wdj[1]; wdp[2] = wdj[2];
         vdp[0] = vdj[0]; vdp[1] = vdj[1]; vdp[2] = vdj[2];
     }
-    /* inward recursion: force f and moment nm exerted on link j by link j-1 */
+    /* inward recursion: force f and moment nm (about link j's origin) exerted on link j by
+     * link j-1 */
     double f[3] = {0.0, 0.0, 0.0}, nm[3] = {0.0, 0.0, 0.0};
     for (int j = n - 1; j >= 0; j--) {
-        double fR[3] = {0.0, 0.0, 0.0}, nR[3] = {0.0, 0.0, 0.0}, t[3], c[3];
+        double fR[3] = {0.0, 0.0, 0.0}, nR[3] = {0.0, 0.0, 0.0}, t[3], c[3] = {0.0, 0.0, 0.0};
         if (j < n - 1) {
             rot_mul(w->Rot[j + 1], f, fR);
             rot_mul(w->Rot[j + 1], nm, nR);
+            cross(p->xyz[j + 1], fR, c); /* link j+1 attached at its placement */
         }
-        const double *F = w->F[j], *N = w->N[j], *r = p->r[j];
-        if (!p->modified_dh) {
-            /* moments about O_{j-1} (on the axis of joint j); COM at pstar_j + r_j */
-            const double *ps = w->pstar[j];
-            double pr[3] = {ps[0] + r[0], ps[1] + r[1], ps[2] + r[2]};
-            cross(pr, F, t);
-            cross(ps, fR, c);
-        } else {
-            /* moments about O_j (on the axis of joint j); link j+1 attached at pstar_{j+1} */
-            cross(r, F, t);
-            if (j < n - 1)
-                cross(w->pstar[j + 1], fR, c);
-            else
-                c[0] = c[1] = c[2] = 0.0;
-        }
+        const double *F = w->F[j], *N = w->N[j];
+        cross(p->r[j], F, t);
         nm[0] = N[0] + nR[0] + t[0] + c[0];
         nm[1] = N[1] + nR[1] + t[1] + c[1];
         nm[2] = N[2] + nR[2] + t[2] + c[2];
         f[0] = fR[0] + F[0];
         f[1] = fR[1] + F[1];
         f[2] = fR[2] + F[2];
-        const double *z = w->zaxis[j];
-        tau[j] = nm[0] * z[0] + nm[1] * z[1] + nm[2] * z[2];
+        const double *a = p->ax[j];
+        tau[j] = nm[0] * a[0] + nm[1] * a[1] + nm[2] * a[2];
     }
 }
 
@@ -231,26 +206,67 @@ void rb_inverse_dynamics(const RobotParams *p, const double *q, const double *qd
     }
 }
 
-/* mass matrix on the kinematics already in w */
+/* Mass matrix on the kinematics already in w: the composite-rigid-body algorithm.
+ * Composite of links j..n in frame j about its origin: mass Mc, first moment hc, rotational
+ * inertia Jc.  Folding composite j+1 (at placement p, rotation R) into frame j:
+ *   hc_j += R hc + Mc p,   Jc_j += R Jc R^T + Mc (|p|^2 1 - p p^T) + 2 (p.h) 1 - p h^T - h p^T
+ * with h = R hc.  A unit acceleration of joint j (axis through the origin) needs the wrench
+ * F = a x hc_j, n = Jc_j a; D_ij = a_i . n after carrying it to frame i (n += p x F). */
 static void mass_matrix_core(const RobotParams *p, double *D, RobotWork *w)
 {
     const int n = p->n;
-    memset(w->qz, 0, sizeof w->qz);
-    memset(w->e, 0, sizeof w->e);
-    for (int k = 0; k < n; k++) {
-        w->e[k] = 1.0;
-        rne_core(p, w, w->qz, w->e, NULL, w->col);
-        w->e[k] = 0.0;
-        for (int i = 0; i < n; i++) D[i * n + k] = w->col[i];
+    for (int j = 0; j < n; j++) { /* each link about its own origin */
+        const double *r = p->r[j], *I = p->I[j], m = p->m[j];
+        const double rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+        double *J = w->Jc[j];
+        J[0] = I[0] + m * (rr - r[0] * r[0]);
+        J[4] = I[1] + m * (rr - r[1] * r[1]);
+        J[8] = I[2] + m * (rr - r[2] * r[2]);
+        J[1] = J[3] = I[3] - m * r[0] * r[1];
+        J[5] = J[7] = I[4] - m * r[1] * r[2];
+        J[2] = J[6] = I[5] - m * r[0] * r[2];
+        w->Mc[j] = m;
+        for (int k = 0; k < 3; k++) w->hc[j][k] = m * r[k];
     }
-    /* symmetrize (the two triangles agree to rounding) and add the motor inertia */
-    for (int i = 0; i < n; i++) {
-        for (int k = i + 1; k < n; k++) {
-            double s = 0.5 * (D[i * n + k] + D[k * n + i]);
-            D[i * n + k] = s;
-            D[k * n + i] = s;
+    for (int j = n - 1; j > 0; j--) { /* fold composite j into frame j-1 */
+        const double *R = w->Rot[j], *ps = p->xyz[j], M = w->Mc[j];
+        double h[3], RJ[9], RJRt[9], Rt[9];
+        rot_mul(R, w->hc[j], h);
+        mat_mul(R, w->Jc[j], RJ);
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++) Rt[3 * a + b] = R[3 * b + a];
+        mat_mul(RJ, Rt, RJRt);
+        const double pp = ps[0] * ps[0] + ps[1] * ps[1] + ps[2] * ps[2];
+        const double ph = ps[0] * h[0] + ps[1] * h[1] + ps[2] * h[2];
+        double *J = w->Jc[j - 1];
+        for (int a = 0; a < 3; a++) {
+            for (int b = 0; b < 3; b++) {
+                const double delta = a == b ? 1.0 : 0.0;
+                J[3 * a + b] += RJRt[3 * a + b] + M * (pp * delta - ps[a] * ps[b])
+                                + 2.0 * ph * delta - ps[a] * h[b] - h[a] * ps[b];
+            }
+            w->hc[j - 1][a] += h[a] + M * ps[a];
         }
-        D[i * n + i] += p->G[i] * p->G[i] * p->Jm[i];
+        w->Mc[j - 1] += M;
+    }
+    for (int j = 0; j < n; j++) {
+        const double *a = p->ax[j], *J = w->Jc[j];
+        double F[3], nm[3], t[3];
+        cross(a, w->hc[j], F);
+        for (int k = 0; k < 3; k++) nm[k] = J[3 * k] * a[0] + J[3 * k + 1] * a[1] + J[3 * k + 2] * a[2];
+        D[j * n + j] = a[0] * nm[0] + a[1] * nm[1] + a[2] * nm[2] + p->G[j] * p->G[j] * p->Jm[j];
+        for (int i = j - 1; i >= 0; i--) { /* carry the wrench from frame i+1 to frame i */
+            rot_mul(w->Rot[i + 1], F, F);
+            rot_mul(w->Rot[i + 1], nm, nm);
+            cross(p->xyz[i + 1], F, t);
+            nm[0] += t[0];
+            nm[1] += t[1];
+            nm[2] += t[2];
+            const double *ai = p->ax[i];
+            const double dij = ai[0] * nm[0] + ai[1] * nm[1] + ai[2] * nm[2];
+            D[i * n + j] = dij;
+            D[j * n + i] = dij;
+        }
     }
 }
 

@@ -7,14 +7,17 @@
  *   h(q, q') = C(q, q') q' + g(q) + diag(G^2 (Bm + Km Kb / R)) q' [+ G Tc(G q')]
  *   u        = diag(G Km / R) V
  *
- * G is the motor:link gear ratio (theta_m = G q; the paper's r is 1/G).  A(q), C, g come from a
- * recursive Newton-Euler pass (Luh-Walker-Paul, quantities in link frames) over the DH chain,
- * standard or modified (Craig) convention, joint angle theta_j = q_j + offset_j, gravity given
- * in the base frame (e.g. [0, 0, -9.81]).  Link inertial data: mass m, centre of mass r in link
- * frame j, inertia about the COM with axes parallel to frame j.
+ * G is the motor:link gear ratio (theta_m = G q; the paper's r is 1/G).  One kinematic model for
+ * every joint (robotfmu.joint_model): the frame of link j is the frame of link j-1 moved by a
+ * fixed placement -- translation xyz_j, then rotation rpy_j (URDF roll-pitch-yaw,
+ * Rz(yaw) Ry(pitch) Rx(roll)) -- and then rotated by q_j about the unit axis axis_j (a URDF
+ * revolute joint; DH tables are converted into this form by the description loader).  Link
+ * inertial data: mass m, centre of mass r in link frame j, inertia about the COM with axes
+ * parallel to frame j.  Gravity is given in the base frame (e.g. [0, 0, -9.81]).
  *
- * The mass matrix A(q) is built column by column from n Newton-Euler passes with q' = 0, g = 0,
- * q'' = e_j (the kinematics -- rotations, offsets -- are computed once per q and shared).  The
+ * The torques come from one recursive Newton-Euler pass (Luh-Walker-Paul, quantities in link
+ * frames); the mass matrix A(q) from the composite-rigid-body algorithm (composite inertias
+ * about the link origins, folded inwards; column j's joint wrench carried up the chain); the
  * forward dynamics solves D q'' = u - h by an in-place Cholesky factorization.
  *
  * Coulomb friction (optional, RobotParams.coulomb_friction): motor-side torque Tc_pos for a
@@ -34,12 +37,16 @@
 
 typedef struct {
     int n;            /* number of joints, 1..RB_MAX_JOINTS */
-    bool modified_dh; /* false: standard DH (d, a, alpha of row j); true: modified DH (row j holds
-                         d_j, offset_j and a_{j-1}, alpha_{j-1}) */
     bool coulomb_friction;
     double gravity[3]; /* gravitational acceleration in the base frame [m/s^2] */
-    /* kinematics [m, rad] */
-    double d[RB_MAX_JOINTS], a[RB_MAX_JOINTS], alpha[RB_MAX_JOINTS], offset[RB_MAX_JOINTS];
+    /* joint model: placement in the parent link frame, then rotation about the axis */
+    double xyz[RB_MAX_JOINTS][3];  /* placement translation [m] */
+    double rpy[RB_MAX_JOINTS][3];  /* placement rotation, roll-pitch-yaw [rad] */
+    double axis[RB_MAX_JOINTS][3]; /* joint axis in the joint frame (nonzero; normalized) */
+    /* derived by rb_params_prepare: placement rotation (row-major; columns = axes of the joint
+     * frame in the parent frame) and the unit axis */
+    double E[RB_MAX_JOINTS][9];
+    double ax[RB_MAX_JOINTS][3];
     /* link inertial parameters */
     double m[RB_MAX_JOINTS];     /* [kg] */
     double r[RB_MAX_JOINTS][3];  /* centre of mass in link frame [m] */
@@ -60,12 +67,13 @@ typedef struct {
 /* Pre-sized workspace (pointer-free: it may live inside an FMU state snapshot). Its content
  * between calls carries no information. */
 typedef struct {
-    double Rot[RB_MAX_JOINTS][9]; /* rotation frame j-1 -> j (columns: axes of j in j-1) */
-    double pstar[RB_MAX_JOINTS][3]; /* std DH: O_{j-1} -> O_j in frame j; mod DH: in frame j-1 */
+    double Rot[RB_MAX_JOINTS][9]; /* rotation frame j-1 <- j (columns: axes of j in j-1) */
     double w[RB_MAX_JOINTS][3], wd[RB_MAX_JOINTS][3], vd[RB_MAX_JOINTS][3];
     double F[RB_MAX_JOINTS][3], N[RB_MAX_JOINTS][3];
-    double zaxis[RB_MAX_JOINTS][3]; /* joint axis of joint j expressed in the frame its moment is
-                                       taken in */
+    /* composite rigid bodies (links j..n) in frame j, about its origin */
+    double Mc[RB_MAX_JOINTS];
+    double hc[RB_MAX_JOINTS][3];   /* first moment sum m c */
+    double Jc[RB_MAX_JOINTS][9];   /* rotational inertia about the origin (row-major) */
     double D[RB_MAX_JOINTS * RB_MAX_JOINTS];
     double h[RB_MAX_JOINTS];
     double e[RB_MAX_JOINTS];
@@ -79,6 +87,10 @@ typedef struct {
     int stuck[RB_MAX_JOINTS];
 } RobotWork;
 
+/* Derive E and ax from rpy and axis (call after setting xyz, rpy, axis).  Returns 0, or j+1 if
+ * the axis of joint j is zero or not finite (ax is then left as given). */
+int rb_params_prepare(RobotParams *p);
+
 /* Rigid-arm inverse dynamics with gravity (eq. (2)): tau = A(q) qdd + C(q, qd) qd + g(q).
  * No motor terms.  qd or qdd may be NULL (= zero). */
 void rb_rne(const RobotParams *p, const double *q, const double *qd, const double *qdd,
@@ -88,7 +100,8 @@ void rb_rne(const RobotParams *p, const double *q, const double *qd, const doubl
 void rb_inverse_dynamics(const RobotParams *p, const double *q, const double *qd,
                          const double *qdd, double *u, RobotWork *w);
 
-/* D(q) = A(q) + diag(G^2 Jm) (eq. (15)), row-major n*n. D may not alias w->D. */
+/* D(q) = A(q) + diag(G^2 Jm) (eq. (15)) by the composite-rigid-body algorithm, row-major n*n,
+ * exactly symmetric. D may not alias w->D. */
 void rb_mass_matrix(const RobotParams *p, const double *q, double *D, RobotWork *w);
 
 /* h(q, qd) of eq. (15): C(q, qd) qd + g(q) + diag(G^2 (Bm + Km Kb / R)) qd [+ Coulomb]. */

@@ -15,16 +15,20 @@
 void rb_params_from_values(RobotParams *p, const double *v)
 {
     p->n = N_JOINTS;
-    p->modified_dh = v[VR_dh_modified] != 0.0;
     p->coulomb_friction = v[VR_coulomb_friction] != 0.0;
     p->gravity[0] = v[VR_gravity_x];
     p->gravity[1] = v[VR_gravity_y];
     p->gravity[2] = v[VR_gravity_z];
     for (int j = 0; j < N_JOINTS; j++) {
-        p->d[j] = v[VR_dh_d(j)];
-        p->a[j] = v[VR_dh_a(j)];
-        p->alpha[j] = v[VR_dh_alpha(j)];
-        p->offset[j] = v[VR_dh_offset(j)];
+        p->xyz[j][0] = v[VR_px(j)];
+        p->xyz[j][1] = v[VR_py(j)];
+        p->xyz[j][2] = v[VR_pz(j)];
+        p->rpy[j][0] = v[VR_roll(j)];
+        p->rpy[j][1] = v[VR_pitch(j)];
+        p->rpy[j][2] = v[VR_yaw(j)];
+        p->axis[j][0] = v[VR_ax(j)];
+        p->axis[j][1] = v[VR_ay(j)];
+        p->axis[j][2] = v[VR_az(j)];
         p->m[j] = v[VR_m(j)];
         p->r[j][0] = v[VR_rx(j)];
         p->r[j][1] = v[VR_ry(j)];
@@ -46,7 +50,10 @@ void rb_params_from_values(RobotParams *p, const double *v)
         p->V_max[j] = v[VR_V_max(j)];
     }
     for (int j = N_JOINTS; j < RB_MAX_JOINTS; j++) { /* keep unused slots defined */
-        p->d[j] = p->a[j] = p->alpha[j] = p->offset[j] = p->m[j] = 0.0;
+        for (int k = 0; k < 3; k++) p->xyz[j][k] = p->rpy[j][k] = p->axis[j][k] = p->ax[j][k] = 0.0;
+        p->axis[j][2] = p->ax[j][2] = 1.0;
+        for (int k = 0; k < 9; k++) p->E[j][k] = k % 4 == 0 ? 1.0 : 0.0;
+        p->m[j] = 0.0;
         p->r[j][0] = p->r[j][1] = p->r[j][2] = 0.0;
         for (int k = 0; k < 6; k++) p->I[j][k] = 0.0;
         p->G[j] = 1.0;
@@ -54,6 +61,8 @@ void rb_params_from_values(RobotParams *p, const double *v)
         p->Km[j] = p->Kb[j] = 0.0;
         p->R[j] = p->V_max[j] = 1.0;
     }
+    /* E, ax from rpy, axis; a zero or non-finite axis is reported by rb_params_check */
+    (void)rb_params_prepare(p);
 }
 
 #define FAIL(...)                              \
@@ -71,8 +80,10 @@ int rb_params_check(const RobotParams *p, char *msg, size_t len)
     for (int j = 0; j < p->n; j++) {
         const int J = j + 1;
         const struct { const char *name; double value; } fin[] = {
-            {"dh_d", p->d[j]}, {"dh_a", p->a[j]}, {"dh_alpha", p->alpha[j]},
-            {"dh_offset", p->offset[j]}, {"m", p->m[j]}, {"rx", p->r[j][0]},
+            {"px", p->xyz[j][0]}, {"py", p->xyz[j][1]}, {"pz", p->xyz[j][2]},
+            {"roll", p->rpy[j][0]}, {"pitch", p->rpy[j][1]}, {"yaw", p->rpy[j][2]},
+            {"ax", p->axis[j][0]}, {"ay", p->axis[j][1]}, {"az", p->axis[j][2]},
+            {"m", p->m[j]}, {"rx", p->r[j][0]},
             {"ry", p->r[j][1]}, {"rz", p->r[j][2]}, {"Ixx", p->I[j][0]}, {"Iyy", p->I[j][1]},
             {"Izz", p->I[j][2]}, {"Ixy", p->I[j][3]}, {"Iyz", p->I[j][4]}, {"Ixz", p->I[j][5]},
             {"G", p->G[j]}, {"Jm", p->Jm[j]}, {"Bm", p->Bm[j]}, {"Tc_pos", p->Tc_pos[j]},
@@ -81,6 +92,10 @@ int rb_params_check(const RobotParams *p, char *msg, size_t len)
         };
         for (size_t k = 0; k < sizeof fin / sizeof fin[0]; k++)
             if (!isfinite(fin[k].value)) FAIL("%s%d = %g: must be finite", fin[k].name, J, fin[k].value);
+        const double *a = p->axis[j];
+        if (!(a[0] * a[0] + a[1] * a[1] + a[2] * a[2] > 1e-24))
+            FAIL("ax%d = %g, ay%d = %g, az%d = %g: the axis of joint %d must be a nonzero vector",
+                 J, a[0], J, a[1], J, a[2], J);
         if (p->G[j] == 0.0) FAIL("G%d = %g: a gear ratio must not be zero", J, p->G[j]);
         if (!(p->R[j] > 0.0)) FAIL("R%d = %g: an armature resistance must be > 0", J, p->R[j]);
         if (!(p->Km[j] > 0.0)) FAIL("Km%d = %g: a torque constant must be > 0", J, p->Km[j]);

@@ -1,11 +1,27 @@
 """Robot descriptions: the single source of truth for every robot and motor parameter.
 
 A description is a TOML file (``robotfmu/robots/<name>.toml``) with the blocks
-``[kinematics]`` (DH rows, standard or modified convention), ``[links]`` (mass, centre of mass,
-inertia about the COM), ``[drive]`` (gear ratio G, motor inertia Jm, viscous friction Bm, Coulomb
-friction Tc), ``[electrical]`` (torque constant Km, back-EMF constant Kb, armature resistance R,
-amplifier voltage limit V_max), ``[limits]`` and ``[poses]``. Each block carries a ``source``
-note; a block whose numbers are assumptions says ``assumed = true``.
+``[kinematics]``, ``[links]`` (mass, centre of mass, inertia about the COM), ``[drive]`` (gear
+ratio G, motor inertia Jm, viscous friction Bm, Coulomb friction Tc), ``[electrical]`` (torque
+constant Km, back-EMF constant Kb, armature resistance R, amplifier voltage limit V_max),
+``[limits]`` and ``[poses]``. Each block carries a ``source`` note; a block whose numbers are
+assumptions says ``assumed = true``.
+
+``[kinematics]`` is written in one of three conventions (:mod:`robotfmu.joint_model`):
+
+* ``convention = "general"``: per joint ``xyz`` [m] and ``rpy`` [rad] (the placement in the
+  parent link's frame, a URDF ``<origin>``), ``axis`` (unit, in the joint frame), optional
+  ``type`` ("revolute", "continuous") and ``joint_names``, and an optional fixed tool frame
+  ``tool_xyz``/``tool_rpy`` on the last link; ``[links]`` COM and inertia in the link frames;
+* ``convention = "standard"`` or ``"modified"``: DH rows ``d``, ``a``, ``alpha_deg``,
+  ``offset_deg`` (modified: row j holds a_{j-1}, alpha_{j-1}), COM and inertia in DH frame j.
+  They are converted into the general form when the file is loaded.
+
+Top level: ``name``, ``title``, ``gravity`` (base frame), optional ``start_pose`` (the name of a
+pose in ``[poses]``: where the paper's scenario starts; default ``qz``, or all zeros), optional
+``source_file`` (what the description was converted from). ``[limits]``: ``q_min_deg``,
+``q_max_deg`` (``-inf``/``inf`` allowed for continuous joints), optional ``qd_max`` [rad/s] and
+``tau_max`` [N.m].
 
 The same object feeds the numpy reference model (:mod:`robotfmu.dynamics`), the design toolkit
 and the FMU builder (generated C header and modelDescription start values).
@@ -22,12 +38,18 @@ from pathlib import Path
 
 import numpy as np
 
+from robotfmu.joint_model import JOINT_TYPES, dh_to_general, inertia_tensor, transform
+from robotfmu.joint_model import rpy_to_matrix as _rpy_to_matrix
+
 __all__ = [
     "RobotDescription",
     "RobotDescriptionError",
+    "DHTable",
     "JOINT_FIELDS",
+    "DH_FIELDS",
     "list_robots",
     "load_robot",
+    "from_dict",
 ]
 
 
@@ -35,13 +57,13 @@ class RobotDescriptionError(ValueError):
     """A robot description file (or an override) is missing a field or holds a bad value."""
 
 
-# (block, key in the TOML file, attribute, shape per joint, unit, description)
-# Angles are stored in degrees in the file (key ending in _deg) and in radians on the object.
+# (block, key in the TOML file, attribute, shape per joint, unit, description) of every per-joint
+# field of the model (the general form). Angles in degrees in the file where the key ends in
+# _deg, radians on the object. The [kinematics] keys are those of the general convention.
 JOINT_FIELDS: tuple[tuple[str, str, str, tuple[int, ...], str, str], ...] = (
-    ("kinematics", "d", "d", (), "m", "DH link offset d"),
-    ("kinematics", "a", "a", (), "m", "DH link length a"),
-    ("kinematics", "alpha_deg", "alpha", (), "rad", "DH link twist alpha"),
-    ("kinematics", "offset_deg", "offset", (), "rad", "DH joint-angle offset"),
+    ("kinematics", "xyz", "joint_xyz", (3,), "m", "joint placement: origin in the parent frame"),
+    ("kinematics", "rpy", "joint_rpy", (3,), "rad", "joint placement: roll-pitch-yaw"),
+    ("kinematics", "axis", "joint_axis", (3,), "1", "joint axis (unit) in the joint frame"),
     ("links", "mass", "mass", (), "kg", "link mass"),
     ("links", "com", "com", (3,), "m", "centre of mass in link frame"),
     ("links", "inertia", "inertia", (6,), "kg.m2", "inertia about COM [Ixx Iyy Izz Ixy Iyz Ixz]"),
@@ -56,27 +78,54 @@ JOINT_FIELDS: tuple[tuple[str, str, str, tuple[int, ...], str, str], ...] = (
     ("electrical", "voltage_limit", "voltage_limit", (), "V", "amplifier voltage limit V_max"),
     ("limits", "q_min_deg", "q_min", (), "rad", "lower joint limit"),
     ("limits", "q_max_deg", "q_max", (), "rad", "upper joint limit"),
+    ("limits", "qd_max", "qd_max", (), "rad/s", "joint velocity limit (inf: none given)"),
+    ("limits", "tau_max", "tau_max", (), "N.m", "joint effort limit (inf: none given)"),
 )
-
+#: the DH keys of [kinematics] (conventions "standard" and "modified"), attribute of DHTable
+DH_FIELDS: tuple[tuple[str, str, str], ...] = (
+    ("d", "d", "m"),
+    ("a", "a", "m"),
+    ("alpha_deg", "alpha", "rad"),
+    ("offset_deg", "offset", "rad"),
+)
+_OPTIONAL = {"qd_max": math.inf, "tau_max": math.inf}  # per-joint fields with a default
 _BLOCKS = ("kinematics", "links", "drive", "electrical", "limits", "poses")
+_KINEMATIC_ATTRS = {"joint_xyz", "joint_rpy", "joint_axis", "com", "inertia"}
+CONVENTIONS = ("general", "standard", "modified")
+
+
+@dataclass(frozen=True)
+class DHTable:
+    """The DH rows a description was written in (radians); kept for the record and for the DH
+    link frames of :func:`robotfmu.dynamics.link_transforms`."""
+
+    convention: str  # "standard" or "modified"
+    d: np.ndarray
+    a: np.ndarray
+    alpha: np.ndarray
+    offset: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
 class RobotDescription:
     """A serial revolute chain with geared permanent-magnet DC motors (SI units, radians).
 
-    Per-joint arrays have length ``n``; ``com`` is (n, 3); ``inertia`` is (n, 6) holding
-    [Ixx, Iyy, Izz, Ixy, Iyz, Ixz] about the link's centre of mass, axes parallel to the link frame.
+    Per-joint arrays have length ``n``. The kinematics are in the general joint form
+    (:mod:`robotfmu.joint_model`): ``joint_xyz``, ``joint_rpy``, ``joint_axis`` (n, 3); ``com`` is
+    (n, 3) and ``inertia`` (n, 6) [Ixx, Iyy, Izz, Ixy, Iyz, Ixz] about the link's centre of mass,
+    both in link j's frame (the joint frame after its motion). ``frame_offsets`` (n, 4, 4): the
+    fixed transform from link j's frame to the frame the description names link j's frame (the
+    DH frame of a standard-DH description, else identity); ``tool`` (4, 4): the tool frame on
+    the last named frame.
     """
 
     name: str
     title: str
-    convention: str  # "standard" or "modified" DH
+    convention: str  # how the file wrote the kinematics: "general", "standard", "modified"
     gravity: np.ndarray
-    d: np.ndarray
-    a: np.ndarray
-    alpha: np.ndarray
-    offset: np.ndarray
+    joint_xyz: np.ndarray
+    joint_rpy: np.ndarray
+    joint_axis: np.ndarray
     mass: np.ndarray
     com: np.ndarray
     inertia: np.ndarray
@@ -91,28 +140,48 @@ class RobotDescription:
     voltage_limit: np.ndarray
     q_min: np.ndarray
     q_max: np.ndarray
+    qd_max: np.ndarray
+    tau_max: np.ndarray
+    joint_type: tuple[str, ...] = ()
+    joint_names: tuple[str, ...] = ()
+    tool: np.ndarray = field(default_factory=lambda: np.eye(4))
+    frame_offsets: np.ndarray | None = None
+    dh: DHTable | None = None
     poses: dict[str, np.ndarray] = field(default_factory=dict)
+    start_pose: str = "qz"
     sources: dict[str, str] = field(default_factory=dict)
     assumed: dict[str, bool] = field(default_factory=dict)
+    source_file: str = ""
     origin: str = "<memory>"
 
     def __post_init__(self) -> None:
+        n = int(np.shape(self.joint_xyz)[0]) if np.ndim(self.joint_xyz) == 2 else 0
+        if not self.joint_type:
+            object.__setattr__(self, "joint_type", ("revolute",) * n)
+        if not self.joint_names:
+            object.__setattr__(self, "joint_names", tuple(f"joint{j + 1}" for j in range(n)))
+        if self.frame_offsets is None:
+            object.__setattr__(self, "frame_offsets", np.tile(np.eye(4), (n, 1, 1)))
         _validate(self)
 
     # -- derived quantities (paper eq. 13-15) -------------------------------------------------
     @property
     def n(self) -> int:
         """Number of joints."""
-        return int(self.d.shape[0])
+        return int(self.joint_xyz.shape[0])
 
     @property
     def modified_dh(self) -> bool:
+        """True if the description was written as a modified-DH table."""
         return self.convention == "modified"
 
     def inertia_matrix(self, j: int) -> np.ndarray:
-        """3x3 inertia tensor of link j (0-based) about its COM."""
-        ixx, iyy, izz, ixy, iyz, ixz = self.inertia[j]
-        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        """3x3 inertia tensor of link j (0-based) about its COM, link-frame axes."""
+        return inertia_tensor(self.inertia[j])
+
+    def placement(self, j: int) -> np.ndarray:
+        """Fixed 4x4 placement of joint j (0-based) in the parent link's frame."""
+        return transform(self.joint_xyz[j], _rpy_to_matrix(self.joint_rpy[j]))
 
     @property
     def reflected_motor_inertia(self) -> np.ndarray:
@@ -131,8 +200,21 @@ class RobotDescription:
         """u = diag(G Km / R) V (eq. 15) [N.m/V]."""
         return self.gear_ratio * self.torque_constant / self.resistance
 
+    @property
+    def q_start(self) -> np.ndarray:
+        """The start pose [rad] (``start_pose``): where the paper's scenario begins."""
+        return self.pose(self.start_pose)
+
+    def sampling_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Finite (lower, upper) bounds [rad] to draw poses from: the joint limits, with
+        [-pi, pi] for a joint without limits (its dynamics are 2 pi-periodic)."""
+        unbounded = ~(np.isfinite(self.q_min) & np.isfinite(self.q_max))
+        return np.where(unbounded, -np.pi, self.q_min), np.where(unbounded, np.pi, self.q_max)
+
     def pose(self, name: str) -> np.ndarray:
         """A named pose [rad]; raises KeyError listing the known names."""
+        if name == "qz" and "qz" not in self.poses:
+            return np.zeros(self.n)
         try:
             return self.poses[name].copy()
         except KeyError:
@@ -143,14 +225,24 @@ class RobotDescription:
     def replace(self, **changes) -> RobotDescription:
         """A validated copy with some fields changed, e.g. ``robot.replace(back_emf_constant=...)``.
 
-        Scalars given for per-joint fields are broadcast to every joint.
+        Scalars given for per-joint fields are broadcast to every joint. Changing a kinematic
+        or inertial field (joint_xyz, joint_rpy, joint_axis, com, inertia) makes the copy a
+        general-form description (its DH rows no longer describe it).
         """
+        if "convention" in changes or any(k in changes for k in ("d", "a", "alpha", "offset")):
+            raise RobotDescriptionError(
+                "DH rows are converted into the general form when a description is loaded: "
+                "change joint_xyz, joint_rpy, joint_axis (and com, inertia), or build a new "
+                "description with robotfmu.description.from_dict"
+            )
         fixed = {}
         for key, value in changes.items():
             current = getattr(self, key)
-            if isinstance(current, np.ndarray):
+            if isinstance(current, np.ndarray) and key != "tool":
                 value = np.broadcast_to(np.asarray(value, dtype=float), current.shape).copy()
             fixed[key] = value
+        if _KINEMATIC_ATTRS & set(changes) and self.dh is not None:
+            fixed.update(convention="general", dh=None, frame_offsets=None)
         return dataclasses.replace(self, **fixed, origin=f"{self.origin} (modified)")
 
     def joint_values(self) -> dict[str, np.ndarray]:
@@ -166,11 +258,12 @@ def list_robots() -> list[str]:
 
 
 def load_robot(name_or_path: str | Path = "puma560") -> RobotDescription:
-    """Load a shipped description by name (``"puma560"``, ``"puma560_akb"``, ``"planar2"``)
-    or any TOML file by path; validates and raises :class:`RobotDescriptionError`."""
+    """Load a shipped description by name (``"puma560"``, ``"puma560_akb"``, ``"planar2"``,
+    ``"ur5"``, ``"panda"``) or any TOML file by path; validates and raises
+    :class:`RobotDescriptionError`."""
     text_path = Path(name_or_path)
     if text_path.suffix == ".toml" or text_path.exists():
-        if not text_path.exists():
+        if not text_path.is_file():
             raise RobotDescriptionError(f"robot description file {str(text_path)!r} not found")
         data = text_path.read_bytes()
         origin = str(text_path)
@@ -185,7 +278,7 @@ def load_robot(name_or_path: str | Path = "puma560") -> RobotDescription:
         origin = f"{name_or_path}.toml"
     try:
         table = tomllib.loads(data.decode("utf-8"))
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise RobotDescriptionError(f"{origin}: not valid TOML: {exc}") from exc
     return from_dict(table, origin=origin)
 
@@ -206,20 +299,60 @@ def from_dict(table: dict, origin: str = "<dict>") -> RobotDescription:
         if not isinstance(block, dict):
             raise RobotDescriptionError(f"{origin}: '{b}' must be a table, got {block!r}")
         blocks[b] = block
-    convention = need(blocks["kinematics"], "convention", "[kinematics] ")
-    if convention not in ("standard", "modified"):
+    kin = blocks["kinematics"]
+    convention = need(kin, "convention", "[kinematics] ")
+    if convention not in CONVENTIONS:
         raise RobotDescriptionError(
-            f"{origin}: [kinematics] convention = {convention!r}: must be 'standard' or 'modified'"
+            f"{origin}: [kinematics] convention = {convention!r}: must be one of {CONVENTIONS}"
         )
-    n = _length(need(blocks["kinematics"], "d", "[kinematics] "), origin, "[kinematics] d")
+    first = "xyz" if convention == "general" else "d"
+    n = _length(need(kin, first, "[kinematics] "), origin, f"[kinematics] {first}")
     if n < 1:
-        raise RobotDescriptionError(f"{origin}: [kinematics] d is empty: a robot needs a joint")
+        raise RobotDescriptionError(
+            f"{origin}: [kinematics] {first} is empty: a robot needs a joint"
+        )
 
-    values = {}
+    values: dict = {}
     for block, key, attr, shape, _, _ in JOINT_FIELDS:
+        if block == "kinematics" and convention != "general":
+            continue
+        if key not in blocks[block] and key in _OPTIONAL:
+            values[attr] = np.full((n, *shape), _OPTIONAL[key])
+            continue
         raw = need(blocks[block], key, f"[{block}] ")
         arr = _array(raw, (n, *shape), origin, f"[{block}] {key}")
         values[attr] = np.deg2rad(arr) if key.endswith("_deg") else arr
+    dh = None
+    if convention != "general":
+        rows = {}
+        for key, attr, _ in DH_FIELDS:
+            arr = _array(need(kin, key, "[kinematics] "), (n,), origin, f"[kinematics] {key}")
+            rows[attr] = np.deg2rad(arr) if key.endswith("_deg") else arr
+        for key, arr in rows.items():
+            _finite(arr, origin, f"[kinematics] {key}")
+        _finite(values["com"], origin, "[links] com")
+        _finite(values["inertia"], origin, "[links] inertia")
+        dh = DHTable(convention=convention, **rows)
+        general = dh_to_general(convention, **rows, com=values["com"], inertia=values["inertia"])
+        values.update(general)
+    joint_type = _strings(kin.get("type", ["revolute"] * n), n, origin, "[kinematics] type")
+    joint_names = _strings(
+        kin.get("joint_names", [f"joint{j + 1}" for j in range(n)]),
+        n,
+        origin,
+        "[kinematics] joint_names",
+    )
+    tool = np.eye(4)
+    if "tool_xyz" in kin or "tool_rpy" in kin:
+        if convention != "general":
+            raise RobotDescriptionError(
+                f"{origin}: [kinematics] tool_xyz/tool_rpy: a tool frame is part of the general "
+                "form only (a DH table ends in its last frame)"
+            )
+        txyz = _array(kin.get("tool_xyz", [0.0] * 3), (3,), origin, "[kinematics] tool_xyz")
+        trpy = _array(kin.get("tool_rpy", [0.0] * 3), (3,), origin, "[kinematics] tool_rpy")
+        _finite(np.concatenate([txyz, trpy]), origin, "[kinematics] tool_xyz/tool_rpy")
+        tool = transform(txyz, _rpy_to_matrix(trpy))
     gravity = _array(table["gravity"], (3,), origin, "gravity")
 
     poses = {}
@@ -227,6 +360,9 @@ def from_dict(table: dict, origin: str = "<dict>") -> RobotDescription:
         if pname == "source":
             continue
         poses[pname] = np.deg2rad(_array(pval, (n,), origin, f"[poses] {pname}"))
+    start_pose = table.get("start_pose", "qz")
+    if not isinstance(start_pose, str):
+        raise RobotDescriptionError(f"{origin}: start_pose = {start_pose!r}: give a pose name")
     sources = {b: str(blocks[b].get("source", "")) for b in _BLOCKS}
     for b in _BLOCKS:
         if not sources[b].strip():
@@ -237,9 +373,15 @@ def from_dict(table: dict, origin: str = "<dict>") -> RobotDescription:
         title=str(table.get("title", table["name"])),
         convention=convention,
         gravity=gravity,
+        joint_type=joint_type,
+        joint_names=joint_names,
+        tool=tool,
+        dh=dh,
         poses=poses,
+        start_pose=start_pose,
         sources=sources,
         assumed=assumed,
+        source_file=str(table.get("source_file", "")),
         origin=origin,
         **values,
     )
@@ -249,6 +391,12 @@ def _length(raw, origin: str, where: str) -> int:
     if not isinstance(raw, list):
         raise RobotDescriptionError(f"{origin}: {where} must be a list, got {raw!r}")
     return len(raw)
+
+
+def _strings(raw, n: int, origin: str, where: str) -> tuple[str, ...]:
+    if not isinstance(raw, list) or len(raw) != n or not all(isinstance(s, str) for s in raw):
+        raise RobotDescriptionError(f"{origin}: {where} = {raw!r}: expected {n} strings")
+    return tuple(raw)
 
 
 def _array(raw, shape: tuple[int, ...], origin: str, where: str) -> np.ndarray:
@@ -265,24 +413,50 @@ def _array(raw, shape: tuple[int, ...], origin: str, where: str) -> np.ndarray:
     return arr
 
 
+def _finite(arr: np.ndarray, origin: str, where: str) -> None:
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise RobotDescriptionError(f"{origin}: {where}{list(idx)} = {arr[idx]}: not finite")
+
+
 # -- validation -----------------------------------------------------------------------------------
 def _validate(r: RobotDescription) -> None:
     o = r.origin
-    if r.convention not in ("standard", "modified"):
-        raise RobotDescriptionError(f"{o}: convention = {r.convention!r}: 'standard' or 'modified'")
-    n = r.d.shape[0] if r.d.ndim == 1 else -1
+    if r.convention not in CONVENTIONS:
+        raise RobotDescriptionError(f"{o}: convention = {r.convention!r}: one of {CONVENTIONS}")
+    n = r.joint_xyz.shape[0] if np.ndim(r.joint_xyz) == 2 else -1
+    may_be_infinite = {"q_min", "q_max", "qd_max", "tau_max"}
     for block, key, attr, shape, _, _ in JOINT_FIELDS:
         arr = getattr(r, attr)
         if not isinstance(arr, np.ndarray) or arr.shape != (n, *shape):
             raise RobotDescriptionError(
                 f"{o}: [{block}] {key} has shape {np.shape(arr)}, expected {(n, *shape)}"
             )
-        bad = ~np.isfinite(arr)
+        bad = np.isnan(arr) if attr in may_be_infinite else ~np.isfinite(arr)
         if bad.any():
             idx = tuple(int(i) for i in np.argwhere(bad)[0])
             raise RobotDescriptionError(f"{o}: [{block}] {key}{list(idx)} = {arr[idx]}: not finite")
     if np.shape(r.gravity) != (3,) or not np.all(np.isfinite(r.gravity)):
         raise RobotDescriptionError(f"{o}: gravity = {r.gravity!r}: expected 3 finite numbers")
+    if len(r.joint_type) != n or len(r.joint_names) != n:
+        raise RobotDescriptionError(f"{o}: [kinematics] type / joint_names: expected {n} entries")
+    for j, t in enumerate(r.joint_type):
+        if t == "prismatic":
+            raise RobotDescriptionError(
+                f"{o}: [kinematics] type[{j}] = 'prismatic' (joint {j + 1}, "
+                f"{r.joint_names[j]!r}): prismatic joints are not supported -- the drive model "
+                "(gear ratio motor:link in rad/rad, encoder counts per revolution), the FMU "
+                "variables (rad, rad/s) and the scenario are rotary; only revolute and continuous"
+            )
+        if t not in JOINT_TYPES:
+            raise RobotDescriptionError(
+                f"{o}: [kinematics] type[{j}] = {t!r} (joint {j + 1}): must be one of {JOINT_TYPES}"
+            )
+    if np.shape(r.tool) != (4, 4) or not np.all(np.isfinite(r.tool)):
+        raise RobotDescriptionError(f"{o}: tool = {r.tool!r}: expected a finite 4x4 transform")
+    if np.shape(r.frame_offsets) != (n, 4, 4):
+        raise RobotDescriptionError(f"{o}: frame_offsets: expected shape {(n, 4, 4)}")
 
     def check(block: str, key: str, values: np.ndarray, ok, rule: str) -> None:
         for j, v in enumerate(values):
@@ -291,6 +465,13 @@ def _validate(r: RobotDescription) -> None:
                     f"{o}: [{block}] {key}[{j}] = {float(v)!r} (joint {j + 1}): {rule}"
                 )
 
+    for j in range(n):
+        norm = float(np.linalg.norm(r.joint_axis[j]))
+        if abs(norm - 1.0) > 1e-9:
+            raise RobotDescriptionError(
+                f"{o}: [kinematics] axis[{j}] = {r.joint_axis[j].tolist()} (joint {j + 1}): "
+                f"must be a unit vector (norm {norm:.6g})"
+            )
     check("links", "mass", r.mass, lambda v: v >= 0, "a mass must be >= 0")
     check("drive", "gear_ratio", r.gear_ratio, lambda v: v != 0, "a gear ratio must not be zero")
     check("drive", "motor_inertia", r.motor_inertia, lambda v: v >= 0, "must be >= 0")
@@ -301,7 +482,16 @@ def _validate(r: RobotDescription) -> None:
     check("electrical", "back_emf_constant", r.back_emf_constant, lambda v: v >= 0, "must be >= 0")
     check("electrical", "resistance", r.resistance, lambda v: v > 0, "a resistance must be > 0")
     check("electrical", "voltage_limit", r.voltage_limit, lambda v: v > 0, "must be > 0")
+    check("limits", "qd_max", r.qd_max, lambda v: v > 0, "a velocity limit must be > 0")
+    check("limits", "tau_max", r.tau_max, lambda v: v > 0, "an effort limit must be > 0")
     for j in range(n):
+        if r.joint_type[j] == "revolute" and not (
+            np.isfinite(r.q_min[j]) and np.isfinite(r.q_max[j])
+        ):
+            raise RobotDescriptionError(
+                f"{o}: [limits] joint {j + 1} ({r.joint_names[j]!r}) is revolute: its limits "
+                "must be finite (a joint without limits is type 'continuous')"
+            )
         if r.q_min[j] >= r.q_max[j]:
             raise RobotDescriptionError(
                 f"{o}: [limits] joint {j + 1}: q_min = {math.degrees(r.q_min[j])} deg must be "
@@ -314,3 +504,20 @@ def _validate(r: RobotDescription) -> None:
                 f"{o}: [links] inertia[{j}] = {r.inertia[j].tolist()} (link {j + 1}) is not"
                 f" positive (semi-)definite: eigenvalues {np.round(eig, 9).tolist()}"
             )
+    for pname, q in r.poses.items():
+        if np.shape(q) != (n,) or not np.all(np.isfinite(q)):
+            raise RobotDescriptionError(f"{o}: [poses] {pname}: expected {n} finite angles")
+    if r.start_pose != "qz" and r.start_pose not in r.poses:
+        raise RobotDescriptionError(
+            f"{o}: start_pose = {r.start_pose!r}: no such pose in [poses] "
+            f"(known: {sorted(r.poses)})"
+        )
+    q0 = r.q_start
+    outside = np.flatnonzero((q0 < r.q_min - 1e-12) | (q0 > r.q_max + 1e-12))
+    if outside.size:
+        j = int(outside[0])
+        raise RobotDescriptionError(
+            f"{o}: start pose {r.start_pose!r}: joint {j + 1} ({r.joint_names[j]!r}) at "
+            f"{math.degrees(q0[j]):.6g} deg is outside its limits [{math.degrees(r.q_min[j]):.6g},"
+            f" {math.degrees(r.q_max[j]):.6g}] deg: set start_pose to a pose within the limits"
+        )

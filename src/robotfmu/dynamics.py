@@ -13,13 +13,13 @@ This is the independent model the C plant and controller FMUs are tested against
 * energies, forward kinematics, a state-space right-hand side and a scipy simulation
   (:func:`rhs`, :func:`simulate`, :func:`simulate_zoh`), and :func:`standard_to_modified`.
 
-Conventions (see :mod:`robotfmu.description`)
----------------------------------------------
-* Joint angle theta_j = q_j + offset_j.  Standard DH: ``A_j = Rz(theta) Tz(d) Tx(a) Rx(alpha)``,
-  link frame j sits at the distal end of link j and joint j turns about z_{j-1}.  Modified (Craig)
-  DH: ``A_j = Rx(alpha_{j-1}) Tx(a_{j-1}) Rz(theta) Tz(d)`` (row j stores a_{j-1}, alpha_{j-1}),
-  frame j sits at joint j and joint j turns about z_j.  In both, link j's COM ``com[j]`` and its
-  inertia about the COM are given in frame j.
+Conventions (see :mod:`robotfmu.description`, :mod:`robotfmu.joint_model`)
+---------------------------------------------------------------------------
+* One kinematic model for every joint: frame j = frame j-1 * Trans(xyz_j) Rot_rpy(rpy_j)
+  Rot(axis_j, q_j) (a URDF joint); DH tables are converted into it when a description is
+  loaded.  Link j's COM ``com[j]`` and its inertia about the COM are given in link frame j.
+* One Newton-Euler (:func:`_rne_core`, base-frame coordinates) gives every torque; the mass
+  matrix is the composite-rigid-body algorithm (:func:`_crba`).
 * Gear ratio G is motor:link (theta_m = G q); the paper's r is 1/G.  Motor-side Jm, Bm, Tc+/Tc-.
 * ``robot.gravity`` is the gravitational acceleration vector in the base frame, e.g. [0, 0, -9.81].
 * Coulomb friction (off by default, so the default model is exactly eq. (13)): the friction torque
@@ -42,6 +42,7 @@ import scipy.integrate
 import scipy.linalg
 
 from robotfmu.description import RobotDescription
+from robotfmu.joint_model import axis_rotation, rpy_to_matrix
 
 __all__ = [
     "link_transforms",
@@ -115,45 +116,30 @@ def _gravity_vector(robot: RobotDescription, gravity) -> np.ndarray:
 
 # -- kinematics -----------------------------------------------------------------------------------
 def _link_frames(robot: RobotDescription, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotations (..., n+1, 3, 3) and origins (..., n+1, 3) of frames 0..n in the base frame.
-
-    Works for complex q too (complex-step derivatives, :func:`mass_matrix_derivatives`).
-    """
+    """Rotations (..., n+1, 3, 3) and origins (..., n+1, 3) of the link frames 0..n in the base
+    frame: frame j = frame j-1 * Trans(xyz_j) Rot_rpy(rpy_j) Rot(axis_j, q_j)
+    (:mod:`robotfmu.joint_model`). Works for complex q too (complex-step derivatives,
+    :func:`mass_matrix_derivatives`)."""
     n = robot.n
-    theta = q + robot.offset
-    c, s = np.cos(theta), np.sin(theta)
-    ca, sa = np.cos(robot.alpha), np.sin(robot.alpha)
-    a, d = robot.a, robot.d
-    batch = theta.shape[:-1]
-    dtype = np.result_type(theta, float)
-    rot = np.zeros((*batch, n, 3, 3), dtype=dtype)  # rotation of A_j
-    trans = np.zeros((*batch, n, 3), dtype=dtype)  # origin of frame j in frame j-1
-    if robot.modified_dh:
-        # A_j = Rx(alpha) Tx(a) Rz(theta) Tz(d): rotation Rx(alpha) Rz(theta)
-        rot[..., 0, 0], rot[..., 0, 1] = c, -s
-        rot[..., 1, 0], rot[..., 1, 1], rot[..., 1, 2] = ca * s, ca * c, -sa
-        rot[..., 2, 0], rot[..., 2, 1], rot[..., 2, 2] = sa * s, sa * c, ca
-        trans[..., 0], trans[..., 1], trans[..., 2] = a, -sa * d, ca * d
-    else:
-        # A_j = Rz(theta) Tz(d) Tx(a) Rx(alpha): rotation Rz(theta) Rx(alpha)
-        rot[..., 0, 0], rot[..., 0, 1], rot[..., 0, 2] = c, -s * ca, s * sa
-        rot[..., 1, 0], rot[..., 1, 1], rot[..., 1, 2] = s, c * ca, -c * sa
-        rot[..., 2, 1], rot[..., 2, 2] = sa, ca
-        trans[..., 0], trans[..., 1], trans[..., 2] = a * c, a * s, d
+    batch = q.shape[:-1]
+    dtype = np.result_type(q, float)
     R = np.empty((*batch, n + 1, 3, 3), dtype=dtype)
     p = np.empty((*batch, n + 1, 3), dtype=dtype)
     R[..., 0, :, :] = np.eye(3)
     p[..., 0, :] = 0.0
     for j in range(n):
-        R[..., j + 1, :, :] = R[..., j, :, :] @ rot[..., j, :, :]
-        p[..., j + 1, :] = p[..., j, :] + np.einsum(
-            "...ik,...k->...i", R[..., j, :, :], trans[..., j, :]
-        )
+        E = rpy_to_matrix(robot.joint_rpy[j])
+        p[..., j + 1, :] = p[..., j, :] + R[..., j, :, :] @ robot.joint_xyz[j]
+        R[..., j + 1, :, :] = (R[..., j, :, :] @ E) @ axis_rotation(robot.joint_axis[j], q[..., j])
     return R, p
 
 
 def link_transforms(robot: RobotDescription, q) -> np.ndarray:
-    """Homogeneous transforms (..., n+1, 4, 4) of DH frames 0..n in the base frame (T[0] = I).
+    """Homogeneous transforms (..., n+1, 4, 4) of the frames of links 0..n in the base frame
+    (T[0] = I, the base). Link j's frame is the frame its COM and inertia are given in (joint j's
+    frame after its motion, a URDF child link's frame), moved by ``robot.frame_offsets[j]``: for
+    a description written in standard DH these are its DH frames (frame n at the end of the
+    arm), as before the general joint model.
 
     q: joint angles [rad], shape (n,) or (..., n).
     """
@@ -164,29 +150,27 @@ def link_transforms(robot: RobotDescription, q) -> np.ndarray:
     T[..., :3, :3] = R
     T[..., :3, 3] = p
     T[..., 3, 3] = 1.0
+    T[..., 1:, :, :] = T[..., 1:, :, :] @ robot.frame_offsets
     return T
 
 
 def fkine(robot: RobotDescription, q) -> np.ndarray:
-    """Pose (..., 4, 4) of the last DH frame n in the base frame (no tool transform)."""
-    return link_transforms(robot, q)[..., -1, :, :]
+    """Pose (..., 4, 4) of the tool frame in the base frame: the last frame of
+    :func:`link_transforms` times ``robot.tool`` (identity unless the description has one)."""
+    return link_transforms(robot, q)[..., -1, :, :] @ robot.tool
 
 
 def _kinematics(robot: RobotDescription, q: np.ndarray) -> dict[str, np.ndarray]:
     """Per-link geometry in the base frame, shapes (..., n, 3) / (..., n, 3, 3):
 
-    k: joint-axis unit vector; o: a point on the joint axis fixed in link j-1 (and j);
-    c: centre of mass; I: inertia about the COM (base-frame axes).
+    k: joint-axis unit vector; o: origin of link j's frame, on joint j's axis (fixed in link j-1
+    and in link j); c: centre of mass; I: inertia about the COM (base-frame axes).
     """
     R, p = _link_frames(robot, q)
-    if robot.modified_dh:
-        k = R[..., 1:, :, 2]
-        o = p[..., 1:, :]
-    else:
-        k = R[..., :-1, :, 2]
-        o = p[..., :-1, :]
     Rl = R[..., 1:, :, :]
-    c = p[..., 1:, :] + np.einsum("...jik,jk->...ji", Rl, robot.com)
+    k = np.einsum("...jik,jk->...ji", Rl, robot.joint_axis)
+    o = p[..., 1:, :]
+    c = o + np.einsum("...jik,jk->...ji", Rl, robot.com)
     Ic = np.array([robot.inertia_matrix(j) for j in range(robot.n)])
     Iw = np.einsum("...jik,jkl,...jml->...jim", Rl, Ic, Rl)
     return {"k": k, "o": o, "c": c, "I": Iw}
@@ -261,21 +245,42 @@ def rne(robot: RobotDescription, q, qd, qdd, gravity: bool | np.ndarray = True) 
 
 
 # -- matrices of eq. (2) and (15) -----------------------------------------------------------------
+def _crba(robot: RobotDescription, kin: dict[str, np.ndarray]) -> np.ndarray:
+    """A(q) by the composite-rigid-body algorithm in base-frame coordinates, (..., n, n).
+
+    Spatial inertias about the base origin are additive, so the composite of links j..n is a
+    reverse cumulative sum: mass M_j, first moment h_j = sum m_i c_i and rotational inertia
+    J_j = sum [I_i + m_i (|c_i|^2 1 - c_i c_i^T)]. A unit acceleration of joint j (axis k_j
+    through o_j; origin acceleration a_j = o_j x k_j) needs the wrench F_j = M_j a_j + k_j x h_j,
+    N_j = J_j k_j + h_j x a_j (about the origin) from joint j; A_ij = k_i . N_j + a_i . F_j
+    (i <= j) is its power on joint i's motion. Exactly symmetric; real or complex q.
+    """
+    k, o, c, Iw = kin["k"], kin["o"], kin["c"], kin["I"]
+    m = robot.mass
+    cc = np.sum(c * c, axis=-1)
+    J = Iw + m[:, None, None] * (
+        cc[..., None, None] * np.eye(3) - c[..., :, None] * c[..., None, :]
+    )
+    Mc = np.flip(np.cumsum(np.flip(m)))  # (n,)
+    hc = _revcumsum(m[:, None] * c)
+    Jc = np.flip(np.cumsum(np.flip(J, -3), axis=-3), -3)
+    v = _cross(o, k)  # origin velocity of a unit rotation about joint j's axis
+    F = Mc[:, None] * v + _cross(k, hc)
+    N = np.einsum("...jab,...jb->...ja", Jc, k) + _cross(hc, v)
+    A = np.einsum("...ia,...ja->...ij", k, N) + np.einsum("...ia,...ja->...ij", v, F)
+    upper = np.triu(A)  # A_ij for i <= j (joint i on the path of joint j's composite)
+    return upper + np.swapaxes(np.triu(A, 1), -1, -2)
+
+
 def _inertia(robot: RobotDescription, q: np.ndarray) -> np.ndarray:
-    """A(q) for real or complex q (..., n): one batched RNE with qdd = e_i, qd = 0, g = 0."""
-    n = robot.n
-    kin = _kinematics(robot, q)
-    # a new batch axis (the column index i) in front of the joint axis
-    kin = {key: np.expand_dims(v, -3 if key != "I" else -4) for key, v in kin.items()}
-    tau = _rne_core(robot, kin, np.zeros(n), np.eye(n), np.zeros(3))  # (..., column, row)
-    A = np.swapaxes(tau, -1, -2)
-    return 0.5 * (A + np.swapaxes(A, -1, -2))
+    """A(q) for real or complex q (..., n): :func:`_crba` on the kinematics at q."""
+    return _crba(robot, _kinematics(robot, q))
 
 
 def inertia_matrix(robot: RobotDescription, q) -> np.ndarray:
     """Rigid-arm inertia matrix A(q) of eq. (2) [kg.m^2], shape (..., n, n), symmetric.
 
-    Column i is the RNE torque for qdd = e_i with qd = 0 and no gravity.
+    By the composite-rigid-body algorithm (:func:`_crba`).
     """
     robot = _check_robot(robot)
     return _inertia(robot, _joint_array(robot, "q", q))
@@ -393,21 +398,12 @@ def forward_dynamics(
 
 
 def _forward(robot, q, qd, u, coulomb):
-    """qdd = D^-1 (u - h); D and h from one batched Newton-Euler pass (n + 1 columns)."""
-    n = robot.n
-    kin = {
-        key: np.expand_dims(v, -3 if key != "I" else -4) for key, v in _kinematics(robot, q).items()
-    }
-    qd_b = np.zeros((n + 1, n))
-    qd_b[n] = qd
-    qdd_b = np.zeros((n + 1, n))
-    qdd_b[:n] = np.eye(n)
-    g_b = np.zeros((n + 1, 3))
-    g_b[n] = robot.gravity
-    tau = _rne_core(robot, kin, qd_b, qdd_b, g_b)
-    A = tau[:n].T
-    D = 0.5 * (A + A.T) + np.diag(robot.reflected_motor_inertia)
-    h = tau[n] + robot.electrical_damping * qd
+    """qdd = D^-1 (u - h): D by the composite-rigid-body algorithm, h by one Newton-Euler pass
+    with qdd = 0, both on the same kinematics, then Cholesky."""
+    kin = _kinematics(robot, q)
+    D = _crba(robot, kin) + np.diag(robot.reflected_motor_inertia)
+    h = _rne_core(robot, kin, qd, np.zeros(robot.n), robot.gravity)
+    h = h + robot.electrical_damping * qd
     if coulomb:
         h = h + coulomb_torque(robot, qd)
     try:
@@ -623,46 +619,40 @@ def simulate_zoh(
 
 
 # -- convention change ----------------------------------------------------------------------------
-def _rotx(alpha: float) -> np.ndarray:
-    c, s = np.cos(alpha), np.sin(alpha)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
 def standard_to_modified(robot: RobotDescription) -> RobotDescription:
     """The same physical arm described in modified (Craig) DH.
 
     Regrouping the standard product prod_j Rz(theta_j) Tz(d_j) Tx(a_j) Rx(alpha_j) gives modified
     row j = (a_{j-1}, alpha_{j-1}) of standard row j-1 (zero for j = 1) with d_j, theta_j, and a
     fixed tool Tx(a_n) Rx(alpha_n) (:func:`standard_to_modified_tool`, not part of the
-    description).  Standard frame j = modified frame j * Tx(a_j) Rx(alpha_j), both fixed to link j,
-    so EVERY link's COM and inertia are re-expressed: c_M = Rx(alpha_j) c_S + [a_j, 0, 0],
-    I_M = Rx(alpha_j) I_S Rx(alpha_j)^T.
+    description).  The general joint form (and so every torque) is the same: a standard table is
+    converted through these very modified rows; only the named link frames change (standard
+    frame j = modified frame j * Tx(a_j) Rx(alpha_j)).
     """
+    from robotfmu.description import DHTable
+
     robot = _check_robot(robot)
-    if robot.modified_dh:
-        raise ValueError(f"robot {robot.name!r} is already in modified DH")
-    n = robot.n
-    com = np.empty((n, 3))
-    inertia = np.empty((n, 6))
-    for j in range(n):
-        Rx = _rotx(robot.alpha[j])
-        com[j] = Rx @ robot.com[j] + np.array([robot.a[j], 0.0, 0.0])
-        Im = Rx @ robot.inertia_matrix(j) @ Rx.T
-        inertia[j] = [Im[0, 0], Im[1, 1], Im[2, 2], Im[0, 1], Im[1, 2], Im[0, 2]]
-    # drop rounding residue such as 0.35 * cos(pi/2) = 2e-17 (keeps printed parameters clean)
-    com[np.abs(com) < 1e-15 * max(1.0, np.abs(com).max())] = 0.0
-    inertia[np.abs(inertia) < 1e-15 * max(1e-300, np.abs(inertia).max())] = 0.0
-    a = np.concatenate([[0.0], robot.a[:-1]])
-    alpha = np.concatenate([[0.0], robot.alpha[:-1]])
+    if robot.dh is None or robot.dh.convention != "standard":
+        raise ValueError(
+            f"robot {robot.name!r} is not a standard-DH description "
+            f"(convention {robot.convention!r}): nothing to rewrite"
+            + (" (already in modified DH)" if robot.convention == "modified" else "")
+        )
+    dh = robot.dh
+    mod = DHTable(
+        convention="modified",
+        d=dh.d.copy(),
+        a=np.concatenate([[0.0], dh.a[:-1]]),
+        alpha=np.concatenate([[0.0], dh.alpha[:-1]]),
+        offset=dh.offset.copy(),
+    )
     return dataclasses.replace(
         robot,
         name=f"{robot.name}_mdh",
         title=f"{robot.title} (rewritten in modified DH)",
         convention="modified",
-        a=a,
-        alpha=alpha,
-        com=com,
-        inertia=inertia,
+        dh=mod,
+        frame_offsets=None,
         origin=f"standard_to_modified({robot.origin})",
     )
 
@@ -670,7 +660,6 @@ def standard_to_modified(robot: RobotDescription) -> RobotDescription:
 def standard_to_modified_tool(robot: RobotDescription) -> np.ndarray:
     """Fixed 4x4 transform Tx(a_n) Rx(alpha_n): standard frame n = modified frame n * tool."""
     robot = _check_robot(robot)
-    T = np.eye(4)
-    T[:3, :3] = _rotx(robot.alpha[-1])
-    T[0, 3] = robot.a[-1]
-    return T
+    if robot.dh is None or robot.dh.convention != "standard":
+        raise ValueError(f"robot {robot.name!r} is not a standard-DH description")
+    return robot.frame_offsets[-1].copy()

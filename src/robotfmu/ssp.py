@@ -428,10 +428,10 @@ def robot_connections(n_joints: int, *, measured_velocity: bool = False) -> list
 
 
 def _robot_parameter_names() -> re.Pattern:
-    from robotfmu.builder.robot_params import ROBOT_FAMILIES
+    from robotfmu.builder.robot_params import ROBOT_FAMILIES, ROBOT_SCALARS
 
     fams = "|".join(re.escape(f) for f in ROBOT_FAMILIES)
-    scalars = "gravity_x|gravity_y|gravity_z|dh_modified|coulomb_friction"
+    scalars = "|".join(ROBOT_SCALARS)
     return re.compile(rf"(?:(?:{fams})\d+|{scalars})")
 
 

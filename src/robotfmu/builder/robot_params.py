@@ -1,10 +1,12 @@
 """The robot-description parameter families shared by the plant and the controller FMU.
 
 Generated from :data:`robotfmu.description.JOINT_FIELDS` and a :class:`RobotDescription`, so the
-FMU parameters and their start values are the description's, bit for bit. Names (joint j from 1):
-``dh_d{j} dh_a{j} dh_alpha{j} dh_offset{j} m{j} rx{j} ry{j} rz{j} Ixx{j} Iyy{j} Izz{j} Ixy{j}
-Iyz{j} Ixz{j} G{j} Jm{j} Bm{j} Tc_pos{j} Tc_neg{j} Km{j} Kb{j} R{j} V_max{j}``, and the scalars
-``gravity_x gravity_y gravity_z dh_modified coulomb_friction``.
+FMU parameters and their start values are the description's, bit for bit. The kinematics are the
+general joint form (:mod:`robotfmu.joint_model`; a DH description is converted when loaded):
+joint j's placement in its parent's frame ``px{j} py{j} pz{j}`` [m], ``roll{j} pitch{j} yaw{j}``
+[rad] and its axis ``ax{j} ay{j} az{j}``. Then (joint j from 1) ``m{j} rx{j} ry{j} rz{j} Ixx{j}
+Iyy{j} Izz{j} Ixy{j} Iyz{j} Ixz{j} G{j} Jm{j} Bm{j} Tc_pos{j} Tc_neg{j} Km{j} Kb{j} R{j}
+V_max{j}``, and the scalars ``gravity_x gravity_y gravity_z coulomb_friction``.
 """
 
 from __future__ import annotations
@@ -13,17 +15,25 @@ from robotfmu.description import JOINT_FIELDS, RobotDescription
 
 from .variables import Variable, joint_family
 
-__all__ = ["robot_parameters", "ROBOT_FAMILIES", "POSITIVE_MIN"]
+__all__ = ["robot_parameters", "ROBOT_FAMILIES", "ROBOT_SCALARS", "POSITIVE_MIN"]
 
 #: smallest accepted value of a parameter that must be > 0 (R, Km, V_max): FMI min is inclusive
 POSITIVE_MIN = 1e-12
 
 # attribute -> [(family name, component index or None, min, max, unit, description)]
 _ROBOT_FIELDS: dict[str, list[tuple[str, int | None, float | None, float | None, str, str]]] = {
-    "d": [("dh_d", None, None, None, "m", "DH link offset d of joint {j}")],
-    "a": [("dh_a", None, None, None, "m", "DH link length a of joint {j}")],
-    "alpha": [("dh_alpha", None, None, None, "rad", "DH link twist alpha of joint {j}")],
-    "offset": [("dh_offset", None, None, None, "rad", "DH joint-angle offset of joint {j}")],
+    "joint_xyz": [
+        (f"p{ax}", k, None, None, "m", f"placement of joint {{j}} in its parent's frame, {ax}")
+        for k, ax in enumerate("xyz")
+    ],
+    "joint_rpy": [
+        (name, k, None, None, "rad", f"placement of joint {{j}}: {name} (URDF rpy)")
+        for k, name in enumerate(("roll", "pitch", "yaw"))
+    ],
+    "joint_axis": [
+        (f"a{ax}", k, None, None, "1", f"axis of joint {{j}} in its frame, {ax} (nonzero)")
+        for k, ax in enumerate("xyz")
+    ],
     "mass": [("m", None, 0.0, None, "kg", "mass of link {j}")],
     "com": [
         (f"r{ax}", k, None, None, "m", f"centre of mass of link {{j}}, {ax} in link frame")
@@ -64,13 +74,16 @@ _ROBOT_FIELDS: dict[str, list[tuple[str, int | None, float | None, float | None,
         ("V_max", None, POSITIVE_MIN, None, "V", "amplifier voltage limit V_max of joint {j}")
     ],
 }
-_NOT_PARAMETERS = {"q_min", "q_max"}  # joint limits: documentation only, not in the FMUs
+# joint limits: documentation only, not in the FMUs
+_NOT_PARAMETERS = {"q_min", "q_max", "qd_max", "tau_max"}
 _TUNABLE = {"V_max"}
 
 #: the per-joint family names, in table order
 ROBOT_FAMILIES: tuple[str, ...] = tuple(
     spec[0] for attr in _ROBOT_FIELDS for spec in _ROBOT_FIELDS[attr]
 )
+#: the scalar robot-description parameters
+ROBOT_SCALARS: tuple[str, ...] = ("gravity_x", "gravity_y", "gravity_z", "coulomb_friction")
 
 
 def robot_parameters(robot: RobotDescription) -> list[Variable]:
@@ -105,16 +118,6 @@ def robot_parameters(robot: RobotDescription) -> list[Variable]:
                 description=f"gravity vector, {ax} component in the base frame",
             )
         )
-    out.append(
-        Variable(
-            "dh_modified",
-            type="Boolean",
-            causality="parameter",
-            variability="fixed",
-            start=bool(robot.modified_dh),
-            description="true: modified (Craig) DH convention; false: standard DH",
-        )
-    )
     out.append(
         Variable(
             "coulomb_friction",
