@@ -64,10 +64,15 @@ def test_plant_table_names_and_families():
         "q_enc",
         "q_start",
         "qd_start",
-        "dh_d",
-        "dh_a",
-        "dh_alpha",
-        "dh_offset",
+        "px",
+        "py",
+        "pz",
+        "roll",
+        "pitch",
+        "yaw",
+        "ax",
+        "ay",
+        "az",
         "m",
         "rx",
         "ry",
@@ -97,16 +102,16 @@ def test_plant_table_names_and_families():
         "gravity_x",
         "gravity_y",
         "gravity_z",
-        "dh_modified",
         "coulomb_friction",
     ):
         assert scalar in names
+    assert not any(name.startswith("dh_") for name in names)  # one joint model: no DH in FMUs
     var = {v.name: v for v in t}
     assert var["V1"].causality == "input" and var["V1"].start == 0.0
     assert var["i3"].depends_on == tuple(f"V{j + 1}" for j in range(n))
     assert var["q3"].depends_on == ()
     assert var["R1"].min > 0 and var["m1"].min == 0.0 and var["Tc_neg2"].max == 0.0
-    assert var["enc_counts"].type == "Int32" and var["dh_modified"].type == "Boolean"
+    assert var["enc_counts"].type == "Int32" and var["coulomb_friction"].type == "Boolean"
 
 
 def test_table_checks():
@@ -205,10 +210,9 @@ def test_start_values_equal_the_description_to_the_bit(plant_fmu_paths, version)
     md = read_model_description(plant_fmu_paths[version])
     var = {v.name: v for v in md.modelVariables}
     per_joint = {
-        "dh_d": PUMA.d,
-        "dh_a": PUMA.a,
-        "dh_alpha": PUMA.alpha,
-        "dh_offset": PUMA.offset,
+        **{f"p{ax}": PUMA.joint_xyz[:, k] for k, ax in enumerate("xyz")},
+        **{name: PUMA.joint_rpy[:, k] for k, name in enumerate(("roll", "pitch", "yaw"))},
+        **{f"a{ax}": PUMA.joint_axis[:, k] for k, ax in enumerate("xyz")},
         "m": PUMA.mass,
         "rx": PUMA.com[:, 0],
         "ry": PUMA.com[:, 1],
@@ -243,9 +247,10 @@ def test_start_values_equal_the_description_to_the_bit(plant_fmu_paths, version)
             assert c_start[name] == value, name
     for k, ax in enumerate("xyz"):
         assert float(var[f"gravity_{ax}"].start) == PUMA.gravity[k]
-    assert var["dh_modified"].start in ("false", False)
-    assert var["dh_alpha1"].unit == "rad"
-    assert np.deg2rad(90.0) == float(var["dh_alpha1"].start)
+    assert var["coulomb_friction"].start in ("false", False)
+    assert var["roll2"].unit == "rad"
+    # standard DH alpha_1 = 90 deg becomes joint 2's placement Rx(pi/2): roll2 = pi/2 exactly
+    assert np.deg2rad(90.0) == float(var["roll2"].start)
 
 
 def test_modified_dh_robot_and_other_joint_count(built_fmus):
@@ -259,7 +264,8 @@ def test_modified_dh_robot_and_other_joint_count(built_fmus):
     akb = load_robot("puma560_akb")
     assert akb.modified_dh
     t = {v.name: v for v in plant_table(akb)}
-    assert t["dh_modified"].start is True
+    # modified row 2: alpha_1 = -90 deg, d_2 = 0.2435 -> placement Rx(-pi/2) Tz(d_2)
+    assert t["roll2"].start == -np.pi / 2 and t["py2"].start == 0.2435
 
 
 # ---- fmpy compile rebuilds the same thing -------------------------------------------------------

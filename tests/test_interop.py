@@ -315,7 +315,7 @@ def test_ssp_measured_velocity_and_all_parameters(fmus, tmp_path):
     assert pset["controller.velocity_source"] == ("Integer", 1)
     assert pset["plant.q_start2"] == ("Real", 0.25) and pset["plant.m3"] == ("Real", 4.9)
     # Booleans are passed to fmpy as 0.0/1.0 (fmpy sets `value != 0.0`)
-    assert pset["plant.dh_modified"] == ("Boolean", 0.0)
+    assert pset["plant.coulomb_friction"] == ("Boolean", 0.0)
 
 
 @pytest.mark.parametrize(

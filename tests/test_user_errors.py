@@ -231,8 +231,8 @@ def test_cosimulation_bad_times(kwargs, message):
         ("enc_counts", 1.7, r"enc_counts \((Integer|Int32)\) = 1.7: expected an integer"),
         ("enc_counts", 2**40, r"enc_counts \((Integer|Int32)\) = 1099511627776: out of the"),
         ("enc_counts", "12", r"enc_counts \((Integer|Int32)\) = '12': expected an integer"),
-        ("dh_modified", 0.5, r"dh_modified \(Boolean\) = 0.5: expected True or False"),
-        ("dh_modified", 2, r"dh_modified \(Boolean\) = 2: expected True or False"),
+        ("coulomb_friction", 0.5, r"coulomb_friction \(Boolean\) = 0.5: expected True or False"),
+        ("coulomb_friction", 2, r"coulomb_friction \(Boolean\) = 2: expected True or False"),
         ("q_start1", "abc", r"q_start1 \((Real|Float64)\) = 'abc': expected a number"),
         ("q_start1", "0.5", r"q_start1 \((Real|Float64)\) = '0.5': expected a number"),
         ("q_start1", None, r"q_start1 \((Real|Float64)\) = None: expected a number"),
@@ -250,9 +250,9 @@ def test_start_value_of_the_wrong_type(plant_fmu_paths, version, name, value, me
 @pytest.mark.parametrize(
     "values",
     [
-        {"enc_counts": 4.0, "dh_modified": 1, "q_start1": 1},
-        {"enc_counts": np.int64(4), "dh_modified": np.bool_(True), "q_start1": np.float32(0.5)},
-        {"dh_modified": "false", "q_start1": (0.5, "rad")},
+        {"enc_counts": 4.0, "coulomb_friction": 1, "q_start1": 1},
+        {"enc_counts": np.int64(4), "coulomb_friction": np.bool_(True), "q_start1": np.float32(0.5)},
+        {"coulomb_friction": "false", "q_start1": (0.5, "rad")},
     ],
 )
 def test_start_values_of_the_right_type_are_accepted(plant_fmu_paths, values):

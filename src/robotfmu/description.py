@@ -263,7 +263,7 @@ def load_robot(name_or_path: str | Path = "puma560") -> RobotDescription:
     :class:`RobotDescriptionError`."""
     text_path = Path(name_or_path)
     if text_path.suffix == ".toml" or text_path.exists():
-        if not text_path.is_file():
+        if not text_path.exists():
             raise RobotDescriptionError(f"robot description file {str(text_path)!r} not found")
         data = text_path.read_bytes()
         origin = str(text_path)

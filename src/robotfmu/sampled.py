@@ -612,7 +612,7 @@ def simulate_analog(
 
 
 # -- batched fast engine for sweeps ----------------------------------------------------------------
-_RIGID_FIELDS = ("gravity", "d", "a", "alpha", "offset", "mass", "com", "inertia")
+_RIGID_FIELDS = ("gravity", "joint_xyz", "joint_rpy", "joint_axis", "mass", "com", "inertia")
 
 
 def _rigid_arm(robot: RobotDescription) -> RobotDescription:
@@ -621,9 +621,7 @@ def _rigid_arm(robot: RobotDescription) -> RobotDescription:
 
 
 def _same_rigid(a: RobotDescription, b: RobotDescription) -> bool:
-    return a.convention == b.convention and all(
-        np.array_equal(getattr(a, f), getattr(b, f)) for f in _RIGID_FIELDS
-    )
+    return a.n == b.n and all(np.array_equal(getattr(a, f), getattr(b, f)) for f in _RIGID_FIELDS)
 
 
 def simulate_batch(
