@@ -45,7 +45,7 @@ TS = 0.01  # s
 
 def make_simulation(robot, plant_fmu: Path, ctrl_fmu: Path, t_end: float, rtol: float):
     """The CoSimulation of ``robotfmu run``'s default digital run, and its record list."""
-    traj = QuinticTrajectory.default(robot.n)
+    traj = QuinticTrajectory.for_robot(robot)
     pv = plant_start_values(robot, traj(0.0)[0], np.zeros(robot.n), rtol=rtol, atol=rtol / 100)
     cv = controller_start_values(ControllerConfig(), robot, TS)
     sim = CoSimulation(step_size=TS, stop_time=t_end)

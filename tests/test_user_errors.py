@@ -251,7 +251,11 @@ def test_start_value_of_the_wrong_type(plant_fmu_paths, version, name, value, me
     "values",
     [
         {"enc_counts": 4.0, "coulomb_friction": 1, "q_start1": 1},
-        {"enc_counts": np.int64(4), "coulomb_friction": np.bool_(True), "q_start1": np.float32(0.5)},
+        {
+            "enc_counts": np.int64(4),
+            "coulomb_friction": np.bool_(True),
+            "q_start1": np.float32(0.5),
+        },
         {"coulomb_friction": "false", "q_start1": (0.5, "rad")},
     ],
 )

@@ -139,4 +139,13 @@ def general_table(robot: RobotDescription) -> dict:
             table[b]["assumed"] = True
     for name, q in robot.poses.items():
         table["poses"][name] = np.rad2deg(q)
-    return table
+    return _plain(table)
+
+
+def _plain(x):
+    """numpy arrays as (nested) lists of floats, as a parsed TOML file has them."""
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return x

@@ -70,6 +70,25 @@ class QuinticTrajectory:
         return cls.make(n, start=0.0, goal=goal_rad, t_start=0.0, duration=duration_s)
 
     @classmethod
+    def for_robot(
+        cls, robot: RobotDescription, *, move_rad: float = 1.0, duration_s: float = 2.0
+    ) -> QuinticTrajectory:
+        """The paper's scenario on ``robot``: every joint from the start pose
+        (``robot.start_pose``; zero for the PUMA 560) by ``move_rad`` in ``duration_s`` from
+        t = 0. ValueError naming the joint if a goal lies outside the joint limits."""
+        start = robot.q_start
+        goal = start + move_rad
+        bad = np.flatnonzero((goal < robot.q_min) | (goal > robot.q_max))
+        if bad.size:
+            j = int(bad[0])
+            raise ValueError(
+                f"robot {robot.name!r}: joint {j + 1} ({robot.joint_names[j]}) would move from "
+                f"{start[j]:.6g} to {goal[j]:.6g} rad, outside its limits [{robot.q_min[j]:.6g}, "
+                f"{robot.q_max[j]:.6g}] rad: choose another start_pose in the description"
+            )
+        return cls.make(robot.n, start=start, goal=goal, t_start=0.0, duration=duration_s)
+
+    @classmethod
     def make(cls, n: int, *, start=0.0, goal=1.0, t_start=0.0, duration=2.0) -> QuinticTrajectory:
         """Broadcast scalars or per-joint sequences to ``n`` joints and validate."""
         arrs = [
@@ -127,7 +146,8 @@ class ControllerConfig:
     pid_kp [N.m/rad], pid_ki [N.m/(rad.s)], pid_kd [N.m.s/rad]: baseline gains (link side, the
         same for every joint; the defaults are about the highest that keep the light wrist
         joints stable at T_s = 0.01: pid_kp = 2000 already limit-cycles joints 4-6).
-    trajectory: the reference (None: :meth:`QuinticTrajectory.default`).
+    trajectory: the reference (None: :meth:`QuinticTrajectory.for_robot` of the nominal model:
+        every joint from the start pose by +1 rad in 2 s).
     saturate: clip V at the nominal +-V_max (the paper's "considering saturation").
     """
 
@@ -211,7 +231,7 @@ class DiscreteController:
         self.config = config
         self.nominal = nominal
         self.ts = float(ts)
-        self.trajectory = config.trajectory or QuinticTrajectory.default(nominal.n)
+        self.trajectory = config.trajectory or QuinticTrajectory.for_robot(nominal)
         if self.trajectory.n != nominal.n:
             raise ValueError(
                 f"trajectory has {self.trajectory.n} joints, the robot {nominal.name!r} {nominal.n}"
@@ -558,7 +578,7 @@ def simulate_analog(
         if not (math.isfinite(output_step) and output_step > 0):
             raise ValueError(f"output_step = {output_step!r} s: must be a finite number > 0")
     nominal = plant if nominal is None else nominal
-    traj = trajectory or QuinticTrajectory.default(plant.n)
+    traj = trajectory or QuinticTrajectory.for_robot(plant)
     n = plant.n
     lim = np.minimum(plant.voltage_limit, nominal.voltage_limit)
     vpt = 1.0 / nominal.input_gain

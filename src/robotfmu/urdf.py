@@ -80,14 +80,17 @@ def _parse(text: str, where: str) -> _Urdf:
         from urdf_parser_py import urdf as up
         from urdf_parser_py.xml_reflection import core
     except ImportError as exc:  # pragma: no cover - a declared dependency
-        raise UrdfError(f"the URDF parser is not installed (pip install urdfdom-py): {exc}") from exc
+        raise UrdfError(
+            f"the URDF parser is not installed (pip install urdfdom-py): {exc}"
+        ) from exc
     warnings: list[str] = []
     saved = core.on_error
     core.on_error = warnings.append  # the parser's own warnings (unknown tags): collected
     try:
         robot = up.URDF.from_xml_string(text.encode("utf-8"))
     except Exception as exc:  # lxml syntax errors, ParseError with the element's path, ...
-        raise UrdfError(f"{where}: cannot parse the URDF: {exc}") from None
+        msg = " ".join(str(exc).split())  # one line
+        raise UrdfError(f"{where}: cannot parse the URDF: {msg}") from None
     finally:
         core.on_error = saved
     links = {}
@@ -107,8 +110,8 @@ def _parse(text: str, where: str) -> _Urdf:
                 )
         if j.child in parent_joint:
             raise UrdfError(
-                f"{where}: link {j.child!r} is the child of two joints ({parent_joint[j.child].name!r}"
-                f" and {j.name!r}): a URDF is a tree"
+                f"{where}: link {j.child!r} is the child of two joints "
+                f"({parent_joint[j.child].name!r} and {j.name!r}): a URDF is a tree"
             )
         joints[j.name] = j
         parent_joint[j.child] = j
@@ -119,7 +122,7 @@ def _parse(text: str, where: str) -> _Urdf:
 def _finite(values, where: str) -> np.ndarray:
     arr = np.array(values, dtype=float)
     if not np.all(np.isfinite(arr)):
-        raise UrdfError(f"{where} = {list(arr)}: not finite")
+        raise UrdfError(f"{where} = {arr.tolist()}: not finite")
     return arr
 
 
@@ -140,7 +143,7 @@ def _axis(j, where: str) -> np.ndarray:
         a = np.full(3, np.nan)
     norm = float(np.linalg.norm(a)) if a.shape == (3,) else math.nan
     if a.shape != (3,) or not np.all(np.isfinite(a)) or not norm > 1e-12:
-        raise UrdfError(f"{where}: <axis xyz={list(np.ravel(a))}> is not a direction (3 finite "
+        raise UrdfError(f"{where}: <axis xyz={np.ravel(a).tolist()}> is not a direction (3 finite "
                         "numbers, not all zero)")  # fmt: skip
     return a / norm
 
@@ -253,8 +256,9 @@ def _rigid_body(u: _Urdf, root: str, next_joint, fix: dict[str, float]) -> list:
     return out
 
 
-def _merge(u: _Urdf, body: list, chain_link: str, joint_name: str) -> tuple[float, np.ndarray,
-                                                                           np.ndarray, list[str]]:
+def _merge(
+    u: _Urdf, body: list, chain_link: str, joint_name: str
+) -> tuple[float, np.ndarray, np.ndarray, list[str]]:
     """(mass, COM, inertia about the COM) of the rigid body in ``chain_link``'s frame."""
     merged, parts = [], []
     for link, T in body:
@@ -513,7 +517,8 @@ def import_urdf(
     zero_ok = bool(np.all((lo <= 0) & (hi >= 0)))
     if zero_ok:
         poses["qz"] = [0.0] * n
-    mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
+    bounded = np.isfinite(lo) & np.isfinite(hi)
+    mid = np.where(bounded, 0.5 * (np.where(bounded, lo, 0.0) + np.where(bounded, hi, 0.0)), 0.0)
     poses["mid"] = np.rad2deg(mid)
     if isinstance(motors.get("poses"), dict):
         extra = dict(motors["poses"])
@@ -642,7 +647,9 @@ def _parse_fix(items: list[str]) -> dict[str, float]:
         try:
             out[name] = float(value) if value else 0.0
         except ValueError:
-            raise UrdfError(f"--fix {item!r}: expected JOINT or JOINT=POSITION (a number)") from None
+            raise UrdfError(
+                f"--fix {item!r}: expected JOINT or JOINT=POSITION (a number)"
+            ) from None
     return out
 
 

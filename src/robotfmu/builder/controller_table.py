@@ -30,8 +30,9 @@ Parameters and defaults
   model D^, h^ is not used. Torque gains, not voltage gains: G < 0 on PUMA joints 1 and 3, so
   one positive voltage gain for every joint would be positive feedback there. Same semantics
   and defaults as :class:`robotfmu.sampled.ControllerConfig`.
-- ``ref_start{j}`` = 0, ``ref_goal{j}`` = 1 rad, ``ref_t0{j}`` = 0 s, ``ref_duration{j}`` = 2 s:
-  the internal rest-to-rest quintic per joint, held at the goal after the end.
+- ``ref_start{j}`` = the description's start pose (0 for the PUMA 560), ``ref_goal{j}`` = start
+  + 1 rad, ``ref_t0{j}`` = 0 s, ``ref_duration{j}`` = 2 s: the internal rest-to-rest quintic per
+  joint, held at the goal after the end.
 - the nominal model: every robot-description parameter (``dh_d{j}`` ... ``V_max{j}``, gravity,
   ``dh_modified``, ``coulomb_friction``) under the plant's names, start values from the
   description (so by default the nominal model is the plant).
@@ -248,16 +249,17 @@ def controller_table(robot: RobotDescription) -> list[Variable]:
         ),
     ]
     quintic = dict(causality="parameter", variability="tunable")
+    q0 = [float(v) for v in robot.q_start]  # the description's start pose (0 for the PUMA 560)
     t += joint_family(
         "ref_start",
-        [0.0] * n,
+        q0,
         unit="rad",
         description="internal reference: start position of joint {j}",
         **quintic,
     )
     t += joint_family(
         "ref_goal",
-        [1.0] * n,
+        [v + 1.0 for v in q0],
         unit="rad",
         description="internal reference: goal position of joint {j}",
         **quintic,

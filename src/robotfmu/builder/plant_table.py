@@ -15,7 +15,7 @@ def plant_table(robot: RobotDescription) -> list[Variable]:
     """Inputs ``V{j}``, outputs ``q qd i tau q_enc``, parameters ``q_start qd_start enc_counts
     rtol atol h_max`` and every robot-description parameter."""
     n = robot.n
-    q0 = robot.poses["qz"] if "qz" in robot.poses else [0.0] * n
+    q0 = robot.q_start  # the description's start pose (zero for the PUMA 560)
     inputs = [f"V{j + 1}" for j in range(n)]
     t: list[Variable] = [time_variable()]
     t += joint_family(
@@ -62,7 +62,7 @@ def plant_table(robot: RobotDescription) -> list[Variable]:
         causality="parameter",
         variability="fixed",
         unit="rad",
-        description="initial position of joint {j}",
+        description="initial position of joint {j} (default: the description's start pose)",
     )
     t += joint_family(
         "qd_start",

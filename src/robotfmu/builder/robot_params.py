@@ -19,6 +19,8 @@ __all__ = ["robot_parameters", "ROBOT_FAMILIES", "ROBOT_SCALARS", "POSITIVE_MIN"
 
 #: smallest accepted value of a parameter that must be > 0 (R, Km, V_max): FMI min is inclusive
 POSITIVE_MIN = 1e-12
+#: the most joints the C dynamics hold (RB_MAX_JOINTS in fmu_src/robot/robot_dynamics.h)
+RB_MAX_JOINTS = 8
 
 # attribute -> [(family name, component index or None, min, max, unit, description)]
 _ROBOT_FIELDS: dict[str, list[tuple[str, int | None, float | None, float | None, str, str]]] = {
@@ -88,6 +90,11 @@ ROBOT_SCALARS: tuple[str, ...] = ("gravity_x", "gravity_y", "gravity_z", "coulom
 
 def robot_parameters(robot: RobotDescription) -> list[Variable]:
     """Every robot-description parameter of ``robot`` as FMU parameters (start = description)."""
+    if robot.n > RB_MAX_JOINTS:
+        raise ValueError(
+            f"robot {robot.name!r} has {robot.n} joints: the FMUs' C dynamics hold at most "
+            f"{RB_MAX_JOINTS} (RB_MAX_JOINTS in fmu_src/robot/robot_dynamics.h)"
+        )
     known = {attr for _, _, attr, _, _, _ in JOINT_FIELDS}
     missing = known - set(_ROBOT_FIELDS) - _NOT_PARAMETERS
     if missing:

@@ -323,7 +323,8 @@ def joint_inertia_samples(robot: RobotDescription, n_poses: int = 200, seed: int
         for q in robot.poses.values()
         if np.all(q >= robot.q_min - 1e-12) and np.all(q <= robot.q_max + 1e-12)
     ]
-    poses += list(rng.uniform(robot.q_min, robot.q_max, size=(int(n_poses), robot.n)))
+    lo, hi = robot.sampling_limits()  # [-pi, pi] for a joint without limits (continuous)
+    poses += list(rng.uniform(lo, hi, size=(int(n_poses), robot.n)))
     if not poses:
         raise ValueError("no pose to sample: give n_poses > 0")
     qs = np.array(poses)

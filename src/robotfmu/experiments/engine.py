@@ -126,7 +126,7 @@ def controller_start_values(
     builder/controller_table.py): nominal model, gains, T_s, method, delay, law, reference."""
     if not config.saturate:
         raise ValueError("the controller FMU always saturates at V_max: use saturate=True")
-    traj = config.trajectory or QuinticTrajectory.default(nominal.n)
+    traj = config.trajectory or QuinticTrajectory.for_robot(nominal)
     values: dict[str, float | int | bool] = dict(_robot_values(nominal))
     values.update(
         {
@@ -178,7 +178,7 @@ def simulate_fmu(
 
     check_times(ts, t_end)
     nominal = controller.nominal if controller.nominal is not None else plant
-    traj = controller.trajectory or QuinticTrajectory.default(plant.n)
+    traj = controller.trajectory or QuinticTrajectory.for_robot(nominal)
     n = plant.n
     q0 = traj(0.0)[0] if q0 is None else np.asarray(q0, dtype=float)
     qd0 = np.zeros(n) if qd0 is None else np.asarray(qd0, dtype=float)

@@ -3,9 +3,10 @@ Tustin (Figs. 7-10) and with prewarping at 20 rad/s (Fig. 11), the same figures 
 project's default discretization (backward difference), and Tustin on the torque-source drive
 (Kb = 0) where the paper's idealization holds.
 
-Every joint follows the same reference, 0 -> 1 rad in 2 s (rest-to-rest quintic), as in the
-paper ("the same trajectories are considered for all of joints"). The electrical constants of
-the PUMA 560 description are ASSUMED values (see the description's [electrical] block).
+Every joint follows the same reference, +1 rad in 2 s from the robot's start pose (rest-to-rest
+quintic; 0 -> 1 rad on the PUMA 560, whose start pose is zero), as in the paper ("the same
+trajectories are considered for all of joints"). The electrical constants of the PUMA 560
+description are ASSUMED values (see the description's [electrical] block).
 """
 
 from __future__ import annotations

@@ -200,8 +200,12 @@ def plot_joints(
     y = np.asarray(y)
     for j in range(y.shape[1]):
         ax.plot(t, y[:, j], lw=1.2, label=f"joint {j + 1}")
-    if ref is not None:
-        ax.plot(t, np.asarray(ref)[:, 0], "k--", lw=1.0, label="reference")
+    if ref is not None:  # one dashed line per distinct reference (one when all joints share it)
+        ref = np.asarray(ref)
+        distinct = [j for j in range(ref.shape[1]) if not any(
+            np.array_equal(ref[:, j], ref[:, k]) for k in range(j))]  # fmt: skip
+        for i, j in enumerate(distinct):
+            ax.plot(t, ref[:, j], "k--", lw=1.0, label="reference" if i == 0 else None)
     if limit is not None:
         for s in (-1, 1):
             ax.axhline(s * limit, color="r", ls=":", lw=1.0)

@@ -6,6 +6,8 @@ import math
 import time
 from pathlib import Path
 
+import numpy as np
+
 from robotfmu.description import RobotDescription, load_robot
 from robotfmu.experiments.engine import ENGINES, check_times, ensure_fmus, fmu_status
 from robotfmu.experiments.results import ExperimentOutput, write_results_table
@@ -108,8 +110,12 @@ def run_all(
         log(f"  done in {time.perf_counter() - t0:.1f} s")
     preamble = (
         f"Robot: {robot.title} ({robot.origin}). Electrical constants (Km, Kb, R, V_max) are "
-        f"ASSUMED values. Reference: every joint 0 -> 1 rad in 2 s (quintic), T_s = {ts:g} s, "
-        f"horizon {t_end:g} s. Command: `robotfmu run --out {out}`."
+        f"ASSUMED values. Reference: every joint +1 rad in 2 s (quintic) from the start pose "
+        f"{robot.start_pose!r} = {np.round(np.rad2deg(robot.q_start), 3).tolist()} deg, "
+        f"T_s = {ts:g} s, "
+        f"horizon {t_end:g} s. Command: `robotfmu run"
+        + ("" if robot.name == "puma560" else f" --robot {robot.name}")
+        + f" --out {out}`."
     )
     md, csv_path = write_results_table(
         total.rows,

@@ -234,7 +234,8 @@ def pid_speed(
     method: str = "backward",
     pid: ControllerConfig | None = None,
 ) -> ExperimentOutput:
-    """PID baseline vs feedback linearization (``method``) on 0 -> 1 rad in each duration [s];
+    """PID baseline vs feedback linearization (``method``) on the move of every joint by +1 rad
+    from the start pose (0 -> 1 rad on the PUMA 560) in each duration [s];
     every run lasts max(durations) + ``hold``. ``pid_speed.png``/``.csv``."""
     check_times(ts)
     out = Path(out)
@@ -242,7 +243,7 @@ def pid_speed(
     pid = pid or ControllerConfig(law="pid")
     cfgs, keys = [], []
     for dur in durations:
-        traj = QuinticTrajectory.default(robot.n, duration_s=float(dur))
+        traj = QuinticTrajectory.for_robot(robot, duration_s=float(dur))
         cfgs.append(_config(method, trajectory=traj))
         keys.append((float(dur), "feedback linearization"))
         cfgs.append(pid.replace(trajectory=traj))
@@ -263,7 +264,7 @@ def pid_speed(
     fig, ax = new_figure(
         f"PID baseline vs feedback linearization (T_s = {ts:g} s)",
         "max |e| over joints [rad]",
-        "trajectory duration [s] (0 -> 1 rad)",
+        "trajectory duration [s] (every joint +1 rad)",
     )
     for law, style in (("feedback linearization", "o-"), ("PID baseline", "s--")):
         ax.loglog(durations, [data[(float(d), law)][0] for d in durations], style, label=law)
