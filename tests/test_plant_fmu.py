@@ -393,6 +393,9 @@ def test_state_rollback_reproduces_the_run_bit_for_bit(fmus, tmp_path, version):
         ),
         # a non-physical inertia tensor: |Ixy| > sqrt(Ixx Iyy)
         ("planar2", {"Ixy2": 0.5}, "link 2 inertia (Ixx2 = 0.001, Iyy2 = 0.001"),
+        # a joint axis that is no direction (the FMU normalizes any other)
+        ("planar2", {"ax2": 0.0, "ay2": 0.0, "az2": 0.0},
+         "ax2 = 0, ay2 = 0, az2 = 0: the axis of joint 2 must be a nonzero vector"),
     ],
 )  # fmt: skip
 def test_inconsistent_parameters_are_refused_at_initialization(

@@ -33,8 +33,9 @@ Parameters and defaults
 - ``ref_start{j}`` = the description's start pose (0 for the PUMA 560), ``ref_goal{j}`` = start
   + 1 rad, ``ref_t0{j}`` = 0 s, ``ref_duration{j}`` = 2 s: the internal rest-to-rest quintic per
   joint, held at the goal after the end.
-- the nominal model: every robot-description parameter (``dh_d{j}`` ... ``V_max{j}``, gravity,
-  ``dh_modified``, ``coulomb_friction``) under the plant's names, start values from the
+- the nominal model: every robot-description parameter (the joint placements ``px{j}`` ...
+  ``yaw{j}``, axes ``ax{j}`` ... ``az{j}``, ``m{j}`` ... ``V_max{j}``, gravity,
+  ``coulomb_friction``) under the plant's names, start values from the
   description (so by default the nominal model is the plant).
 
 Why backward difference is the default, not the paper's Tustin
