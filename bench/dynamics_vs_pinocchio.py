@@ -140,7 +140,9 @@ def main(argv=None) -> int:
           f"of {args.repeat}")  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         lib = build_clib(Path(tmp))
-        rows = [(name, bench(name, lib, Path(tmp), args.count, args.repeat)) for name in args.robots]
+        rows = [
+            (name, bench(name, lib, Path(tmp), args.count, args.repeat)) for name in args.robots
+        ]
     print()
     print("| robot | n | C rb_mass_matrix (CRBA) | pin.crba (net of call overhead) | pin / C "
           "(net) | C rb_forward_dynamics (CRBA + NE + Cholesky) | pin.aba (net) | pin / C "
@@ -156,8 +158,10 @@ def main(argv=None) -> int:
             f"{r['pin_fd'] / r['c_fd']:.2f} ({fd_net / r['c_fd']:.2f}) |"
         )
     print()
-    print("pin / C > 1: Pinocchio takes longer per call. Call overhead = the same Pinocchio call "
-          "on a one-joint model from the same Python loop (it includes that joint's tiny work).")
+    print(
+        "pin / C > 1: Pinocchio takes longer per call. Call overhead = the same Pinocchio call "
+        "on a one-joint model from the same Python loop (it includes that joint's tiny work)."
+    )
     return 0
 
 

@@ -226,6 +226,9 @@ def test_shipped_descriptions_are_the_conversion(name, urdf, kw):
     # the paper's 1 rad moves stay within the limits from the start pose
     q0 = shipped.q_start
     assert np.all(q0 >= shipped.q_min) and np.all(q0 + 1.0 <= shipped.q_max)
+    from robotfmu.sampled import QuinticTrajectory
+
+    assert QuinticTrajectory.for_robot(shipped).limit_violations(shipped) == []
 
 
 def test_written_back_urdf_and_general_toml(tmp_path, clib):
@@ -404,7 +407,7 @@ def test_prismatic_refused_in_descriptions():
         from_dict(table)
 
 
-# -- downstream: the FMUs of a 7-joint arm -----------------------------------------------------------
+# -- downstream: the FMUs of a 7-joint arm ---------------------------------------------------
 def test_panda_fmus_cosimulate_the_paper_scenario(tmp_path_factory):
     """The plant and controller FMUs of the 7-joint Panda (FMI 3.0) co-simulated by the master
     with the default controller over the first 0.5 s of the paper's scenario (every joint +1 rad
@@ -433,3 +436,34 @@ def test_panda_fmus_cosimulate_the_paper_scenario(tmp_path_factory):
     assert d < 1e-6, d
     assert np.abs(res.q[-1] - robot.q_start).min() > 0.05  # every joint is on its way
     assert np.abs(res.e).max() < 3e-3
+
+
+def test_design_toolkit_per_joint_on_the_arms():
+    """The design toolkit's sampled-data check per joint over D_jj(q) within the joint limits
+    (the Panda's joint-4 range excludes 0): 7 joints, D_jj >= G^2 Jm, a real spread on the
+    shoulder, Tustin unstable and backward difference stable on every joint at T_s = 0.01."""
+    from robotfmu.design import joint_inertia_samples, sampled_data_check
+
+    for name in ("ur5", "panda"):
+        robot = load_robot(name)
+        d = joint_inertia_samples(robot, n_poses=40, seed=3)
+        assert d.shape[1] == robot.n and np.all(d >= robot.reflected_motor_inertia - 1e-12)
+        assert d[:, 1].max() > 1.5 * d[:, 1].min()  # the shoulder's inertia varies with q
+        chk = sampled_data_check(robot, 1000.0, np.sqrt(2000.0), 0.01, inertia=d, ts_grid=[0.01])
+        assert len(chk.joints) == robot.n
+        for jc in chk.joints:
+            assert jc.verdict["tustin"] == "unstable" and jc.verdict["backward"] == "stable"
+
+
+def test_reference_limit_violations_are_reported():
+    """The paper's PUMA 560 move (0 -> 1 rad on every joint) takes joint 3 past its 45 deg
+    limit: said, not enforced; the shipped URDF arms' moves stay within theirs."""
+    from robotfmu.sampled import QuinticTrajectory
+
+    puma = load_robot("puma560")
+    lines = QuinticTrajectory.for_robot(puma).limit_violations(puma)
+    assert lines == ["joint 3 (joint3): the reference spans [0, 57.3] deg, beyond its limits "
+                     "[-225, 45] deg"]  # fmt: skip
+    panda = load_robot("panda")
+    assert QuinticTrajectory.for_robot(panda).limit_violations(panda) == []
+    assert QuinticTrajectory.make(7).limit_violations(panda)  # from zero: joint 4 is outside

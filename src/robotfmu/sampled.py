@@ -75,18 +75,25 @@ class QuinticTrajectory:
     ) -> QuinticTrajectory:
         """The paper's scenario on ``robot``: every joint from the start pose
         (``robot.start_pose``; zero for the PUMA 560) by ``move_rad`` in ``duration_s`` from
-        t = 0. ValueError naming the joint if a goal lies outside the joint limits."""
+        t = 0. Joint limits are not enforced (the paper's PUMA 560 move takes joint 3 past its
+        45 deg limit): :meth:`limit_violations` says where the reference leaves them."""
         start = robot.q_start
         goal = start + move_rad
-        bad = np.flatnonzero((goal < robot.q_min) | (goal > robot.q_max))
-        if bad.size:
-            j = int(bad[0])
-            raise ValueError(
-                f"robot {robot.name!r}: joint {j + 1} ({robot.joint_names[j]}) would move from "
-                f"{start[j]:.6g} to {goal[j]:.6g} rad, outside its limits [{robot.q_min[j]:.6g}, "
-                f"{robot.q_max[j]:.6g}] rad: choose another start_pose in the description"
-            )
         return cls.make(robot.n, start=start, goal=goal, t_start=0.0, duration=duration_s)
+
+    def limit_violations(self, robot: RobotDescription) -> list[str]:
+        """One line per joint whose rest-to-rest move leaves ``robot``'s position limits (the
+        quintic stays between start and goal, so the end points decide)."""
+        out = []
+        for j in range(min(self.n, robot.n)):
+            lo, hi = sorted((float(self.start[j]), float(self.goal[j])))
+            if lo < robot.q_min[j] or hi > robot.q_max[j]:
+                out.append(
+                    f"joint {j + 1} ({robot.joint_names[j]}): the reference spans "
+                    f"[{np.rad2deg(lo):.4g}, {np.rad2deg(hi):.4g}] deg, beyond its limits "
+                    f"[{np.rad2deg(robot.q_min[j]):.4g}, {np.rad2deg(robot.q_max[j]):.4g}] deg"
+                )
+        return out
 
     @classmethod
     def make(cls, n: int, *, start=0.0, goal=1.0, t_start=0.0, duration=2.0) -> QuinticTrajectory:

@@ -21,6 +21,7 @@ from robotfmu.experiments.engine import ENGINE_SAMPLED, check_times, max_differe
 from robotfmu.experiments.results import ExperimentOutput, plot_joints, row_from_result
 from robotfmu.sampled import (
     ControllerConfig,
+    QuinticTrajectory,
     SampledResult,
     alternating_component,
     alternating_growth,
@@ -259,6 +260,10 @@ def paper_scenario(
         runs[tag] = res
     engines = sorted({r.info.get("engine", "") for r in runs.values()})
     result.notes.append(f"digital runs: {', '.join(engines)}")
+    for line in QuinticTrajectory.for_robot(robot).limit_violations(robot):
+        result.notes.append(
+            f"joint limits are not enforced by the model (the paper ignores them): {line}"
+        )
     if cross_check and batch is None:
         # the monolithic reference with scipy DOP853 at rtol 1e-10 (the 1e-6 rad check), over
         # the first cross_check_horizon seconds to keep `run` fast
