@@ -83,3 +83,56 @@ def test_replace_validates_and_broadcasts():
         r.replace(resistance=0.0)
     with pytest.raises(RobotDescriptionError, match="not finite"):
         r.replace(mass=np.nan)
+
+
+# -- the general joint form -----------------------------------------------------------------------
+def _mutate_general(tmp_path, pattern, repl):
+    text = (ROBOTS / "panda.toml").read_text()
+    new, count = re.subn(pattern, repl, text, count=1, flags=re.M)
+    assert count == 1, pattern
+    return _write(tmp_path, new)
+
+
+def test_general_form_loads_with_names_limits_and_start_pose():
+    r = load_robot("panda")
+    assert r.convention == "general" and r.dh is None and r.n == 7
+    assert r.joint_names[3] == "panda_joint4" and r.start_pose == "default"
+    assert r.q_max[3] < 0  # joint 4's range excludes zero: the start pose is not zero
+    np.testing.assert_allclose(np.rad2deg(r.q_start), [0, -45, 0, -135, 0, 90, 45])
+    assert r.qd_max[0] == 2.175 and r.tau_max[6] == 12.0
+    assert np.all(np.isinf(load_robot("puma560").tau_max))  # not given: no limit
+    # a DH description is converted: placements + z axes, no tool, DH rows kept for the record
+    p = load_robot("puma560")
+    np.testing.assert_array_equal(p.joint_axis, np.tile([0.0, 0.0, 1.0], (6, 1)))
+    assert p.dh.convention == "standard" and p.dh.a[1] == 0.4318
+
+
+@pytest.mark.parametrize(
+    ("pattern", "repl", "message"),
+    [
+        (r"^    \[0.0, 0.0, 1.0\],", "    [0.0, 0.0, 2.0],", r"axis\[0\] = \[0.0, 0.0, 2.0\].*unit"),  # noqa: E501
+        (r'^start_pose = "default"', 'start_pose = "home"', r"start_pose = 'home': no such pose"),
+        (r'^start_pose = "default"', 'start_pose = "mid"', ""),
+        (r"^default = \[0.0, -45.0", "default = [0.0, -145.0", r"start pose 'default': joint 2"),
+        (r'^type = \["revolute", ', 'type = ["prismatic", ', r"type\[0\] = 'prismatic'"),
+        (r'^type = \["revolute", ', 'type = ["screw", ', r"type\[0\] = 'screw'.*revolute"),
+        (r"^rpy = \[", "rpy_deg = [", r"missing field '\[kinematics\] rpy'"),
+        (r"^qd_max = \[2.175", "qd_max = [0.0", r"qd_max\[0\] = 0.0.*velocity limit must be > 0"),
+        (r"^q_min_deg = \[-166\.\d+", "q_min_deg = [-inf", r"joint 1 .* is revolute: its limits"),
+    ],
+)
+def test_bad_general_descriptions(tmp_path, pattern, repl, message):
+    path = _mutate_general(tmp_path, pattern, repl)
+    if not message:  # accepted
+        assert load_robot(path).start_pose == "mid"
+        return
+    with pytest.raises(RobotDescriptionError, match=message):
+        load_robot(path)
+
+
+def test_replace_of_kinematics_drops_the_dh_record():
+    p = load_robot("puma560")
+    q = p.replace(com=p.com * 1.01)
+    assert q.convention == "general" and q.dh is None
+    with pytest.raises(RobotDescriptionError, match="converted into the general form"):
+        p.replace(a=[0.0] * 6)
