@@ -110,7 +110,11 @@ def test_general_form_loads_with_names_limits_and_start_pose():
 @pytest.mark.parametrize(
     ("pattern", "repl", "message"),
     [
-        (r"^    \[0.0, 0.0, 1.0\],", "    [0.0, 0.0, 2.0],", r"axis\[0\] = \[0.0, 0.0, 2.0\].*unit"),  # noqa: E501
+        (
+            r"^    \[0.0, 0.0, 1.0\],",
+            "    [0.0, 0.0, 2.0],",
+            r"axis\[0\] = \[0.0, 0.0, 2.0\].*unit",
+        ),  # noqa: E501
         (r'^start_pose = "default"', 'start_pose = "home"', r"start_pose = 'home': no such pose"),
         (r'^start_pose = "default"', 'start_pose = "mid"', ""),
         (r"^default = \[0.0, -45.0", "default = [0.0, -145.0", r"start pose 'default': joint 2"),

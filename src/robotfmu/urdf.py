@@ -165,7 +165,7 @@ def import_urdf(
     kin: dict = {
         "source": (
             f"robotfmu import-urdf from {where} (sha256 {digest}...): the chain {base} -> "
-            f"{chain['tip']}; joint variables are the URDF joint positions (same zero, same "
+            f"{ch['tip']}; joint variables are the URDF joint positions (same zero, same "
             "sign); placements and axes are the joints' <origin> and <axis>"
         ),
         "convention": "general",
