@@ -513,7 +513,7 @@ def test_coulomb_stick_slip(fmus):
 
 
 def test_modified_dh_robot_matches_numpy(request, tmp_path_factory):
-    """puma560_akb (modified DH: dh_modified = true through rb_params_from_values), 1 s."""
+    """puma560_akb (written in modified DH, converted into placements + axes when loaded), 1 s."""
     try:
         path = Path(request.getfixturevalue("built_fmus").kind("puma560_akb", "plant")[3])
     except pytest.FixtureLookupError:
