@@ -13,8 +13,9 @@ controller's link masses drawn per run (normal, 1 %), so no two runs are the sam
 2. 1 worker: ``--runs-1`` runs on a LocalCluster of 1 worker process (1 thread);
 3. 2 workers: ``--runs`` runs on a LocalCluster of 2 worker processes (1 thread each) -- the
    issue's target is 10,000 runs in <= 120 s wall;
-4. the scheduler's overhead per run: (1-worker wall - serial time of the same number of runs)
-   / runs, with the automatic task size and with one run per task (``--tasks-1`` runs).
+4. per run, the time inside the runs on the workers (their ``wall_time_s`` column, summed) and
+   the scheduler's overhead: (wall x workers - that sum) / runs, with the automatic task size
+   and with one run per task (``--tasks-1`` runs).
 
 Speed-up = rate on 2 workers / rate on 1 worker (target >= 1.8). The clusters are started
 before the clock starts (their start-up is printed apart). Run by hand, not in CI; numbers
@@ -101,6 +102,7 @@ def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) 
     from distributed import Client, LocalCluster
 
     from robotfmu.study.runner import run_study
+    from robotfmu.study.table import read_rows
 
     t0 = time.perf_counter()
     with warnings.catch_warnings():
@@ -116,10 +118,29 @@ def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) 
             res = run_study(spec, out, limit=runs, client=client, fmu_dir=fmu_dir,
                             batch_size=batch, figures=False)  # fmt: skip
             wall = time.perf_counter() - t0
+            in_runs = sum(r["wall_time_s"] for r in read_rows(res.table))
     finally:
         client.close()
         cluster.close()
-    return {"startup": startup, "wall": wall, "done": res.done, "failed": res.failed}
+    return {
+        "startup": startup,
+        "wall": wall,
+        "done": res.done,
+        "failed": res.failed,
+        "in_runs": in_runs,  # the workers' time inside execute_run, summed over the runs
+        "workers": workers,
+    }
+
+
+def _overhead(what: str, r: dict) -> None:
+    """Per run: the time a worker spent inside the runs, and what the cluster added on top
+    (worker-seconds of wall time not inside a run: scheduling, transfer, client, idling)."""
+    inside = r["in_runs"] / r["done"]
+    over = (r["wall"] * r["workers"] - r["in_runs"]) / r["done"]
+    print(
+        f"  {what}: {1e3 * inside:.2f} ms per run inside the workers' runs, "
+        f"{1e3 * over:.2f} ms per run of scheduler/transfer/idle overhead (worker-seconds)"
+    )
 
 
 def main() -> None:
@@ -150,11 +171,7 @@ def main() -> None:
             f"1 worker: {one['done']} runs in {one['wall']:.1f} s ({1e3 / rate1:.2f} ms per run; "
             f"cluster start-up {one['startup']:.1f} s), {one['failed']} failed"
         )
-        over = (one["wall"] - one["done"] * s["per_run"]) / one["done"]
-        print(
-            f"scheduler + client overhead per run (1 worker, automatic task size): "
-            f"{1e3 * over:.2f} ms"
-        )
+        _overhead("1 worker, automatic task size", one)
     if args.runs > 0:
         two = on_cluster(spec, fmu_dir, 2, args.runs, args.batch)
         rate2 = two["done"] / two["wall"]
@@ -163,12 +180,12 @@ def main() -> None:
             f"run; cluster start-up {two['startup']:.1f} s), {two['failed']} failed; target "
             "<= 120 s for 10,000 runs"
         )
+        _overhead("2 workers, automatic task size", two)
         if rate1:
             print(f"speed-up 1 -> 2 workers: {rate2 / rate1:.2f} (target >= 1.8)")
     if args.tasks_1 > 0:
         single = on_cluster(spec, fmu_dir, 1, args.tasks_1, 1)
-        over1 = (single["wall"] - single["done"] * s["per_run"]) / single["done"]
-        print(f"one run per task ({single['done']} runs, 1 worker): {1e3 * over1:.2f} ms per run")
+        _overhead(f"1 worker, one run per task ({single['done']} runs)", single)
     print(f"after: {uptime()}")
 
 
