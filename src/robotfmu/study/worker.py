@@ -92,6 +92,24 @@ class FmuRunner:
             ]
         self.record = [f"{prefix}{j}" for _, prefix in RECORD for j in range(1, n + 1)]
         self._session = None
+        self._xml_start = {
+            "plant": _xml_starts(self.plant_dir),
+            "controller": _xml_starts(self.controller_dir),
+        }
+
+    def changed(self, start_values: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        """The start values that differ from the FMUs' own (modelDescription.xml) starts: a
+        reset instance holds those already (fmi Reset returns to them), so a run sets only
+        what it changes -- most of a study's ~400 values per run are the description's."""
+        out = {}
+        for fmu, values in start_values.items():
+            xml = self._xml_start[fmu]
+            out[fmu] = {
+                k: v
+                for k, v in values.items()
+                if k not in xml or xml[k] != v or type(xml[k]) is not type(v)
+            }
+        return out
 
     def _open(self, scen: Scenario):
         from robotfmu.master import CoSimulation
@@ -116,7 +134,7 @@ class FmuRunner:
             # the controller's external-reference inputs stay unconnected on purpose
             warnings.simplefilter("ignore", CoSimulationWarning)
             res = session.run(
-                start_values=scen.start_values,
+                start_values=self.changed(scen.start_values),
                 step_size=scen.ts,
                 stop_time=scen.t_end,
                 record=self.record,
@@ -138,6 +156,23 @@ class FmuRunner:
         if self._session is not None:
             self._session.close()
             self._session = None
+
+
+def _xml_starts(fmu_dir: str) -> dict[str, Any]:
+    """name -> start value (float, int or bool) of every variable with one in the FMU's XML."""
+    from fmpy import read_model_description
+
+    out: dict[str, Any] = {}
+    for v in read_model_description(fmu_dir).modelVariables:
+        if v.start is None or v.type in ("String", "Binary", "Clock"):
+            continue
+        if v.type == "Boolean":
+            out[v.name] = str(v.start).lower() in ("true", "1")
+        elif v.type in ("Real", "Float64", "Float32"):
+            out[v.name] = float(v.start)
+        else:
+            out[v.name] = int(v.start)
+    return out
 
 
 def execute_run(runner: FmuRunner, spec: StudySpec, index: int) -> dict[str, Any]:
