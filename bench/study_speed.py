@@ -15,7 +15,9 @@ controller's link masses drawn per run (normal, 1 %), so no two runs are the sam
    issue's target is 10,000 runs in <= 120 s wall;
 4. per run, the time inside the runs on the workers (their ``wall_time_s`` column, summed) and
    the scheduler's overhead: (wall x workers - that sum) / runs, with the automatic task size
-   and with one run per task (``--tasks-1`` runs).
+   and with one run per task (``--tasks-1`` runs); and the worker processes' CPU time per run
+   (if it stays while the time inside the runs grows with 2 workers, the workers did not get a
+   core each: other load on the machine).
 
 Speed-up = rate on 2 workers / rate on 1 worker (target >= 1.8). The clusters are started
 before the clock starts (their start-up is printed apart). Run by hand, not in CI; numbers
@@ -113,12 +115,16 @@ def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) 
     client = Client(cluster)
     startup = time.perf_counter() - t0
     try:
+        client.wait_for_workers(workers)
+        cpu0 = client.run(time.process_time)
         with tempfile.TemporaryDirectory() as out:
             t0 = time.perf_counter()
             res = run_study(spec, out, limit=runs, client=client, fmu_dir=fmu_dir,
                             batch_size=batch, figures=False)  # fmt: skip
             wall = time.perf_counter() - t0
             in_runs = sum(r["wall_time_s"] for r in read_rows(res.table))
+        cpu1 = client.run(time.process_time)
+        cpu = sum(cpu1[w] - cpu0[w] for w in cpu1 if w in cpu0)
     finally:
         client.close()
         cluster.close()
@@ -128,6 +134,7 @@ def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) 
         "done": res.done,
         "failed": res.failed,
         "in_runs": in_runs,  # the workers' time inside execute_run, summed over the runs
+        "cpu": cpu,  # the worker processes' CPU time, summed
         "workers": workers,
     }
 
@@ -138,8 +145,9 @@ def _overhead(what: str, r: dict) -> None:
     inside = r["in_runs"] / r["done"]
     over = (r["wall"] * r["workers"] - r["in_runs"]) / r["done"]
     print(
-        f"  {what}: {1e3 * inside:.2f} ms per run inside the workers' runs, "
-        f"{1e3 * over:.2f} ms per run of scheduler/transfer/idle overhead (worker-seconds)"
+        f"  {what}: {1e3 * inside:.2f} ms per run inside the workers' runs (worker CPU "
+        f"{1e3 * r['cpu'] / r['done']:.2f} ms per run), {1e3 * over:.2f} ms per run of "
+        "scheduler/transfer/idle overhead (worker-seconds)"
     )
 
 
