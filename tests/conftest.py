@@ -3,7 +3,8 @@
 - ``built_fmus(robot="puma560")`` -> ``{(kind, fmi_version): path}`` with kind ``"plant"`` /
   ``"controller"`` and fmi_version the int 2 or 3; paths are ``str`` (what fmpy wants). Cached
   per robot name for the session; the controller is absent until its sources exist.
-  ``built_fmus.kind("planar2", "plant")`` -> ``{2: path, 3: path}`` builds only that kind.
+  ``built_fmus.kind("planar2", "plant")`` -> ``{2: path, 3: path}`` builds only that kind
+  (``"controller_noclock"``: ``{3: path}``, its only FMI version).
 - ``plant_fmu_paths`` / ``controller_fmu_paths``: ``{2: path, 3: path}`` for puma560 (the
   controller fixture skips the test when the controller cannot be built yet).
 - ``clocked_test_fmu_paths``: ``{2: path, 3: path}`` of the tiny clocked test model in
@@ -39,7 +40,8 @@ class _FmuCache:
             desc = load_robot(robot)
             out = self._tmp.mktemp(f"fmus_{desc.name}_{kind}")
             self._paths[key] = {
-                int(v[0]): str(build_fmu(specs[kind], desc, v, out)) for v in ("2.0", "3.0")
+                int(v[0]): str(build_fmu(specs[kind], desc, v, out))
+                for v in specs[kind].fmi_versions
             }
         return self._paths[key]
 

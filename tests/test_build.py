@@ -103,7 +103,8 @@ def test_plant_table_names_and_families():
         assert scalar in names
     var = {v.name: v for v in t}
     assert var["V1"].causality == "input" and var["V1"].start == 0.0
-    assert var["i3"].depends_on == tuple(f"V{j + 1}" for j in range(n))
+    assert var["i3"].depends_on == ("V3",)  # i{j} = (V{j} - Kb G qd{j}) / R: diagonal
+    assert var["tau3"].depends_on == tuple(f"V{j + 1}" for j in range(n))
     assert var["q3"].depends_on == ()
     assert var["R1"].min > 0 and var["m1"].min == 0.0 and var["Tc_neg2"].max == 0.0
     assert var["enc_counts"].type == "Int32" and var["dh_modified"].type == "Boolean"

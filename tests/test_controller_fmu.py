@@ -178,13 +178,20 @@ ALL_OUT = [f"{f}{j + 1}" for f in ("V", "e", "q_ref", "qd_ref", "qdd_ref", "v") 
 
 # -- fixtures --------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def fmus(controller_fmu_paths):
-    """{2: (model description, unzip dir), 3: (...)} of the default (puma560) controller."""
-    return {v: (read_model_description(p), extract(p)) for v, p in controller_fmu_paths.items()}
+def fmus(controller_fmu_paths, built_fmus):
+    """{2: (model description, unzip dir), 3: (...), "noclock": (...)} of the default (puma560)
+    controller; "noclock" is the FMI 3.0 build without the clock."""
+    paths = {**controller_fmu_paths, "noclock": noclock_path(built_fmus)}
+    return {v: (read_model_description(p), extract(p)) for v, p in paths.items()}
+
+
+def noclock_path(built_fmus) -> str:
+    return built_fmus.kind("puma560", "controller_noclock")[3]
 
 
 def make(fmus, version=3, **kw) -> Ctrl:
-    return Ctrl(fmus[version], version, **kw)
+    """``version`` 2, 3 or "noclock" (an FMI 3.0 FMU)."""
+    return Ctrl(fmus[version], 3 if version == "noclock" else version, **kw)
 
 
 # -- interface -------------------------------------------------------------------------------------
@@ -269,14 +276,59 @@ def run_sequence(fmus, version, event_mode, n_ticks=60, params=None, h=TS):
     "params", [{}, {"delay": 1, "method": 0}, {"law": 1}, {"velocity_source": 1}]
 )
 def test_clock_driven_equals_internal_sampling(fmus, params):
-    """The clock-aware FMI 3 sequence, FMI 3 without event mode and FMI 2 give bit-identical
-    outputs for the same measurement sequence."""
+    """The clock-aware FMI 3 sequence, FMI 3 without event mode, FMI 2 and the FMI 3 build
+    without the clock give bit-identical outputs for the same measurement sequence."""
     a = run_sequence(fmus, 3, True, params=params)
     b = run_sequence(fmus, 3, False, params=params)
     c = run_sequence(fmus, 2, False, params=params)
+    d = run_sequence(fmus, "noclock", False, params=params)
     assert np.all(np.isfinite(a))
     assert np.array_equal(a, b)
     assert np.array_equal(a, c)
+    assert np.array_equal(b, d)
+
+
+def test_build_without_clock(built_fmus, controller_fmu_paths, fmus):
+    """The FMI 3.0 controller without the clock (for importers that cannot load an FMU with a
+    <Clock>): its own model identifier and file, valid, no Clock and no Event Mode, the same
+    variables and value references as the clocked build; eventModeUsed and the clock functions
+    are refused with a message; fmpy.simulate_fmu (no event mode) gives exactly what it gives
+    on the clocked build."""
+    from fmpy.validation import validate_fmu
+
+    path = noclock_path(built_fmus)
+    assert path.endswith("puma560_controller_noclock_fmi3.fmu")
+    assert validate_fmu(path) == []
+    md, md3 = fmus["noclock"][0], fmus[3][0]
+    assert (
+        md.fmiVersion == "3.0" and md.coSimulation.modelIdentifier == "puma560_controller_noclock"
+    )
+    assert not md.coSimulation.hasEventMode and not md.coSimulation.mightReturnEarlyFromDoStep
+    assert all(v.type != "Clock" and not v.clocks for v in md.modelVariables)
+    vr3 = {v.name: v.valueReference for v in md3.modelVariables if v.name != "sample"}
+    assert {v.name: v.valueReference for v in md.modelVariables} == vr3
+    assert {u.variable.name for u in md.initialUnknowns} == {
+        v.name for v in md.modelVariables if v.causality == "output"
+    }
+    with pytest.raises(Exception, match="fmi3InstantiateCoSimulation|instantiate"):
+        make(fmus, "noclock", event_mode=True)
+    c = make(fmus, "noclock")
+    try:
+        with pytest.raises(FMICallException):
+            c.fmu.setClock([1], [True])
+        assert "fmi3SetClock: this FMU declares no clock (it samples itself every T_s)" in (
+            c.messages()
+        )
+    finally:
+        c.free()
+    runs = [
+        fmpy.simulate_fmu(p, stop_time=0.5, output_interval=TS, start_values={"method": 0})
+        for p in (controller_fmu_paths[3], path)
+    ]
+    assert runs[0].dtype.names == runs[1].dtype.names and len(runs[0]) == 51
+    for name in runs[0].dtype.names:
+        assert np.array_equal(runs[0][name], runs[1][name]), name
+    assert np.abs(runs[0]["V2"]).max() > 1.0  # not trivially equal
 
 
 def test_internal_sampling_with_finer_communication_step(fmus):

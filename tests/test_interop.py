@@ -172,6 +172,9 @@ _ECOS_SCRIPT = textwrap.dedent(
     sim.terminate()
     with open(cfg["out"], "w") as f:
         json.dump({"q": rows, "time": sim.get_time()}, f)
+    if cfg.get("free"):  # free the models and exit normally
+        del sim
+        sys.exit(0)
     # ecospy 0.7.2 aborts ("double free or corruption") when it frees a model whose FMI 3
     # modelDescription declares a <Clock>: leave without freeing (the results are written).
     sys.stdout.flush()
@@ -538,6 +541,20 @@ def test_ecos_own_api_fmi3(fmus, tmp_path):
     q = _ecos(tmp_path, plant=p, controller=c, controller_params={"delay": 1})
     q_master, _ = _master(p, c, delay=1)  # the master ticks the FMI 3 clock
     np.testing.assert_allclose(q, q_master, rtol=0, atol=1e-9)
+
+
+def test_ecos_runs_and_frees_the_controller_without_clock(fmus, built_fmus, tmp_path):
+    """The FMI 3.0 controller build without the clock: ecos loads it, computes exactly what it
+    computes with the clocked build (both sample themselves: ecos never uses event mode) and,
+    unlike with the clocked build, frees it and exits normally."""
+    p = fmus[("plant", 3)]
+    noclock = built_fmus.kind("puma560", "controller_noclock")[3]
+    q = _ecos(tmp_path, plant=p, controller=noclock, controller_params={"delay": 1}, free=True)
+    q_clocked = _ecos(
+        tmp_path, plant=p, controller=fmus[("controller", 3)], controller_params={"delay": 1}
+    )
+    assert np.array_equal(q, q_clocked)
+    assert np.abs(q[-1] - 1.0).max() < 1e-2  # the arm reached the goal
 
 
 def test_ecos_loads_the_ssp_archive(ssp_fmi2, master_runs, tmp_path):

@@ -345,7 +345,7 @@ def test_build_fmus_arguments(tmp_path, a_file, monkeypatch):
     assert built == []
     with pytest.raises(ValueError, match=r"FMI version '4.0': expected '2.0' or '3.0'"):
         comp.build_fmus("planar2", fmi_versions=["4.0"], out_dir=tmp_path)
-    with pytest.raises(NotADirectoryError, match=rf"out_dir = '{a_file}' is a file"):
+    with pytest.raises(NotADirectoryError, match=rf"Not a directory: '{a_file}'"):
         comp.build_fmus("planar2", which="plant", out_dir=a_file)
 
 

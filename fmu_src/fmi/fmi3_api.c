@@ -60,9 +60,10 @@ fmi3Instance fmi3InstantiateCoSimulation(
     (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables;
     (void)intermediateUpdate;
-    if (eventModeUsed && !MODEL_HAS_CLOCK) {
+    if (eventModeUsed && !(MODEL_HAS_CLOCK && MODEL_CLOCK_EXPOSED)) {
         /* FMI 3.0, fmi3InstantiateCoSimulation: eventModeUsed may only be true if hasEventMode
-         * is true (only a clocked FMU declares it), otherwise the FMU must raise an error. */
+         * is true (only an FMU that declares its clock has it), otherwise the FMU must raise an
+         * error. */
         if (logMessage)
             logMessage(instanceEnvironment, fmi3Error, "logStatusError",
                        "fmi3InstantiateCoSimulation: eventModeUsed = true, but this FMU has no "

@@ -705,6 +705,12 @@ static Status check_clock_vr(Instance *inst, const char *fn, const uint32_t *vr,
         fmu_log_error(inst, "%s: valueReferences is NULL", fn);
         return ST_ERROR;
     }
+#if MODEL_HAS_CLOCK && !MODEL_CLOCK_EXPOSED
+    if (nvr > 0) { /* the build without clock: the sampling is internal */
+        fmu_log_error(inst, "%s: this FMU declares no clock (it samples itself every T_s)", fn);
+        return ST_ERROR;
+    }
+#endif
     for (i = 0; i < nvr; ++i) {
         if (vr[i] >= (uint32_t)N_VARS || VAR_TABLE[vr[i]].type != VT_CLOCK) {
             fmu_log_error(inst, "%s: value reference %lu%s%s%s is not a clock", fn,

@@ -13,6 +13,8 @@ against the FMI headers of the installed fmpy and zips::
 
 from __future__ import annotations
 
+import dataclasses
+import errno
 import hashlib
 import importlib
 import json
@@ -39,6 +41,7 @@ __all__ = [
     "fmu_src_dir",
     "fmi_include_dir",
     "known_specs",
+    "KINDS",
     "build_fmu",
     "build_fmus",
     "fmu_filename",
@@ -79,6 +82,12 @@ class FmuSpec:
     step_size: float = 0.01
     #: further generated sources, file name -> text (e.g. the controller's pd_formulas.h)
     generated_sources: Callable[[], dict[str, str]] | None = None
+    #: the FMI versions this kind is built for
+    fmi_versions: tuple[str, ...] = ("2.0", "3.0")
+    #: False: the FMI 3.0 XML leaves the table's clock out (no Event Mode; the FMU samples
+    #: itself every period, as the FMI 2.0 build does) -- for importers that cannot load an FMU
+    #: with a <Clock>
+    clock: bool = True
 
 
 def fmu_src_dir() -> Path:
@@ -147,12 +156,27 @@ def _controller_spec() -> FmuSpec | None:
     )
 
 
+#: every kind of FMU the project builds (the controller ones only when their sources exist)
+KINDS = ("plant", "controller", "controller_noclock")
+
+
 def known_specs() -> dict[str, FmuSpec]:
-    """The FMUs this project builds, by kind; the controller only when its sources exist."""
+    """The FMUs this project builds, by kind; the controller only when its sources exist.
+    ``controller_noclock``: the controller's FMI 3.0 build without the clock ``sample`` (no
+    Event Mode, it samples itself every T_s), for importers that cannot load an FMI 3.0 FMU
+    with a ``<Clock>``; it computes exactly what the clocked build computes without event mode."""
     specs = {"plant": _plant_spec()}
     c = _controller_spec()
     if c is not None:
         specs["controller"] = c
+        specs["controller_noclock"] = dataclasses.replace(
+            c,
+            kind="controller_noclock",
+            description=c.description.replace("(sampled, clock 'sample')", "(sampled)")
+            + "; FMI 3.0 build without the clock: samples itself every Ts inside doStep",
+            fmi_versions=("3.0",),
+            clock=False,
+        )
     return specs
 
 
@@ -241,6 +265,11 @@ def build_fmu(
     """Build one FMU; returns the path of the .fmu file."""
     if fmi_version not in FMI_VERSIONS:
         raise ValueError(f"fmi_version = {fmi_version!r}: expected one of {FMI_VERSIONS}")
+    if fmi_version not in spec.fmi_versions:
+        raise ValueError(
+            f"the {spec.kind} FMU is built for FMI {', '.join(spec.fmi_versions)} only, not "
+            f"{fmi_version}"
+        )
     src_root = Path(fmu_src) if fmu_src is not None else fmu_src_dir()
     table = check_table(spec.table(robot))
     ident = model_identifier(robot.name, spec.kind)
@@ -255,7 +284,9 @@ def build_fmu(
         sources.mkdir()
         for name, path in files.items():
             shutil.copyfile(path, sources / name)
-        (sources / "fmu_vars.h").write_text(fmu_vars_h(table, ident, token, robot.n))
+        (sources / "fmu_vars.h").write_text(
+            fmu_vars_h(table, ident, token, robot.n, clock_exposed=spec.clock)
+        )
         (sources / "fmu_vars.c").write_text(fmu_vars_c(table))
         for name, text in (spec.generated_sources() if spec.generated_sources else {}).items():
             if name in files or name.startswith("fmu_vars."):
@@ -271,7 +302,9 @@ def build_fmu(
             step_size=spec.step_size,
             source_files=tuple(c_files),
         )
-        (root / "modelDescription.xml").write_text(model_description_xml(table, info, fmi_version))
+        (root / "modelDescription.xml").write_text(
+            model_description_xml(table, info, fmi_version, clock=spec.clock)
+        )
         if fmi_version == "3.0":
             (sources / "buildDescription.xml").write_text(build_description_xml(ident, c_files))
         bindir = root / "binaries" / _platform_dir(fmi_version)
@@ -289,32 +322,43 @@ def build_fmu(
 def build_fmus(
     robot: str | RobotDescription = "puma560",
     fmi_versions: Iterable[str] = FMI_VERSIONS,
-    which: Iterable[str] = ("plant", "controller"),
+    which: Iterable[str] = KINDS,
     out_dir: str | Path = "dist",
     fmu_src: str | Path | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
 ) -> list[Path]:
     """Build the FMUs of ``robot`` (a name, a TOML path or a description) for every FMI version
-    in ``fmi_versions`` (``"2.0"``, ``"3.0"``) and every kind in ``which``; a kind whose sources
-    are not there (the controller before it exists) is skipped. Returns the .fmu paths."""
+    in ``fmi_versions`` (``"2.0"``, ``"3.0"``) that a kind in ``which`` (:data:`KINDS`) is built
+    for; a kind whose sources are not there is skipped. ``progress(k, total, file name)`` is
+    called before each build. Returns the .fmu paths."""
     # a single "plant" / "3.0" means that one (not the characters of the string)
     which = (which,) if isinstance(which, str) else tuple(which)
     fmi_versions = (fmi_versions,) if isinstance(fmi_versions, str | int) else fmi_versions
     if Path(out_dir).exists() and not Path(out_dir).is_dir():
-        raise NotADirectoryError(f"out_dir = {str(out_dir)!r} is a file, not a directory")
+        raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(out_dir))
     desc = robot if isinstance(robot, RobotDescription) else load_robot(robot)
     specs = known_specs()
     versions = [_norm_version(v) for v in fmi_versions]
     for kind in which:
-        if kind not in ("plant", "controller"):
-            raise ValueError(f"unknown FMU kind {kind!r}: expected 'plant' or 'controller'")
+        if kind not in KINDS:
+            raise ValueError(
+                f"unknown FMU kind {kind!r}: expected one of " + ", ".join(map(repr, KINDS))
+            )
+    jobs = [
+        (specs[kind], v)
+        for kind in which
+        if kind in specs
+        for v in versions
+        if v in specs[kind].fmi_versions
+    ]
+    if not jobs and any(k in specs for k in which):
+        kinds = ", ".join(f"{k} (FMI {'/'.join(specs[k].fmi_versions)})" for k in which)
+        raise ValueError(f"nothing to build: {kinds} for FMI {', '.join(versions)}")
     out: list[Path] = []
-    for kind in which:
-        if kind not in ("plant", "controller"):
-            raise ValueError(f"unknown FMU kind {kind!r}: expected 'plant' or 'controller'")
-        if kind not in specs:
-            continue
-        for v in versions:
-            out.append(build_fmu(specs[kind], desc, v, out_dir=out_dir, fmu_src=fmu_src))
+    for k, (spec, v) in enumerate(jobs):
+        if progress is not None:
+            progress(k, len(jobs), fmu_filename(desc.name, spec.kind, v))
+        out.append(build_fmu(spec, desc, v, out_dir=out_dir, fmu_src=fmu_src))
     return out
 
 

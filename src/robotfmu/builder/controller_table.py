@@ -19,8 +19,10 @@ Parameters and defaults
   exact value (not 44.72) is what gives the paper's Tustin C(z) = (9944.27 z - 7944.27)/(z + 1)
   at T_s = 0.01 (eq. 26); 44.72 would give 9944.00.
 - ``method`` = 2 (backward difference); 0 Tustin (the paper's), 1 Tustin with prewarping at
-  ``prewarp_omega`` = 20 rad/s (Fig. 11), 3 matched pole-zero. The formulas are those of
-  :func:`robotfmu.design.pd_coefficients` (checked against it to 1e-12 by the tests).
+  ``prewarp_omega`` = 20 rad/s (Fig. 11), 3 matched pole-zero. The names of the values of
+  ``method``, ``law``, ``velocity_source`` and ``reference_source`` are :data:`ITEMS`. The
+  formulas are those of :func:`robotfmu.design.pd_coefficients` (checked against it to 1e-12
+  by the tests).
 - ``delay`` = 0 (0 or 1 sample), ``law`` = 0 (0 feedback linearization, 1 PID baseline),
   ``velocity_source`` = 0 (0 backward difference of the sampled q, 1 the measured ``qd`` input),
   ``reference_source`` = 0 (0 internal quintic, 1 the inputs ``q_ref_in qd_ref_in qdd_ref_in``).
@@ -66,7 +68,14 @@ from robotfmu.design.discretize import METHODS as _DESIGN_METHODS
 from .robot_params import robot_parameters
 from .variables import Variable, check_table, joint_family, time_variable
 
-__all__ = ["controller_table", "DESCRIPTION", "SHARED_DIRS", "METHODS", "DEFAULTS"]
+__all__ = [
+    "controller_table",
+    "DESCRIPTION",
+    "SHARED_DIRS",
+    "METHODS",
+    "ITEMS",
+    "DEFAULTS",
+]
 
 DESCRIPTION = (
     "discrete (sampled, clock 'sample') feedback-linearization controller with a "
@@ -110,8 +119,23 @@ def _param(name: str, description: str, **kw) -> Variable:
     )
 
 
+#: the named values of the Int32 switches (value = position): written into the FMUs as an
+#: annotation of each variable; robotfmu's APIs (the master's start values, export-ssp --set)
+#: accept the names, other importers need the numbers. The names are ControllerConfig's.
+ITEMS: dict[str, tuple[str, ...]] = {
+    "method": tuple(METHODS),
+    "law": ("fl", "pid"),
+    "velocity_source": ("difference", "measured"),
+    "reference_source": ("internal", "external"),
+}
+
+
 def _switch(name: str, top: int, description: str) -> Variable:
-    return _param(name, description, type="Int32", min=0, max=top)
+    items = ITEMS.get(name)
+    if items is not None:
+        assert len(items) == top + 1, name
+        description += " (" + ", ".join(f"{i} {x}" for i, x in enumerate(items)) + ")"
+    return _param(name, description, type="Int32", min=0, max=top, items=items)
 
 
 def controller_table(robot: RobotDescription) -> list[Variable]:
@@ -120,9 +144,10 @@ def controller_table(robot: RobotDescription) -> list[Variable]:
     input clock ``sample`` and the parameters listed in the module docstring."""
     n = robot.n
     j_names = lambda fam: [f"{fam}{j + 1}" for j in range(n)]  # noqa: E731
-    meas = (*j_names("q"), *j_names("qd"))
-    ext = (*j_names("q_ref_in"), *j_names("qd_ref_in"), *j_names("qdd_ref_in"))
-    everything = meas + ext
+    # V = sat(diag(R/(G Km)) (D^(q) v + h^(q, qd^))), v = qdd_ref + C(z) e, e = q_ref - q
+    # (controller_model.c): every q and qd (velocity_source = 1), every q_ref_in and qdd_ref_in
+    # (reference_source = 1), but not qd_ref_in (only reported as qd_ref)
+    v_inputs = (*j_names("q"), *j_names("qd"), *j_names("q_ref_in"), *j_names("qdd_ref_in"))
 
     def clocked_in(fam: str, unit: str, desc: str) -> list[Variable]:
         return joint_family(
@@ -145,7 +170,9 @@ def controller_table(robot: RobotDescription) -> list[Variable]:
             unit=unit,
             description=desc,
         )
-        return [replace(v, depends_on=tuple(deps(v.joint))) for v in out]
+        # in Initialization Mode the outputs hold 0 (model_initialize computes none; the first
+        # tick is evaluated after it): they depend on no known
+        return [replace(v, depends_on=tuple(deps(v.joint)), initial_depends_on=()) for v in out]
 
     t: list[Variable] = [time_variable()]
     t.append(
@@ -167,7 +194,7 @@ def controller_table(robot: RobotDescription) -> list[Variable]:
         "V",
         "V",
         "motor voltage command of joint {j} (saturated at V_max; delayed if delay = 1)",
-        lambda j: everything,
+        lambda j: v_inputs,
     )
     t += clocked_out(
         "e",
@@ -209,11 +236,7 @@ def controller_table(robot: RobotDescription) -> list[Variable]:
             variability="tunable",
             unit="1/s",
         ),
-        _switch(
-            "method",
-            len(METHODS) - 1,
-            "discretization of C(s): " + ", ".join(f"{i} {m}" for i, m in enumerate(METHODS)),
-        ),
+        _switch("method", len(METHODS) - 1, "discretization of C(s)"),
         _param(
             "prewarp_omega",
             "prewarping frequency of method 1 (0 < omega Ts < pi)",
@@ -222,7 +245,7 @@ def controller_table(robot: RobotDescription) -> list[Variable]:
             unit="rad/s",
         ),
         _switch("delay", 1, "computation delay in samples (0 or 1, paper Step 3)"),
-        _switch("law", 1, "0 feedback linearization, 1 independent-joint PID baseline"),
+        _switch("law", 1, "control law: feedback linearization or independent-joint PID baseline"),
         _param(
             "pid_Kp",
             "PID baseline proportional gain [N.m/rad] (link side)",
@@ -242,9 +265,13 @@ def controller_table(robot: RobotDescription) -> list[Variable]:
             variability="tunable",
             unit="N.m.s/rad",
         ),
-        _switch("velocity_source", 1, "0 backward difference of sampled q, 1 measured qd input"),
         _switch(
-            "reference_source", 1, "0 internal quintic, 1 inputs q_ref_in/qd_ref_in/qdd_ref_in"
+            "velocity_source", 1, "velocity: backward difference of sampled q, or the qd input"
+        ),
+        _switch(
+            "reference_source",
+            1,
+            "reference: internal quintic, or the inputs q_ref_in/qd_ref_in/qdd_ref_in",
         ),
     ]
     quintic = dict(causality="parameter", variability="tunable")

@@ -7,11 +7,12 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from .variables import Variable
+from .variables import Variable, with_changes
 
 __all__ = [
     "ModelInfo",
     "model_description_xml",
+    "ITEMS_ANNOTATION",
     "build_description_xml",
     "SI_UNITS",
     "LOG_CATEGORIES",
@@ -111,18 +112,49 @@ def _to_text(root: ET.Element) -> str:
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def model_description_xml(table: Sequence[Variable], info: ModelInfo, fmi_version: str) -> str:
-    """The modelDescription.xml text for ``fmi_version`` ``"2.0"`` or ``"3.0"``."""
+#: the annotation (FMI 3 ``<Annotation type>``, FMI 2 ``<Tool name>``) that names the values of
+#: an Int32 variable: ``<Items><Item name="backward" value="2"/>...</Items>``
+ITEMS_ANNOTATION = "org.robotfmu.items"
+
+
+def model_description_xml(
+    table: Sequence[Variable], info: ModelInfo, fmi_version: str, *, clock: bool = True
+) -> str:
+    """The modelDescription.xml text for ``fmi_version`` ``"2.0"`` or ``"3.0"``. ``clock=False``
+    (FMI 3.0): leave the table's clock out, as FMI 2.0 does -- no Event Mode, the clocked
+    variables become plain discrete ones (the FMU samples itself every period)."""
     if fmi_version == "3.0":
-        return _fmi3(table, info)
+        return _fmi3(table, info, clock)
     if fmi_version == "2.0":
         return _fmi2(table, info)
     raise ValueError(f"fmi_version = {fmi_version!r}: expected '2.0' or '3.0'")
 
 
 # ---- FMI 3.0 ----------------------------------------------------------------------------------
-def _fmi3(table: Sequence[Variable], info: ModelInfo) -> str:
-    clock_vr = _clock_vr(table)
+def _items(parent: ET.Element, v: Variable, fmi_version: str) -> None:
+    if not v.items:
+        return
+    ann = ET.SubElement(parent, "Annotations")
+    if fmi_version == "3.0":
+        box = ET.SubElement(ann, "Annotation", type=ITEMS_ANNOTATION)
+    else:
+        box = ET.SubElement(ann, "Tool", name=ITEMS_ANNOTATION)
+    items = ET.SubElement(box, "Items")  # FMI 2.0 <Tool> holds one element
+    for value, name in enumerate(v.items):
+        ET.SubElement(items, "Item", name=name, value=str(value))
+
+
+def _initial_deps(v: Variable, index: dict[str, int]) -> str | None:
+    """The ``dependencies`` text of an initial unknown (None: depends on every known)."""
+    if v.initial_depends_on is None:
+        return None
+    return " ".join(str(i) for i in sorted(index[d] for d in v.initial_depends_on if d in index))
+
+
+def _fmi3(table: Sequence[Variable], info: ModelInfo, clock: bool = True) -> str:
+    if not clock:  # as FMI 2.0: no clock, clocked variables become plain discrete ones
+        table = with_changes(table, clocked=False)
+    clock_vr = _clock_vr(table) if clock else None
     names = {v.name: vr for vr, v in enumerate(table)}
     root = ET.Element(
         "fmiModelDescription",
@@ -158,6 +190,8 @@ def _fmi3(table: Sequence[Variable], info: ModelInfo) -> str:
     )
     mv = ET.SubElement(root, "ModelVariables")
     for vr, v in enumerate(table):
+        if v.type == "Clock" and not clock:
+            continue
         a = {"name": v.name, "valueReference": str(vr)}
         if v.description:
             a["description"] = v.description
@@ -182,7 +216,7 @@ def _fmi3(table: Sequence[Variable], info: ModelInfo) -> str:
                 a["max"] = fmt(v.max if v.type == "Float64" else int(v.max))
         if v.unit and v.type == "Float64":
             a["unit"] = v.unit
-        ET.SubElement(mv, v.type, a)
+        _items(ET.SubElement(mv, v.type, a), v, "3.0")
     ms = ET.SubElement(root, "ModelStructure")
     for vr, v in enumerate(table):
         if v.causality != "output":
@@ -196,7 +230,11 @@ def _fmi3(table: Sequence[Variable], info: ModelInfo) -> str:
         ET.SubElement(ms, "Output", a)
     for vr, v in enumerate(table):
         if v.causality == "output" and not v.clocked:
-            ET.SubElement(ms, "InitialUnknown", valueReference=str(vr))
+            a = {"valueReference": str(vr)}
+            deps = _initial_deps(v, names)
+            if deps is not None:
+                a["dependencies"] = deps
+            ET.SubElement(ms, "InitialUnknown", a)
     return _to_text(root)
 
 
@@ -270,6 +308,7 @@ def _fmi2(table: Sequence[Variable], info: ModelInfo) -> str:
         if v.unit and v.type == "Float64":
             t["unit"] = v.unit
         ET.SubElement(sv, _FMI2_TYPE[v.type], t)
+        _items(sv, v, "2.0")
     ms = ET.SubElement(root, "ModelStructure")
     outs = [(vr, v) for vr, v in rows if v.causality == "output"]
     if outs:
@@ -282,7 +321,11 @@ def _fmi2(table: Sequence[Variable], info: ModelInfo) -> str:
             ET.SubElement(oe, "Unknown", a)
         ie = ET.SubElement(ms, "InitialUnknowns")
         for _, v in outs:
-            ET.SubElement(ie, "Unknown", index=str(index[v.name]))
+            a = {"index": str(index[v.name])}
+            deps = _initial_deps(v, index)
+            if deps is not None:
+                a["dependencies"] = deps
+            ET.SubElement(ie, "Unknown", a)
     return _to_text(root)
 
 

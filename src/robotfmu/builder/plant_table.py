@@ -3,6 +3,8 @@ eq. (1), (2), (13)-(15) of the seed paper."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from robotfmu.description import RobotDescription
 
 from .robot_params import robot_parameters
@@ -16,7 +18,18 @@ def plant_table(robot: RobotDescription) -> list[Variable]:
     rtol atol h_max`` and every robot-description parameter."""
     n = robot.n
     q0 = robot.poses["qz"] if "qz" in robot.poses else [0.0] * n
-    inputs = [f"V{j + 1}" for j in range(n)]
+    inputs = tuple(f"V{j + 1}" for j in range(n))
+    params = robot_parameters(robot)
+    # what each output reads (plant_model.c, compute_outputs): q, qd from the state; i{j} =
+    # (clip(V{j}, V_max{j}) - Kb{j} G{j} qd{j}) / R{j}; tau{j} from q'' = D^-1 (u - h), i.e. every
+    # V and every robot parameter (atol sets the Coulomb stick band); q_enc{j} from q{j}, G{j},
+    # enc_counts. At initialization the state is (q_start, qd_start).
+    everything = (
+        *inputs,
+        *(f"{fam}{j + 1}" for fam in ("q_start", "qd_start") for j in range(n)),
+        *(v.name for v in params),
+        "atol",
+    )
     t: list[Variable] = [time_variable()]
     t += joint_family(
         "V",
@@ -26,35 +39,40 @@ def plant_table(robot: RobotDescription) -> list[Variable]:
         unit="V",
         description="motor voltage command of joint {j} (held over a step; limited to V_max)",
     )
-    t += joint_family(
-        "q", n, causality="output", unit="rad", depends_on=(), description="joint {j} position"
-    )
-    t += joint_family(
-        "qd", n, causality="output", unit="rad/s", depends_on=(), description="joint {j} velocity"
-    )
-    t += joint_family(
+
+    def outputs(fam: str, unit: str, desc: str, deps, initial) -> list[Variable]:
+        out = joint_family(fam, n, causality="output", unit=unit, description=desc)
+        return [
+            replace(v, depends_on=tuple(deps(v.joint)), initial_depends_on=tuple(initial(v.joint)))
+            for v in out
+        ]
+
+    t += outputs("q", "rad", "joint {j} position", lambda j: (), lambda j: (f"q_start{j + 1}",))
+    t += outputs("qd", "rad/s", "joint {j} velocity", lambda j: (), lambda j: (f"qd_start{j + 1}",))
+    t += outputs(
         "i",
-        n,
-        causality="output",
-        unit="A",
-        depends_on=tuple(inputs),
-        description="motor current of joint {j}, eq. (1)",
+        "A",
+        "motor current of joint {j}, eq. (1)",
+        lambda j: (f"V{j + 1}",),
+        lambda j: (
+            f"V{j + 1}",
+            f"qd_start{j + 1}",
+            *(f"{p}{j + 1}" for p in ("G", "Kb", "R", "V_max")),
+        ),
     )
-    t += joint_family(
+    t += outputs(
         "tau",
-        n,
-        causality="output",
-        unit="N.m",
-        depends_on=tuple(inputs),
-        description="load torque at joint {j} (link side), eq. (2)",
+        "N.m",
+        "load torque at joint {j} (link side), eq. (2)",
+        lambda j: inputs,
+        lambda j: everything,
     )
-    t += joint_family(
+    t += outputs(
         "q_enc",
-        n,
-        causality="output",
-        unit="rad",
-        depends_on=(),
-        description="joint {j} position quantized by the motor encoder",
+        "rad",
+        "joint {j} position quantized by the motor encoder",
+        lambda j: (),
+        lambda j: (f"q_start{j + 1}", f"G{j + 1}", "enc_counts"),
     )
     t += joint_family(
         "q_start",
@@ -110,5 +128,5 @@ def plant_table(robot: RobotDescription) -> list[Variable]:
             description="maximum internal step of the integrator",
         ),
     ]
-    t += robot_parameters(robot)
+    t += params
     return check_table(t)

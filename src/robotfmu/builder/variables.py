@@ -36,9 +36,14 @@ class Variable:
     """One scalar FMU variable.
 
     ``start`` is in SI units (radians). ``depends_on`` (outputs only) names the inputs an output
-    depends on directly (direct feedthrough) -- ``()`` for none, ``None`` for "all". For a clock
+    depends on directly at a communication point (direct feedthrough) -- ``()`` for none,
+    ``None`` for "all". ``initial_depends_on`` (outputs that are initial unknowns) names the
+    knowns its value in Initialization Mode depends on: inputs and parameters -- ``()`` for
+    none, ``None`` for "all knowns" (then no ``dependencies`` attribute is written). For a clock
     (type ``"Clock"``), ``interval_parameter`` names the Float64 parameter holding its period,
-    whose start value is the clock's ``intervalDecimal``.
+    whose start value is the clock's ``intervalDecimal``. ``items`` (Int32 only) names the
+    values 0, 1, ... (written as an annotation of the variable; robotfmu's APIs accept the
+    names, other importers the numbers).
     """
 
     name: str
@@ -54,7 +59,9 @@ class Variable:
     family: str | None = None
     joint: int | None = None  # 0-based joint index within the family
     depends_on: tuple[str, ...] | None = ()
+    initial_depends_on: tuple[str, ...] | None = None
     interval_parameter: str | None = None
+    items: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if not _C_IDENT.match(self.name):
@@ -70,6 +77,11 @@ class Variable:
         if self.start is not None and self.type == "Float64":
             if not math.isfinite(float(self.start)):
                 raise ValueError(f"variable {self.name!r}: start = {self.start!r} not finite")
+        if self.items is not None:
+            if self.type != "Int32" or len(set(self.items)) != len(self.items):
+                raise ValueError(f"variable {self.name!r}: items need an Int32 and unique names")
+            if not all(_C_IDENT.match(x) for x in self.items):
+                raise ValueError(f"variable {self.name!r}: item names must be identifiers")
         if self.start is not None and self.type == "Float64":
             s = float(self.start)
             if self.min is not None and s < self.min:
@@ -153,10 +165,20 @@ def check_table(table: Sequence[Variable]) -> list[Variable]:
         joints = [table[vr].joint for vr in vrs]
         if joints != list(range(len(vrs))):
             raise ValueError(f"family {fam!r}: joints {joints} not numbered 0..{len(vrs) - 1}")
+    by_name = {v.name: v for v in table}
     for v in table:
         for dep in v.depends_on or ():
             if dep not in seen:
                 raise ValueError(f"variable {v.name!r} depends on unknown variable {dep!r}")
+            if by_name[dep].causality != "input":
+                raise ValueError(f"variable {v.name!r} depends on {dep!r}, which is no input")
+        for dep in v.initial_depends_on or ():
+            if dep not in seen:
+                raise ValueError(f"variable {v.name!r} depends on unknown variable {dep!r}")
+            if by_name[dep].causality not in ("input", "parameter"):
+                raise ValueError(
+                    f"variable {v.name!r}: initial dependency {dep!r} is no input or parameter"
+                )
         if v.type == "Clock":
             p = v.interval_parameter
             if p is None or p not in seen:
