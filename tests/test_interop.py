@@ -37,6 +37,7 @@ TS = 0.01
 N_STEPS = 200  # 2 s: the default reference moves every joint 0 -> 1 rad in 2 s
 STOP = N_STEPS * TS
 DOC = Path(__file__).resolve().parents[1] / "docs" / "using-the-fmus.md"
+README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 # --------------------------------------------------------------------------------------------
@@ -648,3 +649,22 @@ def test_docs_snippet_runs(name, fmus, tmp_path, monkeypatch):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         exec(compile(code, f"{DOC.name}:{name}", "exec"), {"__name__": "__snippet__"})
+
+
+def test_readme_snippet_runs_clean(fmus, tmp_path, monkeypatch, capsys):
+    """README's co-simulation snippet names the method and prints no warning (it printed the
+    master's 18-unconnected-inputs warning, for the external-reference inputs)."""
+    blocks = dict(
+        re.findall(r"<!-- snippet: (\S+) -->\s*```python\n(.*?)```", README.read_text(), re.S)
+    )
+    code = blocks["readme-cosimulation"]
+    assert '"method": "backward"' in code
+    (tmp_path / "dist").mkdir()
+    for kind in ("plant", "controller"):
+        shutil.copy(fmus[(kind, 3)], tmp_path / "dist")
+    monkeypatch.chdir(tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        exec(compile(code, "README.md:readme-cosimulation", "exec"), {"__name__": "__snippet__"})
+    printed = float(capsys.readouterr().out.strip())
+    assert 1e-4 < printed < 0.008  # the default controller tracks joint 2 (1.2 mrad measured)

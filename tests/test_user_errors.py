@@ -392,3 +392,45 @@ def test_master_setup_errors_already_right(
     ]:
         with pytest.raises(ConfigurationError, match=message):
             CoSimulation(**({"step_size": 0.01, "stop_time": 0.05} | kwargs))
+
+
+# --------------------------------------------------------------------------------------------
+# the controller's switches by name (issue 13, item 4)
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("version", [2, 3])
+def test_switches_by_name_in_the_master(controller_fmu_paths, version):
+    """method = "tustin" is method 0 (was: "expected an integer"); a misspelt name lists the
+    choices; the names come from the FMU's own annotation, one per value."""
+    from robotfmu.builder.controller_table import ITEMS
+    from robotfmu.master.value_names import read_value_names
+
+    path = controller_fmu_paths[version]
+    names = read_value_names(path)
+    assert {k: list(v) for k, v in names.items()} == {k: list(v) for k, v in ITEMS.items()}
+    assert [names["method"][m] for m in ("tustin", "prewarp", "backward", "matched")] == [
+        0,
+        1,
+        2,
+        3,
+    ]
+    sim = CoSimulation(step_size=0.01, stop_time=0.05)
+    sim.add_fmu("c", path, start_values={"method": "tustin", "law": "pid", "delay": 1})
+    assert sim._specs["c"].start_values == {"method": 0, "law": 1, "delay": 1}
+    with pytest.raises(
+        ConfigurationError,
+        match=r"FMU 'd': start value method = 'tustn': expected one of 'tustin' \(0\), "
+        r"'prewarp' \(1\), 'backward' \(2\), 'matched' \(3\)",
+    ):
+        sim.add_fmu("d", path, start_values={"method": "tustn"})
+
+
+def test_switches_by_name_in_export_ssp(capsys, tmp_path, fmu2):
+    from robotfmu.ssp import fmpy_parameter_set
+
+    out = tmp_path / "x.ssp"
+    argv = ["export-ssp", *fmu2, "--set", "controller.method=matched", "--out", str(out)]
+    assert main(argv) == 0
+    pset = {p.name: p.value for p in fmpy_parameter_set(out).parameters}
+    assert pset["controller.method"] == 3
+    argv[-3] = "controller.method=tustn"
+    assert "controller.method = 'tustn': expected one of 'tustin' (0)" in _cli_error(capsys, argv)

@@ -44,6 +44,8 @@ from typing import Any
 
 from lxml import etree
 
+from robotfmu.master.value_names import named_value, read_value_names
+
 __all__ = [
     "Component",
     "Experiment",
@@ -544,6 +546,14 @@ def export_ssp(
     cparams.update(controller_parameters or {})
     pparams = _default_parameters(plant_if, all_parameters)
     pparams.update(plant_parameters or {})
+    for role, fmu, params in (
+        ("plant", plant_fmu, pparams),
+        ("controller", controller_fmu, cparams),
+    ):
+        names = read_value_names(fmu)  # e.g. controller.method = "backward" -> 2
+        for k, v in params.items():
+            if isinstance(v, str) and k in names:
+                params[k] = named_value(v, names[k], f"{role}.{k}")
     if step_size is None:
         if "Ts" not in cparams and "Ts" in ctrl_if and ctrl_if["Ts"].start is not None:
             cparams["Ts"] = float(ctrl_if["Ts"].start)

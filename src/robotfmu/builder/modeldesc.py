@@ -7,6 +7,8 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from robotfmu.master.value_names import ITEMS_ANNOTATION  # the annotation that names values
+
 from .variables import Variable, with_changes
 
 __all__ = [
@@ -110,11 +112,6 @@ def _clock_vr(table: Sequence[Variable]) -> int | None:
 def _to_text(root: ET.Element) -> str:
     ET.indent(root, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
-
-
-#: the annotation (FMI 3 ``<Annotation type>``, FMI 2 ``<Tool name>``) that names the values of
-#: an Int32 variable: ``<Items><Item name="backward" value="2"/>...</Items>``
-ITEMS_ANNOTATION = "org.robotfmu.items"
 
 
 def model_description_xml(

@@ -12,7 +12,6 @@ built with.
 from __future__ import annotations
 
 import math
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +29,7 @@ from robotfmu.sampled import (
 __all__ = [
     "ENGINES",
     "check_times",
-    "METHOD_CODES",
+    "reference_inputs_unused",
     "fmu_status",
     "ensure_fmus",
     "controller_start_values",
@@ -40,8 +39,7 @@ __all__ = [
 ]
 
 ENGINES = ("auto", "fmu", "sampled")
-#: the controller FMU's ``method`` parameter (fmu_src/controller/compensator.h)
-METHOD_CODES = {"tustin": 0, "prewarp": 1, "backward": 2, "matched": 3}
+
 ENGINE_FMU = "FMU co-simulation (robotfmu.master, FMI {v})"
 ENGINE_SAMPLED = "sampled.py (numpy/scipy, ZOH)"
 
@@ -124,21 +122,24 @@ def controller_start_values(
 ) -> dict[str, float | int | bool]:
     """Start values of the controller FMU for ``config`` (names of fmu_src/controller and
     builder/controller_table.py): nominal model, gains, T_s, method, delay, law, reference."""
+    from robotfmu.builder.controller_table import ITEMS
+
     if not config.saturate:
         raise ValueError("the controller FMU always saturates at V_max: use saturate=True")
     traj = config.trajectory or QuinticTrajectory.default(nominal.n)
     values: dict[str, float | int | bool] = dict(_robot_values(nominal))
+    values.update(reference_inputs_unused(nominal.n))
     values.update(
         {
             "Ts": float(ts),
             "Kp": float(config.kp),
             "Kd": float(config.kd),
-            "method": METHOD_CODES[config.method],
+            "method": ITEMS["method"].index(config.method),
             "prewarp_omega": float(config.prewarp_omega),
             "delay": int(config.delay),
-            "law": 0 if config.law == "fl" else 1,
-            "velocity_source": 0 if config.velocity == "difference" else 1,
-            "reference_source": 0,
+            "law": ITEMS["law"].index(config.law),
+            "velocity_source": ITEMS["velocity_source"].index(config.velocity),
+            "reference_source": ITEMS["reference_source"].index("internal"),
             "pid_Kp": float(config.pid_kp),
             "pid_Ki": float(config.pid_ki),
             "pid_Kd": float(config.pid_kd),
@@ -150,6 +151,15 @@ def controller_start_values(
         values[f"ref_t0{j + 1}"] = float(traj.t_start[j])
         values[f"ref_duration{j + 1}"] = float(traj.duration[j])
     return values
+
+
+def reference_inputs_unused(n: int) -> dict[str, float]:
+    """Start values 0 for the controller's external-reference inputs ``q_ref_in{j}``,
+    ``qd_ref_in{j}``, ``qdd_ref_in{j}``, which it reads only with ``reference_source =
+    "external"``: given, they are no unconnected inputs to the master."""
+    return {
+        f"{fam}{j}": 0.0 for fam in ("q_ref_in", "qd_ref_in", "qdd_ref_in") for j in range(1, n + 1)
+    }
 
 
 def _known_names(path: Path) -> set[str]:
@@ -213,18 +223,15 @@ def simulate_fmu(
         "qdd_ref": "controller.qdd_ref",
     }
     record = [f"{prefix}{j}" for prefix in rec.values() for j in range(1, n + 1)]
-    with warnings.catch_warnings():
-        # the external-reference inputs stay unconnected on purpose (reference_source = 0)
-        warnings.filterwarnings("ignore", message=".*neither connected nor given a start value")
-        res = cosimulate(
-            {"plant": plant_fmu, "controller": ctrl_fmu},
-            connections,
-            step_size=ts,
-            stop_time=t_end,
-            start_values={"plant": pv, "controller": cv},
-            record=record,
-            strict=False,
-        )
+    res = cosimulate(
+        {"plant": plant_fmu, "controller": ctrl_fmu},
+        connections,
+        step_size=ts,
+        stop_time=t_end,
+        start_values={"plant": pv, "controller": cv},
+        record=record,
+        strict=True,  # every input is connected or given (the reference inputs: 0)
+    )
     arrays = {
         key: np.column_stack(
             [np.asarray(res[f"{prefix}{j}"], dtype=float) for j in range(1, n + 1)]

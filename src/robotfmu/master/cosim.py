@@ -56,6 +56,7 @@ from .graph import (
     unknown_name_message,
 )
 from .result import LogRecord, Result
+from .value_names import named_value, read_value_names
 
 __all__ = [
     "CoSimulation",
@@ -240,13 +241,21 @@ def _describe(
     for out in itf.outputs:  # not listed in ModelStructure: conservatively depends on all
         itf.dependencies.setdefault(out, None)
 
+    value_names = (
+        read_value_names(path) if any(isinstance(x, str) for x in start_values.values()) else {}
+    )
+    start_values = dict(start_values)
     for key, value in start_values.items():
         if key not in variables:
             raise ConfigurationError(
                 unknown_name_message("variable", key, variables, where=f"FMU {name!r} ({path})")
                 + " (start_values)"
             )
+        if isinstance(value, str) and key in value_names:  # a value given by its name
+            where = f"FMU {name!r}: start value {key}"
+            value = named_value(value, value_names[key], where, ConfigurationError)
         _check_start_value(variables[key], value, f"FMU {name!r}")
+        start_values[key] = value
     for cname, interval in clock_intervals.items():
         if cname not in clocks:
             raise ConfigurationError(
