@@ -14,7 +14,26 @@ from fmpy.fmi2 import (
 )
 from fmpy.fmi3 import FMU3Slave
 
-__all__ = ["LowLevelFmu", "FMICallException", "unpack"]
+__all__ = ["LowLevelFmu", "FMICallException", "unpack", "require_ecospy"]
+
+#: what README says for the ecos tests
+ECOSPY_HINT = "its wheel needs Debian's libtbb12: sudo apt-get install libtbb12"
+
+
+def require_ecospy():
+    """The ecospy module, or skip the test with the reason: ecospy missing (ImportError) or its
+    wheel's libtbb.so.12 missing (the import raises OSError, which pytest.importorskip does not
+    catch)."""
+    import pytest
+
+    try:
+        import ecospy
+    except ImportError as exc:
+        pytest.skip(f"ecospy is not installed ({exc}): pip install -e '.[test]'")
+    except OSError as exc:
+        pytest.skip(f"ecospy cannot load its native library ({exc}): {ECOSPY_HINT}")
+    return ecospy
+
 
 _UNZIPPED: dict[str, tuple] = {}
 

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmi_helpers import require_ecospy
 from lxml import etree
 
 from robotfmu import ssp
@@ -186,7 +187,7 @@ _ECOS_SCRIPT = textwrap.dedent(
 
 def _ecos(tmp_path, **cfg) -> np.ndarray:
     """Run ecos in a subprocess (see _ECOS_SCRIPT) and return q(t_k), k = 0..N_STEPS."""
-    pytest.importorskip("ecospy", reason="ecospy is in the test extra (needs Debian libtbb12)")
+    require_ecospy()
     out = tmp_path / f"ecos_{len(list(tmp_path.glob('ecos_*')))}.json"
     cfg = {"n": N_JOINTS, "steps": N_STEPS, "step": TS, "out": str(out), **cfg}
     cfg.setdefault("connections", ssp.robot_connections(N_JOINTS))
@@ -628,7 +629,7 @@ def test_docs_snippets_are_tested():
 def test_docs_snippet_runs(name, fmus, tmp_path, monkeypatch):
     code = dict(_doc_snippets())[name]
     if "ecospy" in code:
-        pytest.importorskip("ecospy")
+        require_ecospy()
     dist = tmp_path / "dist"
     dist.mkdir()
     for path in fmus.values():
@@ -668,3 +669,26 @@ def test_readme_snippet_runs_clean(fmus, tmp_path, monkeypatch, capsys):
         exec(compile(code, "README.md:readme-cosimulation", "exec"), {"__name__": "__snippet__"})
     printed = float(capsys.readouterr().out.strip())
     assert 1e-4 < printed < 0.008  # the default controller tracks joint 2 (1.2 mrad measured)
+
+
+@pytest.mark.parametrize(
+    "failure, reason",
+    [
+        (
+            "raise OSError('libtbb.so.12: cannot open shared object file')",
+            "apt-get install libtbb12",
+        ),
+        ("raise ImportError('No module named ecospy._native')", "pip install -e '.[test]'"),
+    ],
+)
+def test_ecos_tests_skip_with_the_reason(tmp_path, monkeypatch, failure, reason):
+    """Without Debian's libtbb12, `import ecospy` raises OSError: the ecos tests skip and say
+    what to install (they failed: pytest.importorskip catches ImportError only)."""
+    pkg = tmp_path / "ecospy"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(failure + "\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    for name in [m for m in sys.modules if m == "ecospy" or m.startswith("ecospy.")]:
+        monkeypatch.delitem(sys.modules, name)
+    with pytest.raises(pytest.skip.Exception, match=re.escape(reason)):
+        require_ecospy()
