@@ -176,3 +176,36 @@ def test_fmu_controller_modes_equal_sampled(fmu_dir, puma, changes):
     ref = simulate_sampled(puma, cfg, 0.01, 0.2)
     assert np.max(np.abs(cosim.q - ref.q)) < 1e-9
     assert np.max(np.abs(cosim.V - ref.V)) < 1e-6
+
+
+def test_one_verdict_per_method_and_ts(tmp_path, puma):
+    """Issue 13, item 3: `robotfmu design` called backward difference stable at 20 ms while the
+    T_s sweep printed a growth of 1.0065 per tick there (of a 1.4e-7 V component). Now the
+    verdict per method and T_s is the design toolkit's, in the report, the sweep's CSV and
+    notes and README alike; the sweep's growth estimate says nothing below its floor, and where
+    it says something it agrees (> 1 exactly where unstable)."""
+    from pathlib import Path
+
+    from robotfmu.design import design_report
+    from robotfmu.design.report import _stable_span, format_report
+
+    rep = design_report(puma)
+    text = format_report(rep)
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    for m in ("tustin", "backward"):
+        span = _stable_span(rep.sampled, m)
+        assert span in text and span in readme, (m, span)
+    exp = sweeps.ts_sweep(tmp_path, puma, ts_ms=(4, 20), methods=("tustin", "backward"))
+    with (tmp_path / "ts_sweep.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        ts, m = float(r["ts_s"]), r["method"]
+        assert r["verdict"] == rep.sampled.verdict(m, ts), (m, ts)
+        rho = float(r["alternating_growth_per_tick"])
+        if m == "tustin":  # measured 1.0101 at 4 ms, 1.1855 at 20 ms
+            assert rho > 1.005 and r["verdict"] == "unstable", r
+        else:  # backward: its alternating component never stands clear of the floor
+            assert math.isnan(rho) and r["verdict"] == "stable", r
+    notes = " ".join(exp.notes)
+    assert "agrees with the verdict" in notes and "DISAGREES" not in notes
+    assert "stable at T_s [ms] = [4, 20]" in notes and "unstable at T_s [ms] = [4, 20]" in notes

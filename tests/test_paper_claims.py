@@ -15,6 +15,7 @@ Run with ``pytest -s`` to see the measured numbers; every assertion message carr
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 import warnings
 from pathlib import Path
@@ -31,6 +32,7 @@ from robotfmu.experiments.engine import (
 )
 from robotfmu.experiments.results import row_from_result, write_results_table
 from robotfmu.sampled import (
+    ALTERNATING_FLOOR_V,
     ControllerConfig,
     alternating_component,
     alternating_growth,
@@ -202,7 +204,10 @@ def test_tustin_on_full_plant_grows_the_alternating_mode(runs):
     )
     assert late > 4.0 * early, (early, late)  # measured 0.0021 -> 0.0104 V
     assert 1.03 < rho < 1.09, rho  # measured 1.054
-    assert rho_d < 0.95, rho_d  # measured 0.858
+    # the default loop has no mode to measure: its alternating component stays below the
+    # estimate's floor (where it says nothing)
+    assert math.isnan(rho_d)
+    assert np.abs(alternating_component(dflt))[:51].max() < ALTERNATING_FLOOR_V  # 0 to 0.5 s
     assert 0.99 < rho_0 < 1.01, rho_0  # measured 0.998
     assert m["first_saturation"] < 2.2 and m["saturation_time"].max() > 0.1
     assert np.max(m["max_error"][1:3]) > 0.01, _mrad(m["max_error"])

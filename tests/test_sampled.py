@@ -11,6 +11,7 @@ import pytest
 from robotfmu import dynamics, load_robot
 from robotfmu.design.discretize import pd_coefficients, pd_difference_equation
 from robotfmu.sampled import (
+    ALTERNATING_FLOOR_V,
     ControllerConfig,
     DiscreteController,
     QuinticTrajectory,
@@ -188,8 +189,10 @@ def test_tustin_on_full_plant_grows_the_alternating_mode(claim_runs):
     assert late > 4.0 * early, (early, late)  # measured: 0.0021 -> 0.0116 V
     rho = alternating_growth(tustin.V, TS, 0.3, 1.0)
     assert 1.03 < rho < 1.09  # measured 1.0585; the toolkit's pole moduli are about 1.06
-    # backward difference: the mode decays (measured 0.858 per tick; toolkit |z| about 0.86)
-    assert alternating_growth(backward.V, TS, 0.0, 0.5) < 0.95
+    # backward difference: no mode to measure -- the alternating component stays below the
+    # estimate's floor (measured 2.6e-4 V at most), where it says nothing
+    assert np.abs(alternating_component(backward.V))[:51].max() < ALTERNATING_FLOOR_V
+    assert math.isnan(alternating_growth(backward.V, TS, 0.0, 0.5))
     # Kb = 0: the Tustin pole at z = -1 is the marginal mode hidden by the cancellation
     assert 0.99 < alternating_growth(claim_runs[1].V, TS, 0.0, 1.0) < 1.01
     # ... and it ends in saturation with centiradian errors on joints 2-3

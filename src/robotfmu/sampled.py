@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,6 +45,7 @@ __all__ = [
     "simulate_batch",
     "alternating_component",
     "alternating_growth",
+    "ALTERNATING_FLOOR_V",
     "tracking_metrics",
 ]
 
@@ -379,13 +381,34 @@ def alternating_component(V: np.ndarray) -> np.ndarray:
     return a
 
 
-def alternating_growth(V: np.ndarray, ts: float, t_from: float, t_to: float) -> float:
+#: the growth estimate says nothing below this envelope of the alternating component [V]: there
+#: it is the trace of the reference's jerk steps (start and end of the move) in the fourth
+#: difference -- up to 4.4 mV for one or two 10-tick windows in the stable runs of the T_s sweep
+#: (PUMA 560, 1-20 ms) -- and integration noise, not a mode
+ALTERNATING_FLOOR_V = 1e-3
+#: ... nor with fewer than this many 10-tick windows above the floor and unsaturated
+ALTERNATING_MIN_WINDOWS = 3
+
+
+def alternating_growth(
+    V: np.ndarray,
+    ts: float,
+    t_from: float,
+    t_to: float,
+    *,
+    floor: float = ALTERNATING_FLOOR_V,
+    v_max: float | np.ndarray | None = None,
+) -> float:
     """Per-tick growth factor rho of the alternating component's envelope between ``t_from`` and
-    ``t_to`` [s] (least-squares slope of log max_j |a_k| over 10-tick windows): rho > 1 means the
-    z = -1 mode grows (the Tustin loop on the full back-EMF plant), rho < 1 that it decays."""
+    ``t_to`` [s] (least-squares slope of log max_j |a_k| over the 10-tick windows whose envelope
+    is at least ``floor`` [V] and in which no |V_j| reaches ``v_max`` [V] (saturation caps the
+    mode)): rho > 1 means the z = -1 mode grows (the Tustin loop on the full back-EMF plant),
+    rho < 1 that it decays. NaN -- the estimate says nothing -- with fewer than
+    :data:`ALTERNATING_MIN_WINDOWS` such windows."""
+    V = np.asarray(V, dtype=float)
     a = (
         np.max(np.abs(alternating_component(V)), axis=1)
-        if np.ndim(V) > 1
+        if V.ndim > 1
         else np.abs(alternating_component(V))
     )
     k0, k1 = round(t_from / ts), round(t_to / ts)
@@ -393,7 +416,14 @@ def alternating_growth(V: np.ndarray, ts: float, t_from: float, t_to: float) -> 
     if len(starts) < 2:
         raise ValueError(f"alternating_growth: [{t_from}, {t_to}] s is too short for T_s = {ts}")
     env = np.array([a[s : s + 10].max() for s in starts])
-    slope = np.polyfit(starts, np.log(np.maximum(env, 1e-300)), 1)[0]
+    ok = env >= floor
+    if v_max is not None:
+        lim = np.asarray(v_max, dtype=float) * (1.0 - 1e-9)
+        sat = np.any(np.abs(V.reshape(len(V), -1)) >= lim, axis=1)
+        ok &= ~np.array([sat[s : s + 10].any() for s in starts])
+    if ok.sum() < max(2, ALTERNATING_MIN_WINDOWS if floor > 0 else 2):
+        return math.nan
+    slope = np.polyfit(starts[ok], np.log(np.maximum(env[ok], 1e-300)), 1)[0]
     return float(np.exp(slope))
 
 
@@ -633,6 +663,7 @@ def simulate_batch(
     t_end: float,
     *,
     max_step: float = 0.005,
+    progress: Callable[[float], None] | None = None,
 ) -> list[SampledResult]:
     """Many sampled-data runs at once (the fast engine for sweeps): the scheme of
     :func:`simulate_sampled` (tick, voltages held over [t_k, t_{k+1}]), but all runs advance
@@ -647,6 +678,7 @@ def simulate_batch(
     terms of eq. 13-15), controller and trajectory. Nominal models must have the plant's
     rigid-body parameters (use :func:`simulate_sampled` for model mismatch). Agreement with
     :func:`simulate_sampled` is tested (about 1e-8 rad at T_s = 0.01 with h = 5 ms).
+    ``progress(fraction)`` is called with the fraction of the horizon done, every 1 %.
     """
     if isinstance(plants, RobotDescription):
         plants = [plants] * len(controllers)
@@ -712,7 +744,10 @@ def simulate_batch(
     names = ("q", "qd", "V", "e", "q_ref", "qd_ref", "qdd_ref", "i", "tau")
     rec = [{k: np.full((m + 1, n), np.nan) for k in names} for m in ticks]
     alive = np.ones(B, dtype=bool)
+    report_every = max(1, total // 100)
     for step in range(total + 1):
+        if progress is not None and step % report_every == 0:
+            progress(step / max(total, 1))
         due = [b for b in range(B) if step % every[b] == 0 and alive[b]]
         if due:
             idx = np.array(due)

@@ -225,13 +225,18 @@ def _poles(p: np.ndarray) -> str:
 
 def _stable_span(check: SampledDataCheck, method: str) -> str:
     grid = check.ts_grid
-    ok = np.all(check.sweep[method] < 1.0 - 1e-9, axis=0)
+    verdicts = [check.verdict(method, float(t)) for t in grid]
     lo, hi = grid.min() * 1e3, grid.max() * 1e3
-    if ok.all():
+    if all(v == "stable" for v in verdicts):
         return f"stable at all {grid.size} swept T_s ({lo:g} to {hi:g} ms)"
-    if not ok.any():
-        return f"not stable at any of the {grid.size} swept T_s ({lo:g} to {hi:g} ms)"
-    return "stable (all joints) at T_s [ms] = " + ", ".join(f"{t * 1e3:g}" for t in grid[ok])
+    if all(v == "unstable" for v in verdicts):
+        return f"unstable at all {grid.size} swept T_s ({lo:g} to {hi:g} ms)"
+    return "; ".join(
+        f"{v} at T_s [ms] = "
+        + ", ".join(f"{t * 1e3:g}" for t, w in zip(grid, verdicts, strict=True) if w == v)
+        for v in ("stable", "marginal", "unstable")
+        if v in verdicts
+    )
 
 
 def format_report(rep: DesignReport) -> str:
@@ -341,7 +346,9 @@ def format_report(rep: DesignReport) -> str:
             "     ",
         )
     )
-    add("   T_s sweep (max |z| over D_jj quartiles, every joint):")
+    add(
+        "   verdict per T_s (max |z| over every joint and D_jj sample; the same in `robotfmu run`):"
+    )
     for m in chk.methods:
         add(f"     {m:<9} {_stable_span(chk, m)}")
     add("")

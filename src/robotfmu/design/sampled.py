@@ -367,6 +367,20 @@ class SampledDataCheck:
         """The swept T_s values [s] at which ``joint`` (1-based) is stable with ``method``."""
         return self.ts_grid[self.sweep[method][joint - 1] < 1.0 - 1e-9]
 
+    def max_abs_z(self, method: str, ts: float) -> float:
+        """max |z| of the implemented loop over every joint and D_jj sample at the swept
+        ``ts`` [s] (ValueError if ``ts`` is not in :attr:`ts_grid`)."""
+        i = np.flatnonzero(np.isclose(self.ts_grid, ts, rtol=1e-9, atol=0.0))
+        if i.size == 0:
+            raise ValueError(f"T_s = {ts!r} s is not in the swept T_s {self.ts_grid.tolist()}")
+        return float(np.max(self.sweep[method][:, i[0]]))
+
+    def verdict(self, method: str, ts: float) -> str:
+        """The verdict on ``method`` at ``ts``: "stable", "marginal" or "unstable" (every joint,
+        every D_jj sample; :func:`robotfmu.design.jury.verdict_from_poles`). The one verdict per
+        method and T_s that the design report, the T_s sweep and README state."""
+        return verdict_from_poles([self.max_abs_z(method, ts)])
+
 
 def _max_over(
     ds: np.ndarray, b: float, ts: float, coeffs: tuple[float, float, float], velocity: str
@@ -397,8 +411,9 @@ def sampled_data_check(
     ``inertia``: D_jj samples (poses, n) [kg.m2]; default :func:`joint_inertia_samples`.
     ``inertia_source``: how ``inertia`` was obtained (for the report).
     ``ts_grid``: T_s values [s] of the sweep (default 0.1, 0.2, 0.5 ms, 1 to 20 ms by 1 ms, and ts);
-    the sweep uses the D_jj samples' min, max and quartiles. Verdicts come from pole moduli
-    (:func:`robotfmu.design.jury.verdict_from_poles`).
+    the sweep uses every D_jj sample, so at ``ts`` it equals the per-joint check. Verdicts come
+    from pole moduli (:func:`robotfmu.design.jury.verdict_from_poles`); one per method and T_s:
+    :meth:`SampledDataCheck.verdict`.
     """
     kp = positive("Kp (proportional gain)", kp, "1/s^2")
     kd = positive("Kd (derivative gain)", kd, "1/s")
@@ -435,10 +450,9 @@ def sampled_data_check(
             coeffs = pd_coefficients(kp, kd, ts, m, prewarp_omega)
             mx[m], wd[m], wp[m] = _max_over(ds, float(damping[j]), ts, coeffs, velocity)
             vd[m] = verdict_from_poles(wp[m])
-            few = np.unique(np.quantile(ds, [0.0, 0.25, 0.5, 0.75, 1.0]))
             for i, t in enumerate(grid):
                 c_t = pd_coefficients(kp, kd, float(t), m, prewarp_omega)
-                sweep[m][j, i] = _max_over(few, float(damping[j]), float(t), c_t, velocity)[0]
+                sweep[m][j, i] = _max_over(ds, float(damping[j]), float(t), c_t, velocity)[0]
         joints.append(
             JointCheck(
                 joint=j + 1,

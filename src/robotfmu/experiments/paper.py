@@ -19,6 +19,7 @@ from robotfmu.description import RobotDescription
 from robotfmu.experiments.engine import ENGINE_SAMPLED, check_times, max_difference, simulate
 from robotfmu.experiments.results import ExperimentOutput, plot_joints, row_from_result
 from robotfmu.sampled import (
+    ALTERNATING_FLOOR_V,
     ControllerConfig,
     SampledResult,
     alternating_component,
@@ -28,7 +29,14 @@ from robotfmu.sampled import (
     simulate_sampled,
 )
 
-__all__ = ["DEFAULT_METHOD", "analog", "digital", "paper_scenario", "digital_figures"]
+__all__ = [
+    "DEFAULT_METHOD",
+    "analog",
+    "digital",
+    "paper_scenario",
+    "digital_figures",
+    "loop_verdict",
+]
 
 #: the project's default discretization (stable on the full back-EMF plant: see the design
 #: toolkit's sampled-data check and the back-EMF sweep)
@@ -49,13 +57,20 @@ def analog(
     res = simulate_analog(robot, t_end, output_step=0.01)
     res.info["engine"] = "analog: continuous FL law + plant, scipy DOP853"
     note = _note(res)
+    e_max = float(np.max(np.abs(res.e)))
+    remark = (
+        f"max |e| = {e_max:.1g} rad: integration round-off only (DOP853, rtol 1e-10) -- with "
+        "a perfect model the continuous loop tracks exactly (eq. 27)"
+        if e_max < 1e-9
+        else ""
+    )
     figs = [
         plot_joints(
             res.t,
             res.q_ref,
             out / "fig03_desired_trajectory.png",
             title="Fig. 3  Desired trajectory (every joint)",
-            ylabel="q_ref [rad]",
+            ylabel="$q_{ref}$ [rad]",
             note=note,
         ),
         plot_joints(
@@ -63,15 +78,16 @@ def analog(
             res.e,
             out / "fig04_analog_tracking_error.png",
             title="Fig. 4  Tracking error, continuous-time design",
-            ylabel="e [rad]",
+            ylabel="$e$ [rad]",
             note=note,
+            remark=remark,
         ),
         plot_joints(
             res.t,
             res.q,
             out / "fig05_analog_output.png",
             title="Fig. 5  Output trajectory, continuous-time design",
-            ylabel="q [rad]",
+            ylabel="$q$ [rad]",
             ref=res.q_ref,
             note=note,
         ),
@@ -80,12 +96,41 @@ def analog(
     return ExperimentOutput("analog", [row], figs, []), res
 
 
+def _still_growing(res: SampledResult, verdict: str | None) -> str:
+    """A remark for the error figures when |e| still grows at the end of the horizon."""
+    e = np.max(np.abs(res.e), axis=1)
+    m = max(2, len(e) // 20)
+    if len(e) < 3 * m or not np.all(np.isfinite(e)):
+        return ""
+    last, before = float(e[-m:].max()), float(e[-2 * m : -m].max())
+    if not last > 1.05 * before or last < 1e-6:
+        return ""
+    j = int(np.argmax(np.abs(res.e[-1]))) + 1
+    why = f"; the loop is {verdict} (design toolkit)" if verdict else ""
+    sat = res.metrics().get("first_saturation", math.nan)
+    if math.isfinite(sat):
+        why += f", saturated at $V_{{max}}$ from {sat:.2g} s"
+    return (
+        f"|e| still grows at t = {res.t[-1]:g} s ({last:.2g} rad, joint {j}){why}: it does not "
+        "settle on a longer horizon"
+    )
+
+
 def digital_figures(
-    out: Path, res: SampledResult, tag: str, title: str, *, fig11: bool = False
+    out: Path,
+    res: SampledResult,
+    tag: str,
+    title: str,
+    *,
+    fig11: bool = False,
+    verdict: str | None = None,
 ) -> list[Path]:
     """Figs. 7-10 (output, tracking error, motor voltages, load torques) of one digital run;
-    with ``fig11`` the tracking error is also saved as Fig. 11 (prewarping)."""
+    with ``fig11`` the tracking error is also saved as Fig. 11 (prewarping). ``verdict``: the
+    design toolkit's on the loop, named on the error figures if the error still grows."""
     note = _note(res)
+    title = title.replace("T_s", "$T_s$")
+    remark = _still_growing(res, verdict)
     lim = float(np.min(res.voltage_limit)) if res.voltage_limit is not None else None
     figs = [
         plot_joints(
@@ -93,7 +138,7 @@ def digital_figures(
             res.q,
             out / f"fig07_output_{tag}.png",
             title=f"Fig. 7  Output trajectory, {title}",
-            ylabel="q [rad]",
+            ylabel="$q$ [rad]",
             ref=res.q_ref,
             note=note,
         ),
@@ -102,15 +147,16 @@ def digital_figures(
             res.e,
             out / f"fig08_tracking_error_{tag}.png",
             title=f"Fig. 8  Digital tracking error, {title}",
-            ylabel="e [rad]",
+            ylabel="$e$ [rad]",
             note=note,
+            remark=remark,
         ),
         plot_joints(
             res.t,
             res.V,
             out / f"fig09_motor_voltages_{tag}.png",
             title=f"Fig. 9  Motor voltages, {title}",
-            ylabel="V [V]",
+            ylabel="$V$ [V]",
             limit=lim,
             note=note,
         ),
@@ -119,7 +165,7 @@ def digital_figures(
             res.tau,
             out / f"fig10_load_torques_{tag}.png",
             title=f"Fig. 10  Load torques, {title}",
-            ylabel="tau_l [N.m]",
+            ylabel=r"$\tau_l$ [N$\cdot$m]",
             note=note,
         ),
     ]
@@ -130,11 +176,38 @@ def digital_figures(
                 res.e,
                 out / f"fig11_tracking_error_{tag}.png",
                 title=f"Fig. 11  Tracking error, {title}",
-                ylabel="e [rad]",
+                ylabel="$e$ [rad]",
                 note=note,
+                remark=remark,
             )
         )
     return figs
+
+
+def loop_verdict(
+    plant: RobotDescription, config: ControllerConfig, ts: float, inertia=None
+) -> tuple[str, float] | None:
+    """The design toolkit's verdict on the implemented loop of ``config`` on ``plant`` at
+    ``ts`` and its max |z| (:meth:`robotfmu.design.sampled.SampledDataCheck.verdict`, the same
+    as ``robotfmu design`` and the T_s sweep); None where it does not model the controller
+    (PID law, a computation delay)."""
+    from robotfmu.design import sampled_data_check
+
+    if config.law != "fl" or config.delay != 0:
+        return None
+    velocity = "measured" if config.velocity == "measured" else "backward"
+    chk = sampled_data_check(
+        plant,
+        config.kp,
+        config.kd,
+        ts,
+        (config.method,),
+        config.prewarp_omega,
+        velocity,
+        inertia=inertia,
+        ts_grid=[ts],
+    )
+    return chk.verdict(config.method, ts), chk.max_abs_z(config.method, ts)
 
 
 def _scenarios(
@@ -193,13 +266,20 @@ def digital(
     name: str | None = None,
     title: str | None = None,
     fmu_dir: str | Path = "dist",
+    verdict: str | None = None,
 ) -> tuple[ExperimentOutput, SampledResult]:
-    """One digital run with its Figs. 7-10 (and 11 for prewarping)."""
+    """One digital run with its Figs. 7-10 (and 11 for prewarping); ``verdict``: the design
+    toolkit's on the loop (default: :func:`loop_verdict`)."""
     res = simulate(robot, config, ts, t_end, engine=engine, fmu_dir=fmu_dir)
     tag = tag or config.method
     name = name or config.label()
     title = title or f"{name}, T_s = {ts:g} s"
-    figs = digital_figures(Path(out), res, tag, title, fig11=config.method == "prewarp")
+    if verdict is None:
+        v = loop_verdict(robot, config, ts)
+        verdict = v[0] if v else None
+    figs = digital_figures(
+        Path(out), res, tag, title, fig11=config.method == "prewarp", verdict=verdict
+    )
     row = row_from_result(name, res, res.info.get("engine", ""))
     return ExperimentOutput(f"digital_{tag}", [row], figs, []), res
 
@@ -227,6 +307,10 @@ def paper_scenario(
     result, ana = analog(out, robot, t_end=t_end)
     runs: dict[str, SampledResult] = {}
     scen = _scenarios(robot, ts)
+    from robotfmu.design import joint_inertia_samples
+
+    inertia = joint_inertia_samples(robot)  # the rigid arm is the same in every scenario
+    verdicts = {tag: loop_verdict(plant, cfg, ts, inertia) for _, tag, _, plant, cfg in scen}
     batch = None
     if engine == "sampled":  # one batched run for all scenarios (fast)
         batch = simulate_batch(
@@ -247,10 +331,18 @@ def paper_scenario(
                 name=name,
                 title=title,
                 fmu_dir=fmu_dir,
+                verdict=verdicts[tag][0] if verdicts[tag] else None,
             )
         else:
             res = batch[i]
-            figs = digital_figures(out, res, tag, title, fig11=cfg.method == "prewarp")
+            figs = digital_figures(
+                out,
+                res,
+                tag,
+                title,
+                fig11=cfg.method == "prewarp",
+                verdict=verdicts[tag][0] if verdicts[tag] else None,
+            )
             exp = ExperimentOutput(
                 f"digital_{tag}", [row_from_result(name, res, res.info["engine"])], figs, []
             )
@@ -274,16 +366,25 @@ def paper_scenario(
     t_to = min(0.5, t_end)
     for name, tag, *_ in scen:
         try:
-            rho = alternating_growth(runs[tag].V, ts, 0.0, t_to)
+            rho = alternating_growth(runs[tag].V, ts, 0.0, t_to, v_max=runs[tag].voltage_limit)
         except ValueError:
             continue
         a = np.max(np.abs(alternating_component(runs[tag].V)), axis=1)
         k = round(t_to / ts)
-        verdict = "grows" if rho > 1.01 else ("marginal" if rho > 0.99 else "decays")
+        v = verdicts[tag]
+        said = (
+            f"the implemented loop is {v[0]} (design toolkit, max |z| = {v[1]:.4f}); " if v else ""
+        )
+        measured = (
+            f"measured growth per tick over [0, {t_to:g}] s {rho:.4f}"
+            if math.isfinite(rho)
+            else f"no growth to measure over [0, {t_to:g}] s (below the "
+            f"{1e3 * ALTERNATING_FLOOR_V:g} mV floor)"
+        )
         result.notes.append(
-            f"alternating (z = -1) voltage component, {name}: factor per tick over "
-            f"[0, {t_to:g}] s = {rho:.4f} ({verdict}); envelope {a[:10].max():.2g} V in the "
-            f"first 10 ticks, {a[max(0, k - 10) : k + 1].max():.2g} V at {t_to:g} s"
+            f"alternating (z = -1) voltage component, {name}: {said}{measured}; envelope "
+            f"{a[:10].max():.2g} V in the first 10 ticks, {a[max(0, k - 10) : k + 1].max():.2g} V "
+            f"at {t_to:g} s"
         )
     # analog vs the default digital run on the common grid
     dflt = runs[DEFAULT_METHOD]

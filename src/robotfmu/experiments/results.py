@@ -18,7 +18,42 @@ __all__ = [
     "write_results_table",
     "plot_joints",
     "new_figure",
+    "METHOD_STYLE",
+    "method_labels",
+    "footnote",
 ]
+
+#: line styles per discretization that stay distinguishable when two curves coincide (Tustin
+#: and prewarp at 20 rad/s nearly always do, backward and matched on the full plant too): the
+#: second of each pair thin and dashed/dotted over the first's thick line and large marker
+METHOD_STYLE: dict[str, dict] = {
+    "tustin": dict(color="C0", marker="x", ls="-", lw=2.4, ms=9),
+    "prewarp": dict(color="C1", marker="+", ls="--", lw=1.2, ms=7, zorder=3),
+    "backward": dict(color="C2", marker="o", ls="-", lw=2.4, ms=9, mfc="none", mew=1.5),
+    "matched": dict(color="C3", marker="s", ls=":", lw=1.4, ms=4, zorder=3),
+}
+
+
+def method_labels(curves: dict[str, Sequence[float]], rel: float = 0.05) -> dict[str, str]:
+    """Legend labels: a method whose curve lies within ``rel`` (relative, every point) of an
+    earlier one's says so ("prewarp (on top of tustin)")."""
+    labels = {}
+    names = list(curves)
+    for i, m in enumerate(names):
+        y = np.asarray(curves[m], dtype=float)
+        label = m
+        for other in names[:i]:
+            z = np.asarray(curves[other], dtype=float)
+            if y.shape == z.shape and np.all(np.abs(y - z) <= rel * np.maximum(abs(y), abs(z))):
+                label = f"{m} (on top of {other}: within {100 * rel:g} %)"
+                break
+        labels[m] = label
+    return labels
+
+
+def footnote(fig, text: str) -> None:
+    """A grey note below the axes (engine, assumptions), clear of the data."""
+    fig.text(0.01, 0.005, text, fontsize=7, color="0.35", va="bottom", ha="left", wrap=True)
 
 
 @dataclass(frozen=True)
@@ -177,7 +212,7 @@ def save_figure(fig, path: str | Path) -> Path:
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.035 if fig.texts else 0, 1, 1))
     fig.savefig(path)
     plt.close(fig)
     return path
@@ -193,9 +228,11 @@ def plot_joints(
     ref: np.ndarray | None = None,
     limit: float | None = None,
     note: str = "",
+    remark: str = "",
 ) -> Path:
     """One line per joint (the paper's figures overlay the six joints); optional dashed
-    reference and +-limit lines; ``note`` is printed in the corner (engine, assumptions)."""
+    reference and +-limit lines; ``note`` is printed below the axes (engine, assumptions),
+    ``remark`` in a box at the top (what the curves show, e.g. only round-off)."""
     fig, ax = new_figure(title, ylabel)
     y = np.asarray(y)
     for j in range(y.shape[1]):
@@ -207,7 +244,19 @@ def plot_joints(
             ax.axhline(s * limit, color="r", ls=":", lw=1.0)
     ax.legend(fontsize=7, ncol=2)
     if note:
-        ax.text(0.01, 0.01, note, transform=ax.transAxes, fontsize=7, color="0.35", va="bottom")
+        footnote(fig, note)
+    if remark:
+        ax.text(
+            0.5,
+            0.97,
+            remark,
+            transform=ax.transAxes,
+            fontsize=7.5,
+            ha="center",
+            va="top",
+            wrap=True,
+            bbox=dict(boxstyle="round", fc="lightyellow", ec="0.6", alpha=0.9),
+        )
     return save_figure(fig, path)
 
 

@@ -4,7 +4,8 @@
   peak voltage of each discretization against the motor's electrical damping, Kb scaled from 0
   (a torque-source drive, the paper's idealization) to the PUMA 560 value;
 - :func:`ts_sweep` -- max tracking error against T_s from 1 to 20 ms per discretization, with
-  the paper's 10 < omega_s/omega_b < 20 band marked (eq. 11, 23-24);
+  the paper's 10 < omega_s/omega_b < 20 band marked (eq. 11, 23-24) and the design toolkit's
+  verdict per method and T_s;
 - :func:`pid_speed` -- the independent-joint PID baseline against feedback linearization on the
   same trajectory at rising speeds (durations 4, 2, 1, 0.5 s): the paper's claim that PID
   degrades as speed increases.
@@ -24,8 +25,16 @@ import numpy as np
 
 from robotfmu.description import RobotDescription
 from robotfmu.experiments.engine import check_times
-from robotfmu.experiments.results import ExperimentOutput, new_figure, save_figure
+from robotfmu.experiments.results import (
+    METHOD_STYLE,
+    ExperimentOutput,
+    footnote,
+    method_labels,
+    new_figure,
+    save_figure,
+)
 from robotfmu.sampled import (
+    ALTERNATING_FLOOR_V,
     METHODS,
     ControllerConfig,
     QuinticTrajectory,
@@ -37,7 +46,6 @@ from robotfmu.sampled import (
 __all__ = ["backemf_sweep", "ts_sweep", "pid_speed", "ENGINE_NOTE"]
 
 ENGINE_NOTE = "engine: sampled.py batched RK4 (numpy/scipy), not the FMUs"
-_STYLE = {"tustin": "x-", "prewarp": "+--", "backward": "o-", "matched": "s:"}
 
 
 def _config(method: str, **kw) -> ControllerConfig:
@@ -89,25 +97,24 @@ def backemf_sweep(
         ["kb_scale", "method", "max_error_rad", "peak_voltage_V", "saturation_time_s"],
         rows,
     )
-    fig, (ax1, ax2) = _two_axes(f"Back-EMF sweep (T_s = {ts:g} s): where the paper's result holds")
-    for m in methods:
-        ax1.semilogy(scales, [data[(s, m)][0] for s in scales], _STYLE.get(m, "-"), label=m)
-        ax2.plot(scales, [data[(s, m)][1] for s in scales], _STYLE.get(m, "-"), label=m)
+    fig, (ax1, ax2) = _two_axes(
+        f"Back-EMF sweep ($T_s$ = {ts:g} s): where the paper's result holds"
+    )
+    errs = {m: [data[(s, m)][0] for s in scales] for m in methods}
+    vpks = {m: [data[(s, m)][1] for s in scales] for m in methods}
+    for ax, curves in ((ax1, errs), (ax2, vpks)):
+        labels = method_labels(curves)
+        for m in methods:
+            ax.plot(scales, curves[m], label=labels[m], **METHOD_STYLE.get(m, {}))
+    ax1.set_yscale("log")
     ax1.axhline(0.008, color="r", ls=":", lw=1, label="0.008 rad (paper)")
-    ax1.set_ylabel("max |e| over joints [rad]")
-    ax2.axhline(float(np.min(robot.voltage_limit)), color="r", ls=":", lw=1, label="V_max")
-    ax2.set_ylabel("peak |V| [V]")
-    ax2.set_xlabel("Kb / Kb(PUMA 560)  (0 = torque-source drive)")
+    ax1.set_ylabel("max $|e|$ over joints [rad]")
+    ax2.axhline(float(np.min(robot.voltage_limit)), color="r", ls=":", lw=1, label="$V_{max}$")
+    ax2.set_ylabel("peak $|V|$ [V]")
+    ax2.set_xlabel("$K_b$ / $K_b$(PUMA 560)  (0 = torque-source drive)")
     for ax in (ax1, ax2):
         ax.legend(fontsize=7)
-    ax2.text(
-        0.01,
-        0.02,
-        ENGINE_NOTE + "; electrical constants assumed",
-        fontsize=7,
-        transform=ax2.transAxes,
-        color="0.35",
-    )
+    footnote(fig, ENGINE_NOTE + "; electrical constants assumed")
     fig_path = save_figure(fig, out / "backemf_sweep.png")
     notes = [f"back-EMF sweep: {ENGINE_NOTE}"]
     for m in methods:
@@ -142,10 +149,16 @@ def ts_sweep(
     t_end: float = 3.0,
     kp: float = 1000.0,
     kd: float = math.sqrt(2000.0),
+    progress=None,
 ) -> ExperimentOutput:
     """Max |e| per method for T_s = ``ts_ms`` milliseconds (t_end must be a multiple of each),
-    with the sampling-rule band of the design toolkit shaded. ``ts_sweep.png``/``.csv``."""
-    from robotfmu.design import closed_loop_bandwidth, sampling_period_range
+    with the sampling-rule band of the design toolkit shaded; the verdict per method and T_s
+    from the design toolkit (:meth:`robotfmu.design.sampled.SampledDataCheck.verdict`) beside
+    the measured growth of the alternating (z = -1) voltage component
+    (:func:`robotfmu.sampled.alternating_growth`, NaN below its floor or when saturated).
+    ``progress(fraction)``: see :func:`robotfmu.sampled.simulate_batch`.
+    ``ts_sweep.png``/``.csv``."""
+    from robotfmu.design import closed_loop_bandwidth, sampled_data_check, sampling_period_range
 
     check_times(t_end=t_end)
     out = Path(out)
@@ -160,7 +173,10 @@ def ts_sweep(
             cfgs.append(_config(m, kp=kp, kd=kd))
             tss.append(ts)
             keys.append((int(t_ms), m))
-    results = simulate_batch(robot, cfgs, tss, t_end, max_step=0.005)
+    # the verdict per method and T_s: the design toolkit's (the same as `robotfmu design`)
+    grid = np.array(sorted({t * 1e-3 for t in ts_ms}))
+    design = sampled_data_check(robot, kp, kd, float(grid[0]), tuple(methods), ts_grid=grid)
+    results = simulate_batch(robot, cfgs, tss, t_end, max_step=0.005, progress=progress)
     data, rows, growth = {}, [], {}
     for (t_ms, m), res in zip(keys, results, strict=True):
         met = res.metrics()
@@ -169,12 +185,22 @@ def ts_sweep(
         data[(t_ms, m)] = (err, sat)
         a = np.max(np.abs(alternating_component(res.V)), axis=1)
         end_amp = float(a[-max(10, len(a) // 20) :].max())
-        try:
-            rho = alternating_growth(res.V, res.ts, min(0.3, t_end / 2), t_end)
-        except ValueError:
-            rho = math.nan
-        growth[(t_ms, m)] = (rho, end_amp)
-        rows.append([t_ms * 1e-3, m, err, float(np.max(met["peak_voltage"])), sat, rho, end_amp])
+        rho = alternating_growth(res.V, res.ts, 0.0, t_end, v_max=res.voltage_limit)
+        verdict = design.verdict(m, t_ms * 1e-3)
+        growth[(t_ms, m)] = (rho, end_amp, verdict, design.max_abs_z(m, t_ms * 1e-3))
+        rows.append(
+            [
+                t_ms * 1e-3,
+                m,
+                err,
+                float(np.max(met["peak_voltage"])),
+                sat,
+                verdict,
+                growth[(t_ms, m)][3],
+                rho,
+                end_amp,
+            ]
+        )
     csv_path = _write_csv(
         out / "ts_sweep.csv",
         [
@@ -183,43 +209,73 @@ def ts_sweep(
             "max_error_rad",
             "peak_voltage_V",
             "saturation_time_s",
+            "verdict",
+            "max_abs_z",
             "alternating_growth_per_tick",
             "alternating_amplitude_end_V",
         ],
         rows,
     )
     fig, ax = new_figure(
-        f"Max tracking error vs T_s (omega_b = {wb:.1f} rad/s)",
-        "max |e| over joints [rad]",
-        "T_s [ms]",
+        rf"Max tracking error vs $T_s$ ($\omega_b$ = {wb:.1f} rad/s)",
+        "max $|e|$ over joints [rad]",
+        "$T_s$ [ms]",
     )
-    ax.axvspan(1e3 * lo, 1e3 * hi, color="g", alpha=0.12, label="10 < omega_s/omega_b < 20")
+    ax.axvspan(1e3 * lo, 1e3 * hi, color="g", alpha=0.12, label=r"$10 < \omega_s/\omega_b < 20$")
     ax.axhline(0.008, color="r", ls=":", lw=1, label="0.008 rad (paper)")
+    curves = {m: [data[(int(t), m)][0] for t in ts_ms if (int(t), m) in data] for m in methods}
+    labels = method_labels(curves)
     for m in methods:
         xs = [t for t in ts_ms if (int(t), m) in data]
-        ax.semilogy(xs, [data[(int(t), m)][0] for t in xs], _STYLE.get(m, "-"), label=m)
-    ax.legend(fontsize=7)
-    ax.text(0.01, 0.02, ENGINE_NOTE, fontsize=7, transform=ax.transAxes, color="0.35")
+        verdicts = {growth[(int(t), m)][2] for t in xs}
+        said = verdicts.pop() if len(verdicts) == 1 else "see notes"
+        ax.semilogy(xs, curves[m], label=f"{labels[m]}; {said}", **METHOD_STYLE.get(m, {}))
+    ax.legend(fontsize=7, loc="upper left")
+    footnote(
+        fig,
+        f"{ENGINE_NOTE}; stable/unstable: the design toolkit's implemented loop (every joint "
+        "and pose), as in `robotfmu design`",
+    )
     fig_path = save_figure(fig, out / "ts_sweep.png")
     notes = [f"T_s sweep: {ENGINE_NOTE}; band T_s in [{lo:.5f}, {hi:.5f}] s"]
+    disagree = []
     for m in methods:
-        ok = [
-            t
-            for t in ts_ms
-            if (int(t), m) in data and data[(int(t), m)][0] < 0.008 and data[(int(t), m)][1] == 0
+        xs = [int(t) for t in ts_ms if (int(t), m) in data]
+        ok = [t for t in xs if data[(t, m)][0] < 0.008 and data[(t, m)][1] == 0]
+        by_verdict: dict[str, list[int]] = {}
+        for t in xs:
+            by_verdict.setdefault(growth[(t, m)][2], []).append(t)
+        said = [t for t in xs if math.isfinite(growth[(t, m)][0])]
+        disagree += [
+            f"{m} {t} ms"
+            for t in said
+            if (growth[(t, m)][0] > 1.0) != (growth[(t, m)][2] == "unstable")
         ]
         notes.append(
-            f"T_s sweep, {m}: within 0.008 rad without saturation over {t_end:g} s at T_s [ms] = "
-            f"{ok}; alternating (z = -1) voltage component at the end [V] / growth per tick: "
-            + ", ".join(
-                f"{t} ms {growth[(int(t), m)][1]:.2g}/{growth[(int(t), m)][0]:.4f}"
-                for t in ts_ms
-                if (int(t), m) in growth
+            f"T_s sweep, {m}: "
+            + "; ".join(f"{v} at T_s [ms] = {ts_list}" for v, ts_list in by_verdict.items())
+            + " (max |z| "
+            + ", ".join(f"{t} ms {growth[(t, m)][3]:.4f}" for t in xs)
+            + f"); within 0.008 rad without saturation over {t_end:g} s at T_s [ms] = {ok}; "
+            "alternating (z = -1) voltage component, growth per tick: "
+            + (", ".join(f"{t} ms {growth[(t, m)][0]:.4f}" for t in said) or "none measured")
+            + (
+                f" (nothing to say at {[t for t in xs if t not in said]} ms: below the floor or "
+                "saturated)"
+                if len(said) < len(xs)
+                else ""
             )
         )
     notes.append(
-        "T_s sweep: a growth factor > 1 with a growing amplitude means the z = -1 mode is "
-        "unstable even where the error is still small: it saturates later (longer horizons)"
+        f"T_s sweep: the growth estimate is a measurement on the run: it says nothing where the "
+        f"alternating component stays below {1e3 * ALTERNATING_FLOOR_V:g} mV (there it is the "
+        "trace the reference's jerk steps leave in the fourth difference, not a mode) or the "
+        "voltages saturate (which caps the mode); where it says something it "
+        + (
+            "agrees with the verdict (> 1 exactly where unstable)"
+            if not disagree
+            else f"DISAGREES with the verdict at {disagree}"
+        )
     )
     return ExperimentOutput("ts_sweep", [], [fig_path], notes, [csv_path])
 
@@ -261,22 +317,24 @@ def pid_speed(
         rows,
     )
     fig, ax = new_figure(
-        f"PID baseline vs feedback linearization (T_s = {ts:g} s)",
-        "max |e| over joints [rad]",
+        f"PID baseline vs feedback linearization ($T_s$ = {ts:g} s)",
+        "max $|e|$ over joints [rad]",
         "trajectory duration [s] (0 -> 1 rad)",
     )
+    from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator
+
     for law, style in (("feedback linearization", "o-"), ("PID baseline", "s--")):
         ax.loglog(durations, [data[(float(d), law)][0] for d in durations], style, label=law)
     ax.invert_xaxis()
+    ax.xaxis.set_major_locator(FixedLocator(sorted(durations)))
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xticklabels([f"{d:g}" for d in sorted(durations)])
     ax.legend(fontsize=7)
-    ax.text(
-        0.01,
-        0.02,
+    footnote(
+        fig,
         f"{ENGINE_NOTE}; PID gains Kp={pid.pid_kp:g}, Ki={pid.pid_ki:g}, "
         f"Kd={pid.pid_kd:g} (link side)",
-        fontsize=7,
-        transform=ax.transAxes,
-        color="0.35",
     )
     fig_path = save_figure(fig, out / "pid_speed.png")
     notes = [f"PID speed sweep: {ENGINE_NOTE}"]
