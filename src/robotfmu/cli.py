@@ -16,6 +16,7 @@ _SUBCOMMANDS = (
     ("robotfmu.builder.cli", "add_parser"),
     ("robotfmu.experiments.cli", "add_parser"),
     ("robotfmu.ssp", "add_parser"),
+    ("robotfmu.animation", "add_parser"),
 )
 
 

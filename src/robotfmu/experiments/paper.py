@@ -116,6 +116,18 @@ def _still_growing(res: SampledResult, verdict: str | None) -> str:
     )
 
 
+def write_trajectory(path: Path, res: SampledResult) -> Path:
+    """The run's time series as CSV: ``time``, ``q{j}``, ``q_ref{j}``, ``V{j}``, ``e{j}`` (SI
+    units, full precision) -- what ``robotfmu animate`` reads."""
+    n = res.q.shape[1]
+    cols = [("q", res.q), ("q_ref", res.q_ref), ("V", res.V), ("e", res.e)]
+    header = ["time"] + [f"{name}{j + 1}" for name, _ in cols for j in range(n)]
+    data = np.column_stack([res.t] + [a for _, a in cols])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savetxt(path, data, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
+    return path
+
+
 def digital_figures(
     out: Path,
     res: SampledResult,
@@ -281,7 +293,8 @@ def digital(
         Path(out), res, tag, title, fig11=config.method == "prewarp", verdict=verdict
     )
     row = row_from_result(name, res, res.info.get("engine", ""))
-    return ExperimentOutput(f"digital_{tag}", [row], figs, []), res
+    traj = write_trajectory(Path(out) / f"trajectory_{tag}.csv", res)
+    return ExperimentOutput(f"digital_{tag}", [row], figs, [], [traj]), res
 
 
 def paper_scenario(
@@ -294,10 +307,13 @@ def paper_scenario(
     fmu_dir: str | Path = "dist",
     cross_check: bool = True,
     cross_check_horizon: float = 1.0,
+    animate: bool = True,
 ) -> ExperimentOutput:
-    """The analog reference and the digital runs of :func:`_scenarios` with their figures and
-    table rows; notes: the co-simulation vs sampled.py difference (if the FMUs ran), the growth
-    factor of the alternating (z = -1) voltage component, analog vs default digital."""
+    """The analog reference and the digital runs of :func:`_scenarios` with their figures,
+    table rows and time series (``trajectory_<tag>.csv``), and (``animate``) the GIF of the arm
+    in the default run (``arm_backward.gif``); notes: the co-simulation vs sampled.py difference
+    (if the FMUs ran), the growth factor of the alternating (z = -1) voltage component, analog
+    vs default digital."""
     check_times(ts, t_end)
     if not (math.isfinite(cross_check_horizon) and cross_check_horizon >= 0):
         raise ValueError(
@@ -350,6 +366,26 @@ def paper_scenario(
         runs[tag] = res
     engines = sorted({r.info.get("engine", "") for r in runs.values()})
     result.notes.append(f"digital runs: {', '.join(engines)}")
+    files = [write_trajectory(out / f"trajectory_{tag}.csv", runs[tag]) for _, tag, *_ in scen]
+    result.files = (result.files or []) + files
+    if animate:
+        from robotfmu.animation import animate_arm
+
+        dflt_run = runs[DEFAULT_METHOD]
+        dflt_title = next(x[2] for x in scen if x[1] == DEFAULT_METHOD).replace("T_s", "$T_s$")
+        gif = animate_arm(
+            robot,
+            dflt_run.t,
+            dflt_run.q,
+            out / f"arm_{DEFAULT_METHOD}.gif",
+            q_ref=dflt_run.q_ref,
+            title=f"{robot.title}: {dflt_title}",
+        )
+        result.figures.append(gif)
+        result.notes.append(
+            f"animation of the arm (default run, actual and reference): {gif.name}; any run: "
+            "`robotfmu animate trajectory_<run>.csv`"
+        )
     if cross_check and batch is None:
         # the monolithic reference with scipy DOP853 at rtol 1e-10 (the 1e-6 rad check), over
         # the first cross_check_horizon seconds to keep `run` fast
