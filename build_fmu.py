@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
-"""Build every FMU (plant, controller; FMI 2.0 and 3.0) from fmu_src/ into dist/.
+"""Build every FMU (plant, controller: FMI 2.0 and 3.0; the FMI 3.0 controller without the
+clock) from fmu_src/ into dist/.
 
     python build_fmu.py [--robot puma560] [--fmi-version {2,3,both}] [--out dist]
-                        [--which {plant,controller,all}]
+                        [--which {plant,controller,controller_noclock,all}] [--quiet]
 
-A thin entry over :mod:`robotfmu.builder` (same as ``robotfmu build``).
+A thin entry over :mod:`robotfmu.builder` (the same as ``robotfmu build``).
 """
 
 from __future__ import annotations
@@ -21,14 +22,16 @@ except ModuleNotFoundError:  # not installed: use the source tree
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="build_fmu.py")
-    sub = parser.add_subparsers(dest="command")
-    cli.add_parser(sub)
-    args = parser.parse_args(["build", *(sys.argv[1:] if argv is None else argv)])
+    parser = cli.configure(
+        argparse.ArgumentParser(prog="build_fmu.py", description=cli.DESCRIPTION)
+    )
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     try:
         return cli.run(args)
-    except (ValueError, RuntimeError, FileNotFoundError) as exc:
-        print(f"build_fmu.py: error: {exc}", file=sys.stderr)
+    except (ValueError, RuntimeError, OSError) as exc:
+        from robotfmu.cli import _message  # the same wording as `robotfmu build`
+
+        print(f"build_fmu.py: error: {_message(exc)}", file=sys.stderr)
         return 2
 
 

@@ -318,12 +318,67 @@ def test_cli_build(tmp_path, capsys, monkeypatch):
         == 0
     )
     assert "planar2_plant_fmi3.fmu" in capsys.readouterr().out
-    assert calls == [
+    assert [{k: v for k, v in c.items() if k != "progress"} for c in calls] == [
         dict(robot="planar2", fmi_versions=("3.0",), which=("plant",), out_dir=str(tmp_path))
     ]
     main(["build", "--out", str(tmp_path)])
     assert calls[-1]["fmi_versions"] == ("2.0", "3.0") and calls[-1]["robot"] == "puma560"
-    assert calls[-1]["which"] == ("plant", "controller")
+    assert calls[-1]["which"] == ("plant", "controller", "controller_noclock")
+
+
+def test_build_help(capsys):
+    """`python build_fmu.py --help` showed "usage: build_fmu.py build [...]" (typing that
+    fails) and neither help had text for --fmi-version and --which (issue 13, item 6)."""
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "build_fmu.py"), "--help"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    from robotfmu.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["build", "--help"])
+    for text, usage in (
+        (proc.stdout, "usage: build_fmu.py [-h]"),
+        (capsys.readouterr().out, "usage: robotfmu build [-h]"),
+    ):
+        assert text.startswith(usage), text[:60]
+        flat = " ".join(text.split())
+        assert "--fmi-version {2,3,both} FMI version of the FMUs: 2, 3 or both" in flat
+        assert "--which {all,controller,controller_noclock,plant} which FMUs:" in flat
+
+
+def test_build_progress_on_a_terminal_only(tmp_path, monkeypatch, capsys):
+    """Progress inside the build: one line per FMU on stderr when it is a terminal, nothing
+    otherwise (issue 13, item 10); the FMU paths on stdout either way."""
+    import io
+
+    from robotfmu.builder import compile as comp
+    from robotfmu.cli import main
+
+    def fake_build_fmu(spec, desc, v, out_dir, fmu_src=None):
+        return Path(out_dir) / comp.fmu_filename(desc.name, spec.kind, v)
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr(comp, "build_fmu", fake_build_fmu)
+    for stream, expect in ((Tty(), True), (io.StringIO(), False)):
+        monkeypatch.setattr(sys, "stderr", stream)
+        assert main(["build", "--robot", "planar2", "--out", str(tmp_path)]) == 0
+        err = stream.getvalue()
+        if expect:
+            for name in ("planar2_plant_fmi2", "planar2_controller_fmi3"):
+                assert name in err
+            assert "build:  80% 5/5 planar2_controller_noclock_fmi3.fmu" in err
+        else:
+            assert err == ""
+        assert capsys.readouterr().out.count(".fmu") == 5
+    monkeypatch.setattr(sys, "stderr", Tty())
+    assert main(["build", "--robot", "planar2", "--quiet", "--out", str(tmp_path)]) == 0
+    assert sys.stderr.getvalue() == ""
 
 
 def test_cli_bad_robot(tmp_path, capsys):

@@ -87,33 +87,33 @@ def test_cli_zero_horizon_is_an_error(capsys, tmp_path, engine):
         capsys,
         ["experiment", "digital", "--t-end", "0", "--engine", engine, "--out", str(tmp_path)],
     )
-    assert "t_end (horizon) = 0.0 s: must be a finite number > 0" in err
+    assert "--t-end 0.0: must be a finite number > 0 [s]" in err
 
 
 @pytest.mark.parametrize("name", ["backemf", "ts-sweep"])
 def test_cli_zero_horizon_sweeps(capsys, tmp_path, name):
     err = _cli_error(capsys, ["experiment", name, "--t-end", "0", "--out", str(tmp_path)])
-    assert "t_end (horizon) = 0.0 s" in err
+    assert "--t-end 0.0: must be a finite number > 0 [s]" in err
 
 
 @pytest.mark.parametrize("ts", ["0", "nan"])
 def test_cli_pid_speed_bad_ts(capsys, tmp_path, ts):
     """--ts 0 was a ZeroDivisionError traceback, --ts nan 'cannot convert float NaN'."""
     err = _cli_error(capsys, ["experiment", "pid-speed", "--ts", ts, "--out", str(tmp_path)])
-    assert f"T_s (sampling period, ts) = {float(ts)} s: must be a finite number > 0" in err
+    assert f"--ts {float(ts)}: must be a finite number > 0 [s]" in err
 
 
 def test_cli_fmu_engine_names_ts(capsys, tmp_path):
     """--ts 0 on the FMU engine named only the master's 'step size'."""
     err = _cli_error(capsys, ["experiment", "digital", "--ts", "0", "--out", str(tmp_path)])
-    assert "T_s (sampling period, ts) = 0.0 s" in err
+    assert "--ts 0.0: must be a finite number > 0 [s]" in err
 
 
 def test_cli_run_non_multiple_ts_before_any_work(capsys, tmp_path):
     """A T_s that does not divide the horizon: reported up front, naming t_end and T_s (was
     the master's message after the design figures and the analog run)."""
     err = _cli_error(capsys, ["run", "--ts", "0.0123", "--out", str(tmp_path)])
-    assert "t_end = 3.0 s is not an integer multiple of T_s = 0.0123 s" in err
+    assert "--t-end 3.0 is not an integer multiple of --ts 0.0123" in err
     assert not any(tmp_path.iterdir())  # nothing was computed or written
 
 
@@ -121,7 +121,7 @@ def test_cli_run_non_multiple_ts_before_any_work(capsys, tmp_path):
 def test_cli_run_bad_check_horizon(capsys, tmp_path, value):
     """--check-horizon nan silently checked the whole horizon; -1 failed late as 't_end'."""
     err = _cli_error(capsys, ["run", "--check-horizon", value, "--out", str(tmp_path)])
-    assert f"check_horizon = {float(value)} s: must be a finite number >= 0" in err
+    assert f"--check-horizon {float(value)}: must be a finite number >= 0 [s]" in err
 
 
 # -- export-ssp (FMI 2 FMUs of the session fixture)
@@ -150,7 +150,7 @@ def test_cli_export_ssp_out_is_a_directory(capsys, tmp_path, fmu2):
     "setting, message",
     [
         ("controller.Kp=abc", "controller.Kp = 'abc': expected a number"),
-        ("controller.method=1.5", "controller.method = '1.5': expected an integer"),
+        ("controller.method=1.5", "controller.method = '1.5': expected an integer or one of"),
         ("controller.Ts=abc", "controller.Ts = 'abc': expected a number"),
     ],
 )
@@ -418,8 +418,8 @@ def test_switches_by_name_in_the_master(controller_fmu_paths, version):
     assert sim._specs["c"].start_values == {"method": 0, "law": 1, "delay": 1}
     with pytest.raises(
         ConfigurationError,
-        match=r"FMU 'd': start value method = 'tustn': expected one of 'tustin' \(0\), "
-        r"'prewarp' \(1\), 'backward' \(2\), 'matched' \(3\)",
+        match=r"FMU 'd': start value method = 'tustn': expected an integer or one of "
+        r"'tustin' \(0\), 'prewarp' \(1\), 'backward' \(2\), 'matched' \(3\)",
     ):
         sim.add_fmu("d", path, start_values={"method": "tustn"})
 
@@ -433,4 +433,177 @@ def test_switches_by_name_in_export_ssp(capsys, tmp_path, fmu2):
     pset = {p.name: p.value for p in fmpy_parameter_set(out).parameters}
     assert pset["controller.method"] == 3
     argv[-3] = "controller.method=tustn"
-    assert "controller.method = 'tustn': expected one of 'tustin' (0)" in _cli_error(capsys, argv)
+    assert "controller.method = 'tustn': expected an integer or one of 'tustin' (0)" in (
+        _cli_error(capsys, argv)
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# issue 13: what a new user meets
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["design"],
+        ["run"],
+        ["experiment", "digital"],
+        ["experiment", "pid-speed"],
+        ["experiment", "backemf"],
+        ["experiment", "design-figures"],
+    ],
+)
+def test_same_mistake_same_words_ts(capsys, tmp_path, argv):
+    """T_s <= 0 was worded three ways ("T_s (sampling period) = 0.0: must be > 0 [s]",
+    "T_s (sampling period, ts) = 0.0 s: ...", ...); now one, naming the option."""
+    err = _cli_error(capsys, [*argv, "--ts", "0", "--out", str(tmp_path / "o")])
+    assert err.endswith(": error: --ts 0.0: must be a finite number > 0 [s]\n"), err
+
+
+@pytest.mark.parametrize(
+    "argv", [["run"], ["experiment", "digital"], ["experiment", "analog"], ["experiment", "paper"]]
+)
+def test_same_mistake_same_words_t_end(capsys, tmp_path, argv):
+    """t_end <= 0: analog said "t_end = 0.0 s: must be > 0", the others "t_end (horizon) ..."."""
+    err = _cli_error(capsys, [*argv, "--t-end", "-1", "--out", str(tmp_path / "o")])
+    assert err.endswith(": error: --t-end -1.0: must be a finite number > 0 [s]\n"), err
+
+
+def test_errors_name_options_not_internal_names(capsys, tmp_path, a_file, fmu2):
+    """out_dir (for --fmu-dir), n_poses, check_horizon, prewarp_omega were internal names; an
+    unknown variable said "similar: []"."""
+    cases = [
+        (["run", "--fmu-dir", str(a_file)], f"{a_file}: Not a directory"),
+        (["design", "--poses", "-1"], "--poses -1: must be an integer >= 0"),
+        (
+            ["experiment", "digital", "--method", "prewarp", "--prewarp-omega", "0"],
+            "--prewarp-omega 0.0: must be a finite number > 0 [rad/s]",
+        ),
+        (
+            ["export-ssp", *fmu2, "--set", "controller.xyzzy=1"],
+            "controller.xyzzy: unknown variable 'xyzzy' in controller; available: ",
+        ),
+    ]
+    for argv, message in cases:
+        err = _cli_error(capsys, [*argv, "--out", str(tmp_path / "o.ssp")])
+        assert message in err, err
+        for internal in ("out_dir", "n_poses", "check_horizon", "prewarp_omega =", "similar"):
+            assert internal not in err, err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run", "--ts", "0.0123"],
+        ["experiment", "digital", "--robot", "nosuch"],
+        ["design", "--kp", "1", "--kd", "1", "--q-pos", "5"],
+        ["build", "--robot", "nosuch"],
+    ],
+)
+def test_failed_command_leaves_no_empty_out_folder(capsys, tmp_path, argv):
+    """A failed command left its (empty) --out folder behind (issue 13, item 9)."""
+    out = tmp_path / "new" / "out"
+    _cli_error(capsys, [*argv, "--out", str(out)])
+    assert not (tmp_path / "new").exists()
+
+
+def test_export_ssp_warns_or_refuses(capsys, tmp_path, plant_fmu_paths, controller_fmu_paths):
+    """Accepted without a word before: an FMI 3.0 plant with an FMI 2.0 controller, q_start
+    outside the description's joint limits (warnings, the archive is written), a controller
+    T_s longer than the run (an error: the arm would never move)."""
+    out = tmp_path / "x.ssp"
+    argv = ["export-ssp", "--plant", plant_fmu_paths[3], "--controller", controller_fmu_paths[2]]
+    assert main([*argv, "--set", "plant.q_start2=5", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "robotfmu export-ssp: warning: the plant is FMI 3.0 and the controller FMI 2.0" in err
+    assert (
+        "warning: plant.q_start is outside the joint limits of puma560 (joint 2: 5 not in "
+        "[-0.785398, 3.92699] rad)" in err
+    )
+    assert out.is_file()
+    argv[2] = plant_fmu_paths[2]
+    err = _cli_error(capsys, [*argv, "--set", "controller.Ts=1e6", "--out", str(out)])
+    assert "controller.Ts = 1000000.0 s is longer than the run (stop_time = 3.0 s)" in err
+    assert main([*argv, "--out", str(out)]) == 0 and capsys.readouterr().err == ""
+
+
+def test_start_outside_joint_limits_and_a_clock_that_never_ticks(
+    plant_fmu_paths, controller_fmu_paths
+):
+    from robotfmu.description import load_robot
+    from robotfmu.experiments.engine import reference_inputs_unused
+    from robotfmu.joint_limits import JointLimitWarning
+    from robotfmu.master import CoSimulationWarning
+    from robotfmu.sampled import ControllerConfig, simulate_sampled
+    from robotfmu.ssp import robot_connections
+
+    puma = load_robot("puma560")
+    q0 = np.zeros(6)
+    q0[2] = -4.0
+    with pytest.warns(JointLimitWarning, match=r"joint 3: -4 not in \[-3.92699, 0.785398\]"):
+        simulate_sampled(puma, ControllerConfig(), 0.01, 0.02, q0=q0)
+    with pytest.warns(CoSimulationWarning, match=r"clock 'sample' has the interval 1e\+06 s"):
+        cosimulate(
+            {"plant": plant_fmu_paths[3], "controller": controller_fmu_paths[3]},
+            robot_connections(6, measured_velocity=True),
+            step_size=0.01,
+            stop_time=0.05,
+            start_values={"controller": {"Ts": 1e6, **reference_inputs_unused(6)}},
+        )
+
+
+def test_experiment_table_says_robot_ts_reference_and_assumed(capsys, tmp_path):
+    """`robotfmu experiment ...` tables were headed only "# Results" (issue 13, item 5)."""
+    from importlib import resources
+
+    measured = tmp_path / "measured2.toml"  # planar2 with its electrical constants measured
+    measured.write_text(
+        (resources.files("robotfmu") / "robots" / "planar2.toml")
+        .read_text()
+        .replace('source = "ASSUMED, chosen for testing', 'source = "measured')
+        .replace("assumed = true", "assumed = false")
+    )
+    for robot, assumed in (("puma560", True), (str(measured), False)):
+        argv = ["experiment", "digital", "--engine", "sampled", "--t-end", "0.05", "--robot"]
+        assert main([*argv, robot, "--out", str(tmp_path / "o")]) == 0
+        text = (tmp_path / "o" / "results_digital.md").read_text()
+        assert text.startswith("# robotfmu experiment digital\n")
+        head = text.split("\n\n")[1]
+        assert head.startswith("Robot: ") and "T_s = 0.01 s." in head
+        assert "Reference: every joint 0 -> 1 rad in 2 s (quintic), horizon 0.05 s." in head
+        assert "Command: `robotfmu experiment digital --engine sampled --t-end 0.05" in head
+        assert ("Electrical constants (Km, Kb, R, V_max) are ASSUMED values." in head) == assumed
+    capsys.readouterr()
+
+
+def test_progress_line_only_on_a_terminal(tmp_path):
+    """Progress inside long stages (issue 13, item 10): the T_s sweep reports its fraction;
+    Progress writes it to a terminal and stays silent otherwise."""
+    import io
+
+    from robotfmu.description import load_robot
+    from robotfmu.experiments.sweeps import ts_sweep
+    from robotfmu.progress import Progress
+
+    seen = []
+    ts_sweep(
+        tmp_path,
+        load_robot("planar2"),
+        ts_ms=(5, 10),
+        methods=("backward",),
+        t_end=0.1,
+        progress=seen.append,
+    )
+    assert seen[0] == 0.0 and seen[-1] == 1.0 and seen == sorted(seen) and len(seen) > 10
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    for stream, shown in ((Tty(), True), (io.StringIO(), False)):
+        p = Progress("T_s sweep", stream, interval=0.0)
+        p(0.5, "20 ms")
+        p(1.0)
+        p.done()
+        assert ("\rT_s sweep:  50% 20 ms" in stream.getvalue()) == shown
+        assert ("\rT_s sweep: 100%" in stream.getvalue()) == shown
+    assert Tty().isatty() and not Progress("x", io.StringIO()).enabled

@@ -275,10 +275,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> int:
-    if args.frames < 2:
-        raise ValueError(f"--frames {args.frames}: must be an integer >= 2")
-    if args.fps is not None and not (math.isfinite(args.fps) and args.fps > 0):
-        raise ValueError(f"--fps {args.fps}: must be a finite number > 0")
     path = animate_result(args.result, args.robot, args.out, max_frames=args.frames, fps=args.fps)
     print(path)
     return 0

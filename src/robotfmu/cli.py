@@ -8,7 +8,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
+import shlex
 import sys
+import warnings
+from pathlib import Path
 
 # (module, function that adds the subcommand's parser to the subparsers object)
 _SUBCOMMANDS = (
@@ -39,14 +43,105 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: numeric options and their rule, checked before any command runs: the same mistake is
+#: worded the same way in every command, naming the option (attribute: option, rule, unit)
+_OPTION_RULES: dict[str, tuple[str, str, str]] = {
+    "ts": ("--ts", "> 0", "s"),
+    "t_end": ("--t-end", "> 0", "s"),
+    "step_size": ("--step-size", "> 0", "s"),
+    "stop_time": ("--stop-time", "> 0", "s"),
+    "check_horizon": ("--check-horizon", ">= 0", "s"),
+    "prewarp_omega": ("--prewarp-omega", "> 0", "rad/s"),
+    "kp": ("--kp", "> 0", "1/s^2"),
+    "kd": ("--kd", "> 0", "1/s"),
+    "q_pos": ("--q-pos", ">= 0", ""),
+    "q_vel": ("--q-vel", ">= 0", ""),
+    "r": ("--r", "> 0", ""),
+    "poses": ("--poses", ">= 0", ""),
+    "frames": ("--frames", ">= 2", ""),
+    "fps": ("--fps", "> 0", ""),
+}
+#: experiments that tick at k T_s up to --t-end (the others do not use both)
+_TICKING = {"run", "digital", "paper", "backemf"}
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """ValueError naming the option for a number that breaks its rule (:data:`_OPTION_RULES`),
+    and for a --t-end that is not a multiple of --ts where the command ticks at k T_s."""
+    for attr, (opt, rule, unit) in _OPTION_RULES.items():
+        x = getattr(args, attr, None)
+        if x is None:
+            continue
+        op, bound = rule.split()
+        ok = math.isfinite(x) and (x > float(bound) if op == ">" else x >= float(bound))
+        if not ok:
+            kind = "an integer" if isinstance(x, int) else "a finite number"
+            raise ValueError(f"{opt} {x!r}: must be {kind} {rule}" + (f" [{unit}]" if unit else ""))
+    which = getattr(args, "experiment", args.command)
+    ts, t_end = getattr(args, "ts", None), getattr(args, "t_end", None)
+    if which in _TICKING and ts is not None and t_end is not None:
+        m = round(t_end / ts)
+        if m < 1 or abs(m * ts - t_end) > 1e-9 * max(1.0, t_end):
+            raise ValueError(
+                f"--t-end {t_end!r} is not an integer multiple of --ts {ts!r} (t_end / T_s = "
+                f"{t_end / ts:.6g}): the runs tick at t_k = k T_s; give --t-end = m * --ts"
+            )
+
+
+def _new_dirs(args: argparse.Namespace) -> list[Path]:
+    """The output folders a command may create that do not exist yet (deepest first)."""
+    made: list[Path] = []
+    for attr in ("out", "fmu_dir"):
+        value = getattr(args, attr, None)
+        if not value:
+            continue
+        p = Path(value)
+        if p.suffix in (".ssp", ".gif", ".fmu"):  # a file: its folder
+            p = p.parent
+        while not p.exists() and p != p.parent:
+            made.append(p)
+            p = p.parent
+    return made
+
+
+def _remove_if_empty(dirs: list[Path]) -> None:
+    for d in dirs:  # deepest first
+        try:
+            d.rmdir()  # only if empty
+        except OSError:
+            pass
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except (ValueError, RuntimeError, OSError) as exc:
-        print(f"robotfmu {args.command}: error: {_message(exc)}", file=sys.stderr)
-        return 2
+    args.command_line = " ".join(["robotfmu", *(shlex.quote(a) for a in argv)])
+    prefix = f"robotfmu {args.command}"
+    new_dirs = _new_dirs(args)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UserWarning)
+        try:
+            check_options(args)
+            rc = int(args.func(args) or 0)
+        except (ValueError, RuntimeError, OSError) as exc:
+            _print_warnings(prefix, caught)
+            print(f"{prefix}: error: {_message(exc)}", file=sys.stderr)
+            _remove_if_empty(new_dirs)  # a failed command leaves no empty --out folder behind
+            return 2
+    _print_warnings(prefix, caught)
+    return rc
+
+
+def _print_warnings(prefix: str, caught) -> None:
+    """Warnings as one line each, ``robotfmu <command>: warning: ...`` (no file/line noise)."""
+    seen = set()
+    for w in caught:
+        text = str(w.message)
+        if text not in seen:
+            seen.add(text)
+            print(f"{prefix}: warning: {text}", file=sys.stderr)
+    caught.clear()
 
 
 def _message(exc: BaseException) -> str:

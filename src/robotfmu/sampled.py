@@ -32,6 +32,7 @@ from scipy.integrate import solve_ivp
 
 from robotfmu import dynamics
 from robotfmu.description import RobotDescription
+from robotfmu.joint_limits import warn_outside_limits
 
 __all__ = [
     "METHODS",
@@ -493,6 +494,7 @@ def simulate_sampled(
     q_ref0 = ctrl.trajectory(0.0)[0]
     q = np.array(q_ref0 if q0 is None else q0, dtype=float).reshape(n)
     qd = np.zeros(n) if qd0 is None else np.array(qd0, dtype=float).reshape(n)
+    warn_outside_limits(plant, q, "the initial position q0")
     N = steps + 1
     t = np.arange(N) * ts
     rec = {
@@ -739,6 +741,8 @@ def simulate_batch(
         return np.linalg.solve(D, (U - hh)[..., None])[..., 0]
 
     Q = np.array([c.trajectory(0.0)[0] for c in ctrls])
+    for b in range(B):
+        warn_outside_limits(plants[b], Q[b], f"run {b}: the initial position (reference start)")
     QD = np.zeros((B, n))
     U = np.zeros((B, n))
     names = ("q", "qd", "V", "e", "q_ref", "qd_ref", "qdd_ref", "i", "tau")

@@ -36,6 +36,7 @@ import math
 import os
 import re
 import tempfile
+import warnings
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -404,11 +405,13 @@ def _split(qualified: str, comps: Mapping[str, Any]) -> tuple[str, str]:
 
 
 def _lookup(interfaces: Mapping[str, Mapping[str, _Var]], comp: str, var: str, q: str) -> _Var:
+    from robotfmu.master.graph import unknown_name_message
+
     try:
         return interfaces[comp][var]
     except KeyError:
-        close = [n for n in interfaces[comp] if n.lower().startswith(var.lower()[:2])][:8]
-        raise ValueError(f"{q}: {comp} has no variable {var!r} (similar: {close})") from None
+        msg = unknown_name_message("variable", var, interfaces[comp], where=comp)
+        raise ValueError(f"{q}: {msg}") from None
 
 
 # --------------------------------------------------------------------------------------------
@@ -464,6 +467,11 @@ def _check_steps(
         ts = float(_format_value("Real", cparams.get("Ts", ts_start), "controller.Ts"))
         if ts <= 0:
             raise ValueError(f"controller.Ts = {ts!r} s: must be > 0")
+        if isinstance(stop_time, int | float) and math.isfinite(stop_time) and ts > stop_time:
+            raise ValueError(
+                f"controller.Ts = {ts!r} s is longer than the run (stop_time = {stop_time!r} s): "
+                "the controller would tick only once, at t = 0, and the arm never move"
+            )
         m = round(ts / step_size)
         if m < 1 or abs(m * step_size - ts) > 1e-9 * ts:
             raise ValueError(
@@ -493,6 +501,7 @@ def export_ssp(
     controller_parameters: Mapping[str, Any] | None = None,
     all_parameters: bool = False,
     system_name: str = "robot",
+    robot=None,
 ) -> Path:
     """Write the plant + controller system (the seed paper's Fig. 2) as an SSP 1.0 archive.
 
@@ -508,9 +517,20 @@ def export_ssp(
     Ts, which needs a step that divides Ts for every tick to see fresh measurements.
     The .ssv files hold the FMUs' start values of their non-robot parameters (all of them with
     ``all_parameters``), updated by ``plant_parameters`` / ``controller_parameters``.
+    ``robot``: the plant FMU's robot description, for a warning when ``q_start`` lies outside
+    its joint limits. A plant and a controller of different FMI versions give a warning
+    (fmpy.ssp runs FMI 2.0 archives only); a controller ``Ts`` longer than the run an error.
     """
-    _, plant_if = _fmu_interface(plant_fmu)
-    _, ctrl_if = _fmu_interface(controller_fmu)
+    plant_version, plant_if = _fmu_interface(plant_fmu)
+    ctrl_version, ctrl_if = _fmu_interface(controller_fmu)
+    if plant_version != ctrl_version:
+        warnings.warn(
+            f"the plant is FMI {plant_version} and the controller FMI {ctrl_version}: "
+            "fmpy.ssp runs FMI 2.0 archives only (ecos runs mixed ones); give both FMUs of "
+            "one version unless the importer needs the mix",
+            UserWarning,
+            stacklevel=2,
+        )
     n = 0
     while f"V{n + 1}" in plant_if and f"q{n + 1}" in plant_if:
         n += 1
@@ -554,6 +574,22 @@ def export_ssp(
         for k, v in params.items():
             if isinstance(v, str) and k in names:
                 params[k] = named_value(v, names[k], f"{role}.{k}")
+    if robot is not None and robot.n == n:
+        from robotfmu.joint_limits import warn_outside_limits
+
+        q_start = [
+            float(
+                _format_value(
+                    "Real",
+                    pparams.get(f"q_start{j}", plant_if[f"q_start{j}"].start),
+                    f"plant.q_start{j}",
+                )
+            )
+            for j in range(1, n + 1)
+            if f"q_start{j}" in plant_if
+        ]
+        if len(q_start) == n:
+            warn_outside_limits(robot, q_start, "plant.q_start", stacklevel=3)
     if step_size is None:
         if "Ts" not in cparams and "Ts" in ctrl_if and ctrl_if["Ts"].start is not None:
             cparams["Ts"] = float(ctrl_if["Ts"].start)
@@ -755,6 +791,22 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
+def _robot_of(plant_fmu, robot_name: str):
+    """The description of ``--robot`` if ``plant_fmu`` is its plant (model identifier), else
+    None (then no joint limits are known)."""
+    from fmpy import read_model_description
+
+    from robotfmu.builder.compile import model_identifier
+    from robotfmu.description import load_robot
+
+    try:
+        robot = load_robot(robot_name)
+        ident = read_model_description(str(plant_fmu), validate=False).coSimulation.modelIdentifier
+    except Exception:  # noqa: BLE001 -- export_ssp reports unreadable FMUs itself
+        return None
+    return robot if ident == model_identifier(robot.name, "plant") else None
+
+
 def run(args: argparse.Namespace) -> int:
     sets: dict[str, dict[str, str]] = {"plant": {}, "controller": {}}
     for text in args.set:
@@ -780,6 +832,7 @@ def run(args: argparse.Namespace) -> int:
             out,
             plant,
             controller,
+            robot=_robot_of(plant, args.robot),
             stop_time=args.stop_time,
             step_size=args.step_size,
             measured_velocity=args.measured_velocity,

@@ -1,13 +1,51 @@
-"""``robotfmu build``: build the plant (and controller) FMUs into dist/."""
+"""``robotfmu build`` (and ``python build_fmu.py``): build the FMUs into dist/."""
 
 from __future__ import annotations
 
 import argparse
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "configure", "run", "DESCRIPTION"]
 
 _VERSIONS = {"2": ("2.0",), "3": ("3.0",), "both": ("2.0", "3.0")}
-_WHICH = {"plant": ("plant",), "controller": ("controller",), "all": ("plant", "controller")}
+_WHICH = {
+    "plant": ("plant",),
+    "controller": ("controller",),
+    "controller_noclock": ("controller_noclock",),
+    "all": ("plant", "controller", "controller_noclock"),
+}
+DESCRIPTION = (
+    "Generate modelDescription.xml and the C value-reference header from the robot "
+    "description, compile with gcc against fmpy's FMI headers and zip .fmu files named "
+    "<robot>_<kind>_fmi<version>.fmu: the plant and the controller (FMI 2.0 and 3.0) and the "
+    "FMI 3.0 controller without the clock (controller_noclock, for importers that cannot load "
+    "an FMU with a <Clock>; docs/using-the-fmus.md says which build to use where)."
+)
+
+
+def configure(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of the build command (shared by ``robotfmu build`` and build_fmu.py)."""
+    p.add_argument("--robot", default="puma560", help="robot name or TOML path (default puma560)")
+    p.add_argument(
+        "--fmi-version",
+        choices=sorted(_VERSIONS),
+        default="both",
+        help="FMI version of the FMUs: 2, 3 or both (default both; controller_noclock is 3.0 only)",
+    )
+    p.add_argument("--out", default="dist", help="output directory (default dist)")
+    p.add_argument(
+        "--which",
+        choices=sorted(_WHICH),
+        default="all",
+        help="which FMUs: plant, controller (with the clock in FMI 3.0), controller_noclock "
+        "(FMI 3.0 without the clock: samples itself every T_s) or all (default)",
+    )
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress line (shown on stderr only when it is a terminal)",
+    )
+    p.set_defaults(func=run)
+    return p
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -15,26 +53,26 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "build",
         help="build the FMUs (FMI 2.0 / 3.0 Co-Simulation) into an output directory",
-        description="Generate modelDescription.xml and the C value-reference header from the "
-        "robot description, compile with gcc against fmpy's FMI headers and zip .fmu files "
-        "named <robot>_<kind>_fmi<version>.fmu.",
+        description=DESCRIPTION,
     )
-    p.add_argument("--robot", default="puma560", help="robot name or TOML path (default puma560)")
-    p.add_argument("--fmi-version", choices=sorted(_VERSIONS), default="both")
-    p.add_argument("--out", default="dist", help="output directory (default dist)")
-    p.add_argument("--which", choices=sorted(_WHICH), default="all")
-    p.set_defaults(func=run)
-    return p
+    return configure(p)
 
 
 def run(args: argparse.Namespace) -> int:
+    from robotfmu.progress import Progress
+
     from .compile import build_fmus, known_specs
 
     which = _WHICH[args.which]
     missing = [k for k in which if k not in known_specs()]
-    paths = build_fmus(
-        robot=args.robot, fmi_versions=_VERSIONS[args.fmi_version], which=which, out_dir=args.out
-    )
+    with Progress("build", enabled=False if args.quiet else None, interval=0.0) as report:
+        paths = build_fmus(
+            robot=args.robot,
+            fmi_versions=_VERSIONS[args.fmi_version],
+            which=which,
+            out_dir=args.out,
+            progress=lambda k, n, name: report(k / n, f"{k + 1}/{n} {name}"),
+        )
     for p in paths:
         print(p)
     for k in missing:

@@ -13,6 +13,11 @@ def _common(p: argparse.ArgumentParser, t_end: float = 3.0) -> None:
     p.add_argument("--robot", default="puma560", help="robot description name or TOML path")
     p.add_argument("--ts", type=float, default=0.01, help="sampling period T_s [s] (0.01)")
     p.add_argument("--t-end", type=float, default=t_end, help=f"horizon [s] ({t_end:g})")
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress line inside the stages (shown on stderr only when it is a terminal)",
+    )
 
 
 def _engine(p: argparse.ArgumentParser) -> None:
@@ -39,6 +44,8 @@ def _cmd_run(args) -> int:
         sweeps=not args.no_sweeps,
         quick=args.quick,
         check_horizon=args.check_horizon,
+        progress=False if args.quiet else None,
+        command=getattr(args, "command_line", None),
     )
     for note in total.notes:
         print(f"  {note}")
@@ -55,16 +62,28 @@ def _load(args):
     return out, load_robot(args.robot)
 
 
-def _report(exp, out: Path, stem: str) -> int:
-    from robotfmu.experiments.results import write_results_table
+def _report(exp, out: Path, stem: str, robot, args, reference: str) -> int:
+    from robotfmu.experiments.results import preamble, write_results_table
 
     for note in exp.notes:
         print(f"  {note}")
     for f in exp.figures + (exp.files or []):
         print(f"wrote {f}")
     if exp.rows:
+        text = preamble(
+            robot,
+            command=getattr(args, "command_line", f"robotfmu experiment {args.experiment}"),
+            ts=None if args.experiment == "analog" else args.ts,
+            reference=reference,
+        )
         md, csv_path = write_results_table(
-            exp.rows, out, stem, notes=exp.notes, figures=exp.figures
+            exp.rows,
+            out,
+            stem,
+            f"robotfmu experiment {args.experiment}",
+            notes=exp.notes,
+            figures=exp.figures,
+            preamble=text,
         )
         print(f"results table: {md} and {csv_path}")
     return 0
@@ -73,43 +92,54 @@ def _report(exp, out: Path, stem: str) -> int:
 def _cmd_experiment(args) -> int:
     from robotfmu.experiments import paper, sweeps
     from robotfmu.experiments.design_figures import design_figures
+    from robotfmu.progress import Progress
     from robotfmu.sampled import ControllerConfig
 
     out, robot = _load(args)
     name = args.experiment
-    if name == "analog":
-        exp, _ = paper.analog(out, robot, t_end=args.t_end)
-    elif name == "digital":
-        plant = robot.replace(back_emf_constant=0.0) if args.kb0 else robot
-        cfg = ControllerConfig(
-            method=args.method, prewarp_omega=args.prewarp_omega, delay=args.delay
-        )
-        tag = args.method + ("_kb0" if args.kb0 else "")
-        exp, _ = paper.digital(
-            out,
-            plant,
-            cfg,
-            ts=args.ts,
-            t_end=args.t_end,
-            engine=args.engine,
-            tag=tag,
-            fmu_dir=args.fmu_dir,
-        )
-    elif name == "paper":
-        exp = paper.paper_scenario(
-            out, robot, ts=args.ts, t_end=args.t_end, engine=args.engine, fmu_dir=args.fmu_dir
-        )
-    elif name == "backemf":
-        exp = sweeps.backemf_sweep(out, robot, ts=args.ts, t_end=args.t_end)
-    elif name == "ts-sweep":
-        exp = sweeps.ts_sweep(out, robot, t_end=args.t_end)
-    elif name == "pid-speed":
-        exp = sweeps.pid_speed(out, robot, ts=args.ts)
-    elif name == "design-figures":
-        exp = design_figures(out, robot, ts=args.ts)
-    else:  # argparse restricts the choices
-        raise ValueError(f"unknown experiment {name!r}")
-    return _report(exp, out, f"results_{name}")
+    reference = f"every joint 0 -> 1 rad in 2 s (quintic), horizon {args.t_end:g} s"
+    report = Progress(f"experiment {name}", enabled=False if args.quiet else None)
+    with report:
+        if name == "analog":
+            exp, _ = paper.analog(out, robot, t_end=args.t_end)
+        elif name == "digital":
+            plant = robot.replace(back_emf_constant=0.0) if args.kb0 else robot
+            cfg = ControllerConfig(
+                method=args.method, prewarp_omega=args.prewarp_omega, delay=args.delay
+            )
+            tag = args.method + ("_kb0" if args.kb0 else "")
+            exp, _ = paper.digital(
+                out,
+                plant,
+                cfg,
+                ts=args.ts,
+                t_end=args.t_end,
+                engine=args.engine,
+                tag=tag,
+                fmu_dir=args.fmu_dir,
+            )
+        elif name == "paper":
+            exp = paper.paper_scenario(
+                out,
+                robot,
+                ts=args.ts,
+                t_end=args.t_end,
+                engine=args.engine,
+                fmu_dir=args.fmu_dir,
+                progress=report,
+            )
+        elif name == "backemf":
+            exp = sweeps.backemf_sweep(out, robot, ts=args.ts, t_end=args.t_end, progress=report)
+        elif name == "ts-sweep":
+            exp = sweeps.ts_sweep(out, robot, t_end=args.t_end, progress=report)
+        elif name == "pid-speed":
+            exp = sweeps.pid_speed(out, robot, ts=args.ts, progress=report)
+            reference = "every joint 0 -> 1 rad in 4, 2, 1 and 0.5 s (quintic)"
+        elif name == "design-figures":
+            exp = design_figures(out, robot, ts=args.ts)
+        else:  # argparse restricts the choices
+            raise ValueError(f"unknown experiment {name!r}")
+    return _report(exp, out, f"results_{name}", robot, args, reference)
 
 
 EXPERIMENTS = {

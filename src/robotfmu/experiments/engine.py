@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from robotfmu.description import RobotDescription
+from robotfmu.joint_limits import warn_outside_limits
 from robotfmu.sampled import (
     ControllerConfig,
     QuinticTrajectory,
@@ -75,17 +76,22 @@ def fmu_status() -> tuple[bool, str]:
 
 
 def ensure_fmus(
-    robot: RobotDescription, fmu_dir: str | Path = "dist", fmi_version: str = "3.0"
+    robot: RobotDescription,
+    fmu_dir: str | Path = "dist",
+    fmi_version: str = "3.0",
+    progress=None,
 ) -> tuple[Path, Path]:
     """Paths of the plant and controller FMUs of ``robot`` in ``fmu_dir``; builds the missing
-    ones (``robotfmu.builder.build_fmus``)."""
+    ones (``robotfmu.builder.build_fmus``; ``progress(fraction, detail)`` before each)."""
     from robotfmu.builder.compile import build_fmus, fmu_filename
 
     fmu_dir = Path(fmu_dir)
     paths = []
-    for kind in ("plant", "controller"):
+    for i, kind in enumerate(("plant", "controller")):
         path = fmu_dir / fmu_filename(robot.name, kind, fmi_version)
         if not path.is_file():
+            if progress is not None:
+                progress(i / 2, f"building {path.name}")
             built = build_fmus(robot, fmi_versions=[fmi_version], which=[kind], out_dir=fmu_dir)
             if not built:
                 raise RuntimeError(f"cannot build the {kind} FMU: its sources are missing")
@@ -192,6 +198,7 @@ def simulate_fmu(
     n = plant.n
     q0 = traj(0.0)[0] if q0 is None else np.asarray(q0, dtype=float)
     qd0 = np.zeros(n) if qd0 is None else np.asarray(qd0, dtype=float)
+    warn_outside_limits(plant, q0, "the initial position q0 (plant q_start)")
     plant_fmu, ctrl_fmu = ensure_fmus(plant, fmu_dir, fmi_version)
     pv = plant_start_values(plant, q0, qd0, rtol=rtol, atol=atol)
     cv = controller_start_values(controller, nominal, ts)

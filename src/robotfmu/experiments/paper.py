@@ -308,13 +308,15 @@ def paper_scenario(
     cross_check: bool = True,
     cross_check_horizon: float = 1.0,
     animate: bool = True,
+    progress=None,
 ) -> ExperimentOutput:
     """The analog reference and the digital runs of :func:`_scenarios` with their figures,
     table rows and time series (``trajectory_<tag>.csv``), and (``animate``) the GIF of the arm
     in the default run (``arm_backward.gif``); notes: the co-simulation vs sampled.py difference
     (if the FMUs ran), the growth factor of the alternating (z = -1) voltage component, analog
-    vs default digital."""
+    vs default digital. ``progress(fraction, detail)``: called before each run."""
     check_times(ts, t_end)
+    report = progress or (lambda fraction, detail="": None)
     if not (math.isfinite(cross_check_horizon) and cross_check_horizon >= 0):
         raise ValueError(
             f"cross_check_horizon = {cross_check_horizon!r} s: must be a finite number >= 0"
@@ -330,11 +332,17 @@ def paper_scenario(
     batch = None
     if engine == "sampled":  # one batched run for all scenarios (fast)
         batch = simulate_batch(
-            [s[3] for s in scen], [s[4] for s in scen], ts, t_end, max_step=min(ts, 0.0025)
+            [s[3] for s in scen],
+            [s[4] for s in scen],
+            ts,
+            t_end,
+            max_step=min(ts, 0.0025),
+            progress=lambda f: report(0.8 * f, "sampled.py, all runs"),
         )
         for res in batch:
             res.info["engine"] = ENGINE_SAMPLED + ", RK4"
     for i, (name, tag, title, plant, cfg) in enumerate(scen):
+        report(0.8 * i / len(scen) if batch is None else 0.8, name)
         if batch is None:
             exp, res = digital(
                 out,
@@ -371,6 +379,7 @@ def paper_scenario(
     if animate:
         from robotfmu.animation import animate_arm
 
+        report(0.95, "animation")
         dflt_run = runs[DEFAULT_METHOD]
         dflt_title = next(x[2] for x in scen if x[1] == DEFAULT_METHOD).replace("T_s", "$T_s$")
         gif = animate_arm(
@@ -391,7 +400,8 @@ def paper_scenario(
         # the first cross_check_horizon seconds to keep `run` fast
         t_chk = min(t_end, cross_check_horizon)
         t_chk = round(t_chk / ts) * ts
-        for name, tag, _, plant, cfg in scen:
+        for i, (name, tag, _, plant, cfg) in enumerate(scen):
+            report(0.8 + 0.15 * i / len(scen), f"cross-check {name}")
             ref = simulate_sampled(plant, cfg, ts, t_chk)
             d = max_difference(runs[tag], ref)
             result.notes.append(

@@ -21,7 +21,23 @@ __all__ = [
     "METHOD_STYLE",
     "method_labels",
     "footnote",
+    "preamble",
 ]
+
+
+def preamble(robot, *, command: str, ts: float | None = None, reference: str = "") -> str:
+    """What every results table states first: the robot and its source, whether its electrical
+    constants are ASSUMED, the reference, T_s and the command that wrote it."""
+    parts = [f"Robot: {robot.title} ({robot.origin})."]
+    if robot.assumed.get("electrical", False):
+        parts.append("Electrical constants (Km, Kb, R, V_max) are ASSUMED values.")
+    if reference:
+        parts.append(f"Reference: {reference}.")
+    if ts is not None:
+        parts.append(f"T_s = {ts:g} s.")
+    parts.append(f"Command: `{command}`.")
+    return " ".join(parts)
+
 
 #: line styles per discretization that stay distinguishable when two curves coincide (Tustin
 #: and prewarp at 20 rad/s nearly always do, backward and matched on the full plant too): the

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from robotfmu.description import RobotDescription, load_robot
 from robotfmu.experiments.engine import ENGINES, check_times, ensure_fmus, fmu_status
-from robotfmu.experiments.results import ExperimentOutput, write_results_table
+from robotfmu.experiments.results import ExperimentOutput, preamble, write_results_table
 
 __all__ = ["run_all"]
 
@@ -28,16 +28,20 @@ def run_all(
     design: bool = True,
     check_horizon: float = 1.0,
     log=print,
+    progress: bool | None = None,
+    command: str | None = None,
 ) -> tuple[Path, Path, ExperimentOutput]:
     """Build the FMUs if missing (engine "auto"/"fmu"), run the paper's scenario, the design
-    figures and (``sweeps``) the back-EMF, T_s and PID-speed sweeps; write PNGs and
-    ``results.md``/``results.csv`` into ``out``. ``quick``: fewer sweep points;
+    figures and (``sweeps``) the back-EMF, T_s and PID-speed sweeps; write PNGs, the GIF of the
+    arm and ``results.md``/``results.csv`` into ``out``. ``quick``: fewer sweep points;
     ``check_horizon`` [s]: how much of each co-simulated run is checked against sampled.py at
-    rtol 1e-10 (slow: about 7 s of CPU per simulated second). Returns the table paths and
-    everything collected."""
+    rtol 1e-10 (slow: about 7 s of CPU per simulated second). ``progress``: a progress line
+    inside each stage on stderr (None: only if stderr is a terminal). ``command``: how the
+    table says it was made. Returns the table paths and everything collected."""
     from robotfmu.experiments import paper
     from robotfmu.experiments import sweeps as sw
     from robotfmu.experiments.design_figures import design_figures
+    from robotfmu.progress import Progress
 
     check_times(ts, t_end)
     if not (math.isfinite(check_horizon) and check_horizon >= 0):
@@ -52,7 +56,8 @@ def run_all(
         ok, why = fmu_status()
         if ok:
             try:
-                ensure_fmus(robot, fmu_dir, "3.0")
+                with Progress("FMUs", enabled=progress) as report:
+                    ensure_fmus(robot, fmu_dir, "3.0", progress=report)
                 engine = "fmu"
             except Exception as exc:  # build failure: fall back if allowed, say so
                 if engine == "fmu":
@@ -68,11 +73,13 @@ def run_all(
     total = ExperimentOutput("all", [], [], notes)
     steps = []
     if design:
-        steps.append(("design figures (Figs. 6, 13)", lambda: design_figures(out, robot, ts=ts)))
+        steps.append(
+            ("design figures (Figs. 6, 13)", lambda report: design_figures(out, robot, ts=ts))
+        )
     steps.append(
         (
             f"paper scenario (Figs. 3-5, 7-11; engine {engine})",
-            lambda: paper.paper_scenario(
+            lambda report: paper.paper_scenario(
                 out,
                 robot,
                 ts=ts,
@@ -80,6 +87,7 @@ def run_all(
                 engine=engine,
                 fmu_dir=fmu_dir,
                 cross_check_horizon=check_horizon,
+                progress=report,
             ),
         )
     )
@@ -88,15 +96,21 @@ def run_all(
         steps += [
             (
                 "back-EMF sweep",
-                lambda: sw.backemf_sweep(out, robot, scales=scales, ts=ts, t_end=t_end),
+                lambda report: sw.backemf_sweep(
+                    out, robot, scales=scales, ts=ts, t_end=t_end, progress=report
+                ),
             ),
-            ("PID baseline at rising speeds", lambda: sw.pid_speed(out, robot, ts=ts)),
+            (
+                "PID baseline at rising speeds",
+                lambda report: sw.pid_speed(out, robot, ts=ts, progress=report),
+            ),
             (
                 "max error vs T_s",
-                lambda: sw.ts_sweep(
+                lambda report: sw.ts_sweep(
                     out,
                     robot,
                     t_end=t_end if quick else 3.0,
+                    progress=report,
                     **({"ts_ms": QUICK_TS_MS} if quick else {}),
                 ),
             ),
@@ -104,12 +118,14 @@ def run_all(
     for title, step in steps:
         t0 = time.perf_counter()
         log(f"running {title} ...")
-        total.extend(step())
+        with Progress(f"  {title}", enabled=progress) as report:
+            total.extend(step(report))
         log(f"  done in {time.perf_counter() - t0:.1f} s")
-    preamble = (
-        f"Robot: {robot.title} ({robot.origin}). Electrical constants (Km, Kb, R, V_max) are "
-        f"ASSUMED values. Reference: every joint 0 -> 1 rad in 2 s (quintic), T_s = {ts:g} s, "
-        f"horizon {t_end:g} s. Command: `robotfmu run --out {out}`."
+    text = preamble(
+        robot,
+        command=command or f"robotfmu run --out {out}",
+        ts=ts,
+        reference=f"every joint 0 -> 1 rad in 2 s (quintic), horizon {t_end:g} s",
     )
     md, csv_path = write_results_table(
         total.rows,
@@ -118,6 +134,6 @@ def run_all(
         "robotfmu results: the paper's experiments",
         notes=total.notes,
         figures=total.figures,
-        preamble=preamble,
+        preamble=text,
     )
     return md, csv_path, total

@@ -69,10 +69,11 @@ def backemf_sweep(
     methods: Sequence[str] = METHODS,
     ts: float = 0.01,
     t_end: float = 3.0,
+    progress=None,
 ) -> ExperimentOutput:
     """Max |e| (over joints) and peak |V| per method with Kb -> scale * Kb (plant and nominal
     model alike: the controller knows the motor). Figure ``backemf_sweep.png``, data
-    ``backemf_sweep.csv``."""
+    ``backemf_sweep.csv``. ``progress(fraction)``: see :func:`robotfmu.sampled.simulate_batch`."""
     check_times(ts, t_end)
     out = Path(out)
     plants, cfgs, keys = [], [], []
@@ -82,7 +83,7 @@ def backemf_sweep(
             plants.append(p)
             cfgs.append(_config(m))
             keys.append((float(s), m))
-    results = simulate_batch(plants, cfgs, ts, t_end, max_step=min(ts, 0.005))
+    results = simulate_batch(plants, cfgs, ts, t_end, max_step=min(ts, 0.005), progress=progress)
     data = {}
     rows = []
     for (s, m), res in zip(keys, results, strict=True):
@@ -185,7 +186,10 @@ def ts_sweep(
         data[(t_ms, m)] = (err, sat)
         a = np.max(np.abs(alternating_component(res.V)), axis=1)
         end_amp = float(a[-max(10, len(a) // 20) :].max())
-        rho = alternating_growth(res.V, res.ts, 0.0, t_end, v_max=res.voltage_limit)
+        try:
+            rho = alternating_growth(res.V, res.ts, 0.0, t_end, v_max=res.voltage_limit)
+        except ValueError:  # a horizon too short to say anything
+            rho = math.nan
         verdict = design.verdict(m, t_ms * 1e-3)
         growth[(t_ms, m)] = (rho, end_amp, verdict, design.max_abs_z(m, t_ms * 1e-3))
         rows.append(
@@ -289,6 +293,7 @@ def pid_speed(
     hold: float = 1.0,
     method: str = "backward",
     pid: ControllerConfig | None = None,
+    progress=None,
 ) -> ExperimentOutput:
     """PID baseline vs feedback linearization (``method``) on 0 -> 1 rad in each duration [s];
     every run lasts max(durations) + ``hold``. ``pid_speed.png``/``.csv``."""
@@ -303,7 +308,7 @@ def pid_speed(
         keys.append((float(dur), "feedback linearization"))
         cfgs.append(pid.replace(trajectory=traj))
         keys.append((float(dur), "PID baseline"))
-    results = simulate_batch(robot, cfgs, ts, t_end, max_step=min(ts, 0.005))
+    results = simulate_batch(robot, cfgs, ts, t_end, max_step=min(ts, 0.005), progress=progress)
     data, rows = {}, []
     for (dur, law), res in zip(keys, results, strict=True):
         met = res.metrics()

@@ -877,6 +877,14 @@ class CoSimulation:
                     inst.clock_offset[c.name] = (
                         0 if c.shift == 0 else ticks_per_interval(c.shift, h, "clock shift")
                     )
+                    if inst.clock_every[c.name] > self.n_steps > 0:
+                        warnings.warn(
+                            f"FMU {inst.name!r}: clock {c.name!r} has the interval {interval:g} s,"
+                            f" longer than the run ({self.stop_time - self.start_time:g} s): it "
+                            "ticks only once, at the start",
+                            CoSimulationWarning,
+                            stacklevel=2,
+                        )
                 if inst.spec.clocks:
                     inst.in_event_mode = True  # the Event Mode after fmi3ExitInitializationMode
 

@@ -48,4 +48,4 @@ def named_value(value: str, names: Mapping[str, int], where: str, error=ValueErr
         return int(value)
     except ValueError:
         choices = ", ".join(f"{k!r} ({v})" for k, v in names.items())
-        raise error(f"{where} = {value!r}: expected one of {choices}") from None
+        raise error(f"{where} = {value!r}: expected an integer or one of {choices}") from None
