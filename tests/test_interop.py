@@ -216,7 +216,7 @@ def fmus(request, tmp_path_factory):
         if hasattr(cache, "kind"):
             return {
                 (kind, v): str(path)
-                for kind in ("plant", "controller")
+                for kind in ("plant", "controller", "controller_noclock")
                 for v, path in cache.kind("puma560", kind).items()
             }
         return {key: str(path) for key, path in cache("puma560").items()}
@@ -328,7 +328,7 @@ def test_ssp_measured_velocity_and_all_parameters(fmus, tmp_path):
     [
         ({"step_size": 0.0}, "step_size = 0.0 s: must be finite and > 0"),
         ({"stop_time": -1.0}, "need start < stop"),
-        ({"controller_parameters": {"Kq": 1.0}}, "controller has no variable 'Kq'"),
+        ({"controller_parameters": {"Kq": 1.0}}, "unknown variable 'Kq' in controller"),
         ({"controller_parameters": {"Kp": "fast"}}, "controller.Kp = 'fast': expected a number"),
         ({"controller_parameters": {"delay": 0.5}}, "controller.delay = 0.5: expected an integer"),
         ({"plant_parameters": {"q1": 0.0}}, "plant.q1: causality 'output' cannot be"),
@@ -347,7 +347,7 @@ def test_write_ssp_bad_connections(fmus, tmp_path):
     ]
     cases = [
         (("plant.q1", "ctl.V1"), "ctl.V1 is not an input (output)"),
-        (("ctl.V1", "plant.V9"), "plant has no variable 'V9'"),
+        (("ctl.V1", "plant.V9"), "unknown variable 'V9' in plant"),
         (("robot.V1", "plant.V1"), "no component 'robot'"),
         (("ctlV1", "plant.V1"), "expected '<component>.<variable>'"),
     ]

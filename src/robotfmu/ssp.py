@@ -467,7 +467,7 @@ def _check_steps(
         ts = float(_format_value("Real", cparams.get("Ts", ts_start), "controller.Ts"))
         if ts <= 0:
             raise ValueError(f"controller.Ts = {ts!r} s: must be > 0")
-        if isinstance(stop_time, int | float) and math.isfinite(stop_time) and ts > stop_time:
+        if isinstance(stop_time, int | float) and math.isfinite(stop_time) and 0 < stop_time < ts:
             raise ValueError(
                 f"controller.Ts = {ts!r} s is longer than the run (stop_time = {stop_time!r} s): "
                 "the controller would tick only once, at t = 0, and the arm never move"

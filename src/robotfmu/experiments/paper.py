@@ -59,7 +59,7 @@ def analog(
     note = _note(res)
     e_max = float(np.max(np.abs(res.e)))
     remark = (
-        f"max |e| = {e_max:.1g} rad: integration round-off only (DOP853, rtol 1e-10) -- with "
+        f"max |e| = {e_max:.1g} rad: integration round-off only (DOP853, rtol 1e-10); with "
         "a perfect model the continuous loop tracks exactly (eq. 27)"
         if e_max < 1e-9
         else ""

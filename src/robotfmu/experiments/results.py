@@ -261,17 +261,21 @@ def plot_joints(
     ax.legend(fontsize=7, ncol=2)
     if note:
         footnote(fig, note)
-    if remark:
+    if remark:  # between the title and the axes, clear of the data
+        import textwrap
+
+        text = textwrap.fill(remark, 105)
+        lines = text.count("\n") + 1
+        ax.set_title(title, fontsize=10, pad=6 + 10 * lines)
         ax.text(
             0.5,
-            0.97,
-            remark,
+            1.012,
+            text,
             transform=ax.transAxes,
             fontsize=7.5,
             ha="center",
-            va="top",
-            wrap=True,
-            bbox=dict(boxstyle="round", fc="lightyellow", ec="0.6", alpha=0.9),
+            va="bottom",
+            color="darkred",
         )
     return save_figure(fig, path)
 
