@@ -446,10 +446,10 @@ def test_cli_design_lqr_weights(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--ts", "0"], "T_s (sampling period) = 0.0: must be > 0"),
-        (["--ts", "-0.01"], "must be > 0"),
-        (["--kp", "nan", "--kd", "44"], "Kp (proportional gain) = nan"),
-        (["--r", "0"], "R must be positive definite"),
+        (["--ts", "0"], "--ts 0.0: must be a finite number > 0 [s]"),
+        (["--ts", "-0.01"], "--ts -0.01: must be a finite number > 0 [s]"),
+        (["--kp", "nan", "--kd", "44"], "--kp nan: must be a finite number > 0 [1/s^2]"),
+        (["--r", "0"], "--r 0.0: must be a finite number > 0"),
         (["--kp", "1000", "--kd", "44", "--r", "1"], "not both"),
     ],
 )
