@@ -18,6 +18,7 @@ import argparse
 import csv
 import math
 import re
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -188,8 +189,8 @@ def animate_arm(
         (ghost,) = ax.plot([], [], [], "--", color="C3", lw=1.5, alpha=0.8, label="reference")
         ax.plot(*ref[:, -1, :].T, ":", color="C3", lw=0.8, alpha=0.7)
     ax.legend(loc="upper right", fontsize=7)
-    label = fig.text(0.02, 0.92, "", fontsize=8)
-    fig.suptitle(title or f"{robot.title}", fontsize=9)
+    label = fig.text(0.02, 0.88, "", fontsize=8)
+    fig.suptitle(textwrap.fill(title or robot.name, 60), fontsize=9)
     fig.text(
         0.02,
         0.01,
@@ -245,7 +246,7 @@ def animate_result(
         traj.q,
         out,
         q_ref=traj.q_ref,
-        title=f"{robot.title}: {Path(csv_path).name}",
+        title=f"{robot.name}: {Path(csv_path).name}",
         max_frames=max_frames,
         fps=fps,
     )

@@ -388,7 +388,7 @@ def paper_scenario(
             dflt_run.q,
             out / f"arm_{DEFAULT_METHOD}.gif",
             q_ref=dflt_run.q_ref,
-            title=f"{robot.title}: {dflt_title}",
+            title=f"{robot.name}: {dflt_title}",
         )
         result.figures.append(gif)
         result.notes.append(
