@@ -209,3 +209,83 @@ def test_one_verdict_per_method_and_ts(tmp_path, puma):
     notes = " ".join(exp.notes)
     assert "agrees with the verdict" in notes and "DISAGREES" not in notes
     assert "stable at T_s [ms] = [4, 20]" in notes and "unstable at T_s [ms] = [4, 20]" in notes
+
+
+def test_run_builds_the_two_fmi3_fmus_readme_names(tmp_path, puma, monkeypatch):
+    """README said `robotfmu run` builds "the four FMUs"; it builds two, FMI 3.0 (item 1)."""
+    from pathlib import Path
+
+    from robotfmu.builder import compile as comp
+    from robotfmu.experiments.engine import ensure_fmus
+
+    built = []
+
+    def fake(robot, fmi_versions, which, out_dir):
+        built.append((tuple(which), tuple(fmi_versions)))
+        return [Path(out_dir) / comp.fmu_filename(robot.name, which[0], fmi_versions[0])]
+
+    monkeypatch.setattr(comp, "build_fmus", fake)
+    ensure_fmus(puma, tmp_path, "3.0")
+    assert built == [(("plant",), ("3.0",)), (("controller",), ("3.0",))]
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert "build the two FMI 3.0 FMUs it co-simulates (plant and controller)" in readme
+    assert "the four FMUs" not in readme
+
+
+def test_figure_helpers_say_what_the_curves_show():
+    """Item 11: coinciding curves are labelled as such; an error still growing at the end of
+    the horizon gets a remark naming the design verdict; a settled one none."""
+    from robotfmu.experiments.paper import _still_growing
+    from robotfmu.experiments.results import METHOD_STYLE, method_labels
+    from robotfmu.sampled import SampledResult
+
+    labels = method_labels({"tustin": [1.0, 2.0], "prewarp": [1.01, 1.98], "backward": [1.0, 3.0]})
+    assert labels == {
+        "tustin": "tustin",
+        "prewarp": "prewarp (on top of tustin: within 5 %)",
+        "backward": "backward",
+    }
+    # the pairs that coincide differ in marker, line style and width
+    for a, b in (("tustin", "prewarp"), ("backward", "matched")):
+        assert {k: METHOD_STYLE[a][k] != METHOD_STYLE[b][k] for k in ("marker", "ls", "lw")} == {
+            "marker": True,
+            "ls": True,
+            "lw": True,
+        }
+    t = np.arange(301) * 0.01
+    grow = np.zeros((301, 2))
+    grow[:, 1] = np.where(t > 2.0, 0.05 * (t - 2.0), 0.0)
+    V = np.zeros((301, 2))
+    res = SampledResult(
+        t=t,
+        ts=0.01,
+        label="x",
+        q=grow,
+        qd=grow,
+        V=V,
+        e=grow,
+        q_ref=grow,
+        qd_ref=grow,
+        qdd_ref=grow,
+        i=grow,
+        tau=grow,
+        voltage_limit=np.ones(2),
+    )
+    remark = _still_growing(res, "unstable")
+    assert remark.startswith("|e| still grows at t = 3 s (0.05 rad, joint 2); the loop is unstable")
+    settled = SampledResult(
+        t=t,
+        ts=0.01,
+        label="x",
+        q=grow,
+        qd=grow,
+        V=V,
+        e=np.minimum(grow, 0.02),
+        q_ref=grow,
+        qd_ref=grow,
+        qdd_ref=grow,
+        i=grow,
+        tau=grow,
+        voltage_limit=np.ones(2),
+    )
+    assert _still_growing(settled, "stable") == ""
