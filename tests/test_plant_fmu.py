@@ -393,6 +393,9 @@ def test_state_rollback_reproduces_the_run_bit_for_bit(fmus, tmp_path, version):
         ),
         # a non-physical inertia tensor: |Ixy| > sqrt(Ixx Iyy)
         ("planar2", {"Ixy2": 0.5}, "link 2 inertia (Ixx2 = 0.001, Iyy2 = 0.001"),
+        # a joint axis that is no direction (the FMU normalizes any other)
+        ("planar2", {"ax2": 0.0, "ay2": 0.0, "az2": 0.0},
+         "ax2 = 0, ay2 = 0, az2 = 0: the axis of joint 2 must be a nonzero vector"),
     ],
 )  # fmt: skip
 def test_inconsistent_parameters_are_refused_at_initialization(
@@ -510,7 +513,7 @@ def test_coulomb_stick_slip(fmus):
 
 
 def test_modified_dh_robot_matches_numpy(request, tmp_path_factory):
-    """puma560_akb (modified DH: dh_modified = true through rb_params_from_values), 1 s."""
+    """puma560_akb (written in modified DH, converted into placements + axes when loaded), 1 s."""
     try:
         path = Path(request.getfixturevalue("built_fmus").kind("puma560_akb", "plant")[3])
     except pytest.FixtureLookupError:

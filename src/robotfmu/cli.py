@@ -21,6 +21,7 @@ _SUBCOMMANDS = (
     ("robotfmu.experiments.cli", "add_parser"),
     ("robotfmu.ssp", "add_parser"),
     ("robotfmu.animation", "add_parser"),
+    ("robotfmu.urdf", "add_parser"),
 )
 
 

@@ -73,6 +73,32 @@ class QuinticTrajectory:
         return cls.make(n, start=0.0, goal=goal_rad, t_start=0.0, duration=duration_s)
 
     @classmethod
+    def for_robot(
+        cls, robot: RobotDescription, *, move_rad: float = 1.0, duration_s: float = 2.0
+    ) -> QuinticTrajectory:
+        """The paper's scenario on ``robot``: every joint from the start pose
+        (``robot.start_pose``; zero for the PUMA 560) by ``move_rad`` in ``duration_s`` from
+        t = 0. Joint limits are not enforced (the paper's PUMA 560 move takes joint 3 past its
+        45 deg limit): :meth:`limit_violations` says where the reference leaves them."""
+        start = robot.q_start
+        goal = start + move_rad
+        return cls.make(robot.n, start=start, goal=goal, t_start=0.0, duration=duration_s)
+
+    def limit_violations(self, robot: RobotDescription) -> list[str]:
+        """One line per joint whose rest-to-rest move leaves ``robot``'s position limits (the
+        quintic stays between start and goal, so the end points decide)."""
+        out = []
+        for j in range(min(self.n, robot.n)):
+            lo, hi = sorted((float(self.start[j]), float(self.goal[j])))
+            if lo < robot.q_min[j] or hi > robot.q_max[j]:
+                out.append(
+                    f"joint {j + 1} ({robot.joint_names[j]}): the reference spans "
+                    f"[{np.rad2deg(lo):.4g}, {np.rad2deg(hi):.4g}] deg, beyond its limits "
+                    f"[{np.rad2deg(robot.q_min[j]):.4g}, {np.rad2deg(robot.q_max[j]):.4g}] deg"
+                )
+        return out
+
+    @classmethod
     def make(cls, n: int, *, start=0.0, goal=1.0, t_start=0.0, duration=2.0) -> QuinticTrajectory:
         """Broadcast scalars or per-joint sequences to ``n`` joints and validate."""
         arrs = [
@@ -130,7 +156,8 @@ class ControllerConfig:
     pid_kp [N.m/rad], pid_ki [N.m/(rad.s)], pid_kd [N.m.s/rad]: baseline gains (link side, the
         same for every joint; the defaults are about the highest that keep the light wrist
         joints stable at T_s = 0.01: pid_kp = 2000 already limit-cycles joints 4-6).
-    trajectory: the reference (None: :meth:`QuinticTrajectory.default`).
+    trajectory: the reference (None: :meth:`QuinticTrajectory.for_robot` of the nominal model:
+        every joint from the start pose by +1 rad in 2 s).
     saturate: clip V at the nominal +-V_max (the paper's "considering saturation").
     """
 
@@ -214,7 +241,7 @@ class DiscreteController:
         self.config = config
         self.nominal = nominal
         self.ts = float(ts)
-        self.trajectory = config.trajectory or QuinticTrajectory.default(nominal.n)
+        self.trajectory = config.trajectory or QuinticTrajectory.for_robot(nominal)
         if self.trajectory.n != nominal.n:
             raise ValueError(
                 f"trajectory has {self.trajectory.n} joints, the robot {nominal.name!r} {nominal.n}"
@@ -590,7 +617,7 @@ def simulate_analog(
         if not (math.isfinite(output_step) and output_step > 0):
             raise ValueError(f"output_step = {output_step!r} s: must be a finite number > 0")
     nominal = plant if nominal is None else nominal
-    traj = trajectory or QuinticTrajectory.default(plant.n)
+    traj = trajectory or QuinticTrajectory.for_robot(plant)
     n = plant.n
     lim = np.minimum(plant.voltage_limit, nominal.voltage_limit)
     vpt = 1.0 / nominal.input_gain
@@ -644,7 +671,7 @@ def simulate_analog(
 
 
 # -- batched fast engine for sweeps ----------------------------------------------------------------
-_RIGID_FIELDS = ("gravity", "d", "a", "alpha", "offset", "mass", "com", "inertia")
+_RIGID_FIELDS = ("gravity", "joint_xyz", "joint_rpy", "joint_axis", "mass", "com", "inertia")
 
 
 def _rigid_arm(robot: RobotDescription) -> RobotDescription:
@@ -653,9 +680,7 @@ def _rigid_arm(robot: RobotDescription) -> RobotDescription:
 
 
 def _same_rigid(a: RobotDescription, b: RobotDescription) -> bool:
-    return a.convention == b.convention and all(
-        np.array_equal(getattr(a, f), getattr(b, f)) for f in _RIGID_FIELDS
-    )
+    return a.n == b.n and all(np.array_equal(getattr(a, f), getattr(b, f)) for f in _RIGID_FIELDS)
 
 
 def simulate_batch(

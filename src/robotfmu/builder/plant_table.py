@@ -17,7 +17,7 @@ def plant_table(robot: RobotDescription) -> list[Variable]:
     """Inputs ``V{j}``, outputs ``q qd i tau q_enc``, parameters ``q_start qd_start enc_counts
     rtol atol h_max`` and every robot-description parameter."""
     n = robot.n
-    q0 = robot.poses["qz"] if "qz" in robot.poses else [0.0] * n
+    q0 = robot.q_start  # the description's start pose (zero for the PUMA 560)
     inputs = tuple(f"V{j + 1}" for j in range(n))
     params = robot_parameters(robot)
     # what each output reads (plant_model.c, compute_outputs): q, qd from the state; i{j} =
@@ -80,7 +80,7 @@ def plant_table(robot: RobotDescription) -> list[Variable]:
         causality="parameter",
         variability="fixed",
         unit="rad",
-        description="initial position of joint {j}",
+        description="initial position of joint {j} (default: the description's start pose)",
     )
     t += joint_family(
         "qd_start",

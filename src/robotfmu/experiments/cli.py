@@ -92,12 +92,13 @@ def _report(exp, out: Path, stem: str, robot, args, reference: str) -> int:
 def _cmd_experiment(args) -> int:
     from robotfmu.experiments import paper, sweeps
     from robotfmu.experiments.design_figures import design_figures
+    from robotfmu.experiments.results import scenario_reference
     from robotfmu.progress import Progress
     from robotfmu.sampled import ControllerConfig
 
     out, robot = _load(args)
     name = args.experiment
-    reference = f"every joint 0 -> 1 rad in 2 s (quintic), horizon {args.t_end:g} s"
+    reference = scenario_reference(robot, t_end=args.t_end)
     report = Progress(f"experiment {name}", enabled=False if args.quiet else None)
     with report:
         if name == "analog":
@@ -134,7 +135,7 @@ def _cmd_experiment(args) -> int:
             exp = sweeps.ts_sweep(out, robot, t_end=args.t_end, progress=report)
         elif name == "pid-speed":
             exp = sweeps.pid_speed(out, robot, ts=args.ts, progress=report)
-            reference = "every joint 0 -> 1 rad in 4, 2, 1 and 0.5 s (quintic)"
+            reference = scenario_reference(robot, durations="4, 2, 1 and 0.5 s")
         elif name == "design-figures":
             exp = design_figures(out, robot, ts=args.ts)
         else:  # argparse restricts the choices

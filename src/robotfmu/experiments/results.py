@@ -22,7 +22,19 @@ __all__ = [
     "method_labels",
     "footnote",
     "preamble",
+    "scenario_reference",
 ]
+
+
+def scenario_reference(robot, *, t_end: float | None = None, durations: str = "2 s") -> str:
+    """The scenario's reference in words: every joint +1 rad from the description's start
+    pose, quintic, in ``durations``; and the horizon ``t_end`` [s]."""
+    pose = np.round(np.rad2deg(robot.q_start), 3).tolist()
+    text = (
+        f"every joint +1 rad in {durations} (quintic) from the start pose "
+        f"{robot.start_pose!r} = {pose} deg"
+    )
+    return text + (f", horizon {t_end:g} s" if t_end is not None else "")
 
 
 def preamble(robot, *, command: str, ts: float | None = None, reference: str = "") -> str:
@@ -253,8 +265,12 @@ def plot_joints(
     y = np.asarray(y)
     for j in range(y.shape[1]):
         ax.plot(t, y[:, j], lw=1.2, label=f"joint {j + 1}")
-    if ref is not None:
-        ax.plot(t, np.asarray(ref)[:, 0], "k--", lw=1.0, label="reference")
+    if ref is not None:  # one dashed line per distinct reference (one when all joints share it)
+        ref = np.asarray(ref)
+        distinct = [j for j in range(ref.shape[1]) if not any(
+            np.array_equal(ref[:, j], ref[:, k]) for k in range(j))]  # fmt: skip
+        for i, j in enumerate(distinct):
+            ax.plot(t, ref[:, j], "k--", lw=1.0, label="reference" if i == 0 else None)
     if limit is not None:
         for s in (-1, 1):
             ax.axhline(s * limit, color="r", ls=":", lw=1.0)

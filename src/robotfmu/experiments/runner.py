@@ -8,7 +8,12 @@ from pathlib import Path
 
 from robotfmu.description import RobotDescription, load_robot
 from robotfmu.experiments.engine import ENGINES, check_times, ensure_fmus, fmu_status
-from robotfmu.experiments.results import ExperimentOutput, preamble, write_results_table
+from robotfmu.experiments.results import (
+    ExperimentOutput,
+    preamble,
+    scenario_reference,
+    write_results_table,
+)
 
 __all__ = ["run_all"]
 
@@ -123,9 +128,14 @@ def run_all(
         log(f"  done in {time.perf_counter() - t0:.1f} s")
     text = preamble(
         robot,
-        command=command or f"robotfmu run --out {out}",
+        command=command
+        or (
+            "robotfmu run"
+            + ("" if robot.name == "puma560" else f" --robot {robot.name}")
+            + f" --out {out}"
+        ),
         ts=ts,
-        reference=f"every joint 0 -> 1 rad in 2 s (quintic), horizon {t_end:g} s",
+        reference=scenario_reference(robot, t_end=t_end),
     )
     md, csv_path = write_results_table(
         total.rows,
