@@ -8,16 +8,22 @@
   controller fixture skips the test when the controller cannot be built yet).
 - ``clocked_test_fmu_paths``: ``{2: path, 3: path}`` of the tiny clocked test model in
   tests/fmu_models/clocked (exercises the layer's clock code independently of the controller).
+
+With ``ROBOTFMU_TEST_SANITIZE=1`` (set by tests/test_sanitizers.py for its child run) every FMU
+is built with ``sanitize=True`` (AddressSanitizer + UBSan).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
 import pytest
 
 TESTS = Path(__file__).resolve().parent
+#: set by tests/test_sanitizers.py for its child pytest: build every FMU with the sanitizers
+SANITIZE = os.environ.get("ROBOTFMU_TEST_SANITIZE") == "1"
 
 
 class _FmuCache:
@@ -39,7 +45,8 @@ class _FmuCache:
             desc = load_robot(robot)
             out = self._tmp.mktemp(f"fmus_{desc.name}_{kind}")
             self._paths[key] = {
-                int(v[0]): str(build_fmu(specs[kind], desc, v, out)) for v in ("2.0", "3.0")
+                int(v[0]): str(build_fmu(specs[kind], desc, v, out, sanitize=SANITIZE))
+                for v in ("2.0", "3.0")
             }
         return self._paths[key]
 
@@ -85,4 +92,6 @@ def clocked_test_fmu_paths(tmp_path_factory) -> dict[int, str]:
         sys.path.pop(0)
     out = tmp_path_factory.mktemp("fmus_clocked")
     robot = load_robot("planar2")
-    return {int(v[0]): str(build_fmu(SPEC, robot, v, out)) for v in ("2.0", "3.0")}
+    return {
+        int(v[0]): str(build_fmu(SPEC, robot, v, out, sanitize=SANITIZE)) for v in ("2.0", "3.0")
+    }

@@ -383,7 +383,7 @@ def test_tustin_sample_period_from_interval_decimal(fmus):
 
 
 # -- feedback linearization = numpy computed torque ------------------------------------------------
-BIG_V = {f"V_max{j + 1}": 1e9 for j in range(N)}  # no saturation: compare the raw law
+BIG_V = {f"V_max{j + 1}": 1e6 for j in range(N)}  # no saturation: compare the raw law
 
 
 def random_states(rng, count, *, speed=2.0, error=0.05, accel=20.0, robot=PUMA):
@@ -607,7 +607,7 @@ def test_overflowing_command_is_an_error_not_a_crash(fmus):
 @pytest.mark.parametrize(
     ("name", "value", "words"),
     [
-        ("Ts", 0.0, ("Ts = 0", "> 0")),
+        ("Ts", 0.0, ("Ts = 0", "below its minimum 9.9999999999999995e-07")),
         ("Ts", -0.01, ("Ts = -0.01",)),
         ("Kp", -1.0, ("Kp = -1",)),
         ("Kd", -44.7, ("Kd = -44.7",)),
@@ -797,7 +797,7 @@ def test_planar2_controller(built_fmus):
     robot = load_robot("planar2")
     fmu = (read_model_description(paths[("controller", 2)]), extract(paths[("controller", 2)]))
     c = Ctrl(
-        fmu, 2, params={"velocity_source": 1, "reference_source": 1, "V_max1": 1e9, "V_max2": 1e9}
+        fmu, 2, params={"velocity_source": 1, "reference_source": 1, "V_max1": 1e6, "V_max2": 1e6}
     )
     q, qd = np.array([0.3, -0.7]), np.array([0.5, 1.5])
     q_ref, qdd_ref = np.array([0.31, -0.68]), np.array([2.0, -3.0])

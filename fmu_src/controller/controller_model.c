@@ -42,6 +42,7 @@
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
 #endif
+#include <stddef.h>
 #include <string.h>
 
 #include "fmu.h"
@@ -115,6 +116,7 @@ static Status derive(Instance *inst)
     }
     RobotParams nominal;
     char msg[256];
+    memset(&nominal, 0, sizeof nominal); /* no uninitialised padding in ModelData */
     rb_params_from_values(&nominal, s->values);
     if (rb_params_check(&nominal, msg, sizeof msg) != 0) {
         fmu_log_error(inst, "nominal model: %s", msg);
@@ -204,6 +206,15 @@ Status model_update_outputs(Instance *inst)
 }
 
 /* The controller has no continuous part: its outputs are held between ticks (ZOH). */
+/* No limit of its own: the layer bounds the ticks per doStep. */
+Status model_check_step(Instance *inst, double t, double h)
+{
+    (void)inst;
+    (void)t;
+    (void)h;
+    return ST_OK;
+}
+
 Status model_do_step(Instance *inst, double t, double h)
 {
     (void)inst;
@@ -310,5 +321,31 @@ Status model_sample_commit(Instance *inst)
         md->integral[j] = md->integral_now[j];
     }
     md->have_prev = true;
+    return ST_OK;
+}
+
+/* What of ModelData a serialized state holds: the discrete state. The derived data (nominal,
+ * pd, ts) is re-derived; the results of the last evaluation are recomputed (the layer marks the
+ * pending tick as not evaluated), the work arrays are scratch. */
+const StateField MODEL_STATE_FIELDS[] = {
+    {"have_prev", SF_BOOL, offsetof(ModelData, have_prev), 1},
+    {"q_prev", SF_F64, offsetof(ModelData, q_prev), N_JOINTS},
+    {"e_prev", SF_F64, offsetof(ModelData, e_prev), N_JOINTS},
+    {"w_prev", SF_F64, offsetof(ModelData, w_prev), N_JOINTS},
+    {"V_prev", SF_F64, offsetof(ModelData, V_prev), N_JOINTS},
+    {"integral", SF_F64, offsetof(ModelData, integral), N_JOINTS},
+};
+const int MODEL_N_STATE_FIELDS = (int)(sizeof MODEL_STATE_FIELDS / sizeof MODEL_STATE_FIELDS[0]);
+
+Status model_state_restored(Instance *inst)
+{
+    const InstanceState *s = fmu_cstate(inst);
+    const Status st = derive(inst); /* Ts, method, prewarp, gains, nominal model */
+    if (st != ST_OK) return st;
+    if (s->model.have_prev && s->tick < 1) {
+        fmu_log_error(inst, "have_prev = 1 (a tick was committed) with tick = %lld",
+                      (long long)s->tick);
+        return ST_ERROR;
+    }
     return ST_OK;
 }

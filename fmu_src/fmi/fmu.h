@@ -12,7 +12,8 @@
  * inst->s.values[vr] (every variable's current value, indexed by value reference, stored as
  * double whatever its FMI type) and keeps private state in inst->s.model (ModelData, a
  * pointer-free struct declared in the model's model_data.h so that an FMU state snapshot is a
- * plain copy of inst->s).
+ * plain copy of inst->s; a serialized state holds only the fields the model lists in
+ * MODEL_STATE_FIELDS, see below).
  *
  * Generated per FMU by the builder (robotfmu.builder) from one variable table:
  *   fmu_vars.h : MODEL_IDENTIFIER_STR, INSTANTIATION_TOKEN, N_JOINTS, N_VARS, MODEL_HAS_CLOCK,
@@ -80,6 +81,22 @@ typedef enum {
     MODE_ERROR
 } Mode;
 
+/* ---- limits of the layer (docs/using-the-fmus.md, "Limits") ------------------------------------
+ * FMU_TIME_MAX: |startTime| and every time the FMU reaches stay within +-1e8 s (3.2 years), so
+ *   that t keeps a resolution of 1.5e-8 s (the integrator's step floor and a tick grid of
+ *   T_s >= FMU_SAMPLE_PERIOD_MIN stay meaningful) and tick indices (< 2^53) convert between
+ *   int64 and double exactly.
+ * FMU_SAMPLE_PERIOD_MIN: the smallest sample period T_s of a clocked FMU, 1 us (whatever the
+ *   model declares; a model declares it as its period parameter's min).
+ * FMU_MAX_TICKS_PER_STEP: a doStep of internal sampling handles at most this many ticks; a
+ *   longer one is refused before any work. */
+#define FMU_TIME_MAX 1e8
+#define FMU_SAMPLE_PERIOD_MIN 1e-6
+#define FMU_MAX_TICKS_PER_STEP 100000
+#define FMU_TICK_MAX 9007199254740992LL /* 2^53 */
+/* tolerance when comparing a master's communication point with the FMU's time */
+#define FMU_TIME_TOL(t) (1e-9 * (fabs(t) > 1.0 ? fabs(t) : 1.0))
+
 /* Everything an FMU state snapshot must capture: pointer-free, copied as a whole. */
 typedef struct {
     Mode mode;
@@ -134,6 +151,11 @@ Status model_check_value(Instance *inst, int vr, double value);
  * clocked model need not do it here. */
 Status model_update_outputs(Instance *inst);
 
+/* Called by doStep(t, h) after the generic argument checks, before any work: refuse (log, return
+ * ST_ERROR) a step the model will not take, e.g. one that needs more integrator steps than
+ * allowed. A refusal leaves the instance as it was (not in Error mode). */
+Status model_check_step(Instance *inst, double t, double h);
+
 /* Advance the continuous part over [t, t + h] with inputs held (ZOH); set outputs at t + h. */
 Status model_do_step(Instance *inst, double t, double h);
 
@@ -146,5 +168,30 @@ Status model_sample_evaluate(Instance *inst);
 /* Commit the tick: advance the discrete state. Called exactly once per tick, after evaluate. */
 Status model_sample_commit(Instance *inst);
 #endif
+
+/* ---- FMU state serialization (fmu_state.c) --------------------------------------------------
+ * A serialized state holds only what varies: the layer's time, start time, tick and clock flag,
+ * every variable's value, and the ModelData fields listed by the model in MODEL_STATE_FIELDS
+ * (its continuous and discrete state, integrator memory). Everything else in ModelData is
+ * derived and must be re-derived by model_state_restored. */
+typedef enum { SF_F64 = 0, SF_BOOL, SF_INT32 } StateFieldType;
+
+typedef struct {
+    const char *name;    /* in messages; element k of an array is named <name><k+1> */
+    StateFieldType type; /* double, bool or int member */
+    size_t offset;       /* offsetof(ModelData, member) */
+    int count;           /* array length, 1 for a scalar */
+} StateField;
+
+extern const StateField MODEL_STATE_FIELDS[];
+extern const int MODEL_N_STATE_FIELDS;
+
+/* A deserialized state in Step, Event or Terminated mode has been decoded into inst (every
+ * variable checked against VAR_TABLE, every MODEL_STATE_FIELDS double finite, bools 0 or 1, the
+ * tick consistent with time and T_s; the other ModelData members as after model_reset). Check
+ * the cross-field consistency of the parameters and the model's state (log a message naming
+ * the field and value and return ST_ERROR to refuse), and re-derive everything derived, with
+ * the code model_initialize uses. inst is a scratch copy: on refusal it is discarded. */
+Status model_state_restored(Instance *inst);
 
 #endif /* ROBOTFMU_FMU_H */

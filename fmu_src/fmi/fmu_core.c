@@ -2,7 +2,8 @@
  * fmu_core.c -- the generic FMI layer shared by every FMU of the project and by both FMI
  * versions: instance memory, the call-sequence state machine, logging, get/set dispatch over
  * VAR_TABLE (type, causality, variability, mode, finiteness and min/max checks), FMU state
- * snapshots and serialization, and the sample-clock scheduling.
+ * snapshots (fmu_state.c), the sample-clock scheduling and the bounds that keep every doStep's
+ * work finite (FMU_TIME_MAX, FMU_SAMPLE_PERIOD_MIN, FMU_MAX_TICKS_PER_STEP in fmu.h).
  *
  * Error policy: a rejected call (bad argument, illegal call sequence, bad value) logs a message
  * naming the function, the variable and the value, returns ST_ERROR and leaves the instance as it
@@ -51,7 +52,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define TIME_TOL(t) (1e-9 * (fabs(t) > 1.0 ? fabs(t) : 1.0))
+#define TIME_TOL(t) FMU_TIME_TOL(t)
 
 /* ---- accessors ---------------------------------------------------------------------------- */
 InstanceState *fmu_state(Instance *inst) { return &inst->s; }
@@ -268,6 +269,7 @@ Instance *fmu_instantiate(int fmi_version, const char *instance_name, const char
 
 void fmu_free(Instance *inst) {
     if (!inst) return;
+    fmu_free_all_states(inst);
     free(inst->instance_name);
     free(inst);
 }
@@ -307,11 +309,34 @@ static Status commit_pending(Instance *inst) {
 
 static bool period_ok(Instance *inst, const char *fn, double *ts) {
     *ts = model_sample_period(inst);
-    if (!(*ts > 0.0) || !isfinite(*ts)) {
-        fmu_log_error(inst, "%s: sample period T_s = %.17g s of clock 'sample' must be finite and > 0",
-                      fn, *ts);
+    if (!(*ts >= FMU_SAMPLE_PERIOD_MIN) || !(*ts <= FMU_TIME_MAX)) {
+        fmu_log_error(inst,
+                      "%s: sample period T_s = %.17g s of clock 'sample' must lie in [%g, %g] s",
+                      fn, *ts, FMU_SAMPLE_PERIOD_MIN, FMU_TIME_MAX);
         return false;
     }
+    return true;
+}
+
+/* floor((x - start_time) / T_s) as an integer, or false if it would not fit (|q| >= 2^62: the
+ * float-to-int conversion would be undefined). With the time range and FMU_SAMPLE_PERIOD_MIN,
+ * |q| <= 2e14 for every valid instance. */
+static bool tick_floor(const Instance *inst, double x, double ts, int64_t *k) {
+    double q = floor((x - inst->s.start_time) / ts);
+    if (!(fabs(q) < 4611686018427387904.0)) return false;
+    *k = (int64_t)q;
+    return true;
+}
+
+/* The smallest tick index k >= 0 with t_k >= x (false if out of range). */
+static bool first_tick_at_or_after(const Instance *inst, double x, double ts, int64_t *k) {
+    int64_t j;
+    int n;
+    if (!tick_floor(inst, x, ts, &j)) return false;
+    if (j < 0) j = 0;
+    for (n = 0; n < 4 && j > 0 && tick_time(inst, j - 1) >= x; ++n) j -= 1; /* rounding */
+    for (n = 0; n < 4 && tick_time(inst, j) < x; ++n) j += 1;
+    *k = j;
     return true;
 }
 #endif
@@ -322,6 +347,11 @@ Status fmu_enter_initialization(Instance *inst, const char *fn, double start_tim
     if (fmu_check_mode(inst, fn, M_INST) != ST_OK) return ST_ERROR;
     if (!isfinite(start_time)) {
         fmu_log_error(inst, "%s: startTime = %g is not finite", fn, start_time);
+        return ST_ERROR;
+    }
+    if (fabs(start_time) > FMU_TIME_MAX) {
+        fmu_log_error(inst, "%s: startTime = %.17g s is outside [-%g, %g] s, the time range of "
+                      "this FMU", fn, start_time, FMU_TIME_MAX, FMU_TIME_MAX);
         return ST_ERROR;
     }
     if (stop_time_defined && !(stop_time >= start_time)) {
@@ -459,6 +489,11 @@ Status fmu_do_step(Instance *inst, const char *fn, double t, double h, bool *eve
         return ST_ERROR;
     }
     t_end = t + h;
+    if (t_end > FMU_TIME_MAX) {
+        fmu_log_error(inst, "%s(%.17g, %.17g): t + h = %.17g s is beyond %g s, the time range of "
+                      "this FMU", fn, t, h, t_end, FMU_TIME_MAX);
+        return ST_ERROR;
+    }
     if (inst->stop_time_defined && t_end > inst->stop_time + TIME_TOL(inst->stop_time)) {
         /* FMI 3.0 fmi3EnterInitializationMode / FMI 2.0 fmi2SetupExperiment: computing past
          * stopTime must return Error */
@@ -466,6 +501,7 @@ Status fmu_do_step(Instance *inst, const char *fn, double t, double h, bool *eve
                       h, t_end, inst->stop_time);
         return ST_ERROR;
     }
+    if (model_check_step(inst, t, h) >= ST_ERROR) return ST_ERROR; /* refused: unchanged */
     inst->s.time = t; /* adopt the master's value (within the tolerance) */
 #if MODEL_HAS_CLOCK
     {
@@ -475,8 +511,11 @@ Status fmu_do_step(Instance *inst, const char *fn, double t, double h, bool *eve
         eps = 1e-9 * ts;
         if (inst->event_mode_used) {
             /* first tick strictly after t */
-            k = (int64_t)floor((t - inst->s.start_time) / ts + 1e-9) + 1;
-            if (k < 0) k = 0;
+            if (!first_tick_at_or_after(inst, t + eps, ts, &k)) {
+                fmu_log_error(inst, "%s: t = %.17g is off the tick range of T_s = %.17g", fn, t, ts);
+                return ST_ERROR;
+            }
+            if (tick_time(inst, k) <= t + eps) k += 1;
             if (tick_time(inst, k) < t_end - eps) {
                 double tk = tick_time(inst, k);
                 if (inst->early_return_allowed) {
@@ -495,12 +534,32 @@ Status fmu_do_step(Instance *inst, const char *fn, double t, double h, bool *eve
                 st = worst(st, ST_WARNING);
             }
         } else {
+            /* ticks to run: the pending one at t, then every t_k in (t + eps, t_end - eps); a
+             * doStep with more than FMU_MAX_TICKS_PER_STEP is refused before any work */
+            int64_t k_end, k_next;
+            if (!first_tick_at_or_after(inst, t_end - eps, ts, &k_end) ||
+                !first_tick_at_or_after(inst, t + eps, ts, &k_next)) {
+                fmu_log_error(inst, "%s(%.17g, %.17g) is off the tick range of T_s = %.17g", fn,
+                              t, h, ts);
+                return ST_ERROR;
+            }
+            if (inst->s.tick > k_next) k_next = inst->s.tick;
+            if ((k_end - k_next) + (inst->s.sample_pending ? 1 : 0) > FMU_MAX_TICKS_PER_STEP) {
+                fmu_log_error(inst,
+                              "%s(%.17g, %.17g) would run %lld ticks of clock 'sample' (T_s = "
+                              "%.17g s); at most %d per doStep: take shorter communication "
+                              "steps",
+                              fn, t, h,
+                              (long long)((k_end - k_next) + (inst->s.sample_pending ? 1 : 0)),
+                              ts, FMU_MAX_TICKS_PER_STEP);
+                return ST_ERROR;
+            }
             if (inst->s.sample_pending) {
                 st = worst(st, commit_pending(inst));
                 if (st >= ST_ERROR) return st;
             }
             /* s.tick is the next tick not committed; skip ticks already behind (defensive) */
-            while (tick_time(inst, inst->s.tick) <= t + eps) inst->s.tick += 1;
+            if (inst->s.tick < k_next) inst->s.tick = k_next;
             while (tick_time(inst, inst->s.tick) < t_end - eps) {
                 st = worst(st, advance(inst, tick_time(inst, inst->s.tick)));
                 if (st >= ST_ERROR) return st;
@@ -729,9 +788,12 @@ Status fmu_set_clock(Instance *inst, const char *fn, const uint32_t *vr, size_t 
         if (!period_ok(inst, fn, &ts)) return ST_ERROR;
         for (i = 0; i < nvr; ++i) {
             if (values[i]) {
-                double x = (inst->s.time - inst->s.start_time) / ts;
-                double kf = floor(x + 0.5);
-                int64_t k = (int64_t)kf;
+                int64_t k;
+                if (!tick_floor(inst, inst->s.time + 0.5 * ts, ts, &k)) {
+                    fmu_log_error(inst, "%s: t = %.17g is off the tick range of T_s = %.17g", fn,
+                                  inst->s.time, ts);
+                    return ST_ERROR;
+                }
                 if (fabs(inst->s.time - tick_time(inst, k)) > 1e-9 * ts || k < 0) {
                     fmu_log_error(inst,
                                   "%s: clock 'sample' activated at t = %.17g, which is not a "
@@ -832,183 +894,4 @@ Status fmu_set_interval(Instance *inst, const char *fn, const uint32_t *vr, size
     (void)intervals;
     return fmu_unsupported(inst, fn, "the clock interval is not settable");
 #endif
-}
-
-/* ---- FMU state ---------------------------------------------------------------------------- */
-#define STATE_MAGIC 0x52464D55u /* "RFMU" */
-#define SERIAL_MAGIC "robotfmu-state\n"
-#define SERIAL_VERSION 1u
-
-typedef struct {
-    uint32_t magic;
-    InstanceState s;
-} Snapshot;
-
-/* serialized layout: SERIAL_MAGIC (16 bytes incl. NUL), uint32 version, uint32 token length,
- * uint64 state size, token bytes, InstanceState bytes */
-#define SERIAL_HEADER (16u + 4u + 4u + 8u)
-
-static size_t serial_size(void) {
-    return SERIAL_HEADER + strlen(INSTANTIATION_TOKEN) + sizeof(InstanceState);
-}
-
-/* The snapshot to write into: *state itself if it is one of ours, a new one if it is NULL;
- * NULL (logged) if *state is foreign or memory runs out. */
-static Snapshot *snapshot_slot(Instance *inst, const char *fn, void **state) {
-    Snapshot *snap = (Snapshot *)*state;
-    if (snap && snap->magic != STATE_MAGIC) {
-        fmu_log_error(inst, "%s: *FMUState is not NULL and not a state of this FMU", fn);
-        return NULL;
-    }
-    if (!snap) {
-        snap = (Snapshot *)malloc(sizeof *snap);
-        if (!snap) {
-            fmu_log_error(inst, "%s: out of memory", fn);
-            return NULL;
-        }
-        snap->magic = STATE_MAGIC;
-    }
-    return snap;
-}
-
-Status fmu_get_fmu_state(Instance *inst, const char *fn, void **state) {
-    Snapshot *snap;
-    if (!state) {
-        fmu_log_error(inst, "%s: FMUState pointer is NULL", fn);
-        return ST_ERROR;
-    }
-    if (fmu_check_mode(inst, fn, M_ANY) != ST_OK) return ST_ERROR;
-    snap = snapshot_slot(inst, fn, state);
-    if (!snap) return ST_ERROR;
-    memcpy(&snap->s, &inst->s, sizeof inst->s);
-    *state = snap;
-    return ST_OK;
-}
-
-Status fmu_set_fmu_state(Instance *inst, const char *fn, const void *state) {
-    const Snapshot *snap = (const Snapshot *)state;
-    if (fmu_check_mode(inst, fn, M_INST | M_INIT | M_EVENT | M_STEP | M_TERM | M_ERR) != ST_OK)
-        return ST_ERROR;
-    if (!snap || snap->magic != STATE_MAGIC) {
-        fmu_log_error(inst, "%s: FMUState is %s", fn,
-                      snap ? "not a state of this FMU" : "NULL");
-        return ST_ERROR;
-    }
-    memcpy(&inst->s, &snap->s, sizeof inst->s);
-    return ST_OK;
-}
-
-Status fmu_free_fmu_state(Instance *inst, const char *fn, void **state) {
-    Snapshot *snap;
-    if (!state || !*state) return ST_OK;
-    snap = (Snapshot *)*state;
-    if (snap->magic != STATE_MAGIC) {
-        fmu_log_error(inst, "%s: FMUState is not a state of this FMU", fn);
-        return ST_ERROR;
-    }
-    snap->magic = 0;
-    free(snap);
-    *state = NULL;
-    return ST_OK;
-}
-
-Status fmu_serialized_size(Instance *inst, const char *fn, const void *state, size_t *size) {
-    const Snapshot *snap = (const Snapshot *)state;
-    if (!snap || snap->magic != STATE_MAGIC || !size) {
-        fmu_log_error(inst, "%s: FMUState is NULL or not a state of this FMU", fn);
-        return ST_ERROR;
-    }
-    *size = serial_size();
-    return ST_OK;
-}
-
-static void put_u32(unsigned char *p, uint32_t v) {
-    int i;
-    for (i = 0; i < 4; ++i) p[i] = (unsigned char)(v >> (8 * i));
-}
-
-static void put_u64(unsigned char *p, uint64_t v) {
-    int i;
-    for (i = 0; i < 8; ++i) p[i] = (unsigned char)(v >> (8 * i));
-}
-
-static uint32_t get_u32(const unsigned char *p) {
-    uint32_t v = 0;
-    int i;
-    for (i = 0; i < 4; ++i) v |= (uint32_t)p[i] << (8 * i);
-    return v;
-}
-
-static uint64_t get_u64(const unsigned char *p) {
-    uint64_t v = 0;
-    int i;
-    for (i = 0; i < 8; ++i) v |= (uint64_t)p[i] << (8 * i);
-    return v;
-}
-
-Status fmu_serialize(Instance *inst, const char *fn, const void *state, unsigned char *buf,
-                     size_t size) {
-    const Snapshot *snap = (const Snapshot *)state;
-    size_t tlen = strlen(INSTANTIATION_TOKEN);
-    if (!snap || snap->magic != STATE_MAGIC) {
-        fmu_log_error(inst, "%s: FMUState is NULL or not a state of this FMU", fn);
-        return ST_ERROR;
-    }
-    if (!buf || size < serial_size()) {
-        fmu_log_error(inst, "%s: buffer of %lu bytes is too small: %lu needed", fn,
-                      (unsigned long)size, (unsigned long)serial_size());
-        return ST_ERROR;
-    }
-    memset(buf, 0, SERIAL_HEADER);
-    memcpy(buf, SERIAL_MAGIC, strlen(SERIAL_MAGIC));
-    put_u32(buf + 16, SERIAL_VERSION);
-    put_u32(buf + 20, (uint32_t)tlen);
-    put_u64(buf + 24, (uint64_t)sizeof(InstanceState));
-    memcpy(buf + SERIAL_HEADER, INSTANTIATION_TOKEN, tlen);
-    memcpy(buf + SERIAL_HEADER + tlen, &snap->s, sizeof snap->s);
-    return ST_OK;
-}
-
-Status fmu_deserialize(Instance *inst, const char *fn, const unsigned char *buf, size_t size,
-                       void **state) {
-    size_t tlen = strlen(INSTANTIATION_TOKEN);
-    Snapshot *snap;
-    InstanceState tmp;
-    if (!buf || !state) {
-        fmu_log_error(inst, "%s: NULL argument", fn);
-        return ST_ERROR;
-    }
-    if (size < SERIAL_HEADER || memcmp(buf, SERIAL_MAGIC, strlen(SERIAL_MAGIC)) != 0) {
-        fmu_log_error(inst, "%s: the %lu bytes are not a serialized robotfmu FMU state", fn,
-                      (unsigned long)size);
-        return ST_ERROR;
-    }
-    if (get_u32(buf + 16) != SERIAL_VERSION) {
-        fmu_log_error(inst, "%s: serialization format version %lu, expected %lu", fn,
-                      (unsigned long)get_u32(buf + 16), (unsigned long)SERIAL_VERSION);
-        return ST_ERROR;
-    }
-    if (get_u32(buf + 20) != tlen || size < SERIAL_HEADER + tlen ||
-        memcmp(buf + SERIAL_HEADER, INSTANTIATION_TOKEN, tlen) != 0) {
-        fmu_log_error(inst,
-                      "%s: the state was serialized by a different FMU (instantiation token "
-                      "differs from '%s')",
-                      fn, INSTANTIATION_TOKEN);
-        return ST_ERROR;
-    }
-    if (get_u64(buf + 24) != (uint64_t)sizeof(InstanceState) || size != serial_size()) {
-        fmu_log_error(inst, "%s: serialized state has %lu bytes, expected %lu", fn,
-                      (unsigned long)size, (unsigned long)serial_size());
-        return ST_ERROR;
-    }
-    memcpy(&tmp, buf + SERIAL_HEADER + tlen, sizeof tmp);
-    if ((int)tmp.mode < (int)MODE_INSTANTIATED || (int)tmp.mode > (int)MODE_ERROR) {
-        fmu_log_error(inst, "%s: serialized state holds an invalid mode %d", fn, (int)tmp.mode);
-        return ST_ERROR;
-    }
-    snap = snapshot_slot(inst, fn, state);
-    if (!snap) return ST_ERROR;
-    memcpy(&snap->s, &tmp, sizeof tmp);
-    *state = snap;
-    return ST_OK;
 }

@@ -29,6 +29,9 @@ struct Instance {
     bool early_return_allowed;
     bool stop_time_defined;
     double stop_time;
+    /* registry of the FMU state snapshots this instance made (fmu_state.c) */
+    void **states;
+    size_t n_states, cap_states;
 };
 
 /* Bit masks of modes for call-sequence checks. */
@@ -95,7 +98,10 @@ Status fmu_get_shift(Instance *inst, const char *fn, const uint32_t *vr, size_t 
 Status fmu_set_interval(Instance *inst, const char *fn, const uint32_t *vr, size_t nvr,
                         const double *intervals);
 
-/* FMU state snapshots and serialization. */
+/* FMU state snapshots and serialization (fmu_state.c); FMU_STATE_LAYOUT is the version of the
+ * serialized layout. fmu_free_all_states frees the snapshots still registered (fmu_free). */
+#define FMU_STATE_LAYOUT 2u
+void fmu_free_all_states(Instance *inst);
 Status fmu_get_fmu_state(Instance *inst, const char *fn, void **state);
 Status fmu_set_fmu_state(Instance *inst, const char *fn, const void *state);
 Status fmu_free_fmu_state(Instance *inst, const char *fn, void **state);

@@ -19,6 +19,7 @@
  *                keeps q'' = 0 (rb_forward_dynamics_stick); f is the friction acting.
  */
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
 #include "dopri5.h"
@@ -102,6 +103,18 @@ static Status compute_outputs(Instance *inst)
         VAL(s, VR_tau(j)) = tau;
         VAL(s, VR_q_enc(j)) = encoder(q[j], md->p.G[j], md->enc_counts);
     }
+    /* an output that is not finite is an error, never a NaN with status OK */
+    for (int j = 0; j < N_JOINTS; j++) {
+        const int vrs[6] = {VR_q(j), VR_qd(j), VR_i(j), VR_tau(j), VR_q_enc(j), -1};
+        for (int k = 0; k < 5; k++) {
+            if (!isfinite(VAL(s, vrs[k]))) {
+                fmu_log_error(inst, "t = %.17g: output %s = %g is not finite (q%d = %.17g, qd%d "
+                              "= %.17g, q''%d = %g)", s->time, NAME(vrs[k]), VAL(s, vrs[k]),
+                              j + 1, q[j], j + 1, qd[j], j + 1, md->qdd[j]);
+                return ST_ERROR;
+            }
+        }
+    }
     return ST_OK;
 }
 
@@ -112,6 +125,7 @@ static Status derive(Instance *inst)
     ModelData *md = &s->model;
     char msg[320];
     RobotParams p;
+    memset(&p, 0, sizeof p); /* no uninitialised padding in ModelData */
     rb_params_from_values(&p, s->values);
     if (rb_params_check(&p, msg, sizeof msg) != 0) {
         fmu_log_error(inst, "%s", msg);
@@ -141,7 +155,7 @@ static Status derive(Instance *inst)
     md->ode_opt.rtol = VAL(s, VR_rtol);
     md->ode_opt.atol = VAL(s, VR_atol);
     md->ode_opt.h_max = VAL(s, VR_h_max);
-    md->ode_opt.max_steps = 100000;
+    md->ode_opt.max_steps = (long)VAL(s, VR_max_steps); /* Int32 >= 1 (VAR_TABLE range) */
     md->enc_counts = (int)enc;
     md->v_stick = fmax(PLANT_STICK_FACTOR * md->ode_opt.atol, PLANT_STICK_MIN);
     return ST_OK;
@@ -184,7 +198,16 @@ Status model_initialize(Instance *inst)
     if (st != ST_OK) return st;
     dp5_reset(&md->ode);
     md->rhs_fail = 0;
-    return compute_outputs(inst);
+    st = compute_outputs(inst);
+    if (st != ST_OK) {
+        int jmax = 0;
+        for (int j = 1; j < N_JOINTS; j++)
+            if (fabs(VAL(s, VR_qd_start(j))) > fabs(VAL(s, VR_qd_start(jmax)))) jmax = j;
+        fmu_log_error(inst, "initial state q_start, qd_start gives outputs that are not finite "
+                      "(largest initial velocity %s = %.17g rad/s)", NAME(VR_qd_start(jmax)),
+                      VAL(s, VR_qd_start(jmax)));
+    }
+    return st;
 }
 
 Status model_parameters_changed(Instance *inst)
@@ -228,6 +251,60 @@ Status model_check_value(Instance *inst, int vr, double value)
 
 Status model_update_outputs(Instance *inst) { return compute_outputs(inst); }
 
+/* What of ModelData a serialized state holds: the continuous state and the integrator's
+ * step-size memory. The derived data (p, ode_opt, enc_counts, v_stick), the held input (from the
+ * V inputs), the FSAL stage (recomputed: bit-identical) and the scratch are re-derived. */
+const StateField MODEL_STATE_FIELDS[] = {
+    {"x", SF_F64, offsetof(ModelData, x), 2 * N_JOINTS},
+    {"h", SF_F64, offsetof(ModelData, ode.h), 1},
+    {"err_old", SF_F64, offsetof(ModelData, ode.err_old), 1},
+    {"h_last", SF_F64, offsetof(ModelData, ode.h_last), 1},
+};
+const int MODEL_N_STATE_FIELDS = (int)(sizeof MODEL_STATE_FIELDS / sizeof MODEL_STATE_FIELDS[0]);
+
+Status model_state_restored(Instance *inst)
+{
+    InstanceState *s = fmu_state(inst);
+    ModelData *md = &s->model;
+    Status st = derive(inst); /* the parameters' cross-field checks, derived data */
+    if (st != ST_OK) return st;
+    const double h = md->ode.h, floor_h = dp5_step_floor(s->time);
+    if (!(h == 0.0 || (h >= floor_h && h <= 1e300))) {
+        fmu_log_error(inst, "integrator step size h = %.17g s: must be 0 (choose automatically) "
+                      "or at least %g s (the resolution of t = %.17g)", h, floor_h, s->time);
+        return ST_ERROR;
+    }
+    if (!(md->ode.err_old >= 1e-4 && md->ode.err_old <= 1.0)) {
+        fmu_log_error(inst, "integrator memory err_old = %.17g: must lie in [1e-4, 1]",
+                      md->ode.err_old);
+        return ST_ERROR;
+    }
+    if (!(md->ode.h_last >= 0.0)) {
+        fmu_log_error(inst, "integrator diagnostic h_last = %.17g: must be >= 0", md->ode.h_last);
+        return ST_ERROR;
+    }
+    md->ode.fsal_valid = 0; /* the first stage is recomputed (the same bits) */
+    st = check_mass_matrix(inst, md->x, "the restored q");
+    if (st != ST_OK) return st;
+    /* the outputs are derived from x and the inputs (Terminated mode serves them as stored) */
+    return s->mode == MODE_TERMINATED ? ST_OK : compute_outputs(inst);
+}
+
+/* Bounded work: refuse at once a step that needs more than max_steps steps of h_max. */
+Status model_check_step(Instance *inst, double t, double h)
+{
+    const ModelData *md = &fmu_cstate(inst)->model;
+    const double need = ceil(h / md->ode_opt.h_max);
+    if (need > (double)md->ode_opt.max_steps) {
+        fmu_log_error(inst, "doStep [%.17g, %.17g]: h = %.17g s needs at least %.0f internal "
+                      "steps of h_max = %g s, more than max_steps = %ld: take shorter "
+                      "communication steps, or raise h_max or max_steps", t, t + h, h, need,
+                      md->ode_opt.h_max, md->ode_opt.max_steps);
+        return ST_ERROR;
+    }
+    return ST_OK;
+}
+
 Status model_do_step(Instance *inst, double t, double h)
 {
     InstanceState *s = fmu_state(inst);
@@ -238,9 +315,6 @@ Status model_do_step(Instance *inst, double t, double h)
     /* first-same-as-last across communication steps when the held input did not change (the
      * right-hand side is autonomous and x only changes by integration) */
     if (memcmp(md->u, md->u_fsal, sizeof md->u) != 0) md->ode.fsal_valid = 0;
-    /* allow for the steps h_max imposes, plus adaptivity */
-    double need = ceil(h / md->ode_opt.h_max);
-    md->ode_opt.max_steps = need < 1e7 ? 100000 + 2 * (long)need : 20000000L;
     Dp5Status rc = dp5_integrate(plant_rhs, md, 2 * N_JOINTS, t, t + h, md->x, &md->ode_opt,
                                  &md->ode, &md->ode_work, &t_reached);
     if (rc != DP5_OK) {
@@ -251,7 +325,7 @@ Status model_do_step(Instance *inst, double t, double h)
                           t_reached, j + 1, j + 1, md->x[j]);
         } else {
             fmu_log_error(inst, "doStep [%.17g, %.17g]: integration failed at t = %.17g: %s "
-                          "(rtol = %g, atol = %g, h_max = %g, last step size %g s, %ld steps allowed)%s",
+                          "(rtol = %g, atol = %g, h_max = %g, last step size %g s, max_steps = %ld)%s",
                           t, t + h, t_reached, dp5_status_string(rc), md->ode_opt.rtol,
                           md->ode_opt.atol, md->ode_opt.h_max, md->ode.h_last,
                           md->ode_opt.max_steps,

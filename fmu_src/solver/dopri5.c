@@ -32,6 +32,8 @@ static const double E1 = 71.0 / 57600.0, E3 = -71.0 / 16695.0, E4 = 71.0 / 1920.
 #define DP5_FAC_MIN 0.2  /* h_new >= 0.2 h */
 #define DP5_FAC_MAX 10.0 /* h_new <= 10 h */
 
+double dp5_step_floor(double t) { return 16.0 * DBL_EPSILON * (fabs(t) > 1.0 ? fabs(t) : 1.0); }
+
 void dp5_reset(Dp5State *s)
 {
     s->h = 0.0;
@@ -80,13 +82,15 @@ static double wnorm(const double *v, const double *x, int n, const Dp5Options *o
 }
 
 /* Initial step (Hairer et al. II.4): h0 from |x| / |f|, refined by one Euler step. k[0] = f(t0, x)
- * must be set.  Uses k[1], xs. */
-static int initial_step(dp5_rhs f, void *ctx, int n, double t0, double span, const double *x,
+ * must be set.  Uses k[1], xs.  Not limited by the span to t_end: a short interval truncates
+ * the step taken, but the step size carried into the next call is the natural one (a sliver of
+ * a first communication step must not leave a sliver of a step size). */
+static int initial_step(dp5_rhs f, void *ctx, int n, double t0, const double *x,
                         const Dp5Options *o, Dp5State *s, Dp5Work *w, double *h_out)
 {
     double d0 = wnorm(x, x, n, o), d1 = wnorm(w->k[0], x, n, o);
     double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-    h0 = min_d(h0, min_d(o->h_max, span));
+    h0 = min_d(h0, o->h_max);
     for (int i = 0; i < n; i++) w->xs[i] = x[i] + h0 * w->k[0][i];
     if (f(t0 + h0, w->xs, w->k[1], ctx)) return DP5_ERR_RHS;
     s->n_rhs++;
@@ -95,8 +99,9 @@ static int initial_step(dp5_rhs f, void *ctx, int n, double t0, double span, con
     double dm = max_d(d1, d2);
     double h1 = dm <= 1e-15 ? max_d(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / 5.0);
     double h = min_d(100.0 * h0, h1);
-    h = min_d(h, min_d(o->h_max, span));
-    if (!(h > 0.0) || !isfinite(h)) h = min_d(1e-6, span);
+    h = min_d(h, o->h_max);
+    if (!(h > 0.0) || !isfinite(h)) h = min_d(1e-6, o->h_max);
+    h = max_d(h, 4.0 * dp5_step_floor(t0 + h));
     *h_out = h;
     return DP5_OK;
 }
@@ -125,8 +130,8 @@ Dp5Status dp5_integrate(dp5_rhs f, void *ctx, int n, double t0, double t_end, do
     }
 
     double h = s->h;
-    if (!(h > 0.0) || !isfinite(h)) {
-        Dp5Status st = (Dp5Status)initial_step(f, ctx, n, t, t_end - t, x, opt, s, w, &h);
+    if (!(h >= dp5_step_floor(t)) || !isfinite(h)) {
+        Dp5Status st = (Dp5Status)initial_step(f, ctx, n, t, x, opt, s, w, &h);
         if (st != DP5_OK) return st;
     }
     h = min_d(h, opt->h_max);
@@ -227,7 +232,7 @@ Dp5Status dp5_integrate(dp5_rhs f, void *ctx, int n, double t0, double t_end, do
             last_rejected = 1;
         }
     }
-    s->h = h;
+    s->h = h >= dp5_step_floor(t) ? h : 0.0; /* below the resolution: choose anew next time */
     s->fsal_valid = 1; /* k[0] = f(t_end, x) */
     if (t_reached) *t_reached = t;
     return DP5_OK;

@@ -56,6 +56,11 @@ typedef enum {
     DP5_ERR_MAX_STEPS       /* more than max_steps attempts in one call */
 } Dp5Status;
 
+/* The smallest step size resolvable at time t: 16 eps max(|t|, 1). A step size kept in Dp5State
+ * below it (e.g. after a sliver of a communication step) is discarded: the next call picks an
+ * initial step anew. */
+double dp5_step_floor(double t);
+
 /* Reset the stepper memory (next call picks an initial step). */
 void dp5_reset(Dp5State *s);
 

@@ -23,6 +23,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--fmi-version", choices=sorted(_VERSIONS), default="both")
     p.add_argument("--out", default="dist", help="output directory (default dist)")
     p.add_argument("--which", choices=sorted(_WHICH), default="all")
+    p.add_argument(
+        "--sanitize",
+        action="store_true",
+        help="build with -fsanitize=address,undefined (for testing, not shipping: load with "
+        "LD_PRELOAD=$(gcc -print-file-name=libasan.so))",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -33,7 +39,11 @@ def run(args: argparse.Namespace) -> int:
     which = _WHICH[args.which]
     missing = [k for k in which if k not in known_specs()]
     paths = build_fmus(
-        robot=args.robot, fmi_versions=_VERSIONS[args.fmi_version], which=which, out_dir=args.out
+        robot=args.robot,
+        fmi_versions=_VERSIONS[args.fmi_version],
+        which=which,
+        out_dir=args.out,
+        sanitize=getattr(args, "sanitize", False),
     )
     for p in paths:
         print(p)

@@ -44,6 +44,7 @@ __all__ = [
     "fmu_filename",
     "model_identifier",
     "CFLAGS",
+    "SANITIZE_CFLAGS",
 ]
 
 CFLAGS = (
@@ -56,6 +57,17 @@ CFLAGS = (
     "-Werror",
 )
 LDFLAGS = ("-shared", "-static-libgcc")
+#: ``build_fmu(..., sanitize=True)``: AddressSanitizer and UndefinedBehaviorSanitizer (with
+#: float-cast-overflow, which gcc's ``undefined`` leaves out), every undefined-behaviour report
+#: fatal. The binary needs gcc's libasan loaded first in the process
+#: (``LD_PRELOAD=$(gcc -print-file-name=libasan.so)`` when the importer is not instrumented,
+#: e.g. Python; tests/test_sanitizers.py shows the environment).
+SANITIZE_CFLAGS = (
+    "-fsanitize=address,undefined,float-cast-overflow",
+    "-fno-omit-frame-pointer",
+    "-fno-sanitize-recover=undefined",
+    "-g",
+)
 FMI_VERSIONS = ("2.0", "3.0")
 _SHARED_DIRS = ("fmi", "robot", "solver")
 
@@ -207,22 +219,29 @@ def _platform_dir(fmi_version: str) -> str:
     return "x86_64-linux" if fmi_version == "3.0" else "linux64"
 
 
-def compile_sources(sources_dir: Path, out_so: Path, cc: str = "gcc") -> None:
-    """gcc every .c of ``sources_dir`` into the shared library ``out_so``."""
+def compile_sources(
+    sources_dir: Path, out_so: Path, cc: str = "gcc", extra_cflags: Sequence[str] = ()
+) -> None:
+    """gcc every .c of ``sources_dir`` into the shared library ``out_so`` (``extra_cflags``
+    after the project's :data:`CFLAGS`, e.g. :data:`SANITIZE_CFLAGS`)."""
     c_files = sorted(str(p) for p in sources_dir.glob("*.c"))
     cmd = [
         cc,
         *CFLAGS,
+        *extra_cflags,
         f"-I{sources_dir}",
         f"-I{fmi_include_dir()}",
         *c_files,
         *LDFLAGS,
+        *extra_cflags,
         "-o",
         str(out_so),
         "-lm",
     ]
+    # the compiler never runs under the caller's LD_PRELOAD (e.g. a sanitizer runtime)
+    env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     except FileNotFoundError:
         raise BuildError(f"C compiler {cc!r} not found (install gcc)") from None
     if proc.returncode != 0:
@@ -237,8 +256,14 @@ def build_fmu(
     fmi_version: str,
     out_dir: str | Path = "dist",
     fmu_src: str | Path | None = None,
+    sanitize: bool = False,
+    extra_cflags: Sequence[str] = (),
 ) -> Path:
-    """Build one FMU; returns the path of the .fmu file."""
+    """Build one FMU; returns the path of the .fmu file.
+
+    ``sanitize=True`` compiles with :data:`SANITIZE_CFLAGS` (AddressSanitizer and
+    UndefinedBehaviorSanitizer, for the CI's hardening run, not for shipping); ``extra_cflags``
+    are added to gcc's command line (compile and link)."""
     if fmi_version not in FMI_VERSIONS:
         raise ValueError(f"fmi_version = {fmi_version!r}: expected one of {FMI_VERSIONS}")
     src_root = Path(fmu_src) if fmu_src is not None else fmu_src_dir()
@@ -276,7 +301,8 @@ def build_fmu(
             (sources / "buildDescription.xml").write_text(build_description_xml(ident, c_files))
         bindir = root / "binaries" / _platform_dir(fmi_version)
         bindir.mkdir(parents=True)
-        compile_sources(sources, bindir / f"{ident}.so")
+        flags = (*(SANITIZE_CFLAGS if sanitize else ()), *extra_cflags)
+        compile_sources(sources, bindir / f"{ident}.so", extra_cflags=flags)
         tmp_fmu = out_dir / (target.name + ".part")
         with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(root.rglob("*")):
@@ -292,10 +318,12 @@ def build_fmus(
     which: Iterable[str] = ("plant", "controller"),
     out_dir: str | Path = "dist",
     fmu_src: str | Path | None = None,
+    sanitize: bool = False,
 ) -> list[Path]:
     """Build the FMUs of ``robot`` (a name, a TOML path or a description) for every FMI version
     in ``fmi_versions`` (``"2.0"``, ``"3.0"``) and every kind in ``which``; a kind whose sources
-    are not there (the controller before it exists) is skipped. Returns the .fmu paths."""
+    are not there (the controller before it exists) is skipped. ``sanitize``: see
+    :func:`build_fmu`. Returns the .fmu paths."""
     # a single "plant" / "3.0" means that one (not the characters of the string)
     which = (which,) if isinstance(which, str) else tuple(which)
     fmi_versions = (fmi_versions,) if isinstance(fmi_versions, str | int) else fmi_versions
@@ -314,7 +342,9 @@ def build_fmus(
         if kind not in specs:
             continue
         for v in versions:
-            out.append(build_fmu(specs[kind], desc, v, out_dir=out_dir, fmu_src=fmu_src))
+            out.append(
+                build_fmu(specs[kind], desc, v, out_dir=out_dir, fmu_src=fmu_src, sanitize=sanitize)
+            )
     return out
 
 

@@ -10,7 +10,7 @@ V = diag(R / (G Km)) u saturated at +-V_max (eq. 15); optional one-sample comput
 
 Parameters and defaults
 -----------------------
-- ``Ts`` = 0.01 s: sample period, the clock's ``intervalDecimal`` (``intervalVariability =
+- ``Ts`` = 0.01 s (>= 1e-6 s): sample period, the clock's ``intervalDecimal`` (``intervalVariability =
   "fixed"``). It can be changed before the end of Initialization Mode either by setting ``Ts`` or
   by ``fmi3SetIntervalDecimal(sample)``; both write the same value (the parameter ``Ts`` is the
   clock's interval), so the last call wins, and ``Ts`` / ``fmi3GetIntervalDecimal`` report it.
@@ -66,7 +66,7 @@ from robotfmu.design.discretize import METHODS as _DESIGN_METHODS
 from .robot_params import robot_parameters
 from .variables import Variable, check_table, joint_family, time_variable
 
-__all__ = ["controller_table", "DESCRIPTION", "SHARED_DIRS", "METHODS", "DEFAULTS"]
+__all__ = ["controller_table", "DESCRIPTION", "SHARED_DIRS", "METHODS", "DEFAULTS", "TS_MIN"]
 
 DESCRIPTION = (
     "discrete (sampled, clock 'sample') feedback-linearization controller with a "
@@ -82,6 +82,10 @@ def generated_sources() -> dict[str, str]:
 
     return {"pd_formulas.h": pd_formulas_c()}
 
+
+#: the smallest sample period [s]: the generic FMI layer's FMU_SAMPLE_PERIOD_MIN (fmu.h), which
+#: bounds the ticks (and so the work) of every doStep; declared as the min of ``Ts``
+TS_MIN = 1e-6
 
 #: discretization methods in the order of the ``method`` parameter (the design toolkit's)
 METHODS = _DESIGN_METHODS
@@ -194,7 +198,12 @@ def controller_table(robot: RobotDescription) -> list[Variable]:
         lambda j: (f"q{j + 1}", f"q_ref_in{j + 1}", f"qdd_ref_in{j + 1}"),
     )
     t += [
-        _param("Ts", "sample period T_s of clock 'sample' (> 0)", min=0.0, unit="s"),
+        _param(
+            "Ts",
+            "sample period T_s of clock 'sample' (>= 1e-6 s, the FMI layer's lower bound)",
+            min=TS_MIN,
+            unit="s",
+        ),
         _param(
             "Kp",
             "proportional gain of C(s) = Kd s + Kp, eq. (22)",

@@ -8,12 +8,16 @@ from robotfmu.description import RobotDescription
 from .robot_params import robot_parameters
 from .variables import Variable, check_table, joint_family, time_variable
 
-__all__ = ["plant_table"]
+__all__ = ["plant_table", "MAX_STEPS_DEFAULT"]
+
+#: default cap on the integrator steps of one doStep (parameter ``max_steps``): about 1.5 s of
+#: work for the PUMA 560 (bench/hardening_limits.py); a 0.01 s step takes 1-20 steps
+MAX_STEPS_DEFAULT = 100_000
 
 
 def plant_table(robot: RobotDescription) -> list[Variable]:
     """Inputs ``V{j}``, outputs ``q qd i tau q_enc``, parameters ``q_start qd_start enc_counts
-    rtol atol h_max`` and every robot-description parameter."""
+    rtol atol h_max max_steps`` and every robot-description parameter."""
     n = robot.n
     q0 = robot.poses["qz"] if "qz" in robot.poses else [0.0] * n
     inputs = [f"V{j + 1}" for j in range(n)]
@@ -105,9 +109,21 @@ def plant_table(robot: RobotDescription) -> list[Variable]:
             causality="parameter",
             variability="tunable",
             start=0.01,
-            min=1e-9,
+            min=1e-6,
+            max=10.0,
             unit="s",
             description="maximum internal step of the integrator",
+        ),
+        Variable(
+            "max_steps",
+            type="Int32",
+            causality="parameter",
+            variability="tunable",
+            start=MAX_STEPS_DEFAULT,
+            min=1,
+            max=100_000_000,
+            description="most integrator steps (accepted and rejected) in one doStep: a step "
+            "that needs more (at least h / h_max) is an error",
         ),
     ]
     t += robot_parameters(robot)

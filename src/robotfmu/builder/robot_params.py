@@ -13,10 +13,13 @@ from robotfmu.description import JOINT_FIELDS, RobotDescription
 
 from .variables import Variable, joint_family
 
-__all__ = ["robot_parameters", "ROBOT_FAMILIES", "POSITIVE_MIN"]
+__all__ = ["robot_parameters", "ROBOT_FAMILIES", "POSITIVE_MIN", "V_MAX_RANGE"]
 
-#: smallest accepted value of a parameter that must be > 0 (R, Km, V_max): FMI min is inclusive
+#: smallest accepted value of a parameter that must be > 0 (R, Km): FMI min is inclusive
 POSITIVE_MIN = 1e-12
+#: declared range of the amplifier limits V_max [V]: 1 mV .. 1 MV (V_max G Km / R stays far from
+#: overflow; "no saturation" in a study is V_max = 1e6)
+V_MAX_RANGE = (1e-3, 1e6)
 
 # attribute -> [(family name, component index or None, min, max, unit, description)]
 _ROBOT_FIELDS: dict[str, list[tuple[str, int | None, float | None, float | None, str, str]]] = {
@@ -61,7 +64,7 @@ _ROBOT_FIELDS: dict[str, list[tuple[str, int | None, float | None, float | None,
         ("R", None, POSITIVE_MIN, None, "Ohm", "armature resistance R of joint {j} (> 0)")
     ],
     "voltage_limit": [
-        ("V_max", None, POSITIVE_MIN, None, "V", "amplifier voltage limit V_max of joint {j}")
+        ("V_max", None, V_MAX_RANGE[0], V_MAX_RANGE[1], "V", "amplifier voltage limit V_max of joint {j}")
     ],
 }
 _NOT_PARAMETERS = {"q_min", "q_max"}  # joint limits: documentation only, not in the FMUs

@@ -1,6 +1,8 @@
 /* Clocked test model: at every tick k, y_k = u_k + acc_k and acc_{k+1} = acc_k + u_k (so y is
  * the running sum including the current input), ticks counts commits, t_last is the time of the
  * last commit; between ticks x integrates the held input exactly: x(t+h) = x(t) + u h. */
+#include <stddef.h>
+
 #include "fmu.h"
 
 void model_reset(Instance *inst) {
@@ -38,6 +40,13 @@ Status model_update_outputs(Instance *inst) {
     return ST_OK;
 }
 
+Status model_check_step(Instance *inst, double t, double h) {
+    (void)inst;
+    (void)t;
+    (void)h;
+    return ST_OK;
+}
+
 Status model_do_step(Instance *inst, double t, double h) {
     InstanceState *s = fmu_state(inst);
     if (s->values[VR_u] == 99.0) {
@@ -65,5 +74,21 @@ Status model_sample_commit(Instance *inst) {
     s->model.acc += s->values[VR_u];
     s->values[VR_ticks] += 1.0;
     s->values[VR_t_last] = s->time;
+    return ST_OK;
+}
+
+/* serialized state: the discrete and the continuous state (evaluations is a diagnostic) */
+const StateField MODEL_STATE_FIELDS[] = {
+    {"acc", SF_F64, offsetof(ModelData, acc), 1},
+    {"x", SF_F64, offsetof(ModelData, x), 1},
+    {"evaluations", SF_INT32, offsetof(ModelData, evaluations), 1},
+};
+const int MODEL_N_STATE_FIELDS = 3;
+
+Status model_state_restored(Instance *inst) {
+    if (fmu_cstate(inst)->model.evaluations < 0) {
+        fmu_log_error(inst, "evaluations = %d: must be >= 0", fmu_cstate(inst)->model.evaluations);
+        return ST_ERROR;
+    }
     return ST_OK;
 }

@@ -4,6 +4,7 @@
 #include "fmu.h"
 
 #include <math.h>
+#include <stddef.h>
 
 void model_reset(Instance *inst) { fmu_state(inst)->model.evaluations = 0; }
 
@@ -45,6 +46,13 @@ Status model_update_outputs(Instance *inst) {
     return ST_OK;
 }
 
+Status model_check_step(Instance *inst, double t, double h) {
+    (void)inst;
+    (void)t;
+    (void)h;
+    return ST_OK;
+}
+
 Status model_do_step(Instance *inst, double t, double h) {
     (void)inst;
     (void)t;
@@ -71,5 +79,16 @@ Status model_sample_evaluate(Instance *inst) {
 
 Status model_sample_commit(Instance *inst) {
     fmu_state(inst)->values[VR_ticks] += 1.0;
+    return ST_OK;
+}
+
+/* serialized state: no private state but a diagnostic counter */
+const StateField MODEL_STATE_FIELDS[] = {
+    {"evaluations", SF_INT32, offsetof(ModelData, evaluations), 1},
+};
+const int MODEL_N_STATE_FIELDS = 1;
+
+Status model_state_restored(Instance *inst) {
+    (void)inst;
     return ST_OK;
 }
