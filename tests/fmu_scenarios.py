@@ -317,7 +317,7 @@ class StateSeries:
         return rec
 
 
-# ---- series: random FMI call sequences ------------------------------------------------------------
+# ---- series: random FMI call sequences -----------------------------------------------------------
 _CATEGORIES = [[], ["logStatusWarning"], ["logStatusDiscard"], ["nonsense"]]
 _SPECIAL = [0.0, -0.0, 1.0, -1.0, 1e300, -1e300, 5e-324, 1e-12, math.nan, math.inf, -math.inf]
 

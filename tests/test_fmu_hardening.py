@@ -42,7 +42,7 @@ def _only(outcome):
     return outcome.result
 
 
-# ---- 2: FMUState pointers -------------------------------------------------------------------------
+# ---- 2: FMUState pointers ------------------------------------------------------------------------
 @pytest.mark.parametrize("version", VERSIONS)
 def test_foreign_fmu_state_pointer_is_refused(paths, tmp_path, version):
     """The plant given the controller's FMUState (and vice versa), or a state of another
@@ -95,7 +95,7 @@ def test_state_of_another_build_is_refused(paths, tmp_path, kind, src, src_event
     assert why in res["message"]
 
 
-# ---- 1: field checks on a blob with a valid checksum (an attacker's blob) --------------------------
+# ---- 1: field checks on a blob with a valid checksum (an attacker's blob) ------------------------
 def _blob(fmu: LowLevelFmu) -> bytes:
     return fmu.fmu.serializeFMUState(fmu.fmu.getFMUState())
 
@@ -196,7 +196,7 @@ def test_controller_state_fields_are_checked(paths, version):
         f.free()
 
 
-# ---- 1: the byte-flip sweep and random corruptions ------------------------------------------------
+# ---- 1: the byte-flip sweep and random corruptions -----------------------------------------------
 TARGETS = [
     ("plant", 3, False),
     ("plant", 2, False),
@@ -255,7 +255,9 @@ def test_state_blob_with_recomputed_checksum(paths, tmp_path, kind, version, eve
         fix_crc=True,
     )
     s = run_cases(spec, tmp_path, timeout=WATCHDOG)
-    counts = {o: s.count("outcome", o) for o in ("refused", "identical", "different", "error-after")}
+    counts = {
+        o: s.count("outcome", o) for o in ("refused", "identical", "different", "error-after")
+    }
     print(f"\n{kind} FMI {version}{' event' if event_mode else ''} (CRC fixed): {counts}")
     assert not s.crashes, s.crashes
     assert not s.hangs, s.hangs
@@ -283,12 +285,22 @@ def _valid_blob(path, kind, event_mode):
         f.free()
 
 
-@pytest.mark.parametrize(("kind", "version"), [("plant", 3), ("plant", 2), ("controller", 3), ("controller", 2)])
+@pytest.mark.parametrize(
+    ("kind", "version"), [("plant", 3), ("plant", 2), ("controller", 3), ("controller", 2)]
+)
 def test_random_fmi_call_sequences(paths, tmp_path, kind, version):
     """Random FMI calls with random arguments (NaN, Inf, out of range, wrong mode, corrupted
     states): no crash, no hang, every Error with a log message, no non-finite value read with
     status OK."""
-    spec = dict(kind="calls", fmu=kind, path=paths[kind][version], version=version, n_seq=30, n_calls=60, seed=version)
+    spec = dict(
+        kind="calls",
+        fmu=kind,
+        path=paths[kind][version],
+        version=version,
+        n_seq=30,
+        n_calls=60,
+        seed=version,
+    )
     s = run_cases(spec, tmp_path, timeout=WATCHDOG)
     assert not s.crashes, s.crashes
     assert not s.hangs, s.hangs
@@ -301,7 +313,7 @@ def test_random_fmi_call_sequences(paths, tmp_path, kind, version):
     assert all(not r["other"] for r in s.results.values())
 
 
-# ---- 3: every doStep bounded ----------------------------------------------------------------------
+# ---- 3: every doStep bounded ---------------------------------------------------------------------
 def _calls(outcome):
     return _only(outcome)["calls"]
 
@@ -328,7 +340,11 @@ def test_sample_period_below_its_bound_is_refused(paths, tmp_path, version, ts):
 def test_interval_decimal_below_the_bound_is_refused(paths, tmp_path, interval):
     res = _only(
         run_scenario(
-            "set_interval_and_clock", tmp_path, WATCHDOG, path=paths["controller"][3], interval=interval
+            "set_interval_and_clock",
+            tmp_path,
+            WATCHDOG,
+            path=paths["controller"][3],
+            interval=interval,
         )
     )
     assert not res["interval_accepted"]
@@ -360,7 +376,9 @@ def test_h_max_below_its_bound_is_refused(paths, tmp_path, version):
         )
     )
     assert calls[0][:3] == ["set", "h_max", False]
-    assert "h_max = 1.0000000000000001e-09 is below its minimum 9.9999999999999995e-07" in calls[0][3]
+    assert (
+        "h_max = 1.0000000000000001e-09 is below its minimum 9.9999999999999995e-07" in calls[0][3]
+    )
 
 
 @pytest.mark.parametrize("kind", ["plant", "controller"])
@@ -370,7 +388,12 @@ def test_huge_communication_step_is_refused_at_once(paths, tmp_path, kind, versi
     100000), the controller 1e8 ticks (at most 100000 per doStep): refused before any work."""
     calls = _calls(
         run_scenario(
-            "set_and_step", tmp_path, WATCHDOG, path=paths[kind][version], params={}, steps=[[0.0, 1e6]]
+            "set_and_step",
+            tmp_path,
+            WATCHDOG,
+            path=paths[kind][version],
+            params={},
+            steps=[[0.0, 1e6]],
         )
     )
     name, _, ok, msg = calls[-1]
@@ -404,7 +427,7 @@ def test_max_steps_caps_the_adaptive_integrator(paths, version):
         f.free()
 
 
-# ---- 4: a tiny first step --------------------------------------------------------------------------
+# ---- 4: a tiny first step ------------------------------------------------------------------------
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize(("t0", "tiny"), [(0.0, 1e-16), (0.0, 1e-300), (100.0, 1e-14)])
 def test_tiny_first_step_leaves_the_plant_usable(paths, version, t0, tiny):
@@ -431,7 +454,7 @@ def test_tiny_first_step_leaves_the_plant_usable(paths, version, t0, tiny):
     assert max(abs(a - b) for a, b in zip(with_sliver, without, strict=True)) < 1e-7
 
 
-# ---- 5: outputs that are not finite are an Error -----------------------------------------------------
+# ---- 5: outputs that are not finite are an Error -------------------------------------------------
 @pytest.mark.parametrize("version", VERSIONS)
 def test_huge_initial_velocity_is_an_error_not_nan(paths, version):
     f = LowLevelFmu(paths["plant"][version])
@@ -444,7 +467,7 @@ def test_huge_initial_velocity_is_an_error_not_nan(paths, version):
         f.free()
 
 
-# ---- 6: no uninitialised byte in a serialized state (valgrind) ------------------------------------
+# ---- 6: no uninitialised byte in a serialized state (valgrind) -----------------------------------
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
 @pytest.mark.parametrize("kind", ["plant", "controller"])
 def test_serialized_state_has_no_uninitialised_bytes(paths, tmp_path, kind):

@@ -2,7 +2,10 @@
 (``build_fmu(..., sanitize=True)``), in a child pytest: 0 sanitizer reports allowed.
 
 The child is plain CPython with gcc's libasan in ``LD_PRELOAD`` (an instrumented FMU needs the
-ASan runtime first in the process) and these options:
+ASan runtime first in the process), followed by libstdc++ (ASan intercepts ``__cxa_throw`` and
+must find the real one when it starts: without it the first C++ exception of an uninstrumented
+extension -- matplotlib's ft2font at import -- stops the process with "CHECK failed:
+real___cxa_throw"), and these options:
 
 - ``detect_leaks=0``: CPython, numpy and fmpy keep allocations alive until exit by design
   (interned objects, module state, arenas); LeakSanitizer would report those at exit, none of
@@ -32,28 +35,31 @@ from fmu_isolation import sanitizer_report
 
 TESTS = Path(__file__).resolve().parent
 IN_CHILD = os.environ.get("ROBOTFMU_TEST_SANITIZE") == "1"
-FMU_TESTS = ("test_fmi_layer.py", "test_plant_fmu.py", "test_controller_fmu.py", "test_fmu_hardening.py")
+FMU_TESTS = (
+    "test_fmi_layer.py",
+    "test_plant_fmu.py",
+    "test_controller_fmu.py",
+    "test_fmu_hardening.py",
+)
 SKIP_IN_CHILD = "not rebuilt and not uninitialised"
 
 pytestmark = pytest.mark.skipif(IN_CHILD, reason="already the sanitizer run")
 
 
-def _libasan() -> str:
+def _gcc_lib(name: str) -> str:
     path = subprocess.run(
-        ["gcc", "-print-file-name=libasan.so"], capture_output=True, text=True, check=True
+        ["gcc", f"-print-file-name={name}"], capture_output=True, text=True, check=True
     ).stdout.strip()
     if not os.path.isabs(path) or not os.path.exists(path):
-        pytest.skip(f"gcc's libasan.so not found ({path!r}): install libasan (gcc)")
+        pytest.skip(f"gcc's {name} not found ({path!r}): install gcc's runtime libraries")
     return path
 
 
 def sanitizer_env(log_dir: Path) -> dict[str, str]:
     """The environment of a Python process that loads sanitizer-built FMUs."""
     env = dict(os.environ)
-    env["LD_PRELOAD"] = _libasan()
-    env["ASAN_OPTIONS"] = (
-        f"detect_leaks=0:halt_on_error=1:exitcode=86:log_path={log_dir}/asan"
-    )
+    env["LD_PRELOAD"] = f"{_gcc_lib('libasan.so')} {_gcc_lib('libstdc++.so')}"
+    env["ASAN_OPTIONS"] = f"detect_leaks=0:halt_on_error=1:exitcode=86:log_path={log_dir}/asan"
     env["UBSAN_OPTIONS"] = f"print_stacktrace=1:halt_on_error=1:log_path={log_dir}/ubsan"
     env["ROBOTFMU_TEST_SANITIZE"] = "1"
     env["PYTHONFAULTHANDLER"] = ""

@@ -10,10 +10,11 @@ V = diag(R / (G Km)) u saturated at +-V_max (eq. 15); optional one-sample comput
 
 Parameters and defaults
 -----------------------
-- ``Ts`` = 0.01 s (>= 1e-6 s): sample period, the clock's ``intervalDecimal`` (``intervalVariability =
-  "fixed"``). It can be changed before the end of Initialization Mode either by setting ``Ts`` or
-  by ``fmi3SetIntervalDecimal(sample)``; both write the same value (the parameter ``Ts`` is the
-  clock's interval), so the last call wins, and ``Ts`` / ``fmi3GetIntervalDecimal`` report it.
+- ``Ts`` = 0.01 s (>= 1e-6 s): sample period, the clock's ``intervalDecimal``
+  (``intervalVariability = "fixed"``). It can be changed before the end of Initialization Mode
+  either by setting ``Ts`` or by ``fmi3SetIntervalDecimal(sample)``; both write the same value
+  (the parameter ``Ts`` is the clock's interval), so the last call wins, and ``Ts`` /
+  ``fmi3GetIntervalDecimal`` report it.
 - ``Kp`` = 1000 1/s^2, ``Kd`` = sqrt(2000) = 44.721359549995796 1/s: C(s) = Kd s + Kp, the exact
   LQR gain of the double integrator with Q = diag(1e4, 0), R = 0.01 (eq. 22 prints 44.7). The
   exact value (not 44.72) is what gives the paper's Tustin C(z) = (9944.27 z - 7944.27)/(z + 1)

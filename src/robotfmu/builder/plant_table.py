@@ -10,8 +10,8 @@ from .variables import Variable, check_table, joint_family, time_variable
 
 __all__ = ["plant_table", "MAX_STEPS_DEFAULT"]
 
-#: default cap on the integrator steps of one doStep (parameter ``max_steps``): about 1.5 s of
-#: work for the PUMA 560 (bench/hardening_limits.py); a 0.01 s step takes 1-20 steps
+#: default cap on the integrator steps of one doStep (parameter ``max_steps``): about 1 s of work
+#: for the PUMA 560 (1.17 s, bench/hardening_limits.py); a 0.01 s step takes 1-20 steps
 MAX_STEPS_DEFAULT = 100_000
 
 

@@ -64,7 +64,14 @@ _ROBOT_FIELDS: dict[str, list[tuple[str, int | None, float | None, float | None,
         ("R", None, POSITIVE_MIN, None, "Ohm", "armature resistance R of joint {j} (> 0)")
     ],
     "voltage_limit": [
-        ("V_max", None, V_MAX_RANGE[0], V_MAX_RANGE[1], "V", "amplifier voltage limit V_max of joint {j}")
+        (
+            "V_max",
+            None,
+            V_MAX_RANGE[0],
+            V_MAX_RANGE[1],
+            "V",
+            "amplifier voltage limit V_max of joint {j}",
+        )
     ],
 }
 _NOT_PARAMETERS = {"q_min", "q_max"}  # joint limits: documentation only, not in the FMUs
