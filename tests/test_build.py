@@ -318,11 +318,19 @@ def test_cli_build(tmp_path, capsys, monkeypatch):
     )
     assert "planar2_plant_fmi3.fmu" in capsys.readouterr().out
     assert calls == [
-        dict(robot="planar2", fmi_versions=("3.0",), which=("plant",), out_dir=str(tmp_path))
+        dict(
+            robot="planar2",
+            fmi_versions=("3.0",),
+            which=("plant",),
+            out_dir=str(tmp_path),
+            sanitize=False,
+        )
     ]
     main(["build", "--out", str(tmp_path)])
     assert calls[-1]["fmi_versions"] == ("2.0", "3.0") and calls[-1]["robot"] == "puma560"
     assert calls[-1]["which"] == ("plant", "controller")
+    main(["build", "--out", str(tmp_path), "--sanitize"])
+    assert calls[-1]["sanitize"] is True
 
 
 def test_cli_bad_robot(tmp_path, capsys):
