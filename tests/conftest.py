@@ -11,16 +11,22 @@
   tests/fmu_models/clocked (exercises the layer's clock code independently of the controller).
 - ``pd_fmu_paths``: ``{2: path, 3: path}`` of the independent-joint PD test controller in
   tests/fmu_models/pd_joint (puma560), a genuinely different controller with our names.
+
+With ``ROBOTFMU_TEST_SANITIZE=1`` (set by tests/test_sanitizers.py for its child run) every FMU
+is built with ``sanitize=True`` (AddressSanitizer + UBSan).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
 import pytest
 
 TESTS = Path(__file__).resolve().parent
+#: set by tests/test_sanitizers.py for its child pytest: build every FMU with the sanitizers
+SANITIZE = os.environ.get("ROBOTFMU_TEST_SANITIZE") == "1"
 
 
 class _FmuCache:
@@ -42,7 +48,7 @@ class _FmuCache:
             desc = load_robot(robot)
             out = self._tmp.mktemp(f"fmus_{desc.name}_{kind}")
             self._paths[key] = {
-                int(v[0]): str(build_fmu(specs[kind], desc, v, out))
+                int(v[0]): str(build_fmu(specs[kind], desc, v, out, sanitize=SANITIZE))
                 for v in specs[kind].fmi_versions
             }
         return self._paths[key]
@@ -89,7 +95,9 @@ def clocked_test_fmu_paths(tmp_path_factory) -> dict[int, str]:
         sys.path.pop(0)
     out = tmp_path_factory.mktemp("fmus_clocked")
     robot = load_robot("planar2")
-    return {int(v[0]): str(build_fmu(SPEC, robot, v, out)) for v in ("2.0", "3.0")}
+    return {
+        int(v[0]): str(build_fmu(SPEC, robot, v, out, sanitize=SANITIZE)) for v in ("2.0", "3.0")
+    }
 
 
 @pytest.fixture(scope="session")
@@ -107,4 +115,7 @@ def pd_fmu_paths(tmp_path_factory) -> dict[int, str]:
     spec.loader.exec_module(mod)
     out = tmp_path_factory.mktemp("fmus_pd_joint")
     robot = load_robot("puma560")
-    return {int(v[0]): str(build_fmu(mod.SPEC, robot, v, out)) for v in ("2.0", "3.0")}
+    return {
+        int(v[0]): str(build_fmu(mod.SPEC, robot, v, out, sanitize=SANITIZE))
+        for v in ("2.0", "3.0")
+    }

@@ -325,11 +325,19 @@ def test_cli_build(tmp_path, capsys, monkeypatch):
     )
     assert "planar2_plant_fmi3.fmu" in capsys.readouterr().out
     assert [{k: v for k, v in c.items() if k != "progress"} for c in calls] == [
-        dict(robot="planar2", fmi_versions=("3.0",), which=("plant",), out_dir=str(tmp_path))
+        dict(
+            robot="planar2",
+            fmi_versions=("3.0",),
+            which=("plant",),
+            out_dir=str(tmp_path),
+            sanitize=False,
+        )
     ]
     main(["build", "--out", str(tmp_path)])
     assert calls[-1]["fmi_versions"] == ("2.0", "3.0") and calls[-1]["robot"] == "puma560"
     assert calls[-1]["which"] == ("plant", "controller", "controller_noclock")
+    main(["build", "--out", str(tmp_path), "--sanitize"])
+    assert calls[-1]["sanitize"] is True
 
 
 def test_build_help(capsys):
@@ -363,7 +371,7 @@ def test_build_progress_on_a_terminal_only(tmp_path, monkeypatch, capsys):
     from robotfmu.builder import compile as comp
     from robotfmu.cli import main
 
-    def fake_build_fmu(spec, desc, v, out_dir, fmu_src=None):
+    def fake_build_fmu(spec, desc, v, out_dir, fmu_src=None, sanitize=False):
         return Path(out_dir) / comp.fmu_filename(desc.name, spec.kind, v)
 
     class Tty(io.StringIO):

@@ -44,6 +44,12 @@ def configure(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         action="store_true",
         help="no progress line (shown on stderr only when it is a terminal)",
     )
+    p.add_argument(
+        "--sanitize",
+        action="store_true",
+        help="build with -fsanitize=address,undefined (for testing, not shipping: load with "
+        "LD_PRELOAD=$(gcc -print-file-name=libasan.so))",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -72,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
             which=which,
             out_dir=args.out,
             progress=lambda k, n, name: report(k / n, f"{k + 1}/{n} {name}"),
+            sanitize=getattr(args, "sanitize", False),
         )
     for p in paths:
         print(p)

@@ -10,10 +10,11 @@ V = diag(R / (G Km)) u saturated at +-V_max (eq. 15); optional one-sample comput
 
 Parameters and defaults
 -----------------------
-- ``Ts`` = 0.01 s: sample period, the clock's ``intervalDecimal`` (``intervalVariability =
-  "fixed"``). It can be changed before the end of Initialization Mode either by setting ``Ts`` or
-  by ``fmi3SetIntervalDecimal(sample)``; both write the same value (the parameter ``Ts`` is the
-  clock's interval), so the last call wins, and ``Ts`` / ``fmi3GetIntervalDecimal`` report it.
+- ``Ts`` = 0.01 s (>= 1e-6 s): sample period, the clock's ``intervalDecimal``
+  (``intervalVariability = "fixed"``). It can be changed before the end of Initialization Mode
+  either by setting ``Ts`` or by ``fmi3SetIntervalDecimal(sample)``; both write the same value
+  (the parameter ``Ts`` is the clock's interval), so the last call wins, and ``Ts`` /
+  ``fmi3GetIntervalDecimal`` report it.
 - ``Kp`` = 1000 1/s^2, ``Kd`` = sqrt(2000) = 44.721359549995796 1/s: C(s) = Kd s + Kp, the exact
   LQR gain of the double integrator with Q = diag(1e4, 0), R = 0.01 (eq. 22 prints 44.7). The
   exact value (not 44.72) is what gives the paper's Tustin C(z) = (9944.27 z - 7944.27)/(z + 1)
@@ -77,6 +78,7 @@ __all__ = [
     "METHODS",
     "ITEMS",
     "DEFAULTS",
+    "TS_MIN",
 ]
 
 DESCRIPTION = (
@@ -93,6 +95,10 @@ def generated_sources() -> dict[str, str]:
 
     return {"pd_formulas.h": pd_formulas_c()}
 
+
+#: the smallest sample period [s]: the generic FMI layer's FMU_SAMPLE_PERIOD_MIN (fmu.h), which
+#: bounds the ticks (and so the work) of every doStep; declared as the min of ``Ts``
+TS_MIN = 1e-6
 
 #: discretization methods in the order of the ``method`` parameter (the design toolkit's)
 METHODS = _DESIGN_METHODS
@@ -223,7 +229,12 @@ def controller_table(robot: RobotDescription) -> list[Variable]:
         lambda j: (f"q{j + 1}", f"q_ref_in{j + 1}", f"qdd_ref_in{j + 1}"),
     )
     t += [
-        _param("Ts", "sample period T_s of clock 'sample' (> 0)", min=0.0, unit="s"),
+        _param(
+            "Ts",
+            "sample period T_s of clock 'sample' (>= 1e-6 s, the FMI layer's lower bound)",
+            min=TS_MIN,
+            unit="s",
+        ),
         _param(
             "Kp",
             "proportional gain of C(s) = Kd s + Kp, eq. (22)",

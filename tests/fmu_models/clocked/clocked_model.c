@@ -3,6 +3,8 @@
  * last commit; between ticks x integrates the held input exactly: x(t+h) = x(t) + u h.
  * It asks to end the simulation (fmu_request_termination) when a committed tick has
  * y >= y_stop, or a step ends with x >= x_stop. */
+#include <stddef.h>
+
 #include "fmu.h"
 
 void model_reset(Instance *inst) {
@@ -40,6 +42,13 @@ Status model_update_outputs(Instance *inst) {
     return ST_OK;
 }
 
+Status model_check_step(Instance *inst, double t, double h) {
+    (void)inst;
+    (void)t;
+    (void)h;
+    return ST_OK;
+}
+
 Status model_do_step(Instance *inst, double t, double h) {
     InstanceState *s = fmu_state(inst);
     if (s->values[VR_u] == 99.0) {
@@ -69,5 +78,21 @@ Status model_sample_commit(Instance *inst) {
     s->values[VR_ticks] += 1.0;
     s->values[VR_t_last] = s->time;
     if (s->values[VR_y] >= s->values[VR_y_stop]) fmu_request_termination(inst);
+    return ST_OK;
+}
+
+/* serialized state: the discrete and the continuous state (evaluations is a diagnostic) */
+const StateField MODEL_STATE_FIELDS[] = {
+    {"acc", SF_F64, offsetof(ModelData, acc), 1},
+    {"x", SF_F64, offsetof(ModelData, x), 1},
+    {"evaluations", SF_INT32, offsetof(ModelData, evaluations), 1},
+};
+const int MODEL_N_STATE_FIELDS = 3;
+
+Status model_state_restored(Instance *inst) {
+    if (fmu_cstate(inst)->model.evaluations < 0) {
+        fmu_log_error(inst, "evaluations = %d: must be >= 0", fmu_cstate(inst)->model.evaluations);
+        return ST_ERROR;
+    }
     return ST_OK;
 }
