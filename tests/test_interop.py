@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmi_helpers import require_ecospy
 from lxml import etree
 
 from robotfmu import ssp
@@ -40,6 +41,7 @@ TS = 0.01
 N_STEPS = 200  # 2 s: the default reference moves every joint 0 -> 1 rad in 2 s
 STOP = N_STEPS * TS
 DOC = Path(__file__).resolve().parents[1] / "docs" / "using-the-fmus.md"
+README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 # --------------------------------------------------------------------------------------------
@@ -190,6 +192,9 @@ _ECOS_SCRIPT = textwrap.dedent(
     sim.terminate()
     with open(cfg["out"], "w") as f:
         json.dump({"q": rows, "time": sim.get_time()}, f)
+    if cfg.get("free"):  # free the models and exit normally
+        del sim
+        sys.exit(0)
     # ecospy 0.7.2 aborts ("double free or corruption") when it frees a model whose FMI 3
     # modelDescription declares a <Clock>: leave without freeing (the results are written).
     sys.stdout.flush()
@@ -200,7 +205,7 @@ _ECOS_SCRIPT = textwrap.dedent(
 
 def _ecos(tmp_path, **cfg) -> np.ndarray:
     """Run ecos in a subprocess (see _ECOS_SCRIPT) and return q(t_k), k = 0..N_STEPS."""
-    pytest.importorskip("ecospy", reason="ecospy is in the test extra (needs Debian libtbb12)")
+    require_ecospy()
     out = tmp_path / f"ecos_{len(list(tmp_path.glob('ecos_*')))}.json"
     cfg = {"n": N_JOINTS, "steps": N_STEPS, "step": TS, "out": str(out), **cfg}
     cfg.setdefault("connections", ssp.robot_connections(N_JOINTS))
@@ -229,7 +234,7 @@ def fmus(request, tmp_path_factory):
         if hasattr(cache, "kind"):
             return {
                 (kind, v): str(path)
-                for kind in ("plant", "controller")
+                for kind in ("plant", "controller", "controller_noclock")
                 for v, path in cache.kind("puma560", kind).items()
             }
         return {key: str(path) for key, path in cache("puma560").items()}
@@ -373,7 +378,7 @@ def test_ssp_measured_velocity_and_all_parameters(fmus, tmp_path):
     [
         ({"step_size": 0.0}, "step_size = 0.0 s: must be finite and > 0"),
         ({"stop_time": -1.0}, "need start < stop"),
-        ({"controller_parameters": {"Kq": 1.0}}, "controller has no variable 'Kq'"),
+        ({"controller_parameters": {"Kq": 1.0}}, "unknown variable 'Kq' in controller"),
         ({"controller_parameters": {"Kp": "fast"}}, "controller.Kp = 'fast': expected a number"),
         ({"controller_parameters": {"delay": 0.5}}, "controller.delay = 0.5: expected an integer"),
         ({"plant_parameters": {"q1": 0.0}}, "plant.q1: causality 'output' cannot be"),
@@ -392,7 +397,7 @@ def test_write_ssp_bad_connections(fmus, tmp_path):
     ]
     cases = [
         (("plant.q1", "ctl.V1"), "ctl.V1 is not an input (output)"),
-        (("ctl.V1", "plant.V9"), "plant has no variable 'V9'"),
+        (("ctl.V1", "plant.V9"), "unknown variable 'V9' in plant"),
         (("robot.V1", "plant.V1"), "no component 'robot'"),
         (("ctlV1", "plant.V1"), "expected '<component>.<variable>'"),
     ]
@@ -599,6 +604,20 @@ def test_ecos_own_api_fmi3(fmus, tmp_path):
     np.testing.assert_allclose(q, q_jacobi, rtol=0, atol=1e-12)
 
 
+def test_ecos_runs_and_frees_the_controller_without_clock(fmus, built_fmus, tmp_path):
+    """The FMI 3.0 controller build without the clock: ecos loads it, computes exactly what it
+    computes with the clocked build (both sample themselves: ecos never uses event mode) and,
+    unlike with the clocked build, frees it and exits normally."""
+    p = fmus[("plant", 3)]
+    noclock = built_fmus.kind("puma560", "controller_noclock")[3]
+    q = _ecos(tmp_path, plant=p, controller=noclock, controller_params={"delay": 1}, free=True)
+    q_clocked = _ecos(
+        tmp_path, plant=p, controller=fmus[("controller", 3)], controller_params={"delay": 1}
+    )
+    assert np.array_equal(q, q_clocked)
+    assert np.abs(q[-1] - 1.0).max() < 1e-2  # the arm reached the goal
+
+
 def test_ecos_loads_the_ssp_archive(ssp_fmi2, master_runs, jacobi_runs, tmp_path):
     q = _ecos(tmp_path, ssp=str(ssp_fmi2), parameter_set=ssp.PARAMETER_SET_NAME)
     np.testing.assert_allclose(q, master_runs[1][0], rtol=0, atol=1e-9)
@@ -670,7 +689,7 @@ def test_docs_snippets_are_tested():
 def test_docs_snippet_runs(name, fmus, tmp_path, monkeypatch):
     code = dict(_doc_snippets())[name]
     if "ecospy" in code:
-        pytest.importorskip("ecospy")
+        require_ecospy()
     dist = tmp_path / "dist"
     dist.mkdir()
     for path in fmus.values():
@@ -691,3 +710,45 @@ def test_docs_snippet_runs(name, fmus, tmp_path, monkeypatch):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         exec(compile(code, f"{DOC.name}:{name}", "exec"), {"__name__": "__snippet__"})
+
+
+def test_readme_snippet_runs_clean(fmus, tmp_path, monkeypatch, capsys):
+    """README's co-simulation snippet names the method and prints no warning (it printed the
+    master's 18-unconnected-inputs warning, for the external-reference inputs)."""
+    blocks = dict(
+        re.findall(r"<!-- snippet: (\S+) -->\s*```python\n(.*?)```", README.read_text(), re.S)
+    )
+    code = blocks["readme-cosimulation"]
+    assert '"method": "backward"' in code
+    (tmp_path / "dist").mkdir()
+    for kind in ("plant", "controller"):
+        shutil.copy(fmus[(kind, 3)], tmp_path / "dist")
+    monkeypatch.chdir(tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        exec(compile(code, "README.md:readme-cosimulation", "exec"), {"__name__": "__snippet__"})
+    printed = float(capsys.readouterr().out.strip())
+    assert 1e-4 < printed < 0.008  # the default controller tracks joint 2 (1.2 mrad measured)
+
+
+@pytest.mark.parametrize(
+    "failure, reason",
+    [
+        (
+            "raise OSError('libtbb.so.12: cannot open shared object file')",
+            "apt-get install libtbb12",
+        ),
+        ("raise ImportError('No module named ecospy._native')", "pip install -e '.[test]'"),
+    ],
+)
+def test_ecos_tests_skip_with_the_reason(tmp_path, monkeypatch, failure, reason):
+    """Without Debian's libtbb12, `import ecospy` raises OSError: the ecos tests skip and say
+    what to install (they failed: pytest.importorskip catches ImportError only)."""
+    pkg = tmp_path / "ecospy"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(failure + "\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    for name in [m for m in sys.modules if m == "ecospy" or m.startswith("ecospy.")]:
+        monkeypatch.delitem(sys.modules, name)
+    with pytest.raises(pytest.skip.Exception, match=re.escape(reason)):
+        require_ecospy()

@@ -88,8 +88,9 @@ def study(spec, client, fmu_dir, tmp_path_factory):
 
 
 def _numbers(rows):
-    """The rows without the wall time (the only column that depends on the machine)."""
-    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+    """The rows without the wall time (the only column that depends on the machine); NaN as a
+    string so that equal rows compare equal."""
+    return [{k: ("nan" if v != v else v) for k, v in r.items() if k != "wall_time_s"} for r in rows]
 
 
 def test_study_equals_runs_one_by_one_through_the_master(spec, study, fmu_dir):
@@ -134,12 +135,15 @@ def test_study_equals_runs_one_by_one_through_the_master(spec, study, fmu_dir):
         )
         assert row["status"] == "ok" and row["error"] == "" and row["engine"] == res.engine
         for key, value in ref.items():
-            assert row[key] == value, f"run {row['run']} {key}: {row[key]!r} != {value!r}"
-    # the factors matter: the payload raises the error, Tustin + delay grows its z = -1 mode
+            same = row[key] == value or (value != value and row[key] != row[key])  # NaN == NaN
+            assert same, f"run {row['run']} {key}: {row[key]!r} != {value!r}"
+    # the factors matter: the payload raises the error
     e = {(r["variant"], r["payload_mass"]): r["max_error_rad"] for r in rows}
     assert e[("backward", 1.5)] > 3 * e[("backward", 0.0)]
-    assert {r["verdict"] for r in rows if r["variant"] == "backward"} == {"stable"}
-    assert all(r["growth_per_tick"] < 1.0 for r in rows if r["variant"] == "backward")
+    # backward: the z = -1 component stays under the floor; Tustin with a one-sample delay
+    # shows it, decaying (0.96-0.97 per tick)
+    assert {r["verdict"] for r in rows if r["variant"] == "backward"} == {"below floor"}
+    assert all(0.9 < r["growth_per_tick"] < 0.99 for r in rows if r["variant"] == "tustin")
 
 
 def test_same_table_for_other_task_sizes(spec, study, client, fmu_dir, tmp_path):
@@ -270,7 +274,7 @@ def test_cli_on_an_existing_scheduler(client, fmu_dir, tmp_path, capsys):
     argv = ["study", str(spec), "--scheduler", client.scheduler.address, "--out", str(out),
             "--fmu-dir", str(fmu_dir), "--no-figures"]  # fmt: skip
     assert main(argv) == 0
-    assert f"table: {out / 'runs.csv'} (4 runs, 0 failed)" in capsys.readouterr().out
+    assert f"table: {out / 'runs.csv'} (4 runs, 0 failed; 4 run now" in capsys.readouterr().out
     rows = read_rows(out / "runs.csv")
     assert [(r["ts"], r["encoder_counts"]) for r in rows] == [
         (0.01, 0), (0.01, 4096), (0.005, 0), (0.005, 4096)
@@ -279,14 +283,14 @@ def test_cli_on_an_existing_scheduler(client, fmu_dir, tmp_path, capsys):
     assert rows[1]["max_error_rad"] != rows[0]["max_error_rad"]
     assert (out / "spec.toml").read_text() == spec.read_text()
     assert main(argv) == 0  # a rerun: nothing left to do
-    assert "(4 runs, 0 failed)" in capsys.readouterr().out
+    assert "(4 runs, 0 failed; 0 run now" in capsys.readouterr().out
 
 
 def test_base_runs_reproduce_the_experiments_engine(fmu_dir):
     """The study's runs (plant q_enc wired, one master session reused) against
     robotfmu.experiments.engine.simulate_fmu (fresh co-simulation per run, plant q wired) at the
     same tolerances: Tustin, backward, Tustin with Kb = 0 -- the README's 91.1 / 1.23 / 0.066
-    mrad, and the z = -1 verdicts grows / decays / marginal."""
+    mrad, and the z = -1 verdicts."""
     from robotfmu.experiments.engine import simulate_fmu
     from robotfmu.sampled import ControllerConfig
     from robotfmu.study.worker import FmuPair, FmuPlugin, execute_run
@@ -314,8 +318,11 @@ def test_base_runs_reproduce_the_experiments_engine(fmu_dir):
         assert row["peak_voltage_V"] == pytest.approx(float(np.max(m["peak_voltage"])), rel=1e-9)
         assert row["saturation_time_s"] == pytest.approx(float(np.max(m["saturation_time"])))
     assert [round(1e3 * r["max_error_rad"], 3) for r in rows] == [91.141, 1.229, 0.066]
-    assert [r["verdict"] for r in rows] == ["unstable", "stable", "marginal"]
-    assert rows[0]["growth_per_tick"] == pytest.approx(1.0433, abs=1e-4)
+    # the z = -1 component: grows (Tustin), stays under the 1 mV floor (backward: nothing to
+    # measure), decays barely inside the unit circle within 3 s (Tustin, Kb = 0)
+    assert [r["verdict"] for r in rows] == ["unstable", "below floor", "stable"]
+    assert rows[0]["growth_per_tick"] > 1.04 and np.isnan(rows[1]["growth_per_tick"])
+    assert 0.99 < rows[2]["growth_per_tick"] < 1.0
 
 
 def test_energy_drawn_closes_the_energy_balance(fmu_dir):

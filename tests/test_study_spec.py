@@ -352,7 +352,9 @@ def test_energy_integral_on_a_known_signal():
     assert abs(float(np.sum(V[:-1] * i_after[:-1]) * ts) - exact) > 1e-6
 
 
-@pytest.mark.parametrize(("rho", "verdict"), [(1.05, "grows"), (1.0, "marginal"), (0.9, "decays")])
+@pytest.mark.parametrize(
+    ("rho", "verdict"), [(1.05, "unstable"), (1.0, "marginal"), (0.9, "stable")]
+)
 def test_alternating_summary_on_a_known_mode(rho, verdict):
     from robotfmu.sampled import alternating_summary
 
@@ -365,4 +367,8 @@ def test_alternating_summary_on_a_known_mode(rho, verdict):
     # the fourth difference of A rho^k (-1)^k, demodulated: A rho^(k-4) (1 + rho)^4 / 16
     top = max(rho**86, rho**95)  # over the last 10 ticks, k = 90..99
     assert s.end_amplitude == pytest.approx(0.1 * top * (1 + rho) ** 4 / 16, rel=1e-2)
-    assert alternating_summary(V[:12], ts, 0.0, 0.1).verdict == "unknown"
+    assert alternating_summary(V[:12], ts, 0.0, 0.1).verdict == "below floor"  # too short
+    quiet = alternating_summary(1e-3 * V, ts, 0.1, 0.6)  # under the 1 mV floor
+    assert quiet.verdict == "below floor" and np.isnan(quiet.growth)
+    capped = alternating_summary(V, ts, 0.1, 0.6, v_max=np.array([1.0, 1.0]))
+    assert capped.verdict == "saturated" and np.isnan(capped.growth)

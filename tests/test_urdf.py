@@ -421,7 +421,9 @@ def test_panda_fmus_cosimulate_the_paper_scenario(tmp_path_factory):
 
     robot = load_robot("panda")
     out = tmp_path_factory.mktemp("panda_fmus")
-    plant, ctrl = build_fmus(robot, fmi_versions=["3.0"], out_dir=out)
+    plant, ctrl = build_fmus(
+        robot, fmi_versions=["3.0"], which=("plant", "controller"), out_dir=out
+    )
     start = {v.name: v.start for v in read_model_description(str(plant)).modelVariables}
     goal = {v.name: v.start for v in read_model_description(str(ctrl)).modelVariables}
     for j in range(7):

@@ -13,6 +13,8 @@ against the FMI headers of the installed fmpy and zips::
 
 from __future__ import annotations
 
+import dataclasses
+import errno
 import hashlib
 import importlib
 import json
@@ -39,11 +41,13 @@ __all__ = [
     "fmu_src_dir",
     "fmi_include_dir",
     "known_specs",
+    "KINDS",
     "build_fmu",
     "build_fmus",
     "fmu_filename",
     "model_identifier",
     "CFLAGS",
+    "SANITIZE_CFLAGS",
 ]
 
 CFLAGS = (
@@ -56,6 +60,17 @@ CFLAGS = (
     "-Werror",
 )
 LDFLAGS = ("-shared", "-static-libgcc")
+#: ``build_fmu(..., sanitize=True)``: AddressSanitizer and UndefinedBehaviorSanitizer (with
+#: float-cast-overflow, which gcc's ``undefined`` leaves out), every undefined-behaviour report
+#: fatal. The binary needs gcc's libasan loaded first in the process
+#: (``LD_PRELOAD=$(gcc -print-file-name=libasan.so)`` when the importer is not instrumented,
+#: e.g. Python; tests/test_sanitizers.py shows the environment).
+SANITIZE_CFLAGS = (
+    "-fsanitize=address,undefined,float-cast-overflow",
+    "-fno-omit-frame-pointer",
+    "-fno-sanitize-recover=undefined",
+    "-g",
+)
 FMI_VERSIONS = ("2.0", "3.0")
 _SHARED_DIRS = ("fmi", "robot", "solver")
 
@@ -79,6 +94,12 @@ class FmuSpec:
     step_size: float = 0.01
     #: further generated sources, file name -> text (e.g. the controller's pd_formulas.h)
     generated_sources: Callable[[], dict[str, str]] | None = None
+    #: the FMI versions this kind is built for
+    fmi_versions: tuple[str, ...] = ("2.0", "3.0")
+    #: False: the FMI 3.0 XML leaves the table's clock out (no Event Mode; the FMU samples
+    #: itself every period, as the FMI 2.0 build does) -- for importers that cannot load an FMU
+    #: with a <Clock>
+    clock: bool = True
 
 
 def fmu_src_dir() -> Path:
@@ -147,12 +168,27 @@ def _controller_spec() -> FmuSpec | None:
     )
 
 
+#: every kind of FMU the project builds (the controller ones only when their sources exist)
+KINDS = ("plant", "controller", "controller_noclock")
+
+
 def known_specs() -> dict[str, FmuSpec]:
-    """The FMUs this project builds, by kind; the controller only when its sources exist."""
+    """The FMUs this project builds, by kind; the controller only when its sources exist.
+    ``controller_noclock``: the controller's FMI 3.0 build without the clock ``sample`` (no
+    Event Mode, it samples itself every T_s), for importers that cannot load an FMI 3.0 FMU
+    with a ``<Clock>``; it computes exactly what the clocked build computes without event mode."""
     specs = {"plant": _plant_spec()}
     c = _controller_spec()
     if c is not None:
         specs["controller"] = c
+        specs["controller_noclock"] = dataclasses.replace(
+            c,
+            kind="controller_noclock",
+            description=c.description.replace("(sampled, clock 'sample')", "(sampled)")
+            + "; FMI 3.0 build without the clock: samples itself every Ts inside doStep",
+            fmi_versions=("3.0",),
+            clock=False,
+        )
     return specs
 
 
@@ -207,22 +243,29 @@ def _platform_dir(fmi_version: str) -> str:
     return "x86_64-linux" if fmi_version == "3.0" else "linux64"
 
 
-def compile_sources(sources_dir: Path, out_so: Path, cc: str = "gcc") -> None:
-    """gcc every .c of ``sources_dir`` into the shared library ``out_so``."""
+def compile_sources(
+    sources_dir: Path, out_so: Path, cc: str = "gcc", extra_cflags: Sequence[str] = ()
+) -> None:
+    """gcc every .c of ``sources_dir`` into the shared library ``out_so`` (``extra_cflags``
+    after the project's :data:`CFLAGS`, e.g. :data:`SANITIZE_CFLAGS`)."""
     c_files = sorted(str(p) for p in sources_dir.glob("*.c"))
     cmd = [
         cc,
         *CFLAGS,
+        *extra_cflags,
         f"-I{sources_dir}",
         f"-I{fmi_include_dir()}",
         *c_files,
         *LDFLAGS,
+        *extra_cflags,
         "-o",
         str(out_so),
         "-lm",
     ]
+    # the compiler never runs under the caller's LD_PRELOAD (e.g. a sanitizer runtime)
+    env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     except FileNotFoundError:
         raise BuildError(f"C compiler {cc!r} not found (install gcc)") from None
     if proc.returncode != 0:
@@ -237,10 +280,21 @@ def build_fmu(
     fmi_version: str,
     out_dir: str | Path = "dist",
     fmu_src: str | Path | None = None,
+    sanitize: bool = False,
+    extra_cflags: Sequence[str] = (),
 ) -> Path:
-    """Build one FMU; returns the path of the .fmu file."""
+    """Build one FMU; returns the path of the .fmu file.
+
+    ``sanitize=True`` compiles with :data:`SANITIZE_CFLAGS` (AddressSanitizer and
+    UndefinedBehaviorSanitizer, for the CI's hardening run, not for shipping); ``extra_cflags``
+    are added to gcc's command line (compile and link)."""
     if fmi_version not in FMI_VERSIONS:
         raise ValueError(f"fmi_version = {fmi_version!r}: expected one of {FMI_VERSIONS}")
+    if fmi_version not in spec.fmi_versions:
+        raise ValueError(
+            f"the {spec.kind} FMU is built for FMI {', '.join(spec.fmi_versions)} only, not "
+            f"{fmi_version}"
+        )
     src_root = Path(fmu_src) if fmu_src is not None else fmu_src_dir()
     table = check_table(spec.table(robot))
     ident = model_identifier(robot.name, spec.kind)
@@ -255,7 +309,9 @@ def build_fmu(
         sources.mkdir()
         for name, path in files.items():
             shutil.copyfile(path, sources / name)
-        (sources / "fmu_vars.h").write_text(fmu_vars_h(table, ident, token, robot.n))
+        (sources / "fmu_vars.h").write_text(
+            fmu_vars_h(table, ident, token, robot.n, clock_exposed=spec.clock)
+        )
         (sources / "fmu_vars.c").write_text(fmu_vars_c(table))
         for name, text in (spec.generated_sources() if spec.generated_sources else {}).items():
             if name in files or name.startswith("fmu_vars."):
@@ -271,12 +327,15 @@ def build_fmu(
             step_size=spec.step_size,
             source_files=tuple(c_files),
         )
-        (root / "modelDescription.xml").write_text(model_description_xml(table, info, fmi_version))
+        (root / "modelDescription.xml").write_text(
+            model_description_xml(table, info, fmi_version, clock=spec.clock)
+        )
         if fmi_version == "3.0":
             (sources / "buildDescription.xml").write_text(build_description_xml(ident, c_files))
         bindir = root / "binaries" / _platform_dir(fmi_version)
         bindir.mkdir(parents=True)
-        compile_sources(sources, bindir / f"{ident}.so")
+        flags = (*(SANITIZE_CFLAGS if sanitize else ()), *extra_cflags)
+        compile_sources(sources, bindir / f"{ident}.so", extra_cflags=flags)
         tmp_fmu = out_dir / (target.name + ".part")
         with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(root.rglob("*")):
@@ -289,32 +348,44 @@ def build_fmu(
 def build_fmus(
     robot: str | RobotDescription = "puma560",
     fmi_versions: Iterable[str] = FMI_VERSIONS,
-    which: Iterable[str] = ("plant", "controller"),
+    which: Iterable[str] = KINDS,
     out_dir: str | Path = "dist",
     fmu_src: str | Path | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
+    sanitize: bool = False,
 ) -> list[Path]:
     """Build the FMUs of ``robot`` (a name, a TOML path or a description) for every FMI version
-    in ``fmi_versions`` (``"2.0"``, ``"3.0"``) and every kind in ``which``; a kind whose sources
-    are not there (the controller before it exists) is skipped. Returns the .fmu paths."""
+    in ``fmi_versions`` (``"2.0"``, ``"3.0"``) that a kind in ``which`` (:data:`KINDS`) is built
+    for; a kind whose sources are not there is skipped. ``progress(k, total, file name)`` is
+    called before each build; ``sanitize``: see :func:`build_fmu`. Returns the .fmu paths."""
     # a single "plant" / "3.0" means that one (not the characters of the string)
     which = (which,) if isinstance(which, str) else tuple(which)
     fmi_versions = (fmi_versions,) if isinstance(fmi_versions, str | int) else fmi_versions
     if Path(out_dir).exists() and not Path(out_dir).is_dir():
-        raise NotADirectoryError(f"out_dir = {str(out_dir)!r} is a file, not a directory")
+        raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(out_dir))
     desc = robot if isinstance(robot, RobotDescription) else load_robot(robot)
     specs = known_specs()
     versions = [_norm_version(v) for v in fmi_versions]
     for kind in which:
-        if kind not in ("plant", "controller"):
-            raise ValueError(f"unknown FMU kind {kind!r}: expected 'plant' or 'controller'")
+        if kind not in KINDS:
+            raise ValueError(
+                f"unknown FMU kind {kind!r}: expected one of " + ", ".join(map(repr, KINDS))
+            )
+    jobs = [
+        (specs[kind], v)
+        for kind in which
+        if kind in specs
+        for v in versions
+        if v in specs[kind].fmi_versions
+    ]
+    if not jobs and any(k in specs for k in which):
+        kinds = ", ".join(f"{k} (FMI {'/'.join(specs[k].fmi_versions)})" for k in which)
+        raise ValueError(f"nothing to build: {kinds} for FMI {', '.join(versions)}")
     out: list[Path] = []
-    for kind in which:
-        if kind not in ("plant", "controller"):
-            raise ValueError(f"unknown FMU kind {kind!r}: expected 'plant' or 'controller'")
-        if kind not in specs:
-            continue
-        for v in versions:
-            out.append(build_fmu(specs[kind], desc, v, out_dir=out_dir, fmu_src=fmu_src))
+    for k, (spec, v) in enumerate(jobs):
+        if progress is not None:
+            progress(k, len(jobs), fmu_filename(desc.name, spec.kind, v))
+        out.append(build_fmu(spec, desc, v, out_dir=out_dir, fmu_src=fmu_src, sanitize=sanitize))
     return out
 
 

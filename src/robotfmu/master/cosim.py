@@ -44,7 +44,14 @@ from .graph import (
     unconnected_inputs,
     unknown_name_message,
 )
-from .modeldesc import FMUSpec, VarInfo, check_start_values, describe, finite_float
+from .modeldesc import (
+    FMUSpec,
+    VarInfo,
+    check_start_values,
+    describe,
+    finite_float,
+    named_start_values,
+)
 from .result import LogRecord, Result
 from .session import CallLoggerArg, RunSetup, Session, check_engine_args
 
@@ -455,6 +462,7 @@ class CoSimulation:
                     "-> value"
                 )
             spec = self._specs[name]
+            values = named_start_values(spec.path, values, f"FMU {name!r}")
             check_start_values(
                 spec.variables, values, f"FMU {name!r}", f"FMU {name!r} ({spec.path})"
             )

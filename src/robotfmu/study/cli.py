@@ -82,7 +82,10 @@ def _cmd_study(args) -> int:
             file=sys.stderr,
         )
         return 130
-    print(f"table: {res.table} ({res.done} runs, {res.failed} failed)")
+    print(
+        f"table: {res.table} ({res.done} runs, {res.failed} failed; {res.new} run now in "
+        f"{res.elapsed_s:.1f} s on {res.workers} worker(s))"
+    )
     if res.summary:
         print(f"summary: {res.summary}")
     for f in res.figures:

@@ -225,14 +225,17 @@ def stability_map(spec: StudySpec, ok: list[dict], failed: int, path: Path) -> P
         for i, col in enumerate(grid):
             for j, y in enumerate(yl):
                 g = col.get(y, [])
+                if not g:
+                    continue
                 vals = [r["growth_per_tick"] for r in g]
-                if g and np.any(np.isfinite(vals)):
+                if np.any(np.isfinite(vals)):  # the runs where the estimate says something
                     z[j, i] = float(np.nanmedian(vals))
-                    p = np.mean([r["max_error_rad"] > spec.error_limit for r in g])
-                    dark = abs(float(norm(z[j, i])) - 0.5) > 0.3
-                    ax.text(i, j, f"{100 * p:.0f}%", ha="center", va="center", fontsize=6,
-                            color="w" if dark else "k")  # fmt: skip
-        mesh = ax.imshow(z, origin="lower", cmap="RdBu_r", norm=norm, aspect="auto")
+                p = np.mean([r["max_error_rad"] > spec.error_limit for r in g])
+                dark = np.isfinite(z[j, i]) and abs(float(norm(z[j, i])) - 0.5) > 0.3
+                ax.text(i, j, f"{100 * p:.0f}%", ha="center", va="center", fontsize=6,
+                        color="w" if dark else "k")  # fmt: skip
+        cmap = plt.get_cmap("RdBu_r").with_extremes(bad="0.82")
+        mesh = ax.imshow(z, origin="lower", cmap=cmap, norm=norm, aspect="auto")
         ax.set_xticks(range(len(xl)), xl, fontsize=7, rotation=45)
         ax.set_yticks(range(len(yl)), yl, fontsize=7)
         ax.set_xlabel(fx)
@@ -243,8 +246,9 @@ def stability_map(spec: StudySpec, ok: list[dict], failed: int, path: Path) -> P
     if mesh is not None:
         fig.colorbar(mesh, ax=axes, shrink=0.8, label="median z = -1 growth per tick")
     fig.suptitle(
-        f"{spec.title}: stability map (red: the z = -1 mode grows; cell text: runs above "
-        f"{spec.error_limit:g} rad)\n{_footer_text(spec, ok, failed)}",
+        f"{spec.title}: stability map (red: the z = -1 mode grows; grey: no growth to measure, "
+        f"below the 1 mV floor or saturated; cell text: runs above {spec.error_limit:g} rad)"
+        f"\n{_footer_text(spec, ok, failed)}",
         fontsize=9,
     )
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -2,9 +2,11 @@
 
 - max |e|, RMS e, peak |V| and time in saturation per joint:
   :func:`robotfmu.sampled.tracking_metrics` (the experiments' definitions);
-- the z = -1 mode: :func:`robotfmu.sampled.alternating_summary` (growth factor per tick of the
-  alternating voltage component over the first 0.5 s, the paper scenario's window; its
-  amplitude at the end; grows / marginal / decays -> unstable / marginal / stable);
+- the z = -1 mode: :func:`robotfmu.sampled.alternating_summary` over the whole run, the
+  estimate of the T_s sweep (:func:`robotfmu.sampled.alternating_growth`: growth per tick of
+  the alternating voltage component, NaN below its 1 mV floor or where the amplifier
+  saturates), its amplitude at the end, and the verdict: stable / marginal / unstable from the
+  growth, else "below floor" or "saturated";
 - energy drawn from the amplifiers, E = int sum_j V_j i_j dt [J]: V_j is held over each tick
   (clipped at the amplifier), the current i = (V - Kb G qd) / R moves with qd inside the tick,
   so each tick is integrated by the trapezoid between i just after t_k (recorded) and i just
@@ -19,12 +21,10 @@ import numpy as np
 
 from robotfmu.sampled import alternating_summary, tracking_metrics
 
-__all__ = ["GROWTH_WINDOW_S", "VERDICTS", "energy_drawn", "metric_columns", "run_metrics"]
+__all__ = ["VERDICTS", "energy_drawn", "metric_columns", "run_metrics"]
 
-#: the window [0, t] [s] of the growth estimate (at least 30 ticks for long T_s)
-GROWTH_WINDOW_S = 0.5
-#: the alternating mode's verdict -> the study's
-VERDICTS = {"grows": "unstable", "marginal": "marginal", "decays": "stable", "unknown": "unknown"}
+#: the verdicts a row can have (sampled.AlternatingSummary)
+VERDICTS = ("stable", "marginal", "unstable", "below floor", "saturated")
 
 
 def metric_columns(n: int) -> list[str]:
@@ -75,11 +75,10 @@ def run_metrics(
     ):
         for j in range(n):
             row[f"{key}_j{j + 1}_{unit}"] = float(m[key][j])
-    t_to = min(float(t[-1]), max(GROWTH_WINDOW_S, 30 * ts))
-    alt = alternating_summary(V, ts, 0.0, t_to)
+    alt = alternating_summary(V, ts, 0.0, float(t[-1] - t[0]), v_max=voltage_limit)
     row["growth_per_tick"] = alt.growth
     row["alternating_amplitude_V"] = alt.end_amplitude
-    row["verdict"] = VERDICTS[alt.verdict]
+    row["verdict"] = alt.verdict
     if m.get("diverged"):
         row["verdict"] = "unstable"
     v_motor = np.clip(V, -np.asarray(amplifier_limit), np.asarray(amplifier_limit))

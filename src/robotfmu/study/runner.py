@@ -1,7 +1,7 @@
 """Running a study on Dask distributed: the client builds the FMUs once, ships them to every
 worker once (:class:`~robotfmu.study.worker.FmuPlugin`), submits the runs in batches, writes
 each finished batch's rows (only the client writes: :class:`~robotfmu.study.table.StudyTable`)
-and shows the progress: runs done, failed, the time left.
+and shows the progress (on a terminal): runs done, failed, the time left.
 
 A worker that dies takes its batch with it; Dask re-runs the lost task elsewhere, and its rows
 are written when it finishes, once (the table skips a run index already written). A batch that
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -25,13 +24,13 @@ from .scenario import scenario
 from .spec import StudyError, StudySpec
 from .table import StudyTable
 
-__all__ = ["Progress", "StudyResult", "check_against_fmus", "run_study", "batches"]
+__all__ = ["StudyProgress", "StudyResult", "check_against_fmus", "run_study", "batches"]
 
 MAX_BATCH = 100
 
 
 @dataclass
-class Progress:
+class StudyProgress:
     """Counts of a running study, for the progress line."""
 
     total: int
@@ -68,23 +67,20 @@ def _clock(s: float) -> str:
     )
 
 
-class _ProgressPrinter:
-    """The progress line on stderr: rewritten in place on a terminal, else a line per 5 s."""
+class _ProgressLine:
+    """The project's progress line (:class:`robotfmu.progress.Progress`: on stderr, redrawn in
+    place, only on a terminal) with the study's counts."""
 
-    def __init__(self, stream=None) -> None:
-        self.stream = stream or sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.last = 0.0
+    def __init__(self, label: str) -> None:
+        from robotfmu.progress import Progress
 
-    def __call__(self, p: Progress, final: bool = False) -> None:
-        now = time.perf_counter()
-        if self.tty:
-            self.stream.write("\r" + p.line() + ("\n" if final else ""))
-            self.stream.flush()
-        elif final or now - self.last >= 5.0:
-            self.stream.write(p.line() + "\n")
-            self.stream.flush()
-            self.last = now
+        self.line = Progress(label)
+
+    def __call__(self, p: StudyProgress, final: bool = False) -> None:
+        if final:
+            self.line.done()
+        else:
+            self.line(p.done / p.total if p.total else 1.0, p.line())
 
 
 @dataclass
@@ -198,11 +194,12 @@ def run_study(
     ``limit``: only runs 0..limit-1. The cluster: ``client`` (a ``distributed.Client``), else
     ``scheduler`` (an address, e.g. "tcp://host:8786"), else a LocalCluster of ``workers``
     processes (default: one per core), one thread each. ``fmu_dir``: where the FMUs are built
-    if missing. ``progress(Progress, final=False)``: the progress callback (default: a line on
-    stderr); ``on_batch(rows)`` sees each batch's rows after they are written. Runs already in
-    ``out/runs.csv`` are skipped. Ctrl-C stops the study with a consistent table (rerun to go
-    on). ``task(spec, indices, plugin_name) -> rows``: the Dask task (default
-    :func:`~robotfmu.study.worker.run_batch`; the tests give one that kills its worker)."""
+    if missing. ``progress(StudyProgress, final=False)``: the progress callback (default: the
+    project's progress line on a terminal's stderr); ``on_batch(rows)`` sees each batch's rows
+    after they are written. Runs already in ``out/runs.csv`` are skipped. Ctrl-C stops the
+    study with a consistent table (rerun to go on). ``task(spec, indices, plugin_name) ->
+    rows``: the Dask task (default :func:`~robotfmu.study.worker.run_batch`; the tests give
+    one that kills its worker)."""
     import robotfmu
     from robotfmu.experiments.engine import ensure_fmus
 
@@ -220,9 +217,9 @@ def run_study(
         run_point(spec, i)
     table = StudyTable(out, spec)
     todo = [i for i in range(total) if i not in table.done]
-    prog = Progress(total=total, done=total - len(todo))
+    prog = StudyProgress(total=total, done=total - len(todo))
     prog.failed = table.failed
-    show = progress or _ProgressPrinter()
+    show = progress or _ProgressLine(f"study {spec.name}")
     own = client is None
     cluster = None
     plugin_name = None

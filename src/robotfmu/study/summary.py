@@ -1,7 +1,8 @@
 """``summary.md`` of a study, from ``runs.csv``:
 
 - per variant: runs, failed, max |e| (median and worst), P(max |e| > limit), P(saturation),
-  the stability verdicts;
+  the z = -1 verdicts (stable, marginal, unstable from the measured growth; below floor,
+  saturated where it says nothing);
 - tolerance per variant and grid factor: the range of the factor's levels around its base value
   over which every run (the other grid factors at their base values when those are levels,
   every Monte-Carlo sample) stays within the error limit, and the first level beyond;
@@ -19,6 +20,7 @@ import numpy as np
 
 from .factors import Levels, is_raw
 from .figures import stability_pair
+from .metrics import VERDICTS
 from .spec import StudySpec
 from .table import read_rows
 
@@ -105,7 +107,7 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
     lines += [
         "",
         "| variant | runs | failed | median max abs(e) [mrad] | worst max abs(e) [mrad] "
-        f"| P(max abs(e) > {lim:g} rad) | P(saturation) | stable / marginal / unstable |",
+        f"| P(max abs(e) > {lim:g} rad) | P(saturation) | z = -1 mode (runs) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for v in spec.variants:
@@ -122,7 +124,7 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
             f"| {_fmt(1e3 * float(np.median(e))) if len(e) else '-'} "
             f"| {_fmt(1e3 * float(np.max(e))) if len(e) else '-'} "
             f"| {_fmt(float(p_e), 2)} | {_fmt(float(p_s), 2)} "
-            f"| {c['stable']} / {c['marginal']} / {c['unstable']} |"
+            f"| {', '.join(f'{k} {c[k]}' for k in VERDICTS if c[k])} |"
         )
     grid = [  # an FMU parameter's base is the FMU's own start value: no range around it
         k for k in spec.grid_factors if not is_raw(k) and spec.value_type(k) in (int, float)
