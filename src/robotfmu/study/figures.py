@@ -245,11 +245,14 @@ def stability_map(spec: StudySpec, ok: list[dict], failed: int, path: Path) -> P
         ax.axis("off")
     if mesh is not None:
         fig.colorbar(mesh, ax=axes, shrink=0.8, label="median z = -1 growth per tick")
-    fig.suptitle(
+    import textwrap
+
+    head = (
         f"{spec.title}: stability map (red: the z = -1 mode grows; grey: no growth to measure, "
         f"below the 1 mV floor or saturated; cell text: runs above {spec.error_limit:g} rad)"
-        f"\n{_footer_text(spec, ok, failed)}",
-        fontsize=9,
+    )
+    fig.suptitle(
+        textwrap.fill(head, 25 * ncol + 40) + f"\n{_footer_text(spec, ok, failed)}", fontsize=9
     )
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
