@@ -1,34 +1,47 @@
-"""Benchmark of the co-simulation: the 10 s paper scenario through ``robotfmu.master``.
+"""Speed of the co-simulation, side by side in one run: the python engine, the native engine,
+ecos (when installed) and the FMUs' own compute time.
 
-    python bench/cosim_speed.py [--robot puma560] [--t-end 10] [--repeat 5] [--rtol 1e-10]
-                                [--fmu-dir DIR] [--fmi 3 2]
+    python bench/cosim_speed.py [--robot puma560] [--t-end 10] [--repeat 5] [--fmu-dir DIR]
 
-The project's default controller FMU (backward-difference C(z), feedback linearization, the
-default quintic trajectory) on the plant FMU of ``--robot``, T_s = 0.01 s, over [0, t_end]: the
-FMI 3 pair (clock ``sample`` ticked by the master in Event Mode) and the FMI 2 pair (the
-controller samples itself inside doStep), with the start values ``robotfmu run`` uses
-(``robotfmu.experiments.engine``: every robot parameter of both FMUs, plant rtol ``--rtol``,
-atol = rtol / 100) and its record list (q, qd, i, tau, V, e, q_ref, qd_ref, qdd_ref: 9 n
-variables).
+Scenario (the paper's, as in issue 10): the plant FMU and the default controller FMU
+(backward-difference C(z), feedback linearization, the default quintic move) with their
+default tolerances (plant rtol 1e-8, atol 1e-10), controller delay = 1, T_s = 0.01 s over
+[0, t_end], connected q{j} -> controller, V{j} -> plant; the FMI 3 pair (the master ticks the
+clock ``sample`` in Event Mode) and the FMI 2 pair (the controller samples itself).
 
-Per repetition, two runs:
-- plain: ``CoSimulation.run()`` timed from outside (wall time, including loading the FMUs,
-  instantiation and initialization); the real-time factor is t_end / wall time;
-- profiled: ``run(profile=True)`` -> ``Result.timing``: the stepping loop split into the time
-  inside FMI calls (per FMU; includes fmpy's ctypes wrappers) and the master's own overhead
-  (scheduling, get/set bookkeeping, recording), per communication step.
-Prints the median and the spread (min - max) over ``--repeat`` repetitions.
+Rows, each the median (min-max) of ``--repeat`` repetitions after one warm-up, every one a
+whole run in one process, loading included:
 
-FMUs are built into a temporary folder unless ``--fmu-dir`` holds them already. Run by hand, not
-in CI; the numbers depend on the machine's load (print ``uptime`` alongside).
+- ``python`` / ``native``: ``CoSimulation(...)``, ``add_fmu`` (reads the model descriptions),
+  ``connect``, ``run(engine=...)`` (unzips, loads, instantiates, initializes, steps, frees),
+  recording q only at t_end (``record_every`` = the number of steps) like the ecos run;
+- ``native, session``: one more ``Session.run`` on FMUs already loaded (reset + initialize +
+  steps): what a study pays per run;
+- ``native, full record``: ``robotfmu run``'s record list (q, qd, i, tau, V, e, q_ref, qd_ref,
+  qdd_ref: 9 n variables) at every tick;
+- ``ecos``: ecospy (C++) in a subprocess per repetition (ecos 0.7.2 aborts freeing an FMI 3
+  model with a <Clock>; the subprocess leaves by os._exit), timed inside it from
+  ``EcosSimulationStructure()`` to ``terminate()``: the same FMUs, parameter ``delay`` = 1,
+  its Jacobi exchange (equal to the master's run with delay = 1; the final q are compared);
+  ecos instantiates FMI 3 without event mode (the controller samples itself);
+- ``FMU compute``: the native engine with ``profile=True``: the kernel times every FMU call in
+  C; ``doStep`` = wall time inside the FMUs' doStep calls, ``all calls`` = inside every FMI call
+  of the loop (doStep, get, set, clock).
+
+Targets (issue 10): native <= 0.5 x ecos on the FMI 2 pair; native <= 1.3 x the FMUs' own
+compute; real-time factor >= 400 for the FMI 3 pair with the clock ticked. Run by hand, never
+in CI; the numbers depend on the machine's load (``uptime`` is printed before and after).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
+import json
 import statistics
+import subprocess
+import sys
 import tempfile
+import textwrap
 import time
 import warnings
 from pathlib import Path
@@ -36,106 +49,221 @@ from pathlib import Path
 import numpy as np
 
 from robotfmu.description import load_robot
-from robotfmu.experiments.engine import controller_start_values, ensure_fmus, plant_start_values
+from robotfmu.experiments.engine import ensure_fmus
 from robotfmu.master import CoSimulation, CoSimulationWarning
-from robotfmu.sampled import ControllerConfig, QuinticTrajectory
+from robotfmu.ssp import robot_connections
 
 TS = 0.01  # s
+CONTROLLER = {"delay": 1}
+
+_ECOS = textwrap.dedent(
+    """
+    import json, os, sys, time
+    from ecospy import EcosSimulation, EcosSimulationStructure
+    cfg = json.loads(sys.argv[1])
+    t0 = time.perf_counter()
+    ss = EcosSimulationStructure()
+    ss.add_model("plant", cfg["plant"])
+    ss.add_model("controller", cfg["controller"])
+    for src, dst in cfg["connections"]:
+        ss.make_real_connection(src.replace(".", "::"), dst.replace(".", "::"))
+    ss.add_parameter_set("p", {"controller::" + k: v for k, v in cfg["params"].items()})
+    sim = EcosSimulation(structure=ss, step_size=cfg["step"])
+    sim.init(parameter_set="p")
+    for _ in range(cfg["steps"]):
+        sim.step()
+    q = [sim.get_real(f"plant::q{j}") for j in range(1, cfg["n"] + 1)]
+    sim.terminate()
+    wall = time.perf_counter() - t0
+    print(json.dumps({"wall": wall, "q": q, "time": sim.get_time()}))
+    sys.stdout.flush()
+    os._exit(0)
+    """
+)
 
 
-def make_simulation(robot, plant_fmu: Path, ctrl_fmu: Path, t_end: float, rtol: float):
-    """The CoSimulation of ``robotfmu run``'s default digital run, and its record list."""
-    traj = QuinticTrajectory.default(robot.n)
-    pv = plant_start_values(robot, traj(0.0)[0], np.zeros(robot.n), rtol=rtol, atol=rtol / 100)
-    cv = controller_start_values(ControllerConfig(), robot, TS)
+def _simulation(robot, plant: Path, ctrl: Path, t_end: float) -> CoSimulation:
     sim = CoSimulation(step_size=TS, stop_time=t_end)
-    sim.add_fmu("plant", str(plant_fmu), start_values=pv)
-    sim.add_fmu("controller", str(ctrl_fmu), start_values=cv)
-    for j in range(1, robot.n + 1):
-        sim.connect(f"plant.q{j}", f"controller.q{j}")
-        sim.connect(f"plant.qd{j}", f"controller.qd{j}")
-        sim.connect(f"controller.V{j}", f"plant.V{j}")
-    record = [
+    sim.add_fmu("plant", str(plant))
+    sim.add_fmu("controller", str(ctrl), start_values=CONTROLLER)
+    sim.connect_all(robot_connections(robot.n))
+    return sim
+
+
+def _full_record(n: int) -> list[str]:
+    return [
         f"{fmu}.{v}{j}"
         for fmu, names in (
             ("plant", ("q", "qd", "i", "tau")),
             ("controller", ("V", "e", "q_ref", "qd_ref", "qdd_ref")),
         )
         for v in names
-        for j in range(1, robot.n + 1)
+        for j in range(1, n + 1)
     ]
-    return sim, record
 
 
-def bench_pair(robot, fmu_dir: Path, version: int, t_end: float, repeat: int, rtol: float):
-    plant_fmu, ctrl_fmu = ensure_fmus(robot, fmu_dir, f"{version}.0")
-    sim, record = make_simulation(robot, plant_fmu, ctrl_fmu, t_end, rtol)
+def _timed(fn, repeat: int) -> tuple[list[float], object]:
+    out = fn()  # warm-up: page cache, the native kernel's build, imports
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return times, out
+
+
+def bench_pair(robot, fmu_dir: Path, version: int, t_end: float, repeat: int) -> dict:
+    plant, ctrl = ensure_fmus(robot, fmu_dir, f"{version}.0")
     steps = round(t_end / TS)
-    walls, loops, fmu, master, per_fmu = [], [], [], [], {"plant": [], "controller": []}
+    q_names = [f"plant.q{j}" for j in range(1, robot.n + 1)]
+    rows: dict[str, list[float]] = {}
+
+    def whole(engine, record=q_names, every=steps):
+        sim = _simulation(robot, plant, ctrl, t_end)
+        return sim.run(record=record, record_every=every, engine=engine)
+
     with warnings.catch_warnings():
-        # the controller's external-reference inputs stay unconnected on purpose
-        warnings.simplefilter("ignore", CoSimulationWarning)
-        res = sim.run(record=record)  # warm-up (page cache, imports)
-        e_max = max(float(np.max(np.abs(res[f"controller.e{j}"]))) for j in range(1, robot.n + 1))
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            sim.run(record=record)
-            walls.append(time.perf_counter() - t0)
-            tm = sim.run(record=record, profile=True).timing
-            loops.append(tm["loop_total"])
-            fmu.append(tm["fmu_total"])
-            master.append(tm["master_overhead"])
-            for k in per_fmu:
-                per_fmu[k].append(tm[f"fmu:{k}"])
+        warnings.simplefilter("ignore", CoSimulationWarning)  # external-reference inputs
+        rows["python"], res_py = _timed(lambda: whole("python"), repeat)
+        rows["native"], res = _timed(lambda: whole("native"), repeat)
+        assert res.engine == "native", res.engine_reason
+        sim = _simulation(robot, plant, ctrl, t_end)
+        with sim.session() as s:
+            rows["native, session"], _ = _timed(
+                lambda: s.run(record=q_names, record_every=steps, engine="native"), repeat
+            )
+            prof = [
+                s.run(record=q_names, record_every=steps, engine="native", profile=True).timing
+                for _ in range(repeat)
+            ]
+        rows["native, full record"], full = _timed(
+            lambda: whole("native", _full_record(robot.n), 1), repeat
+        )
+    q_final = np.array([res[n][-1] for n in q_names])
+    q_py = np.array([res_py[n][-1] for n in q_names])
+    assert np.array_equal(q_final, q_py), "native != python"
+    e_max = max(float(np.max(np.abs(full[f"controller.e{j}"]))) for j in range(1, robot.n + 1))
     return {
         "version": version,
-        "n_ticks": res.n_ticks,
         "steps": steps,
+        "rows": rows,
+        "do_step": [p["do_step:plant"] + p["do_step:controller"] for p in prof],
+        "do_step:plant": [p["do_step:plant"] for p in prof],
+        "do_step:controller": [p["do_step:controller"] for p in prof],
+        "all_calls": [p["fmu_total"] for p in prof],
+        "loop": [p["loop_total"] for p in prof],
+        "q_final": q_final,
         "e_max": e_max,
-        "wall": walls,
-        "loop": loops,
-        "fmu": fmu,
-        "master": master,
-        **{f"fmu:{k}": v for k, v in per_fmu.items()},
+        "paths": (str(plant), str(ctrl)),
     }
 
 
-def _ms(values, scale=1.0) -> str:
-    med = statistics.median(values) * scale
-    return f"{med:8.3f} ({min(values) * scale:.3f}-{max(values) * scale:.3f})"
+def bench_ecos(robot, paths: tuple[str, str], t_end: float, repeat: int) -> dict | None:
+    try:
+        import ecospy  # noqa: F401
+    except ImportError:
+        return None
+    cfg = {
+        "plant": paths[0],
+        "controller": paths[1],
+        "connections": robot_connections(robot.n),
+        "params": CONTROLLER,
+        "step": TS,
+        "steps": round(t_end / TS),
+        "n": robot.n,
+    }
+    walls, q = [], None
+    for i in range(repeat + 1):
+        proc = subprocess.run(
+            [sys.executable, "-c", _ECOS, json.dumps(cfg)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        if proc.returncode != 0:
+            raise RuntimeError(f"ecos failed:\n{proc.stdout}\n{proc.stderr}")
+        data = json.loads(proc.stdout.strip().splitlines()[-1])
+        q = np.array(data["q"])
+        if i > 0:  # the first is the warm-up
+            walls.append(data["wall"])
+    return {"wall": walls, "q_final": q}
 
 
-def report(rows: list[dict], t_end: float, repeat: int) -> None:
-    load = os.getloadavg()
+def _med(values, scale=1.0) -> str:
+    return (
+        f"{statistics.median(values) * scale:8.1f} "
+        f"({min(values) * scale:.1f}-{max(values) * scale:.1f})"
+    )
+
+
+def _uptime() -> str:
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    except OSError:
+        return "uptime unavailable"
+
+
+def report(results: list[dict], ecos: dict, t_end: float, repeat: int, up: list[str]) -> None:
     print(
-        f"\n10 s paper scenario = default controller (backward difference) + plant, T_s = {TS} s, "
-        f"t_end = {t_end:g} s; median (min-max) of {repeat} repetitions; "
-        f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, {os.cpu_count()} CPUs"
+        f"\npaper scenario: default controller (backward difference, delay = 1) + plant, "
+        f"default tolerances, T_s = {TS} s, t_end = {t_end:g} s; median (min-max) of {repeat} "
+        f"repetitions after a warm-up; whole run in one process, FMU loading included"
     )
-    head = (
-        f"{'pair':<6} {'ticks':>5} {'wall [s]':>22} {'RT factor':>9} {'loop [s]':>22} "
-        f"{'FMU/step [us]':>24} {'plant/step [us]':>24} {'ctrl/step [us]':>24} "
-        f"{'master/step [us]':>24} {'master %':>8}"
-    )
+    print(f"uptime before: {up[0]}\nuptime after:  {up[1]}")
+    head = f"{'':24} {'FMI':>3} {'wall [ms]':>22} {'RT factor':>10} {'x FMU compute':>14}"
     print(head)
     print("-" * len(head))
-    for r in rows:
-        us = 1e6 / r["steps"]
-        rt = t_end / statistics.median(r["wall"])
-        shares = [m / lp for m, lp in zip(r["master"], r["loop"], strict=True)]
-        share = 100 * statistics.median(shares)
+    for r in results:
+        v = r["version"]
+        own = statistics.median(r["all_calls"])
+        for name, walls in r["rows"].items():
+            med = statistics.median(walls)
+            print(
+                f"{name:<24} {v:>3} {_med(walls, 1e3):>22} {t_end / med:>10.0f} {med / own:>14.2f}"
+            )
+        if v in ecos:
+            med = statistics.median(ecos[v]["wall"])
+            print(
+                f"{'ecos ' + ecospy_version():<24} {v:>3} {_med(ecos[v]['wall'], 1e3):>22} "
+                f"{t_end / med:>10.0f} {med / own:>14.2f}"
+            )
         print(
-            f"FMI {r['version']:<2} {r['n_ticks']:>5} {_ms(r['wall']):>22} {rt:>9.1f} "
-            f"{_ms(r['loop']):>22} {_ms(r['fmu'], us):>24} {_ms(r['fmu:plant'], us):>24} "
-            f"{_ms(r['fmu:controller'], us):>24} {_ms(r['master'], us):>24} {share:>7.1f}%"
+            f"{'FMU compute: doStep':<24} {v:>3} {_med(r['do_step'], 1e3):>22}   "
+            f"(plant {statistics.median(r['do_step:plant']) * 1e3:.1f}, controller "
+            f"{statistics.median(r['do_step:controller']) * 1e3:.1f})"
         )
-    for r in rows:
-        print(f"FMI {r['version']}: max |e| = {r['e_max']:.3g} rad (sanity: the loop tracks)")
-    print(
-        "wall: CoSimulation.run() from outside (load + instantiate + initialize + loop); "
-        "RT factor = t_end / wall; loop, FMU and master from run(profile=True) (Result.timing: "
-        "FMU = time inside FMI calls incl. fmpy's ctypes wrappers; master = loop - FMU)."
-    )
+        print(
+            f"{'FMU compute: all calls':<24} {v:>3} {_med(r['all_calls'], 1e3):>22}   "
+            f"(kernel loop with timing: {statistics.median(r['loop']) * 1e3:.1f})"
+        )
+        print("-" * len(head))
+    print("targets:")
+    for r in results:
+        v, rows = r["version"], r["rows"]
+        nat = statistics.median(rows["native"])
+        own_step = statistics.median(r["do_step"])
+        own_all = statistics.median(r["all_calls"])
+        line = (
+            f"  FMI {v}: real-time factor native {t_end / nat:.0f} (target >= 400 for FMI 3); "
+            f"native / doStep time {nat / own_step:.2f}, native session run / doStep "
+            f"{statistics.median(rows['native, session']) / own_step:.2f}, native / all FMU "
+            f"calls {nat / own_all:.2f} (target <= 1.3)"
+        )
+        if v in ecos:
+            line += f"; native / ecos {nat / statistics.median(ecos[v]['wall']):.2f} (<= 0.5)"
+            dq = float(np.max(np.abs(ecos[v]["q_final"] - r["q_final"])))
+            line += f"; |q_ecos - q_master| = {dq:.1e} rad"
+        print(line)
+        print(f"  FMI {v}: max |e| = {r['e_max']:.3g} rad (sanity: the loop tracks)")
+
+
+def ecospy_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("ecospy")
+    except Exception:
+        return ""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -143,15 +271,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robot", default="puma560")
     ap.add_argument("--t-end", type=float, default=10.0, help="simulated time [s]")
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--rtol", type=float, default=1e-10, help="plant rtol (robotfmu run: 1e-10)")
     ap.add_argument("--fmu-dir", type=Path, default=None, help="folder with built FMUs")
     ap.add_argument("--fmi", type=int, nargs="+", default=[3, 2], choices=[2, 3])
     args = ap.parse_args(argv)
     robot = load_robot(args.robot)
+    up = [_uptime()]
     with tempfile.TemporaryDirectory(prefix="cosim_speed_") as tmp:
         fmu_dir = args.fmu_dir or Path(tmp)
-        rows = [bench_pair(robot, fmu_dir, v, args.t_end, args.repeat, args.rtol) for v in args.fmi]
-    report(rows, args.t_end, args.repeat)
+        results, ecos = [], {}
+        for v in args.fmi:
+            r = bench_pair(robot, fmu_dir, v, args.t_end, args.repeat)
+            results.append(r)
+            e = bench_ecos(robot, r["paths"], args.t_end, args.repeat)
+            if e is not None:
+                ecos[v] = e
+    up.append(_uptime())
+    report(results, ecos, args.t_end, args.repeat, up)
     return 0
 
 

@@ -525,3 +525,57 @@ def test_modified_dh_robot_matches_numpy(request, tmp_path_factory):
     np.testing.assert_allclose(out["q"], x_ref[:, :6], rtol=0, atol=1e-7)
     np.testing.assert_allclose(out["qd"], x_ref[:, 6:], rtol=0, atol=1e-7)
     assert np.ptp(out["q"][:, 1]) > 0.01
+
+
+def _reevaluating_build(fmu: Path, folder: Path, version: int) -> Path:
+    """The same FMU rebuilt from its own sources/ with -DPLANT_REEVALUATE_DYNAMICS=1: the plant
+    evaluates the forward dynamics anew for every output computation (no reuse of the
+    integrator's stages). Returned as an extracted FMU directory."""
+    from robotfmu.builder.compile import compile_sources, model_identifier
+
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(folder)
+    ident = model_identifier("puma560", "plant")
+    platform = "x86_64-linux" if version == 3 else "linux64"
+    compile_sources(
+        folder / "sources",
+        folder / "binaries" / platform / f"{ident}.so",
+        extra_flags=("-DPLANT_REEVALUATE_DYNAMICS=1",),
+    )
+    return folder
+
+
+@pytest.mark.parametrize("version", [3, 2])
+def test_dynamics_reuse_changes_no_bit(built_fmus, tmp_path, version):
+    """Issue 10's cut of the plant's per-step path: the outputs after doStep take q'' from the
+    integrator's last stage, and the outputs recomputed after V is set seed the next doStep's
+    first stage. Closed loop with the controller FMU (2 s, the move), same-step (both reuses)
+    and Jacobi (V set after the reads), Coulomb friction on and off: every output of both FMUs
+    equals the build that re-evaluates the dynamics, bit for bit."""
+    import warnings
+
+    from robotfmu.master import CoSimulation, CoSimulationWarning
+
+    fmus = built_fmus("puma560")
+    ref = _reevaluating_build(fmus[("plant", version)], tmp_path / "ref", version)
+    results = {}
+    for label, plant in (("reuse", fmus[("plant", version)]), ("reevaluate", ref)):
+        sim = CoSimulation(step_size=DT, stop_time=2.0)
+        sim.add_fmu("plant", str(plant))
+        sim.add_fmu("controller", fmus[("controller", version)])
+        sim.connect_by_name("plant", "controller")
+        sim.connect_by_name("controller", "plant")
+        with warnings.catch_warnings(), sim.session() as s:
+            warnings.simplefilter("ignore", CoSimulationWarning)
+            results[label] = [
+                s.run(start_values={"plant": pv}, exchange=ex)
+                for pv in ({}, {"coulomb_friction": True})
+                for ex in ("same-step", "jacobi")
+            ]
+    for a, b in zip(results["reuse"], results["reevaluate"], strict=True):
+        assert a.names == b.names and a.engine == b.engine
+        for n in a.names:
+            assert a[n].tobytes() == b[n].tobytes(), n
+    friction = results["reuse"][2]
+    assert np.ptp(friction["plant.tau2"]) > 1.0 and np.ptp(friction["plant.q2"]) > 0.5
+    assert not np.array_equal(friction["plant.tau2"], results["reuse"][0]["plant.tau2"])

@@ -34,6 +34,7 @@ typedef struct {
     /* scratch */
     int rhs_fail;         /* pivot (j+1) of the last failed Cholesky in the RHS, 0 if none */
     double qdd[RB_MAX_JOINTS];
+    double f_rhs[RB_MAX_JOINTS]; /* friction acting at the last right-hand-side evaluation */
     double i[RB_MAX_JOINTS];
     double D[RB_MAX_JOINTS * RB_MAX_JOINTS];
     RobotWork work;

@@ -17,6 +17,13 @@
  *                motor velocity G q' (times G at the link, as robotfmu.dynamics), and sticking:
  *                a joint with |q'| < v_stick is held by whatever friction within G [Tc-, Tc+]
  *                keeps q'' = 0 (rb_forward_dynamics_stick); f is the friction acting.
+ *   per step     the forward dynamics f(x, u) is evaluated once per (x, u): the outputs after
+ *                doStep take q'' (and f) from the integrator's last stage at the end point
+ *                (first-same-as-last), and the outputs recomputed after an input is set hand
+ *                their f(x, u) to the integrator as the first stage of the next doStep. The
+ *                same function of the same arguments, so the same bits as evaluating it anew
+ *                (built with -DPLANT_REEVALUATE_DYNAMICS=1 the plant does evaluate it anew:
+ *                tests/test_native.py compares both builds bit for bit).
  */
 #include <math.h>
 #include <string.h>
@@ -40,6 +47,10 @@
 #define PLANT_STICK_FACTOR 100.0
 #define PLANT_STICK_MIN 1e-9
 
+#ifndef PLANT_REEVALUATE_DYNAMICS
+#define PLANT_REEVALUATE_DYNAMICS 0
+#endif
+
 #define VAL(s, vr) ((s)->values[(vr)])
 #define NAME(vr) (VAR_TABLE[(vr)].name)
 
@@ -52,7 +63,7 @@ static int plant_rhs(double t, const double *x, double *dx, void *ctx)
     (void)t;
     memcpy(dx, x + N_JOINTS, N_JOINTS * sizeof(double));
     int rc = rb_forward_dynamics_stick(&md->p, x, x + N_JOINTS, md->u, md->v_stick,
-                                       dx + N_JOINTS, NULL, &md->work);
+                                       dx + N_JOINTS, md->f_rhs, &md->work);
     if (rc) md->rhs_fail = rc;
     return rc;
 }
@@ -75,6 +86,32 @@ static double encoder(double q, double G, int counts)
     return round(q * per_rad) / per_rad;
 }
 
+/* outputs at the current time from x, the held inputs, q'' = md->qdd and the friction f */
+static void set_outputs(InstanceState *s, const double *f)
+{
+    ModelData *md = &s->model;
+    const double *q = md->x, *qd = md->x + N_JOINTS;
+    rb_motor_current(&md->p, md->V_applied, qd, md->i);
+    for (int j = 0; j < N_JOINTS; j++) {
+        /* eq. (1) at the link, minus the Coulomb friction actually acting (0 when off) */
+        const double G = md->p.G[j];
+        const double tau = G * md->p.Km[j] * md->i[j]
+                           - G * G * (md->p.Jm[j] * md->qdd[j] + md->p.Bm[j] * qd[j]) - f[j];
+        VAL(s, VR_q(j)) = q[j];
+        VAL(s, VR_qd(j)) = qd[j];
+        VAL(s, VR_i(j)) = md->i[j];
+        VAL(s, VR_tau(j)) = tau;
+        VAL(s, VR_q_enc(j)) = encoder(q[j], md->p.G[j], md->enc_counts);
+    }
+}
+
+static bool all_finite(const double *v, int n)
+{
+    for (int j = 0; j < n; j++)
+        if (!isfinite(v[j])) return false;
+    return true;
+}
+
 /* outputs at the current time from x and the current inputs */
 static Status compute_outputs(Instance *inst)
 {
@@ -90,18 +127,15 @@ static Status compute_outputs(Instance *inst)
                       "(q%d = %g): cannot compute the outputs", s->time, rc, rc, q[rc - 1]);
         return ST_ERROR;
     }
-    rb_motor_current(&md->p, md->V_applied, qd, md->i);
-    for (int j = 0; j < N_JOINTS; j++) {
-        /* eq. (1) at the link, minus the Coulomb friction actually acting (0 when off) */
-        const double G = md->p.G[j];
-        const double tau = G * md->p.Km[j] * md->i[j]
-                           - G * G * (md->p.Jm[j] * md->qdd[j] + md->p.Bm[j] * qd[j]) - f[j];
-        VAL(s, VR_q(j)) = q[j];
-        VAL(s, VR_qd(j)) = qd[j];
-        VAL(s, VR_i(j)) = md->i[j];
-        VAL(s, VR_tau(j)) = tau;
-        VAL(s, VR_q_enc(j)) = encoder(q[j], md->p.G[j], md->enc_counts);
+    if (!PLANT_REEVALUATE_DYNAMICS && all_finite(md->qdd, N_JOINTS)) {
+        /* f(x, u) = [q', q''] is the first stage of the next integration at this x and u */
+        double *k0 = md->ode_work.k[0];
+        memcpy(k0, qd, N_JOINTS * sizeof(double));
+        memcpy(k0 + N_JOINTS, md->qdd, N_JOINTS * sizeof(double));
+        memcpy(md->u_fsal, md->u, sizeof md->u);
+        md->ode.fsal_valid = 1;
     }
+    set_outputs(s, f);
     return ST_OK;
 }
 
@@ -263,5 +297,9 @@ Status model_do_step(Instance *inst, double t, double h)
         return ST_ERROR;
     }
     memcpy(md->u_fsal, md->u, sizeof md->u);
-    return compute_outputs(inst);
+    if (PLANT_REEVALUATE_DYNAMICS) return compute_outputs(inst);
+    /* the integrator's last stage is f at the end point: q'' from it, f from that evaluation */
+    memcpy(md->qdd, md->ode_work.k[0] + N_JOINTS, N_JOINTS * sizeof(double));
+    set_outputs(s, md->f_rhs);
+    return ST_OK;
 }

@@ -207,12 +207,16 @@ def _platform_dir(fmi_version: str) -> str:
     return "x86_64-linux" if fmi_version == "3.0" else "linux64"
 
 
-def compile_sources(sources_dir: Path, out_so: Path, cc: str = "gcc") -> None:
-    """gcc every .c of ``sources_dir`` into the shared library ``out_so``."""
+def compile_sources(
+    sources_dir: Path, out_so: Path, cc: str = "gcc", extra_flags: Sequence[str] = ()
+) -> None:
+    """gcc every .c of ``sources_dir`` into the shared library ``out_so`` (``extra_flags``,
+    e.g. ``("-DPLANT_REEVALUATE_DYNAMICS=1",)``, after the project's CFLAGS)."""
     c_files = sorted(str(p) for p in sources_dir.glob("*.c"))
     cmd = [
         cc,
         *CFLAGS,
+        *extra_flags,
         f"-I{sources_dir}",
         f"-I{fmi_include_dir()}",
         *c_files,
