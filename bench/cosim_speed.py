@@ -75,7 +75,13 @@ _ECOS = textwrap.dedent(
     q = [sim.get_real(f"plant::q{j}") for j in range(1, cfg["n"] + 1)]
     sim.terminate()
     wall = time.perf_counter() - t0
-    print(json.dumps({"wall": wall, "q": q, "time": sim.get_time()}))
+    freed = None
+    if cfg["free"]:  # FMI 2 only: ecos 0.7.2 aborts freeing an FMI 3 model with a <Clock>
+        del sim, ss
+        import gc
+        gc.collect()
+        freed = time.perf_counter() - t0
+    print(json.dumps({"wall": wall, "freed": freed, "q": q}))
     sys.stdout.flush()
     os._exit(0)
     """
@@ -102,21 +108,48 @@ def _full_record(n: int) -> list[str]:
     ]
 
 
-def _timed(fn, repeat: int) -> tuple[list[float], object]:
-    out = fn()  # warm-up: page cache, the native kernel's build, imports
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return times, out
+def _ecos_once(cfg: dict) -> dict:
+    proc = subprocess.run(
+        [sys.executable, "-c", _ECOS, json.dumps(cfg)], capture_output=True, text=True, timeout=300
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"ecos failed:\n{proc.stdout}\n{proc.stderr}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _has_ecos() -> bool:
+    try:
+        import ecospy  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def bench_pair(robot, fmu_dir: Path, version: int, t_end: float, repeat: int) -> dict:
+    """One warm-up, then ``repeat`` rounds; each round runs every row once, in turn, so all
+    rows see the same machine load."""
     plant, ctrl = ensure_fmus(robot, fmu_dir, f"{version}.0")
     steps = round(t_end / TS)
     q_names = [f"plant.q{j}" for j in range(1, robot.n + 1)]
+    full_record = _full_record(robot.n)
+    ecos_cfg = {
+        "plant": str(plant),
+        "controller": str(ctrl),
+        "connections": robot_connections(robot.n),
+        "params": CONTROLLER,
+        "step": TS,
+        "steps": steps,
+        "n": robot.n,
+        "free": version == 2,
+    }
     rows: dict[str, list[float]] = {}
+    prof: list[dict] = []
+    last: dict[str, object] = {}
+
+    def timed(name, fn):
+        t0 = time.perf_counter()
+        last[name] = fn()
+        rows.setdefault(name, []).append(time.perf_counter() - t0)
 
     def whole(engine, record=q_names, every=steps):
         sim = _simulation(robot, plant, ctrl, t_end)
@@ -124,24 +157,30 @@ def bench_pair(robot, fmu_dir: Path, version: int, t_end: float, repeat: int) ->
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CoSimulationWarning)  # external-reference inputs
-        rows["python"], res_py = _timed(lambda: whole("python"), repeat)
-        rows["native"], res = _timed(lambda: whole("native"), repeat)
-        assert res.engine == "native", res.engine_reason
         sim = _simulation(robot, plant, ctrl, t_end)
         with sim.session() as s:
-            rows["native, session"], _ = _timed(
-                lambda: s.run(record=q_names, record_every=steps, engine="native"), repeat
-            )
-            prof = [
-                s.run(record=q_names, record_every=steps, engine="native", profile=True).timing
-                for _ in range(repeat)
-            ]
-        rows["native, full record"], full = _timed(
-            lambda: whole("native", _full_record(robot.n), 1), repeat
-        )
+            for i in range(repeat + 1):
+                timed("python", lambda: whole("python"))
+                timed("native", lambda: whole("native"))
+                timed("native, session", lambda: s.run(record=q_names, record_every=steps))
+                timed("native, full record", lambda: whole("native", full_record, 1))
+                prof.append(
+                    s.run(record=q_names, record_every=steps, engine="native", profile=True).timing
+                )
+                if _has_ecos():
+                    e = _ecos_once(ecos_cfg)
+                    rows.setdefault("ecos", []).append(e["wall"])
+                    if e["freed"] is not None:
+                        rows.setdefault("ecos, incl. free", []).append(e["freed"])
+                    last["ecos"] = np.array(e["q"])
+                if i == 0:  # warm-up: page cache, the native kernel's build, imports
+                    rows.clear()
+                    prof.clear()
+    res, res_py, full = last["native"], last["python"], last["native, full record"]
+    assert res.engine == "native", res.engine_reason
+    assert last["native, session"].engine == "native"
     q_final = np.array([res[n][-1] for n in q_names])
-    q_py = np.array([res_py[n][-1] for n in q_names])
-    assert np.array_equal(q_final, q_py), "native != python"
+    assert np.array_equal(q_final, np.array([res_py[n][-1] for n in q_names])), "native != python"
     e_max = max(float(np.max(np.abs(full[f"controller.e{j}"]))) for j in range(1, robot.n + 1))
     return {
         "version": version,
@@ -153,40 +192,9 @@ def bench_pair(robot, fmu_dir: Path, version: int, t_end: float, repeat: int) ->
         "all_calls": [p["fmu_total"] for p in prof],
         "loop": [p["loop_total"] for p in prof],
         "q_final": q_final,
+        "q_ecos": last.get("ecos"),
         "e_max": e_max,
-        "paths": (str(plant), str(ctrl)),
     }
-
-
-def bench_ecos(robot, paths: tuple[str, str], t_end: float, repeat: int) -> dict | None:
-    try:
-        import ecospy  # noqa: F401
-    except ImportError:
-        return None
-    cfg = {
-        "plant": paths[0],
-        "controller": paths[1],
-        "connections": robot_connections(robot.n),
-        "params": CONTROLLER,
-        "step": TS,
-        "steps": round(t_end / TS),
-        "n": robot.n,
-    }
-    walls, q = [], None
-    for i in range(repeat + 1):
-        proc = subprocess.run(
-            [sys.executable, "-c", _ECOS, json.dumps(cfg)],
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
-        if proc.returncode != 0:
-            raise RuntimeError(f"ecos failed:\n{proc.stdout}\n{proc.stderr}")
-        data = json.loads(proc.stdout.strip().splitlines()[-1])
-        q = np.array(data["q"])
-        if i > 0:  # the first is the warm-up
-            walls.append(data["wall"])
-    return {"wall": walls, "q_final": q}
 
 
 def _med(values, scale=1.0) -> str:
@@ -203,57 +211,64 @@ def _uptime() -> str:
         return "uptime unavailable"
 
 
-def report(results: list[dict], ecos: dict, t_end: float, repeat: int, up: list[str]) -> None:
+def report(results: list[dict], t_end: float, repeat: int, up: list[str]) -> None:
     print(
         f"\npaper scenario: default controller (backward difference, delay = 1) + plant, "
         f"default tolerances, T_s = {TS} s, t_end = {t_end:g} s; median (min-max) of {repeat} "
-        f"repetitions after a warm-up; whole run in one process, FMU loading included"
+        "rounds after a warm-up (each round runs every row once, in turn); whole run in one "
+        "process, FMU loading included (except 'native, session')"
     )
     print(f"uptime before: {up[0]}\nuptime after:  {up[1]}")
-    head = f"{'':24} {'FMI':>3} {'wall [ms]':>22} {'RT factor':>10} {'x FMU compute':>14}"
-    print(head)
-    print("-" * len(head))
+    head = f"{'':24} {'FMI':>3} {'wall [ms]':>22} {'RT factor':>10} {'/ FMU calls':>12}"
     for r in results:
         v = r["version"]
         own = statistics.median(r["all_calls"])
+        print(head)
+        print("-" * len(head))
         for name, walls in r["rows"].items():
             med = statistics.median(walls)
+            label = f"ecos {ecospy_version()}" + name[4:] if name.startswith("ecos") else name
             print(
-                f"{name:<24} {v:>3} {_med(walls, 1e3):>22} {t_end / med:>10.0f} {med / own:>14.2f}"
-            )
-        if v in ecos:
-            med = statistics.median(ecos[v]["wall"])
-            print(
-                f"{'ecos ' + ecospy_version():<24} {v:>3} {_med(ecos[v]['wall'], 1e3):>22} "
-                f"{t_end / med:>10.0f} {med / own:>14.2f}"
+                f"{label:<24} {v:>3} {_med(walls, 1e3):>22} {t_end / med:>10.0f} {med / own:>12.2f}"
             )
         print(
-            f"{'FMU compute: doStep':<24} {v:>3} {_med(r['do_step'], 1e3):>22}   "
-            f"(plant {statistics.median(r['do_step:plant']) * 1e3:.1f}, controller "
-            f"{statistics.median(r['do_step:controller']) * 1e3:.1f})"
+            f"{'FMU compute: doStep':<24} {v:>3} {_med(r['do_step'], 1e3):>22}   (plant "
+            f"{statistics.median(r['do_step:plant']) * 1e3:.1f}, controller "
+            f"{statistics.median(r['do_step:controller']) * 1e3:.2f})"
         )
         print(
             f"{'FMU compute: all calls':<24} {v:>3} {_med(r['all_calls'], 1e3):>22}   "
-            f"(kernel loop with timing: {statistics.median(r['loop']) * 1e3:.1f})"
+            f"(the kernel's loop, timing every call: {statistics.median(r['loop']) * 1e3:.1f})"
         )
-        print("-" * len(head))
-    print("targets:")
+        print()
+    print("targets (issue 10); ratios of medians, and [of minima] (less sensitive to load):")
     for r in results:
         v, rows = r["version"], r["rows"]
-        nat = statistics.median(rows["native"])
-        own_step = statistics.median(r["do_step"])
-        own_all = statistics.median(r["all_calls"])
-        line = (
-            f"  FMI {v}: real-time factor native {t_end / nat:.0f} (target >= 400 for FMI 3); "
-            f"native / doStep time {nat / own_step:.2f}, native session run / doStep "
-            f"{statistics.median(rows['native, session']) / own_step:.2f}, native / all FMU "
-            f"calls {nat / own_all:.2f} (target <= 1.3)"
+
+        def both(a, b):
+            med = statistics.median(a) / statistics.median(b)
+            return f"{med:.2f} [{min(a) / min(b):.2f}]"
+
+        nat, ses = rows["native"], rows["native, session"]
+        print(
+            f"  FMI {v}: real-time factor native {t_end / statistics.median(nat):.0f} "
+            f"[{t_end / min(nat):.0f}], session run {t_end / statistics.median(ses):.0f} "
+            f"[{t_end / min(ses):.0f}] (target >= 400, FMI 3)"
         )
-        if v in ecos:
-            line += f"; native / ecos {nat / statistics.median(ecos[v]['wall']):.2f} (<= 0.5)"
-            dq = float(np.max(np.abs(ecos[v]["q_final"] - r["q_final"])))
-            line += f"; |q_ecos - q_master| = {dq:.1e} rad"
-        print(line)
+        print(
+            f"  FMI {v}: native / FMU compute: whole run {both(nat, r['do_step'])} x doStep, "
+            f"{both(nat, r['all_calls'])} x all calls; session run {both(ses, r['do_step'])} x "
+            f"doStep, {both(ses, r['all_calls'])} x all calls (target <= 1.3)"
+        )
+        for key in ("ecos, incl. free", "ecos"):
+            if key in rows:
+                print(
+                    f"  FMI {v}: native / {key}: whole run {both(nat, rows[key])}, session run "
+                    f"{both(ses, rows[key])} (target <= 0.5, FMI 2)"
+                )
+        if r["q_ecos"] is not None:
+            dq = float(np.max(np.abs(r["q_ecos"] - r["q_final"])))
+            print(f"  FMI {v}: final q, ecos vs master: max difference {dq:.1e} rad")
         print(f"  FMI {v}: max |e| = {r['e_max']:.3g} rad (sanity: the loop tracks)")
 
 
@@ -270,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     ap.add_argument("--robot", default="puma560")
     ap.add_argument("--t-end", type=float, default=10.0, help="simulated time [s]")
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--fmu-dir", type=Path, default=None, help="folder with built FMUs")
     ap.add_argument("--fmi", type=int, nargs="+", default=[3, 2], choices=[2, 3])
     args = ap.parse_args(argv)
@@ -278,15 +293,9 @@ def main(argv: list[str] | None = None) -> int:
     up = [_uptime()]
     with tempfile.TemporaryDirectory(prefix="cosim_speed_") as tmp:
         fmu_dir = args.fmu_dir or Path(tmp)
-        results, ecos = [], {}
-        for v in args.fmi:
-            r = bench_pair(robot, fmu_dir, v, args.t_end, args.repeat)
-            results.append(r)
-            e = bench_ecos(robot, r["paths"], args.t_end, args.repeat)
-            if e is not None:
-                ecos[v] = e
+        results = [bench_pair(robot, fmu_dir, v, args.t_end, args.repeat) for v in args.fmi]
     up.append(_uptime())
-    report(results, ecos, args.t_end, args.repeat, up)
+    report(results, args.t_end, args.repeat, up)
     return 0
 
 

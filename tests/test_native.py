@@ -215,6 +215,8 @@ def test_engine_choice_and_reasons(built_fmus, native, tmp_path, monkeypatch):
         sim.run(engine="c")
     with pytest.raises(ConfigurationError, match="exchange = 'gauss-seidel': must be one of"):
         sim.run(exchange="gauss-seidel")
+    with pytest.raises(ConfigurationError, match="initial_exchange=False applies to exchange="):
+        sim.run(initial_exchange=False)
     # no compiler and no cached kernel: auto falls back with the reason, native refuses
     monkeypatch.setattr(engine_native, "CC", str(tmp_path / "no-such-gcc"))
     monkeypatch.setenv("ROBOTFMU_CACHE_DIR", str(tmp_path / "cache"))

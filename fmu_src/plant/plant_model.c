@@ -87,8 +87,9 @@ static double encoder(double q, double G, int counts)
 }
 
 /* outputs at the current time from x, the held inputs, q'' = md->qdd and the friction f */
-static void set_outputs(InstanceState *s, const double *f)
+static Status set_outputs(Instance *inst, const double *f)
 {
+    InstanceState *s = fmu_state(inst);
     ModelData *md = &s->model;
     const double *q = md->x, *qd = md->x + N_JOINTS;
     rb_motor_current(&md->p, md->V_applied, qd, md->i);
@@ -103,6 +104,7 @@ static void set_outputs(InstanceState *s, const double *f)
         VAL(s, VR_tau(j)) = tau;
         VAL(s, VR_q_enc(j)) = encoder(q[j], md->p.G[j], md->enc_counts);
     }
+    return ST_OK;
 }
 
 static bool all_finite(const double *v, int n)
@@ -135,8 +137,7 @@ static Status compute_outputs(Instance *inst)
         memcpy(md->u_fsal, md->u, sizeof md->u);
         md->ode.fsal_valid = 1;
     }
-    set_outputs(s, f);
-    return ST_OK;
+    return set_outputs(inst, f);
 }
 
 /* Parameters -> model data, with the checks that need more than a per-variable range. */
@@ -300,6 +301,5 @@ Status model_do_step(Instance *inst, double t, double h)
     if (PLANT_REEVALUATE_DYNAMICS) return compute_outputs(inst);
     /* the integrator's last stage is f at the end point: q'' from it, f from that evaluation */
     memcpy(md->qdd, md->ode_work.k[0] + N_JOINTS, N_JOINTS * sizeof(double));
-    set_outputs(s, md->f_rhs);
-    return ST_OK;
+    return set_outputs(inst, md->f_rhs);
 }

@@ -455,10 +455,11 @@ class CoSimulation:
                     "-> value"
                 )
             spec = self._specs[name]
-            check_start_values(
-                spec.variables, values, f"FMU {name!r}", f"FMU {name!r} ({spec.path})"
+            merged[name].update(
+                check_start_values(
+                    spec.variables, values, f"FMU {name!r}", f"FMU {name!r} ({spec.path})"
+                )
             )
-            merged[name].update(values)
 
         actions = self.schedule()
         for spec in self._specs.values():

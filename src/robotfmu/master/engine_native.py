@@ -20,6 +20,7 @@ the python engine and says why in ``Result.engine_reason``; ``engine="native"`` 
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import platform
@@ -182,6 +183,7 @@ def cache_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "robotfmu"
 
 
+@functools.cache
 def _key(cc: str) -> str:
     from robotfmu.builder.compile import fmi_include_dir
 
@@ -224,37 +226,51 @@ _LOADED: dict[str, ctypes.CDLL] = {}
 _FAILED: dict[str, str] = {}
 
 
+def _fallback_dir() -> Path:
+    """A per-user folder under the temporary directory, if the cache is not writable."""
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    return Path(tempfile.gettempdir()) / f"robotfmu-{uid}"
+
+
 def kernel_library(cc: str | None = None, directory: str | os.PathLike | None = None):
-    """The loaded kernel (compiled on first use; :class:`NativeUnavailable` if impossible)."""
+    """The loaded kernel, compiled on first use into ``directory`` (default: :func:`cache_dir`,
+    else a per-user folder in the temporary directory if the cache is not writable);
+    :class:`NativeUnavailable` (the message says why) if that is impossible."""
     cc = cc or CC
-    folder = Path(directory) if directory is not None else cache_dir()
     try:
-        target = folder / f"robotfmu_native_kernel_{_key(cc)}.so"
+        name = f"robotfmu_native_kernel_{_key(cc)}.so"
     except Exception as e:  # no fmpy headers
         raise NativeUnavailable(f"cannot hash the native kernel's sources: {e}") from e
-    path = str(target)
-    if path in _LOADED:
-        return _LOADED[path]
-    if path in _FAILED:
-        raise NativeUnavailable(_FAILED[path])
-    try:
-        if not target.is_file():
-            _build_locked(cc, target)
-        lib = ctypes.CDLL(path)
-        lib.rk_abi_version.restype = c_int
-        lib.rk_sizeof_run.restype = c_size_t
-        if lib.rk_abi_version() != _ABI_VERSION or lib.rk_sizeof_run() != ctypes.sizeof(_Run):
-            raise NativeUnavailable(f"{path}: the kernel does not match this robotfmu")
-        lib.rk_run.argtypes = [POINTER(_Run), c_double]
-        lib.rk_run.restype = c_int
-    except NativeUnavailable as e:
-        _FAILED[path] = str(e)
-        raise
-    except OSError as e:
-        _FAILED[path] = f"cannot build or load the native kernel at {path}: {e}"
-        raise NativeUnavailable(_FAILED[path]) from e
-    _LOADED[path] = lib
-    return lib
+    folders = [Path(directory)] if directory is not None else [cache_dir(), _fallback_dir()]
+    problems = []
+    for folder in folders:
+        target = folder / name
+        path = str(target)
+        if path in _LOADED:
+            return _LOADED[path]
+        if path in _FAILED:
+            problems.append(_FAILED[path])
+            continue
+        try:
+            if not target.is_file():
+                _build_locked(cc, target)
+            lib = ctypes.CDLL(path)
+            lib.rk_abi_version.restype = c_int
+            lib.rk_sizeof_run.restype = c_size_t
+            if lib.rk_abi_version() != _ABI_VERSION or lib.rk_sizeof_run() != ctypes.sizeof(_Run):
+                raise NativeUnavailable(f"{path}: the kernel does not match this robotfmu")
+            lib.rk_run.argtypes = [POINTER(_Run), c_double]
+            lib.rk_run.restype = c_int
+        except NativeUnavailable as e:  # no compiler, a compile error: the same elsewhere
+            _FAILED[path] = str(e)
+            raise
+        except OSError as e:  # not writable, not loadable: try the next folder
+            _FAILED[path] = f"cannot build or load the native kernel at {path}: {e}"
+            problems.append(_FAILED[path])
+            continue
+        _LOADED[path] = lib
+        return lib
+    raise NativeUnavailable("; ".join(problems))
 
 
 def _build_locked(cc: str, target: Path) -> None:

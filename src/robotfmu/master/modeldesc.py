@@ -219,7 +219,9 @@ def describe(
     for out in itf.outputs:  # not listed in ModelStructure: conservatively depends on all
         itf.dependencies.setdefault(out, None)
 
-    check_start_values(variables, start_values, f"FMU {name!r}", f"FMU {name!r} ({path})")
+    start_values = check_start_values(
+        variables, start_values, f"FMU {name!r}", f"FMU {name!r} ({path})"
+    )
     for cname, interval in clock_intervals.items():
         if cname not in clocks:
             raise ConfigurationError(
@@ -274,9 +276,10 @@ _INT_RANGES = {
 
 def check_start_values(
     variables: Mapping[str, VarInfo], values: Mapping[str, Any], where: str, unknown_where: str
-) -> None:
+) -> dict[str, Any]:
     """Every name in ``values`` is a variable (else the closest names) and every value fits its
-    type (:func:`check_start_value`)."""
+    type (:func:`check_start_value`); returns the start values to apply."""
+    checked = {}
     for key, value in values.items():
         if key not in variables:
             raise ConfigurationError(
@@ -284,6 +287,8 @@ def check_start_values(
                 + " (start_values)"
             )
         check_start_value(variables[key], value, where)
+        checked[key] = value
+    return checked
 
 
 def check_start_value(var: VarInfo, value: Any, where: str) -> None:

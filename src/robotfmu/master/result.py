@@ -35,7 +35,9 @@ class Result:
     those not recorded; ``clock_ticks`` counts activations per input clock ("controller.sample"),
     ``clock_intervals`` gives the interval [s] each clock was ticked at;
     ``logs`` holds the FMUs' log messages per instance, ``fmi_calls`` the FMI call log if enabled,
-    ``timing`` the wall-time split if ``run(profile=True)``; ``terminated_by`` says who stopped
+    ``timing`` the wall-time split if ``run(profile=True)`` (loop_total, fmu_total,
+    master_overhead, ``fmu:<instance>``; from the native engine also ``do_step:<instance>``,
+    the time inside doStep, all timed in C); ``terminated_by`` says who stopped
     a run early (an FMU's terminateSimulation or the step callback), else None; ``engine`` the
     stepping engine that ran ("native" or "python"), ``engine_reason`` why not the native one
     (None when it was), ``exchange`` the exchange scheme ("same-step" or "jacobi").

@@ -114,7 +114,11 @@ class Session:
                 elif src in unzip_cache:
                     unzip = unzip_cache[src]
                 else:
-                    unzip = extract(src, unzipdir=tempfile.mkdtemp(prefix=f"robotfmu_{name}_"))
+                    unzip = extract(
+                        src,
+                        unzipdir=tempfile.mkdtemp(prefix=f"robotfmu_{name}_"),
+                        include=_needed_at_run_time,
+                    )
                     self._tmpdirs.append(unzip)
                     unzip_cache[src] = unzip
                 inst = Instance(spec=spec, unzip_dir=unzip)
@@ -368,6 +372,12 @@ class Session:
         )
 
 
+def _needed_at_run_time(member: str) -> bool:
+    """What an FMU needs unzipped to run: its binaries and resources (not sources/,
+    documentation/, ...: unzipping and removing them would cost more than the run itself)."""
+    return member == "modelDescription.xml" or member.startswith(("binaries/", "resources/"))
+
+
 def check_engine_args(engine: str, exchange: str, initial_exchange: Any) -> None:
     """``engine`` / ``exchange`` / ``initial_exchange`` are among the accepted values."""
     if engine not in ENGINES:
@@ -380,3 +390,8 @@ def check_engine_args(engine: str, exchange: str, initial_exchange: Any) -> None
         )
     if not isinstance(initial_exchange, bool):
         raise ConfigurationError(f"initial_exchange = {initial_exchange!r}: must be True or False")
+    if not initial_exchange and exchange != "jacobi":
+        raise ConfigurationError(
+            "initial_exchange=False applies to exchange='jacobi' only (a same-step master "
+            "passes every output at t_0 on before the first step)"
+        )
