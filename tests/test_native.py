@@ -279,3 +279,26 @@ def test_fmi2_cannot_terminate_and_says_so(clocked_test_fmu_paths, native):
     assert r["native"].terminated_by is None and r["native"].n_ticks == 6
     log = [str(x) for x in r["native"].logs["a"]]
     assert len(log) == 3 and "asks to end the simulation (FMI 2.0" in log[0], log  # t = .03-.05
+
+
+def test_kernel_checks_the_plan_before_calling_anything(built_fmus, native, monkeypatch):
+    """An index out of range in the plan handed to C (a slot, here) is refused before the
+    first FMI call: no read or write outside the arrays."""
+    from robotfmu.master.session import Session
+
+    plant = built_fmus.kind("puma560", "plant")[3]
+    sim = CoSimulation(step_size=0.01, stop_time=0.05)
+    sim.add_fmu("plant", plant, start_values={f"V{j}": 0.0 for j in range(1, 7)})
+    good = Session._plan
+
+    def corrupt(self, setup):
+        plan = good(self, setup)
+        plan.rec_slots[0] = 10**6
+        return plan
+
+    with sim.session() as s:
+        monkeypatch.setattr(Session, "_plan", corrupt)
+        with pytest.raises(RuntimeError, match="native kernel refused the run's plan"):
+            s.run(strict=True, engine="native")
+        monkeypatch.setattr(Session, "_plan", good)
+        assert s.run(strict=True, engine="native").n_ticks == 6

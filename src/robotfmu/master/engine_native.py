@@ -67,13 +67,13 @@ CFLAGS = (
     "-Werror",
 )
 CHUNK_SECONDS = 0.05
-_ABI_VERSION = 1
+_ABI_VERSION = 2
 _HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "fmi3FunctionTypes.h")
 _HEADERS += ("fmi3PlatformTypes.h",)
 
 # kernel enums (native_kernel.c)
 _OP = {"get": 0, "set": 1, "tick": 2}
-_RUNNING, _ERROR, _EARLY = 1, 2, 3
+_RUNNING, _ERROR, _EARLY, _BAD_PLAN = 1, 2, 3, 4
 _FN3 = (
     "fmi3GetFloat64",
     "fmi3GetInt32",
@@ -150,6 +150,7 @@ class _Run(Structure):
         ("h", c_double),
         ("n_steps", c_int64),
         ("record_every", c_int64),
+        ("n_rows", c_int64),
         ("k", c_int64),
         ("i_rec", c_int64),
         ("n_done", c_int64),
@@ -159,6 +160,8 @@ class _Run(Structure):
         ("n_clocks", c_int32),
         ("n_rec", c_int32),
         ("profile", c_int32),
+        ("n_slots", c_int32),
+        ("n_scratch", c_int32),
         ("err_fmu", c_int32),
         ("err_fn", c_int32),
         ("err_status", c_int32),
@@ -381,6 +384,7 @@ def run_native(
     run.t0, run.h, run.n_steps, run.record_every = plan.t0, plan.h, plan.n_steps, plan.record_every
     run.n_fmus, run.n_ops, run.n_extra = n_fmus, len(plan.ops), len(plan.extra)
     run.n_clocks, run.n_rec, run.profile = len(plan.clocks), n_rec, 1 if profile else 0
+    run.n_rows, run.n_slots, run.n_scratch = n_rec_rows, len(slots), len(scratch)
     run.term_fmu = run.err_fmu = -1
     keep += [fmus, ops, clocks]
 
@@ -395,6 +399,8 @@ def run_native(
             inst.in_event_mode, inst.pending_event = bool(in_event[i]), bool(pending[i])
     wall = time.perf_counter() - t_begin
 
+    if rc == _BAD_PLAN:
+        raise RuntimeError("robotfmu internal error: the native kernel refused the run's plan")
     if rc in (_ERROR, _EARLY):
         inst = insts[run.err_fmu]
         caller.k = int(run.err_k)

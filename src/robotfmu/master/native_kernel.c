@@ -25,6 +25,8 @@
  *
  * Value slots are doubles: exact for Float64/Real, Int32/Integer and Boolean, the only types
  * the Python side lets through. Memory is owned by Python (numpy arrays); no allocation here.
+ * Before the first tick every index and count of the plan is checked against the length of
+ * its array (RK_BAD_PLAN if one is out of range).
  */
 #define _POSIX_C_SOURCE 199309L
 
@@ -36,7 +38,7 @@
 #include "fmi2FunctionTypes.h"
 #include "fmi3FunctionTypes.h"
 
-#define RK_ABI_VERSION 1
+#define RK_ABI_VERSION 2
 
 enum { RK_REAL = 0, RK_INT = 1, RK_BOOL = 2 };
 enum { OP_GET = 0, OP_SET = 1, OP_TICK = 2 };
@@ -54,7 +56,7 @@ enum {
     FN_ENTER_STEP_MODE,
     RK_N_FN
 };
-enum { RK_DONE = 0, RK_RUNNING = 1, RK_ERROR = 2, RK_EARLY_RETURN = 3 };
+enum { RK_DONE = 0, RK_RUNNING = 1, RK_ERROR = 2, RK_EARLY_RETURN = 3, RK_BAD_PLAN = 4 };
 
 typedef void (*RkFn)(void);
 
@@ -91,9 +93,10 @@ typedef struct {
     int64_t *clock_ticks;                    /* per clock */
     double *call_seconds, *step_seconds;     /* per FMU (profile) */
     double t0, h;
-    int64_t n_steps, record_every;
+    int64_t n_steps, record_every, n_rows; /* n_rows: rows of rec and rec_time */
     int64_t k, i_rec, n_done; /* progress, kept between chunks */
     int32_t n_fmus, n_ops, n_extra, n_clocks, n_rec, profile;
+    int32_t n_slots, n_scratch; /* lengths of slots and scratch (in 8-byte values) */
     /* outcome */
     int32_t err_fmu, err_fn, err_status, term_fmu, term_fn, pad_;
     int64_t err_k, term_k;
@@ -327,11 +330,53 @@ static int step_all(RkRun *r, double t, int *terminated) {
     return 0;
 }
 
+/* Every index and count of the plan within its array (checked once, before the first tick). */
+static int plan_ok(const RkRun *r) {
+    int i, j;
+    if (r->n_fmus < 1 || r->n_ops < 0 || r->n_extra < 0 || r->n_clocks < 0 || r->n_rec < 0 ||
+        r->n_slots < 1 || r->n_scratch < 1 || r->n_steps < 0 || r->record_every < 1)
+        return 0;
+    if (r->n_rows < r->n_steps / r->record_every + 1 + (r->n_steps % r->record_every ? 1 : 0))
+        return 0;
+    for (i = 0; i < r->n_fmus; ++i) {
+        const RkFmu *f = &r->fmus[i];
+        int need = f->fmi_version == 3 ? RK_N_FN : FN_DO_STEP + 1;
+        if (f->fmi_version != 2 && f->fmi_version != 3) return 0;
+        if (!f->component || (f->clocked && f->fmi_version != 3)) return 0;
+        for (j = 0; j < need; ++j)
+            if (!f->fn[j]) return 0;
+    }
+    for (i = 0; i < r->n_clocks; ++i) {
+        const RkClock *c = &r->clocks[i];
+        if (c->fmu < 0 || c->fmu >= r->n_fmus || !r->fmus[c->fmu].clocked || c->every < 1 ||
+            c->offset < 0)
+            return 0;
+    }
+    for (i = 0; i < r->n_ops + r->n_extra; ++i) {
+        const RkOp *op = &r->ops[i];
+        if (op->fmu < 0 || op->fmu >= r->n_fmus || op->clock < -1 || op->clock >= r->n_clocks)
+            return 0;
+        if (op->kind == OP_TICK) {
+            if (op->clock < 0 || r->clocks[op->clock].fmu != op->fmu) return 0;
+            continue;
+        }
+        if ((op->kind != OP_GET && op->kind != OP_SET) || op->type < RK_REAL ||
+            op->type > RK_BOOL || op->n < 1 || op->n > r->n_scratch || !op->vr || !op->slot)
+            return 0;
+        for (j = 0; j < op->n; ++j)
+            if (op->slot[j] < 0 || op->slot[j] >= r->n_slots) return 0;
+    }
+    for (i = 0; i < r->n_rec; ++i)
+        if (r->rec_slot[i] < 0 || r->rec_slot[i] >= r->n_slots) return 0;
+    return 1;
+}
+
 /* Run ticks r->k .. n_steps (or until `budget` seconds passed): RK_DONE (also when an FMU
  * asked to terminate: r->term_*), RK_RUNNING (call again), RK_ERROR / RK_EARLY_RETURN
- * (r->err_*). */
+ * (r->err_*), RK_BAD_PLAN (an index or count out of range: nothing was called). */
 int rk_run(RkRun *r, double budget) {
     const double t_begin = now();
+    if (r->k == 0 && r->i_rec == 0 && !plan_ok(r)) return RK_BAD_PLAN;
     while (r->k <= r->n_steps) {
         const int64_t k = r->k;
         const double t = r->t0 + (double)k * r->h;
