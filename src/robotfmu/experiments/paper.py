@@ -3,9 +3,10 @@ Tustin (Figs. 7-10) and with prewarping at 20 rad/s (Fig. 11), the same figures 
 project's default discretization (backward difference), and Tustin on the torque-source drive
 (Kb = 0) where the paper's idealization holds.
 
-Every joint follows the same reference, 0 -> 1 rad in 2 s (rest-to-rest quintic), as in the
-paper ("the same trajectories are considered for all of joints"). The electrical constants of
-the PUMA 560 description are ASSUMED values (see the description's [electrical] block).
+Every joint follows the same reference, +1 rad in 2 s from the robot's start pose (rest-to-rest
+quintic; 0 -> 1 rad on the PUMA 560, whose start pose is zero), as in the paper ("the same
+trajectories are considered for all of joints"). The electrical constants of the PUMA 560
+description are ASSUMED values (see the description's [electrical] block).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from robotfmu.experiments.engine import ENGINE_SAMPLED, check_times, max_differe
 from robotfmu.experiments.results import ExperimentOutput, plot_joints, row_from_result
 from robotfmu.sampled import (
     ControllerConfig,
+    QuinticTrajectory,
     SampledResult,
     alternating_component,
     alternating_growth,
@@ -258,6 +260,10 @@ def paper_scenario(
         runs[tag] = res
     engines = sorted({r.info.get("engine", "") for r in runs.values()})
     result.notes.append(f"digital runs: {', '.join(engines)}")
+    for line in QuinticTrajectory.for_robot(robot).limit_violations(robot):
+        result.notes.append(
+            f"joint limits are not enforced by the model (the paper ignores them): {line}"
+        )
     if cross_check and batch is None:
         # the monolithic reference with scipy DOP853 at rtol 1e-10 (the 1e-6 rad check), over
         # the first cross_check_horizon seconds to keep `run` fast
