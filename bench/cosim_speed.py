@@ -9,8 +9,10 @@ default tolerances (plant rtol 1e-8, atol 1e-10), controller delay = 1, T_s = 0.
 [0, t_end], connected q{j} -> controller, V{j} -> plant; the FMI 3 pair (the master ticks the
 clock ``sample`` in Event Mode) and the FMI 2 pair (the controller samples itself).
 
-Rows, each the median (min-max) of ``--repeat`` repetitions after one warm-up, every one a
-whole run in one process, loading included:
+One warm-up round, then ``--repeat`` rounds; a round runs every row below once, back to back,
+so they share the machine's load. Each row: median (min-max) over the rounds; the target
+ratios: the median over the rounds of the ratio within a round. Every row is a whole run in
+one process, loading included, except the session run:
 
 - ``python`` / ``native``: ``CoSimulation(...)``, ``add_fmu`` (reads the model descriptions),
   ``connect``, ``run(engine=...)`` (unzips, loads, instantiates, initializes, steps, frees),
@@ -241,19 +243,23 @@ def report(results: list[dict], t_end: float, repeat: int, up: list[str]) -> Non
             f"(the kernel's loop, timing every call: {statistics.median(r['loop']) * 1e3:.1f})"
         )
         print()
-    print("targets (issue 10); ratios of medians, and [of minima] (less sensitive to load):")
+    print(
+        "targets (issue 10); ratios: median over the rounds of the ratio within a round (the "
+        "rows of one round ran back to back, under the same load), [min-max]:"
+    )
     for r in results:
         v, rows = r["version"], r["rows"]
 
         def both(a, b):
-            med = statistics.median(a) / statistics.median(b)
-            return f"{med:.2f} [{min(a) / min(b):.2f}]"
+            ratios = [x / y for x, y in zip(a, b, strict=True)]
+            return f"{statistics.median(ratios):.2f} [{min(ratios):.2f}-{max(ratios):.2f}]"
 
         nat, ses = rows["native"], rows["native, session"]
         print(
             f"  FMI {v}: real-time factor native {t_end / statistics.median(nat):.0f} "
-            f"[{t_end / min(nat):.0f}], session run {t_end / statistics.median(ses):.0f} "
-            f"[{t_end / min(ses):.0f}] (target >= 400, FMI 3)"
+            f"[{t_end / max(nat):.0f}-{t_end / min(nat):.0f}], session run "
+            f"{t_end / statistics.median(ses):.0f} [{t_end / max(ses):.0f}-{t_end / min(ses):.0f}]"
+            " (target >= 400, FMI 3)"
         )
         print(
             f"  FMI {v}: native / FMU compute: whole run {both(nat, r['do_step'])} x doStep, "

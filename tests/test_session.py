@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -276,3 +277,36 @@ def test_two_open_sessions_keep_their_fmi2_logs_apart(built_fmus):
     ]
     assert r.logs == {"plant": []}
     assert len(err_b.value.log) == 1 and "V_max3 = nan" in err_b.value.log[0]
+
+
+def test_unzipped_folders_are_shared_when_nothing_collides(tmp_path):
+    """FMUs without resources/ and with distinct binaries share one unzip folder (fewer folders
+    to create and remove); a colliding binary or resources/ get a folder of their own; only
+    binaries/ (and resources/) are unzipped; cleanup removes all."""
+    import zipfile
+
+    from robotfmu.master.fmi_calls import Unzipped
+
+    def fmu(name, members):
+        path = tmp_path / f"{name}.fmu"
+        with zipfile.ZipFile(path, "w") as z:
+            for m in members:
+                z.writestr(m, m)
+        return str(path)
+
+    a = fmu("a", ["modelDescription.xml", "binaries/linux64/a.so", "sources/a.c"])
+    b = fmu("b", ["modelDescription.xml", "binaries/x86_64-linux/b.so"])
+    a2 = fmu("a2", ["modelDescription.xml", "binaries/linux64/a.so"])  # same binary name as a
+    r = fmu("r", ["modelDescription.xml", "binaries/linux64/r.so", "resources/table.csv"])
+    u = Unzipped()
+    fa, fb, fa2, fr = (u.folder(p, n) for p, n in ((a, "a"), (b, "b"), (a2, "a2"), (r, "r")))
+    assert fa == fb and len({fa, fa2, fr}) == 3 and u.folder(a, "again") == fa
+    assert sorted(str(p.relative_to(fa)) for p in Path(fa).rglob("*") if p.is_file()) == [
+        "binaries/linux64/a.so",
+        "binaries/x86_64-linux/b.so",
+    ]
+    assert (Path(fr) / "resources" / "table.csv").read_text() == "resources/table.csv"
+    assert not (Path(fa2) / "sources").exists()
+    assert u.folder(str(tmp_path), "dir") == str(tmp_path)  # an extracted FMU: as it is
+    u.cleanup()
+    assert not any(os.path.exists(f) for f in (fa, fa2, fr)) and tmp_path.exists()

@@ -12,13 +12,18 @@ from __future__ import annotations
 
 import functools
 import itertools
+import os
+import shutil
+import tempfile
 import time
 import weakref
+import zipfile
 from collections.abc import Callable, Mapping
 from ctypes import byref, c_double, c_int, c_uint
 from dataclasses import dataclass, field
 from typing import Any
 
+from fmpy import extract
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -33,7 +38,7 @@ from .graph import ConfigurationError, CoSimulationError
 from .modeldesc import ClockInfo, FMUSpec
 from .result import LogRecord
 
-__all__ = ["STATUS", "FATAL", "Caller", "Instance", "LogRouter"]
+__all__ = ["STATUS", "FATAL", "Caller", "Instance", "LogRouter", "Unzipped"]
 
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 FATAL = 4
@@ -190,6 +195,66 @@ class LogRouter:
             self.deliver(inst, self.record(inst.name, status, category, msg))
 
         return log
+
+
+def _needed_at_run_time(member: str) -> bool:
+    """What an FMU needs unzipped to run: its binaries and resources (not sources/,
+    documentation/, ...: unzipping and removing them would cost more than the run itself)."""
+    return member == "modelDescription.xml" or member.startswith(("binaries/", "resources/"))
+
+
+def _binaries(member: str) -> bool:
+    return member.startswith("binaries/")
+
+
+class Unzipped:
+    """The folders the FMUs of a session are unzipped into. FMUs without resources/ whose
+    binaries do not collide share one folder (``binaries/<platform>/<model id>.so`` side by
+    side): fewer folders to create and remove, which costs up to several ms per folder on some
+    disks. Others get a folder of their own; an extracted FMU directory is used as it is.
+    :meth:`cleanup` removes them."""
+
+    def __init__(self) -> None:
+        self.folders: list[str] = []
+        self._shared: str | None = None
+        self._shared_files: set[str] = set()
+        self._by_path: dict[str, str] = {}
+
+    def folder(self, path: str, name: str) -> str:
+        """The unzipped folder of the FMU at ``path`` (instance ``name``: the folder's prefix)."""
+        src = os.path.abspath(path)
+        if os.path.isdir(src):
+            return src
+        if src in self._by_path:
+            return self._by_path[src]
+        with zipfile.ZipFile(src) as z:
+            files = [m for m in z.namelist() if not m.endswith("/")]
+        binaries = [m for m in files if _binaries(m)]
+        if any(m.startswith("resources/") for m in files) or self._shared_files & set(binaries):
+            folder = extract(
+                src,
+                unzipdir=tempfile.mkdtemp(prefix=f"robotfmu_{name}_"),
+                include=_needed_at_run_time,
+            )
+            self.folders.append(str(folder))
+        else:
+            if self._shared is None:
+                self._shared = tempfile.mkdtemp(prefix="robotfmu_fmus_")
+                self.folders.append(self._shared)
+            extract(src, unzipdir=self._shared, include=_binaries)
+            self._shared_files.update(binaries)
+            folder = self._shared
+        self._by_path[src] = str(folder)
+        return str(folder)
+
+    def cleanup(self) -> None:
+        """Remove every folder made here; never raises."""
+        for d in self.folders:
+            shutil.rmtree(d, ignore_errors=True)
+        self.folders.clear()
+        self._shared = None
+        self._shared_files.clear()
+        self._by_path.clear()
 
 
 def instantiate(

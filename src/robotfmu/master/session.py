@@ -11,16 +11,11 @@ raises the usual :class:`~.graph.CoSimulationError` and leaves the session usabl
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
-
-from fmpy import extract
 
 from . import fmi_calls
 from .engine_python import run_python
@@ -72,7 +67,7 @@ class Session:
     ) -> None:
         self._sim = sim
         self._insts: dict[str, Instance] = {}
-        self._tmpdirs: list[str] = []
+        self._unzipped = fmi_calls.Unzipped()
         self._router = LogRouter(self._insts)
         self._logger = logger
         self._call_logger = fmi_call_logger
@@ -104,24 +99,10 @@ class Session:
         self._router.logger = self._logger
         self._set_sink(self._call_logger)
         caller = Caller()
-        unzip_cache: dict[str, str] = {}
         self._open = True
         try:
             for name, spec in sim._specs.items():
-                src = os.path.abspath(spec.path)
-                if os.path.isdir(src):
-                    unzip = src
-                elif src in unzip_cache:
-                    unzip = unzip_cache[src]
-                else:
-                    unzip = extract(
-                        src,
-                        unzipdir=tempfile.mkdtemp(prefix=f"robotfmu_{name}_"),
-                        include=_needed_at_run_time,
-                    )
-                    self._tmpdirs.append(unzip)
-                    unzip_cache[src] = unzip
-                inst = Instance(spec=spec, unzip_dir=unzip)
+                inst = Instance(spec=spec, unzip_dir=self._unzipped.folder(spec.path, name))
                 self._insts[name] = inst
                 fmi_calls.instantiate(inst, caller, self._router, self._fmu_sink(name))
                 sim.active_instances.append(name)
@@ -136,9 +117,7 @@ class Session:
             if inst.name in self._sim.active_instances:
                 self._sim.active_instances.remove(inst.name)
         self._insts.clear()
-        for d in self._tmpdirs:
-            shutil.rmtree(d, ignore_errors=True)
-        self._tmpdirs.clear()
+        self._unzipped.cleanup()
         self._open = False
 
     # ------------------------------------------------------------------ call logging
@@ -370,12 +349,6 @@ class Session:
             exchange=setup.exchange,
             initial_exchange=setup.initial_exchange,
         )
-
-
-def _needed_at_run_time(member: str) -> bool:
-    """What an FMU needs unzipped to run: its binaries and resources (not sources/,
-    documentation/, ...: unzipping and removing them would cost more than the run itself)."""
-    return member == "modelDescription.xml" or member.startswith(("binaries/", "resources/"))
 
 
 def check_engine_args(engine: str, exchange: str, initial_exchange: Any) -> None:
