@@ -15,6 +15,10 @@ its source, the flags and the headers: ``$ROBOTFMU_CACHE_DIR``, else
 (e.g. Dask workers) serialize on a lock file and install the library by an atomic rename, so
 each loads a complete file. Without a compiler (and no cached build), ``engine="auto"`` runs
 the python engine and says why in ``Result.engine_reason``; ``engine="native"`` is an error.
+Built on first use rather than into the wheel: the package stays pure Python (one wheel for
+every platform, no build step in ``pip install -e``), the FMU builder needs the same gcc at
+run time anyway, and the key covers the FMI headers of the installed fmpy the kernel is
+compiled against, so an fmpy upgrade rebuilds it.
 """
 
 from __future__ import annotations
