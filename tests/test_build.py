@@ -395,6 +395,7 @@ def test_wheel_contains_fmu_sources_and_builds_from_them(tmp_path):
         names = z.namelist()
         assert "robotfmu/_fmu_src/fmi/fmu.h" in names
         assert "robotfmu/_fmu_src/plant/plant_model.c" in names
+        assert "robotfmu/master/native_kernel.c" in names  # compiled on first use
         site = tmp_path / "site"
         z.extractall(site)
     # the installed package builds from its own copy of the sources, from anywhere
