@@ -543,7 +543,7 @@ def _reevaluating_build(fmu: Path, folder: Path, version: int) -> Path:
     compile_sources(
         folder / "sources",
         folder / "binaries" / platform / f"{ident}.so",
-        extra_flags=("-DPLANT_REEVALUATE_DYNAMICS=1",),
+        extra_cflags=("-DPLANT_REEVALUATE_DYNAMICS=1",),
     )
     return folder
 
