@@ -176,3 +176,116 @@ def test_fmu_controller_modes_equal_sampled(fmu_dir, puma, changes):
     ref = simulate_sampled(puma, cfg, 0.01, 0.2)
     assert np.max(np.abs(cosim.q - ref.q)) < 1e-9
     assert np.max(np.abs(cosim.V - ref.V)) < 1e-6
+
+
+def test_one_verdict_per_method_and_ts(tmp_path, puma):
+    """Issue 13, item 3: `robotfmu design` called backward difference stable at 20 ms while the
+    T_s sweep printed a growth of 1.0065 per tick there (of a 1.4e-7 V component). Now the
+    verdict per method and T_s is the design toolkit's, in the report, the sweep's CSV and
+    notes and README alike; the sweep's growth estimate says nothing below its floor, and where
+    it says something it agrees (> 1 exactly where unstable)."""
+    from pathlib import Path
+
+    from robotfmu.design import design_report
+    from robotfmu.design.report import _stable_span, format_report
+
+    rep = design_report(puma)
+    text = format_report(rep)
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    for m in ("tustin", "backward"):
+        span = _stable_span(rep.sampled, m)
+        assert span in text and span in readme, (m, span)
+    exp = sweeps.ts_sweep(tmp_path, puma, ts_ms=(4, 20), methods=("tustin", "backward"))
+    with (tmp_path / "ts_sweep.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        ts, m = float(r["ts_s"]), r["method"]
+        assert r["verdict"] == rep.sampled.verdict(m, ts), (m, ts)
+        rho = float(r["alternating_growth_per_tick"])
+        if m == "tustin":  # measured 1.0101 at 4 ms, 1.1855 at 20 ms
+            assert rho > 1.005 and r["verdict"] == "unstable", r
+        else:  # backward: its alternating component never stands clear of the floor
+            assert math.isnan(rho) and r["verdict"] == "stable", r
+    notes = " ".join(exp.notes)
+    assert "agrees with the verdict" in notes and "DISAGREES" not in notes
+    assert "stable at T_s [ms] = [4, 20]" in notes and "unstable at T_s [ms] = [4, 20]" in notes
+
+
+def test_run_builds_the_two_fmi3_fmus_readme_names(tmp_path, puma, monkeypatch):
+    """README said `robotfmu run` builds "the four FMUs"; it builds two, FMI 3.0 (item 1)."""
+    from pathlib import Path
+
+    from robotfmu.builder import compile as comp
+    from robotfmu.experiments.engine import ensure_fmus
+
+    built = []
+
+    def fake(robot, fmi_versions, which, out_dir):
+        built.append((tuple(which), tuple(fmi_versions)))
+        return [Path(out_dir) / comp.fmu_filename(robot.name, which[0], fmi_versions[0])]
+
+    monkeypatch.setattr(comp, "build_fmus", fake)
+    ensure_fmus(puma, tmp_path, "3.0")
+    assert built == [(("plant",), ("3.0",)), (("controller",), ("3.0",))]
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert "build the two FMI 3.0 FMUs it co-simulates (plant and controller)" in readme
+    assert "the four FMUs" not in readme
+
+
+def test_figure_helpers_say_what_the_curves_show():
+    """Item 11: coinciding curves are labelled as such; an error still growing at the end of
+    the horizon gets a remark naming the design verdict; a settled one none."""
+    from robotfmu.experiments.paper import _still_growing
+    from robotfmu.experiments.results import METHOD_STYLE, method_labels
+    from robotfmu.sampled import SampledResult
+
+    labels = method_labels({"tustin": [1.0, 2.0], "prewarp": [1.01, 1.98], "backward": [1.0, 3.0]})
+    assert labels == {
+        "tustin": "tustin",
+        "prewarp": "prewarp (on top of tustin: within 5 %)",
+        "backward": "backward",
+    }
+    # the pairs that coincide differ in marker, line style and width
+    for a, b in (("tustin", "prewarp"), ("backward", "matched")):
+        assert {k: METHOD_STYLE[a][k] != METHOD_STYLE[b][k] for k in ("marker", "ls", "lw")} == {
+            "marker": True,
+            "ls": True,
+            "lw": True,
+        }
+    t = np.arange(301) * 0.01
+    grow = np.zeros((301, 2))
+    grow[:, 1] = np.where(t > 2.0, 0.05 * (t - 2.0), 0.0)
+    V = np.zeros((301, 2))
+    res = SampledResult(
+        t=t,
+        ts=0.01,
+        label="x",
+        q=grow,
+        qd=grow,
+        V=V,
+        e=grow,
+        q_ref=grow,
+        qd_ref=grow,
+        qdd_ref=grow,
+        i=grow,
+        tau=grow,
+        voltage_limit=np.ones(2),
+    )
+    remark = _still_growing(res, "unstable")
+    assert remark.startswith("|e| still grows at t = 3 s (0.05 rad, joint 2); the loop is unstable")
+    settled = SampledResult(
+        t=t,
+        ts=0.01,
+        label="x",
+        q=grow,
+        qd=grow,
+        V=V,
+        e=np.minimum(grow, 0.02),
+        q_ref=grow,
+        qd_ref=grow,
+        qdd_ref=grow,
+        i=grow,
+        tau=grow,
+        voltage_limit=np.ones(2),
+    )
+    assert _still_growing(settled, "stable") == ""

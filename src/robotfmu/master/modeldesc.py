@@ -21,6 +21,7 @@ import numpy as np
 from fmpy import read_model_description
 
 from .graph import ConfigurationError, FMUInterface, unknown_name_message
+from .value_names import named_value, read_value_names
 
 __all__ = [
     "ClockInfo",
@@ -31,6 +32,7 @@ __all__ = [
     "NATIVE_BOOL",
     "check_start_value",
     "check_start_values",
+    "named_start_values",
     "describe",
     "finite_float",
     "initial_value",
@@ -219,6 +221,7 @@ def describe(
     for out in itf.outputs:  # not listed in ModelStructure: conservatively depends on all
         itf.dependencies.setdefault(out, None)
 
+    start_values = named_start_values(path, start_values, f"FMU {name!r}")
     start_values = check_start_values(
         variables, start_values, f"FMU {name!r}", f"FMU {name!r} ({path})"
     )
@@ -248,6 +251,20 @@ def describe(
         clocks=clocks,
         interface=itf,
     )
+
+
+def named_start_values(path: str, values: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """``values`` with the values given by their name (``"backward"`` for an Int32 whose values
+    the FMU names, :mod:`.value_names`) as their number."""
+    if not any(isinstance(x, str) for x in values.values()):
+        return dict(values)
+    names = read_value_names(path)
+    return {
+        k: named_value(x, names[k], f"{where}: start value {k}", ConfigurationError)
+        if isinstance(x, str) and k in names
+        else x
+        for k, x in values.items()
+    }
 
 
 def finite_float(value: Any, what: str) -> float:

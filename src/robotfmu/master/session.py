@@ -222,6 +222,7 @@ class Session:
                     setup.t_end,
                 )
             self._clock_intervals(setup.h, caller)
+            self._warn_clocks_ticking_once(setup)
             plan = self._plan(setup)
 
             engine, reason = "python", "engine='python'"
@@ -331,6 +332,20 @@ class Session:
                 )
             inst.in_event_mode = bool(inst.spec.clocks)  # Event Mode after initialization
             inst.pending_event = False
+
+    def _warn_clocks_ticking_once(self, setup: RunSetup) -> None:
+        """A clock whose interval exceeds the run ticks only at its start: say so (a controller
+        Ts of 1e6 s with a 0.01 s step was accepted without a word: the arm never moved)."""
+        for inst in self._insts.values():
+            for c, every in inst.clock_every.items():
+                if every > setup.n_steps > 0:
+                    warnings.warn(
+                        f"FMU {inst.name!r}: clock {c!r} has the interval "
+                        f"{inst.clock_interval[c]:g} s, longer than the run "
+                        f"({setup.t_end - setup.t0:g} s): it ticks only once, at the start",
+                        CoSimulationWarning,
+                        stacklevel=4,
+                    )
 
     def _plan(self, setup: RunSetup) -> Plan:
         every = {(i.name, c): m for i in self._insts.values() for c, m in i.clock_every.items()}
