@@ -310,3 +310,18 @@ def test_unzipped_folders_are_shared_when_nothing_collides(tmp_path):
     assert u.folder(str(tmp_path), "dir") == str(tmp_path)  # an extracted FMU: as it is
     u.cleanup()
     assert not any(os.path.exists(f) for f in (fa, fa2, fr)) and tmp_path.exists()
+
+
+def test_per_run_start_values_by_name(built_fmus):
+    """A session run takes the controller's switches by their value names, as add_fmu does
+    (method 'tustin' is 0), and refuses an unknown name with the choices."""
+    fmus = built_fmus("puma560")
+    plant, ctrl = _need(fmus, ("plant", 3), ("controller", 3))
+    sim = paper_pair(plant, ctrl, stop=0.2)
+    with sim.session() as s:
+        named = quiet_run(s.run, start_values={"controller": {"method": "tustin"}})
+        with pytest.raises(ConfigurationError, match="method = 'tustn'.*'tustin'"):
+            s.run(start_values={"controller": {"method": "tustn"}})
+    fresh = quiet_run(paper_pair(plant, ctrl, stop=0.2, method=0).run)
+    assert_same_run(named, fresh)
+    assert not np.array_equal(named["controller.V2"], quiet_run(sim.run)["controller.V2"])
