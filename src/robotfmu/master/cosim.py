@@ -463,10 +463,11 @@ class CoSimulation:
                 )
             spec = self._specs[name]
             values = named_start_values(spec.path, values, f"FMU {name!r}")
-            check_start_values(
-                spec.variables, values, f"FMU {name!r}", f"FMU {name!r} ({spec.path})"
+            merged[name].update(
+                check_start_values(
+                    spec.variables, values, f"FMU {name!r}", f"FMU {name!r} ({spec.path})"
+                )
             )
-            merged[name].update(values)
 
         actions = self.schedule()
         for spec in self._specs.values():

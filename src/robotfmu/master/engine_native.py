@@ -15,11 +15,16 @@ its source, the flags and the headers: ``$ROBOTFMU_CACHE_DIR``, else
 (e.g. Dask workers) serialize on a lock file and install the library by an atomic rename, so
 each loads a complete file. Without a compiler (and no cached build), ``engine="auto"`` runs
 the python engine and says why in ``Result.engine_reason``; ``engine="native"`` is an error.
+Built on first use rather than into the wheel: the package stays pure Python (one wheel for
+every platform, no build step in ``pip install -e``), the FMU builder needs the same gcc at
+run time anyway, and the key covers the FMI headers of the installed fmpy the kernel is
+compiled against, so an fmpy upgrade rebuilds it.
 """
 
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import platform
@@ -66,13 +71,13 @@ CFLAGS = (
     "-Werror",
 )
 CHUNK_SECONDS = 0.05
-_ABI_VERSION = 1
+_ABI_VERSION = 2
 _HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "fmi3FunctionTypes.h")
 _HEADERS += ("fmi3PlatformTypes.h",)
 
 # kernel enums (native_kernel.c)
 _OP = {"get": 0, "set": 1, "tick": 2}
-_RUNNING, _ERROR, _EARLY = 1, 2, 3
+_RUNNING, _ERROR, _EARLY, _BAD_PLAN = 1, 2, 3, 4
 _FN3 = (
     "fmi3GetFloat64",
     "fmi3GetInt32",
@@ -149,6 +154,7 @@ class _Run(Structure):
         ("h", c_double),
         ("n_steps", c_int64),
         ("record_every", c_int64),
+        ("n_rows", c_int64),
         ("k", c_int64),
         ("i_rec", c_int64),
         ("n_done", c_int64),
@@ -158,6 +164,8 @@ class _Run(Structure):
         ("n_clocks", c_int32),
         ("n_rec", c_int32),
         ("profile", c_int32),
+        ("n_slots", c_int32),
+        ("n_scratch", c_int32),
         ("err_fmu", c_int32),
         ("err_fn", c_int32),
         ("err_status", c_int32),
@@ -182,6 +190,7 @@ def cache_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "robotfmu"
 
 
+@functools.cache
 def _key(cc: str) -> str:
     from robotfmu.builder.compile import fmi_include_dir
 
@@ -224,37 +233,51 @@ _LOADED: dict[str, ctypes.CDLL] = {}
 _FAILED: dict[str, str] = {}
 
 
+def _fallback_dir() -> Path:
+    """A per-user folder under the temporary directory, if the cache is not writable."""
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    return Path(tempfile.gettempdir()) / f"robotfmu-{uid}"
+
+
 def kernel_library(cc: str | None = None, directory: str | os.PathLike | None = None):
-    """The loaded kernel (compiled on first use; :class:`NativeUnavailable` if impossible)."""
+    """The loaded kernel, compiled on first use into ``directory`` (default: :func:`cache_dir`,
+    else a per-user folder in the temporary directory if the cache is not writable);
+    :class:`NativeUnavailable` (the message says why) if that is impossible."""
     cc = cc or CC
-    folder = Path(directory) if directory is not None else cache_dir()
     try:
-        target = folder / f"robotfmu_native_kernel_{_key(cc)}.so"
+        name = f"robotfmu_native_kernel_{_key(cc)}.so"
     except Exception as e:  # no fmpy headers
         raise NativeUnavailable(f"cannot hash the native kernel's sources: {e}") from e
-    path = str(target)
-    if path in _LOADED:
-        return _LOADED[path]
-    if path in _FAILED:
-        raise NativeUnavailable(_FAILED[path])
-    try:
-        if not target.is_file():
-            _build_locked(cc, target)
-        lib = ctypes.CDLL(path)
-        lib.rk_abi_version.restype = c_int
-        lib.rk_sizeof_run.restype = c_size_t
-        if lib.rk_abi_version() != _ABI_VERSION or lib.rk_sizeof_run() != ctypes.sizeof(_Run):
-            raise NativeUnavailable(f"{path}: the kernel does not match this robotfmu")
-        lib.rk_run.argtypes = [POINTER(_Run), c_double]
-        lib.rk_run.restype = c_int
-    except NativeUnavailable as e:
-        _FAILED[path] = str(e)
-        raise
-    except OSError as e:
-        _FAILED[path] = f"cannot build or load the native kernel at {path}: {e}"
-        raise NativeUnavailable(_FAILED[path]) from e
-    _LOADED[path] = lib
-    return lib
+    folders = [Path(directory)] if directory is not None else [cache_dir(), _fallback_dir()]
+    problems = []
+    for folder in folders:
+        target = folder / name
+        path = str(target)
+        if path in _LOADED:
+            return _LOADED[path]
+        if path in _FAILED:
+            problems.append(_FAILED[path])
+            continue
+        try:
+            if not target.is_file():
+                _build_locked(cc, target)
+            lib = ctypes.CDLL(path)
+            lib.rk_abi_version.restype = c_int
+            lib.rk_sizeof_run.restype = c_size_t
+            if lib.rk_abi_version() != _ABI_VERSION or lib.rk_sizeof_run() != ctypes.sizeof(_Run):
+                raise NativeUnavailable(f"{path}: the kernel does not match this robotfmu")
+            lib.rk_run.argtypes = [POINTER(_Run), c_double]
+            lib.rk_run.restype = c_int
+        except NativeUnavailable as e:  # no compiler, a compile error: the same elsewhere
+            _FAILED[path] = str(e)
+            raise
+        except OSError as e:  # not writable, not loadable: try the next folder
+            _FAILED[path] = f"cannot build or load the native kernel at {path}: {e}"
+            problems.append(_FAILED[path])
+            continue
+        _LOADED[path] = lib
+        return lib
+    raise NativeUnavailable("; ".join(problems))
 
 
 def _build_locked(cc: str, target: Path) -> None:
@@ -365,6 +388,7 @@ def run_native(
     run.t0, run.h, run.n_steps, run.record_every = plan.t0, plan.h, plan.n_steps, plan.record_every
     run.n_fmus, run.n_ops, run.n_extra = n_fmus, len(plan.ops), len(plan.extra)
     run.n_clocks, run.n_rec, run.profile = len(plan.clocks), n_rec, 1 if profile else 0
+    run.n_rows, run.n_slots, run.n_scratch = n_rec_rows, len(slots), len(scratch)
     run.term_fmu = run.err_fmu = -1
     keep += [fmus, ops, clocks]
 
@@ -379,6 +403,8 @@ def run_native(
             inst.in_event_mode, inst.pending_event = bool(in_event[i]), bool(pending[i])
     wall = time.perf_counter() - t_begin
 
+    if rc == _BAD_PLAN:
+        raise RuntimeError("robotfmu internal error: the native kernel refused the run's plan")
     if rc in (_ERROR, _EARLY):
         inst = insts[run.err_fmu]
         caller.k = int(run.err_k)

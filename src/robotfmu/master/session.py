@@ -11,16 +11,11 @@ raises the usual :class:`~.graph.CoSimulationError` and leaves the session usabl
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
-
-from fmpy import extract
 
 from . import fmi_calls
 from .engine_python import run_python
@@ -72,7 +67,7 @@ class Session:
     ) -> None:
         self._sim = sim
         self._insts: dict[str, Instance] = {}
-        self._tmpdirs: list[str] = []
+        self._unzipped = fmi_calls.Unzipped()
         self._router = LogRouter(self._insts)
         self._logger = logger
         self._call_logger = fmi_call_logger
@@ -104,20 +99,10 @@ class Session:
         self._router.logger = self._logger
         self._set_sink(self._call_logger)
         caller = Caller()
-        unzip_cache: dict[str, str] = {}
         self._open = True
         try:
             for name, spec in sim._specs.items():
-                src = os.path.abspath(spec.path)
-                if os.path.isdir(src):
-                    unzip = src
-                elif src in unzip_cache:
-                    unzip = unzip_cache[src]
-                else:
-                    unzip = extract(src, unzipdir=tempfile.mkdtemp(prefix=f"robotfmu_{name}_"))
-                    self._tmpdirs.append(unzip)
-                    unzip_cache[src] = unzip
-                inst = Instance(spec=spec, unzip_dir=unzip)
+                inst = Instance(spec=spec, unzip_dir=self._unzipped.folder(spec.path, name))
                 self._insts[name] = inst
                 fmi_calls.instantiate(inst, caller, self._router, self._fmu_sink(name))
                 sim.active_instances.append(name)
@@ -132,9 +117,7 @@ class Session:
             if inst.name in self._sim.active_instances:
                 self._sim.active_instances.remove(inst.name)
         self._insts.clear()
-        for d in self._tmpdirs:
-            shutil.rmtree(d, ignore_errors=True)
-        self._tmpdirs.clear()
+        self._unzipped.cleanup()
         self._open = False
 
     # ------------------------------------------------------------------ call logging
@@ -395,3 +378,8 @@ def check_engine_args(engine: str, exchange: str, initial_exchange: Any) -> None
         )
     if not isinstance(initial_exchange, bool):
         raise ConfigurationError(f"initial_exchange = {initial_exchange!r}: must be True or False")
+    if not initial_exchange and exchange != "jacobi":
+        raise ConfigurationError(
+            "initial_exchange=False applies to exchange='jacobi' only (a same-step master "
+            "passes every output at t_0 on before the first step)"
+        )
