@@ -254,7 +254,11 @@ def test_fmu_error_mid_run_then_a_good_run(clocked_test_fmu_paths):
     )
     assert e.instance == "dst" and "tick k = 1" in str(e)
     assert_same_run(r, ok)
-    assert len(set(dirs)) == 1 and not os.path.exists(dirs[0])  # unzipped once, removed
+    # unzipped once: into the unzip cache (kept there) or a temporary folder (removed)
+    from robotfmu.master import cachedir
+
+    cached = Path(dirs[0]).parent == cachedir.cache_dir() / "fmus"
+    assert len(set(dirs)) == 1 and (cached or not os.path.exists(dirs[0]))
 
 
 def test_two_open_sessions_keep_their_fmi2_logs_apart(built_fmus):
@@ -279,13 +283,16 @@ def test_two_open_sessions_keep_their_fmi2_logs_apart(built_fmus):
     assert len(err_b.value.log) == 1 and "V_max3 = nan" in err_b.value.log[0]
 
 
-def test_unzipped_folders_are_shared_when_nothing_collides(tmp_path):
-    """FMUs without resources/ and with distinct binaries share one unzip folder (fewer folders
-    to create and remove); a colliding binary or resources/ get a folder of their own; only
-    binaries/ (and resources/) are unzipped; cleanup removes all."""
+def test_unzipped_folders_are_shared_when_nothing_collides(tmp_path, monkeypatch):
+    """Without the unzip cache (tests/test_fmu_cache.py tests it): FMUs without resources/ and
+    with distinct binaries share one temporary folder (fewer folders to create and remove); a
+    colliding binary or resources/ get a folder of their own; only binaries/ (and resources/)
+    are unzipped; cleanup removes all."""
     import zipfile
 
     from robotfmu.master.fmi_calls import Unzipped
+
+    monkeypatch.setenv("ROBOTFMU_FMU_CACHE", "0")
 
     def fmu(name, members):
         path = tmp_path / f"{name}.fmu"

@@ -10,8 +10,8 @@ after any error.
 
 Build: the kernel is compiled with the toolchain the FMU builder uses (gcc, against the FMI
 headers inside the installed fmpy) on first use, into a per-user cache keyed by the hash of
-its source, the flags and the headers: ``$ROBOTFMU_CACHE_DIR``, else
-``$XDG_CACHE_HOME/robotfmu``, else ``~/.cache/robotfmu``. Several processes building at once
+its source, the flags and the headers (:mod:`.cachedir`: ``$ROBOTFMU_CACHE_DIR``, else
+``$XDG_CACHE_HOME/robotfmu``, else ``~/.cache/robotfmu``). Several processes building at once
 (e.g. Dask workers) serialize on a lock file and install the library by an atomic rename, so
 each loads a complete file. Without a compiler (and no cached build), ``engine="auto"`` runs
 the python engine and says why in ``Result.engine_reason``; ``engine="native"`` is an error.
@@ -51,6 +51,7 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
+from . import cachedir
 from .engine_python import early_return_error
 from .fmi_calls import Caller, Instance
 from .modeldesc import NATIVE_BOOL, NATIVE_INT, NATIVE_REAL
@@ -181,23 +182,14 @@ class NativeUnavailable(RuntimeError):
     """The native kernel cannot be built or loaded here (the message says why)."""
 
 
-def cache_dir() -> Path:
-    """Where compiled kernels are kept (per user; see the module docstring)."""
-    env = os.environ.get("ROBOTFMU_CACHE_DIR")
-    if env:
-        return Path(env)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "robotfmu"
-
-
 @functools.cache
 def _key(cc: str) -> str:
-    from robotfmu.builder.compile import fmi_include_dir
+    from robotfmu.fmi_headers import fmi_headers_dir
 
     h = hashlib.sha256()
     h.update(SOURCE.read_bytes())
     h.update(repr((cc, CFLAGS, platform.machine(), sys.platform)).encode())
-    inc = fmi_include_dir()
+    inc = fmi_headers_dir()
     for name in _HEADERS:
         h.update((inc / name).read_bytes())
     return h.hexdigest()[:20]
@@ -205,12 +197,12 @@ def _key(cc: str) -> str:
 
 def _compile(cc: str, target: Path) -> None:
     """Compile the kernel into ``target`` (atomically: a temporary file, then a rename)."""
-    from robotfmu.builder.compile import fmi_include_dir
+    from robotfmu.fmi_headers import fmi_headers_dir
 
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
     os.close(fd)
-    cmd = [cc, *CFLAGS, f"-I{fmi_include_dir()}", str(SOURCE), "-o", tmp]
+    cmd = [cc, *CFLAGS, f"-I{fmi_headers_dir()}", str(SOURCE), "-o", tmp]
     try:
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
@@ -233,22 +225,21 @@ _LOADED: dict[str, ctypes.CDLL] = {}
 _FAILED: dict[str, str] = {}
 
 
-def _fallback_dir() -> Path:
-    """A per-user folder under the temporary directory, if the cache is not writable."""
-    uid = os.getuid() if hasattr(os, "getuid") else "user"
-    return Path(tempfile.gettempdir()) / f"robotfmu-{uid}"
-
-
 def kernel_library(cc: str | None = None, directory: str | os.PathLike | None = None):
-    """The loaded kernel, compiled on first use into ``directory`` (default: :func:`cache_dir`,
-    else a per-user folder in the temporary directory if the cache is not writable);
+    """The loaded kernel, compiled on first use into ``directory`` (default:
+    :func:`.cachedir.cache_dir`, else the per-user folder in the temporary directory if the
+    cache is not writable and that folder is this user's own);
     :class:`NativeUnavailable` (the message says why) if that is impossible."""
     cc = cc or CC
     try:
         name = f"robotfmu_native_kernel_{_key(cc)}.so"
     except Exception as e:  # no fmpy headers
         raise NativeUnavailable(f"cannot hash the native kernel's sources: {e}") from e
-    folders = [Path(directory)] if directory is not None else [cache_dir(), _fallback_dir()]
+    if directory is not None:
+        folders = [Path(directory)]
+    else:  # the fallback only if it is this user's own (a library loaded from it runs here)
+        fallback = cachedir.private_fallback()
+        folders = [cachedir.cache_dir(), *([fallback] if fallback is not None else [])]
     problems = []
     for folder in folders:
         target = folder / name

@@ -3,25 +3,38 @@
 :func:`describe` turns one FMU (``.fmu`` file or extracted directory) into an :class:`FMUSpec`:
 its FMI version, every variable with the fmpy accessor of its type and the input clock it
 belongs to, the input clocks with their interval and shift, and the :class:`~.graph.FMUInterface`
-the scheduler needs (inputs, outputs, declared dependencies). :func:`check_start_values` is the
-one check of user start values (names, types, integer ranges), used by ``add_fmu`` and by every
-run of a session.
+the scheduler needs (inputs, outputs, declared dependencies). The modelDescription.xml is read
+once per ``add_fmu``; on a miss of the cache of :mod:`.mdcache` fmpy parses it, and it is parsed
+once more here only if it has what fmpy does not keep (the clocks' intervalDecimal and
+shiftDecimal, value names); on a hit it is not parsed at all. The start values are checked by
+:mod:`.startvalues` (re-exported here).
 """
 
 from __future__ import annotations
 
+import functools
+import io
 import os
+import pickle
 import zipfile
+import zlib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from typing import Any
-from xml.etree import ElementTree
 
-import numpy as np
 from fmpy import read_model_description
+from lxml import etree
 
+from . import cachedir, mdcache
 from .graph import ConfigurationError, FMUInterface, unknown_name_message
-from .value_names import named_value, read_value_names
+from .startvalues import (
+    check_start_value,
+    check_start_values,
+    finite_float,
+    initial_value,
+    named_start_values,
+)
+from .value_names import ITEMS_ANNOTATION, value_names_from_xml
 
 __all__ = [
     "ClockInfo",
@@ -88,6 +101,49 @@ class VarInfo:
     native: int | None = None
 
 
+_VARINFO_FIELDS = tuple(f.name for f in fields(VarInfo))
+
+
+class VarTable(Mapping[str, VarInfo]):
+    """The variables of an FMU by name (XML order), each :class:`VarInfo` made on first use
+    from its row of field values: a run looks at a few dozen of an FMU's hundreds of
+    variables, and making them all is most of the time of loading a cached model description
+    (:mod:`.mdcache`; pickled as the rows)."""
+
+    def __init__(self, rows: dict[str, tuple]) -> None:
+        self._rows = rows
+        self._made: dict[str, VarInfo] = {}
+
+    @classmethod
+    def of(cls, variables: Mapping[str, VarInfo]) -> VarTable:
+        table = cls(
+            {n: tuple(getattr(v, f) for f in _VARINFO_FIELDS) for n, v in variables.items()}
+        )
+        table._made.update(variables)
+        return table
+
+    def __getitem__(self, name: str) -> VarInfo:
+        var = self._made.get(name)
+        if var is None:
+            var = self._made[name] = VarInfo(*self._rows[name])
+        return var
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._rows
+
+    def __iter__(self):
+        return iter(self._rows)
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def __repr__(self) -> str:
+        return f"VarTable({len(self)} variables: {', '.join(list(self)[:5])}, ...)"
+
+    def __reduce__(self) -> tuple[type, tuple]:
+        return VarTable, (self._rows,)
+
+
 @dataclass
 class ClockInfo:
     """An input clock: interval [s] from the XML (intervalDecimal) or the user, shift [s]."""
@@ -101,50 +157,146 @@ class ClockInfo:
 
 
 @dataclass
+class Derived:
+    """What the master derives from one modelDescription.xml, independent of the instance
+    (cached by :mod:`.mdcache`): the FMI version, the identifiers fmpy loads by, the variables,
+    input clocks and interface (named after the instance by :func:`describe`), the value names,
+    and fmpy's own variable objects and unit definitions pickled one by one, so that a run
+    unpickles only those it gives start values (fmpy's whole model description takes 2-3 ms
+    to unpickle, more than reading it)."""
+
+    fmi_version: str
+    version: int  # 2 or 3
+    guid: str
+    model_identifier: str
+    default_tolerance: float | None
+    variables: VarTable
+    clocks: dict[str, ClockInfo]
+    interface: FMUInterface
+    value_names: dict[str, dict[str, int]]
+    once_per_process: bool = False  # canBeInstantiatedOnlyOncePerProcess
+    fmpy_variables: dict[str, bytes] = field(default_factory=dict)  # XML order
+    fmpy_units: bytes = b""
+
+
+class _StartValuesModel:
+    """The part of an fmpy ModelDescription that ``fmpy.simulation.apply_start_values`` reads:
+    ``fmiVersion``, ``unitDefinitions`` and, of ``modelVariables``, the variables it is given
+    values for (in XML order; the others it skips). Anything else is taken from the whole
+    model description (read on first use)."""
+
+    def __init__(self, spec: FMUSpec, names: Mapping[str, Any]) -> None:
+        d = spec._derived
+        assert d is not None
+        self._spec = spec
+        self.fmiVersion = d.fmi_version
+        self.modelVariables = [pickle.loads(b) for n, b in d.fmpy_variables.items() if n in names]
+        # units matter only for (value, unit) start values
+        with_unit = any(isinstance(v, tuple) for v in names.values())
+        self.unitDefinitions = pickle.loads(d.fmpy_units) if with_unit else []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._spec.md, name)
+
+
+@dataclass
 class FMUSpec:
-    """Everything the master knows about one FMU instance before loading it."""
+    """Everything the master knows about one FMU instance before loading it. ``md``: fmpy's
+    ModelDescription (read again from ``path`` on first use when the rest came from the
+    cache); ``xml_crc``: CRC-32 and size of the modelDescription.xml described, so that a run
+    refuses an FMU that changed since ``add_fmu``."""
 
     name: str
     path: str
-    md: Any
     version: int  # 2 or 3
     start_values: dict[str, Any]
-    variables: dict[str, VarInfo]
+    variables: Mapping[str, VarInfo]  # a VarTable
     clocks: dict[str, ClockInfo]
     interface: FMUInterface
+    guid: str = ""
+    model_identifier: str = ""
+    default_tolerance: float | None = None
+    value_names: dict[str, dict[str, int]] = field(default_factory=dict)
+    xml_crc: tuple[int, int] | None = None
+    md_key: str = ""  # the model description's cache key (:mod:`.mdcache`; "": not cached)
+    once_per_process: bool = False  # canBeInstantiatedOnlyOncePerProcess
     debug_logging: bool = False
     validate: bool = False
     query_clock_intervals: bool = True
+    cache: bool = True
+    _md: Any = field(default=None, repr=False)
+    _derived: Derived | None = field(default=None, repr=False)
+
+    @property
+    def md(self) -> Any:
+        """fmpy's ModelDescription of this FMU."""
+        if self._md is None:
+            xml, build = read_sources(self.name, self.path)
+            if (zlib.crc32(xml), len(xml)) != self.xml_crc:
+                raise changed_error(self.name, self.path)
+            self._md = _read_md(self.name, self.path, xml, build)
+        return self._md
+
+    def start_values_model(self, values: Mapping[str, Any]) -> Any:
+        """What to hand ``fmpy.simulation.apply_start_values`` as the model description for
+        ``values``: fmpy's own if it is loaded, else the variables it needs from the cache."""
+        if self._md is not None or self._derived is None or not self._derived.fmpy_variables:
+            return self.md
+        return _StartValuesModel(self, values)
 
 
-def _xml_clock_attributes(path: str) -> dict[str, dict[str, str]]:
-    """Attributes of every <Clock> element of an FMI 3 modelDescription.xml.
+def changed_error(name: str, path: str) -> ConfigurationError:
+    return ConfigurationError(
+        f"FMU {name!r}: {path} changed since add_fmu (its modelDescription.xml differs); "
+        "add it again"
+    )
 
-    fmpy's read_model_description does not fill ``intervalDecimal``/``shiftDecimal``.
-    """
-    if os.path.isdir(path):
-        with open(os.path.join(path, "modelDescription.xml"), "rb") as f:
-            xml = f.read()
-    else:
+
+def read_sources(name: str, path: str) -> tuple[bytes, bytes | None]:
+    """The bytes of modelDescription.xml and of sources/buildDescription.xml (None: absent) of
+    the FMU at ``path`` (a .fmu file or an extracted directory)."""
+    try:
+        if os.path.isdir(path):
+            with open(os.path.join(path, "modelDescription.xml"), "rb") as f:
+                xml = f.read()
+            build_path = os.path.join(path, "sources", "buildDescription.xml")
+            build = None
+            if os.path.isfile(build_path):
+                with open(build_path, "rb") as f:
+                    build = f.read()
+            return xml, build
         with zipfile.ZipFile(path) as z:
             xml = z.read("modelDescription.xml")
-    root = ElementTree.fromstring(xml)
-    return {e.get("name", ""): dict(e.attrib) for e in root.iter("Clock")}
+            try:
+                build = z.read("sources/buildDescription.xml")
+            except KeyError:
+                build = None
+            return xml, build
+    except (OSError, KeyError, zipfile.BadZipFile) as e:
+        raise ConfigurationError(
+            f"FMU {name!r}: cannot read the model description of {path}: {e}"
+        ) from e
 
 
-def describe(
-    name: str, path: str, start_values: Mapping[str, Any], clock_intervals: Mapping[str, float]
-) -> FMUSpec:
-    """Read the model description of the FMU at ``path`` and check the user's start values and
-    clock intervals against it (:class:`ConfigurationError` naming the FMU and the variable)."""
-    if not (os.path.isfile(path) or os.path.isdir(path)):
-        raise ConfigurationError(f"FMU {name!r}: no such file or directory: {path}")
+def _read_md(name: str, path: str, xml: bytes, build: bytes | None) -> Any:
+    """fmpy's ModelDescription of exactly these bytes (an in-memory FMU of the two files)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as z:
+        z.writestr("modelDescription.xml", xml)
+        if build is not None:
+            z.writestr("sources/buildDescription.xml", build)
+    buf.seek(0)
     try:
-        md = read_model_description(path, validate=False)
+        return read_model_description(buf, validate=False)
     except Exception as e:
         raise ConfigurationError(
             f"FMU {name!r}: cannot read the model description of {path}: {e}"
         ) from e
+
+
+def derive(name: str, path: str, md: Any, xml: bytes, *, pickled: bool) -> Derived:
+    """:class:`Derived` of fmpy's model description ``md`` read from ``xml``; ``pickled``:
+    also pickle fmpy's variables and units for the cache."""
     if md.coSimulation is None:
         raise ConfigurationError(f"FMU {name!r} ({path}) has no Co-Simulation interface")
     if md.fmiVersion == "2.0":
@@ -155,7 +307,13 @@ def describe(
         raise ConfigurationError(
             f"FMU {name!r}: FMI version {md.fmiVersion} is not supported (2.0 and 3.0 are)"
         )
-    clock_xml = _xml_clock_attributes(path) if version == 3 else {}
+    # what fmpy does not keep: the clocks' intervalDecimal/shiftDecimal, the value names (lxml,
+    # fmpy's parser: 2-3 times faster than ElementTree here); most FMUs have neither
+    root = None
+    if b"<Clock" in xml or ITEMS_ANNOTATION.encode() in xml:
+        root = etree.fromstring(xml, etree.XMLParser(resolve_entities=False, no_network=True))
+    clocks_in_xml = root.iter("Clock") if root is not None else ()
+    clock_xml = {e.get("name", ""): dict(e.attrib) for e in clocks_in_xml}
     by_vr = {v.valueReference: v for v in md.modelVariables}
     clocks: dict[str, ClockInfo] = {}
     for v in md.modelVariables:
@@ -220,8 +378,55 @@ def describe(
             ]
     for out in itf.outputs:  # not listed in ModelStructure: conservatively depends on all
         itf.dependencies.setdefault(out, None)
+    de = md.defaultExperiment
+    tol = de.tolerance if de is not None else None
+    derived = Derived(
+        fmi_version=md.fmiVersion,
+        version=version,
+        guid=md.guid,
+        model_identifier=md.coSimulation.modelIdentifier,
+        default_tolerance=float(tol) if tol is not None else None,
+        variables=VarTable.of(variables),
+        clocks=clocks,
+        interface=itf,
+        value_names=value_names_from_xml(root) if root is not None else {},
+        once_per_process=bool(md.coSimulation.canBeInstantiatedOnlyOncePerProcess),
+    )
+    if pickled:
+        dump = functools.partial(pickle.dumps, protocol=pickle.HIGHEST_PROTOCOL)
+        derived.fmpy_variables = {v.name: dump(v) for v in md.modelVariables}
+        derived.fmpy_units = dump(md.unitDefinitions)
+    return derived
 
-    start_values = named_start_values(path, start_values, f"FMU {name!r}")
+
+def describe(
+    name: str,
+    path: str,
+    start_values: Mapping[str, Any],
+    clock_intervals: Mapping[str, float],
+    *,
+    cache: bool = True,
+) -> FMUSpec:
+    """Read the model description of the FMU at ``path`` (through the cache of
+    :mod:`.mdcache` unless ``cache`` is False or ``$ROBOTFMU_FMU_CACHE`` turns it off) and
+    check the user's start values and clock intervals against it (:class:`ConfigurationError`
+    naming the FMU and the variable)."""
+    if not (os.path.isfile(path) or os.path.isdir(path)):
+        raise ConfigurationError(f"FMU {name!r}: no such file or directory: {path}")
+    xml, build = read_sources(name, path)
+    use_cache = cache and cachedir.fmu_cache_enabled()
+    key = mdcache.cache_key(xml, build) if use_cache else ""
+    derived = mdcache.load(key, Derived) if use_cache else None
+    md = None
+    if derived is None:
+        md = _read_md(name, path, xml, build)
+        derived = derive(name, path, md, xml, pickled=use_cache)
+        if use_cache:
+            mdcache.store(key, derived)
+    derived.interface.name = name
+    clocks = derived.clocks
+    variables = derived.variables
+    start_values = named_start_values(derived.value_names, start_values, f"FMU {name!r}")
     start_values = check_start_values(
         variables, start_values, f"FMU {name!r}", f"FMU {name!r} ({path})"
     )
@@ -244,105 +449,19 @@ def describe(
     return FMUSpec(
         name=name,
         path=str(path),
-        md=md,
-        version=version,
+        version=derived.version,
         start_values=dict(start_values),
         variables=variables,
         clocks=clocks,
-        interface=itf,
+        interface=derived.interface,
+        guid=derived.guid,
+        model_identifier=derived.model_identifier,
+        default_tolerance=derived.default_tolerance,
+        value_names=derived.value_names,
+        xml_crc=(zlib.crc32(xml), len(xml)),
+        md_key=key,
+        once_per_process=derived.once_per_process,
+        cache=cache,
+        _md=md,
+        _derived=derived,
     )
-
-
-def named_start_values(path: str, values: Mapping[str, Any], where: str) -> dict[str, Any]:
-    """``values`` with the values given by their name (``"backward"`` for an Int32 whose values
-    the FMU names, :mod:`.value_names`) as their number."""
-    if not any(isinstance(x, str) for x in values.values()):
-        return dict(values)
-    names = read_value_names(path)
-    return {
-        k: named_value(x, names[k], f"{where}: start value {k}", ConfigurationError)
-        if isinstance(x, str) and k in names
-        else x
-        for k, x in values.items()
-    }
-
-
-def finite_float(value: Any, what: str) -> float:
-    """``float(value)`` for a finite real number, else :class:`ConfigurationError` naming it."""
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ConfigurationError(f"{what} = {value!r}: must be a number")
-    x = float(value)
-    if not np.isfinite(x):
-        raise ConfigurationError(f"{what} = {value!r}: must be a finite number")
-    return x
-
-
-_INT_RANGES = {
-    "Integer": (-(2**31), 2**31 - 1),
-    "Enumeration": (-(2**31), 2**31 - 1),
-    "Int8": (-(2**7), 2**7 - 1),
-    "UInt8": (0, 2**8 - 1),
-    "Int16": (-(2**15), 2**15 - 1),
-    "UInt16": (0, 2**16 - 1),
-    "Int32": (-(2**31), 2**31 - 1),
-    "UInt32": (0, 2**32 - 1),
-    "Int64": (-(2**63), 2**63 - 1),
-    "UInt64": (0, 2**64 - 1),
-}
-
-
-def check_start_values(
-    variables: Mapping[str, VarInfo], values: Mapping[str, Any], where: str, unknown_where: str
-) -> dict[str, Any]:
-    """Every name in ``values`` is a variable (else the closest names) and every value fits its
-    type (:func:`check_start_value`); returns the start values to apply."""
-    checked = {}
-    for key, value in values.items():
-        if key not in variables:
-            raise ConfigurationError(
-                unknown_name_message("variable", key, variables, where=unknown_where)
-                + " (start_values)"
-            )
-        check_start_value(variables[key], value, where)
-        checked[key] = value
-    return checked
-
-
-def check_start_value(var: VarInfo, value: Any, where: str) -> None:
-    """A start value that the FMU type takes without silent conversion, else
-    :class:`ConfigurationError` naming the variable, its type and the value (fmpy would turn
-    1.7 into the Integer 1, 0.5 into the Boolean true, and wrap 2**40 into an Int32)."""
-    if not var.scalar or var.conv is str:
-        return
-    v = value[0] if isinstance(value, tuple) and len(value) == 2 else value  # (value, unit)
-    what = f"{where}: start value {var.name} ({var.type}) = {v!r}"
-    if var.conv is bool:
-        if isinstance(v, str) and v.lower() in ("true", "false"):
-            return
-        if isinstance(v, bool | np.bool_) or (
-            isinstance(v, int | float | np.integer | np.floating) and v in (0, 1)
-        ):
-            return
-        raise ConfigurationError(f"{what}: expected True or False")
-    if var.conv is int:
-        if var.type not in _INT_RANGES:  # e.g. Binary: left to fmpy
-            return
-        if isinstance(v, float | np.floating) and np.isfinite(v) and float(v).is_integer():
-            v = int(v)
-        if isinstance(v, bool | np.bool_) or not isinstance(v, int | np.integer):
-            raise ConfigurationError(f"{what}: expected an integer")
-        lo, hi = _INT_RANGES[var.type]
-        if not lo <= int(v) <= hi:
-            raise ConfigurationError(f"{what}: out of the {var.type} range [{lo}, {hi}]")
-        return
-    if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.integer | np.floating):
-        raise ConfigurationError(f"{what}: expected a number")
-
-
-def initial_value(var: VarInfo) -> Any:
-    """What a clocked variable holds before its clock first ticks: the XML start, else 0."""
-    start = var.start
-    try:
-        return var.conv(float(start) if start not in (None, "") else 0)
-    except (TypeError, ValueError):
-        return var.conv(0)

@@ -13,9 +13,10 @@ from __future__ import annotations
 import os
 import zipfile
 from collections.abc import Mapping
+from typing import Any
 from xml.etree import ElementTree
 
-__all__ = ["ITEMS_ANNOTATION", "read_value_names", "named_value"]
+__all__ = ["ITEMS_ANNOTATION", "read_value_names", "value_names_from_xml", "named_value"]
 
 ITEMS_ANNOTATION = "org.robotfmu.items"
 
@@ -30,12 +31,26 @@ def read_value_names(path: str | os.PathLike) -> dict[str, dict[str, int]]:
     else:
         with zipfile.ZipFile(path) as z:
             xml = z.read("modelDescription.xml")
+    return value_names_from_xml(ElementTree.fromstring(xml))
+
+
+def value_names_from_xml(root: Any) -> dict[str, dict[str, int]]:
+    """:func:`read_value_names` of the parsed modelDescription.xml ``root`` (an ElementTree or
+    lxml element; lxml's comments are skipped)."""
     out: dict[str, dict[str, int]] = {}
-    for var in ElementTree.fromstring(xml).iter():
-        name = var.get("name")
-        for box in var.findall("Annotations/*"):
-            if name and ITEMS_ANNOTATION in (box.get("type"), box.get("name")):
-                out[name] = {i.get("name", ""): int(i.get("value", "0")) for i in box.iter("Item")}
+    for var in root.iter():
+        if not isinstance(var.tag, str):
+            continue
+        for child in var:  # var/Annotations/* (children only: a fifth of findall's time)
+            if child.tag != "Annotations" or not var.get("name"):
+                continue
+            for box in child:
+                if not isinstance(box.tag, str):
+                    continue
+                if ITEMS_ANNOTATION in (box.get("type"), box.get("name")):
+                    out[var.get("name", "")] = {
+                        i.get("name", ""): int(i.get("value", "0")) for i in box.iter("Item")
+                    }
     return out
 
 

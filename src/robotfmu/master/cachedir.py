@@ -1,0 +1,158 @@
+"""robotfmu's per-user cache directory and what its caches share: where it is, atomic writes,
+a size bound, and the switch that turns the FMU caches off.
+
+The directory: ``$ROBOTFMU_CACHE_DIR``, else ``$XDG_CACHE_HOME/robotfmu``, else
+``~/.cache/robotfmu``; if that cannot be written, ``<tmp>/robotfmu-<uid>`` (used only if it is
+this user's own and writable by nobody else: what is loaded from it runs as this user). Three
+caches live there: the compiled native kernel (:mod:`.engine_native`), what the master derives
+from a modelDescription.xml (``md/``, :mod:`.mdcache`) and the unzipped binaries of FMUs
+(``fmus/``, :mod:`.unzip`).
+
+``ROBOTFMU_FMU_CACHE=0`` (or ``off``/``false``/``no``) turns the two FMU caches off (every run
+reads the model descriptions with fmpy and unzips into temporary folders, as without them);
+``add_fmu(..., cache=False)`` does so for one FMU. Each FMU cache is kept below
+``ROBOTFMU_FMU_CACHE_MB`` megabytes (default 200): after each new entry the least recently used
+ones are removed.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+import tempfile
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+__all__ = [
+    "DEFAULT_MAX_MB",
+    "cache_dir",
+    "fallback_dir",
+    "fmu_cache_enabled",
+    "fmu_cache_max_bytes",
+    "private_enough",
+    "private_fallback",
+    "prune",
+    "usable_dir",
+    "write_atomic",
+]
+
+DEFAULT_MAX_MB = 200
+_OFF = ("0", "off", "false", "no")
+
+
+def cache_dir() -> Path:
+    """Where robotfmu keeps its caches (per user; see the module docstring)."""
+    env = os.environ.get("ROBOTFMU_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "robotfmu"
+
+
+def fallback_dir() -> Path:
+    """A per-user folder under the temporary directory, if the cache is not writable."""
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    return Path(tempfile.gettempdir()) / f"robotfmu-{uid}"
+
+
+def fmu_cache_enabled() -> bool:
+    """False if ``$ROBOTFMU_FMU_CACHE`` turns the FMU caches off."""
+    return os.environ.get("ROBOTFMU_FMU_CACHE", "").strip().lower() not in _OFF
+
+
+def fmu_cache_max_bytes() -> int:
+    """The size bound of each FMU cache [bytes] (``$ROBOTFMU_FMU_CACHE_MB``, default 200)."""
+    try:
+        mb = float(os.environ.get("ROBOTFMU_FMU_CACHE_MB", DEFAULT_MAX_MB))
+    except ValueError:
+        mb = DEFAULT_MAX_MB
+    return max(0, int(mb * 1e6))
+
+
+def private_enough(path: Path) -> bool:
+    """``path`` is a directory of this user that nobody else can write (POSIX; elsewhere:
+    it is a directory)."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return False
+    if not stat.S_ISDIR(st.st_mode):
+        return False
+    if hasattr(os, "getuid"):
+        return st.st_uid == os.getuid() and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+    return True
+
+
+def private_fallback() -> Path | None:
+    """:func:`fallback_dir`, created (mode 0700) if missing, if it is this user's own and
+    nobody else can write it; else None (someone else made it: what is loaded from a cache
+    runs as this user, so a folder another user controls is refused)."""
+    folder = fallback_dir()
+    try:
+        folder.mkdir(mode=0o700, exist_ok=True)
+    except OSError:
+        return None
+    usable = private_enough(folder) and os.access(folder, os.R_OK | os.W_OK | os.X_OK)
+    return folder if usable else None
+
+
+_USABLE: dict[str, bool] = {}
+
+
+def usable_dir(sub: str) -> Path | None:
+    """The folder ``sub`` of the cache (created), else of the private fallback; None if neither
+    can be used (the answer is kept per folder for the process)."""
+    fallback = fallback_dir()
+    for base in (cache_dir(), fallback):
+        folder = base / sub
+        key = str(folder)
+        if key not in _USABLE:
+            try:
+                if base == fallback and private_fallback() is None:
+                    raise PermissionError(f"{fallback} is not this user's own")
+                folder.mkdir(parents=True, exist_ok=True)
+                _USABLE[key] = os.access(folder, os.R_OK | os.W_OK | os.X_OK)
+            except OSError:
+                _USABLE[key] = False
+        if _USABLE[key]:
+            return folder
+    return None
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename: a reader sees the old
+    file, the new one or none, never a part (several processes may write the same entry)."""
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def prune(
+    entries: Iterable[tuple[Path, int, float]],
+    max_bytes: int,
+    remove: Callable[[Path], bool],
+    keep: Path | None = None,
+) -> None:
+    """Remove the least recently used of ``entries`` ((path, size [bytes], last use [s])) until
+    their total is at most ``max_bytes``; ``keep`` (the entry just written) stays. ``remove``
+    returns False to decline (an entry in use); never raises."""
+    entries = sorted(entries, key=lambda e: e[2])
+    total = sum(size for _, size, _ in entries)
+    for path, size, _ in entries:
+        if total <= max_bytes:
+            break
+        if keep is not None and path == keep:
+            continue
+        try:
+            if remove(path):
+                total -= size
+        except OSError:
+            continue

@@ -1,0 +1,118 @@
+"""A persistent, content-addressed cache of what the master derives from a modelDescription.xml
+(:class:`~.modeldesc.Derived`): reading it with fmpy and deriving the variables, clocks and
+interface costs about 3 ms per FMU, a cache hit about 0.3 ms.
+
+Key: the SHA-256 of the modelDescription.xml bytes and of ``sources/buildDescription.xml`` (fmpy
+reads it into an FMI 3 model description), of the versions of fmpy and Python and of the source
+of the derivation code (this module, :mod:`.modeldesc`, :mod:`.graph`, :mod:`.value_names`): a
+changed FMU, an fmpy upgrade or an edited robotfmu gets a new entry. fmpy stays the parser: a
+miss calls ``fmpy.read_model_description`` on the very bytes the key was computed from.
+
+Entries: ``<cache>/md/<key>.pickle`` (see :mod:`.cachedir` for the folder, the size bound and
+``ROBOTFMU_FMU_CACHE=0``), written atomically (concurrent processes, e.g. Dask workers, each
+write a complete file; the last rename wins, all are equal). An entry that cannot be read,
+unpickled or is not the expected object for its key is ignored and written anew. The cache is
+per user and loading it runs pickle, so it is trusted as the native kernel's library next to it
+is (:func:`.cachedir.usable_dir` takes a fallback folder only if it is the user's own).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import pickle
+import sys
+from pathlib import Path
+from typing import Any
+
+from . import cachedir
+
+__all__ = ["cache_key", "load", "store"]
+
+_MAGIC = b"robotfmu-md-1\n"
+_CODE = ("mdcache.py", "modeldesc.py", "graph.py", "value_names.py")
+
+
+@functools.cache
+def _code_version() -> bytes:
+    import fmpy
+
+    h = hashlib.sha256()
+    here = Path(__file__).parent
+    for name in _CODE:
+        h.update((here / name).read_bytes())
+    h.update(repr((fmpy.__version__, sys.version_info[:2], pickle.HIGHEST_PROTOCOL)).encode())
+    return h.digest()
+
+
+def cache_key(xml: bytes, build_xml: bytes | None) -> str:
+    """The entry name of a model description (see the module docstring)."""
+    h = hashlib.sha256(_code_version())
+    for part in (xml, build_xml):
+        h.update(b"-" if part is None else len(part).to_bytes(8, "little") + part)
+    return h.hexdigest()[:40]
+
+
+def _folder() -> Path | None:
+    return cachedir.usable_dir("md")
+
+
+def load(key: str, expected: type) -> Any | None:
+    """The cached object of ``key`` if it is an ``expected`` stored under this key (and mark it
+    used), else None (no entry, or one that is unreadable, corrupt or foreign)."""
+    folder = _folder()
+    if folder is None:
+        return None
+    path = folder / f"{key}.pickle"
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError:
+        return None
+    if not data.startswith(_MAGIC):
+        return None
+    try:
+        stored_key, obj = pickle.loads(memoryview(data)[len(_MAGIC) :])
+    except Exception:  # truncated, garbage, classes that changed: ignore it
+        return None
+    if stored_key != key or not isinstance(obj, expected):
+        return None
+    try:
+        os.utime(path)  # last use, for the size bound
+    except OSError:
+        pass
+    return obj
+
+
+def store(key: str, obj: Any) -> None:
+    """Write ``obj`` as the entry of ``key`` (atomically), then keep the cache within its size
+    bound; never raises (a cache that cannot be written is no cache)."""
+    folder = _folder()
+    if folder is None:
+        return
+    path = folder / f"{key}.pickle"
+    try:
+        data = _MAGIC + pickle.dumps((key, obj), protocol=pickle.HIGHEST_PROTOCOL)
+        cachedir.write_atomic(path, data)
+    except Exception:
+        return
+    _prune(folder, keep=path)
+
+
+def _prune(folder: Path, keep: Path) -> None:
+    entries = []
+    try:
+        with os.scandir(folder) as it:
+            for e in it:
+                if e.name.endswith(".pickle"):
+                    st = e.stat()
+                    entries.append((Path(e.path), st.st_size, st.st_mtime))
+    except OSError:
+        return
+
+    def remove(path: Path) -> bool:
+        os.unlink(path)  # a reader that opened it still reads it whole (POSIX)
+        return True
+
+    cachedir.prune(entries, cachedir.fmu_cache_max_bytes(), remove, keep=keep)
