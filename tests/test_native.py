@@ -8,6 +8,7 @@ engine="auto" falls back to python and says why, engine="native" refuses.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -291,10 +292,9 @@ def test_kernel_checks_the_plan_before_calling_anything(built_fmus, native, monk
     sim.add_fmu("plant", plant, start_values={f"V{j}": 0.0 for j in range(1, 7)})
     good = Session._plan
 
-    def corrupt(self, setup):
+    def corrupt(self, setup):  # a corrupt copy (plans are kept for later runs: never mutated)
         plan = good(self, setup)
-        plan.rec_slots[0] = 10**6
-        return plan
+        return dataclasses.replace(plan, rec_slots=[10**6, *plan.rec_slots[1:]])
 
     with sim.session() as s:
         monkeypatch.setattr(Session, "_plan", corrupt)

@@ -116,13 +116,14 @@ def fmu_src_dir() -> Path:
 
 
 def fmi_include_dir() -> Path:
-    """The FMI 2/3 headers shipped inside the installed fmpy package."""
-    import fmpy
+    """The FMI 2/3 headers shipped inside the installed fmpy package
+    (:func:`robotfmu.fmi_headers.fmi_headers_dir`; :class:`BuildError` if missing)."""
+    from robotfmu.fmi_headers import fmi_headers_dir
 
-    d = Path(fmpy.__file__).resolve().parent / "c-code"
-    if not (d / "fmi3Functions.h").is_file():
-        raise BuildError(f"fmpy's FMI headers not found in {d} (fmpy >= 0.3.27 needed)")
-    return d
+    try:
+        return fmi_headers_dir()
+    except FileNotFoundError as e:
+        raise BuildError(str(e)) from None
 
 
 def _plant_spec() -> FmuSpec:

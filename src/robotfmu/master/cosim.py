@@ -28,18 +28,19 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from . import engine_native
 from .graph import (
     Action,
     AlgebraicLoopError,
     ConfigurationError,
     CoSimulationError,
     CoSimulationWarning,
-    build_schedule,
     ticks_per_interval,
     unconnected_inputs,
     unknown_name_message,
@@ -53,6 +54,7 @@ from .modeldesc import (
     named_start_values,
 )
 from .result import LogRecord, Result
+from .schedule import schedule_of
 from .session import CallLoggerArg, RunSetup, Session, check_engine_args
 
 __all__ = [
@@ -125,6 +127,7 @@ class CoSimulation:
         self.n_steps = _n_steps(self.step_size, self.start_time, self.stop_time)
         self._specs: dict[str, FMUSpec] = {}
         self._connections: list[tuple[str, str, str, str]] = []
+        self._schedules: OrderedDict[tuple, list[Action]] = OrderedDict()  # not shared
         self.active_instances: list[str] = []
         """Names of FMU instances currently instantiated (empty outside :meth:`run`)."""
 
@@ -153,6 +156,7 @@ class CoSimulation:
         debug_logging: bool = False,
         validate: bool = False,
         query_clock_intervals: bool = True,
+        cache: bool = True,
     ) -> None:
         """Add an FMU instance.
 
@@ -165,7 +169,9 @@ class CoSimulation:
         ``query_clock_intervals``: after initialization ask the FMU (fmi3GetIntervalDecimal)
         for the interval of clocks that are not 'constant' (a 'fixed' interval may follow a
         parameter); set False for FMUs that do not implement it (then the XML's intervalDecimal
-        or ``clock_intervals`` is used).
+        or ``clock_intervals`` is used). ``cache``: use robotfmu's caches of model
+        descriptions and unzipped binaries for this FMU (:mod:`.cachedir`; False: read it with
+        fmpy and unzip it into a temporary folder on every run).
         """
         if not name or "." in name or not isinstance(name, str):
             raise ConfigurationError(f"instance name {name!r} must be a non-empty name without '.'")
@@ -182,7 +188,7 @@ class CoSimulation:
                 raise ConfigurationError(
                     f"FMU {name!r}: {arg} = {value!r} must be a mapping variable name -> value"
                 )
-        spec = describe(name, path, start_values or {}, clock_intervals or {})
+        spec = describe(name, path, start_values or {}, clock_intervals or {}, cache=cache)
         spec.debug_logging = debug_logging
         spec.validate = validate
         spec.query_clock_intervals = query_clock_intervals
@@ -309,8 +315,9 @@ class CoSimulation:
         return made
 
     def schedule(self) -> list[Action]:
-        """Evaluation order of one tick (raises :class:`AlgebraicLoopError` on a loop)."""
-        return build_schedule({n: s.interface for n, s in self._specs.items()}, self._connections)
+        """Evaluation order of one tick (raises :class:`AlgebraicLoopError` on a loop); derived
+        once per configuration (:func:`.schedule.schedule_of`)."""
+        return list(schedule_of(self._specs, self._connections, self._schedules))
 
     def unconnected_inputs(self) -> list[str]:
         """Inputs ("fmu.var") neither connected nor given a start value."""
@@ -435,8 +442,6 @@ class CoSimulation:
                     "engine='native' calls the FMUs from C: fmi_call_logger needs "
                     "engine='python' (or 'auto')"
                 )
-            from . import engine_native
-
             reason = engine_native.kernel_obstacle()
             if reason is not None:
                 raise ConfigurationError(f"engine='native' is not available: {reason}")
@@ -462,7 +467,7 @@ class CoSimulation:
                     "-> value"
                 )
             spec = self._specs[name]
-            values = named_start_values(spec.path, values, f"FMU {name!r}")
+            values = named_start_values(spec.value_names, values, f"FMU {name!r}")
             merged[name].update(
                 check_start_values(
                     spec.variables, values, f"FMU {name!r}", f"FMU {name!r} ({spec.path})"

@@ -12,36 +12,93 @@ from __future__ import annotations
 
 import functools
 import itertools
-import os
-import shutil
-import tempfile
 import time
 import weakref
-import zipfile
 from collections.abc import Callable, Mapping
 from ctypes import byref, c_double, c_int, c_uint
 from dataclasses import dataclass, field
 from typing import Any
 
-from fmpy import extract
+from fmpy import fmi2, fmi3
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
-    FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
-from fmpy.fmi3 import FMU3Slave
 
 from .graph import ConfigurationError, CoSimulationError
 from .modeldesc import ClockInfo, FMUSpec
 from .result import LogRecord
+from .unzip import Unzipped
 
-__all__ = ["STATUS", "FATAL", "Caller", "Instance", "LogRouter", "Unzipped"]
+__all__ = [
+    "STATUS",
+    "FATAL",
+    "Caller",
+    "FMU2Slave",
+    "FMU3Slave",
+    "Instance",
+    "LogRouter",
+    "Unzipped",
+]
 
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 FATAL = 4
+
+# fmpy class -> {method name: (C function name, argnames, argtypes, restype)}
+_C_SIGNATURES: dict[type, dict[str, tuple[str, Any, Any, Any]]] = {}
+
+
+class _Prototyped(dict):
+    """fmpy's ``_functions`` (FMI function name -> ctypes function of the loaded library),
+    filled on first use from the prototypes of ``table``: looking up and typing all 75 FMI 3
+    functions costs 0.3 ms per instance, a native run calls about ten of them from Python."""
+
+    def __init__(self, dll: Any, table: dict[str, tuple[str, Any, Any, Any]]) -> None:
+        super().__init__()
+        self._dll, self._table = dll, table
+
+    def __missing__(self, name: str) -> Any:
+        c_name, argnames, argtypes, restype = self._table[name]
+        f = getattr(self._dll, c_name)
+        f.argnames, f.argtypes, f.restype = argnames, argtypes, restype
+        self[name] = f
+        return f
+
+
+class _ReplayedSignatures:
+    """fmpy's FMU classes with their C prototypes derived once per process.
+
+    fmpy's ``_loadFunctions`` derives the ctypes prototype of every FMI function from its
+    wrapper's annotations (``inspect.getmembers`` and ``inspect.signature``: about 1.5 ms per
+    FMI 2 and 3 ms per FMI 3 instance, more than loading the library). Here the first
+    instance of each class in a process runs fmpy's own ``_loadFunctions``; every later one
+    gets the same prototypes (names, argument types, result type), set on its library's
+    functions when fmpy first calls them (:class:`_Prototyped`), so every function is as fmpy
+    makes it (tests/test_fmu_cache.py compares).
+    """
+
+    def _loadFunctions(self) -> None:  # noqa: N802 (fmpy's name)
+        cls = type(self)
+        table = _C_SIGNATURES.get(cls)
+        if table is None:
+            super()._loadFunctions()  # type: ignore[misc]
+            _C_SIGNATURES[cls] = {
+                name: (f.__name__, f.argnames, f.argtypes, f.restype)
+                for name, f in self._functions.items()  # type: ignore[attr-defined]
+            }
+            return
+        self._functions = _Prototyped(self.dll, table)  # type: ignore[attr-defined]
+
+
+class FMU2Slave(_ReplayedSignatures, fmi2.FMU2Slave):
+    """fmpy's FMU2Slave (see :class:`_ReplayedSignatures`)."""
+
+
+class FMU3Slave(_ReplayedSignatures, fmi3.FMU3Slave):
+    """fmpy's FMU3Slave (see :class:`_ReplayedSignatures`)."""
 
 
 @dataclass
@@ -197,66 +254,6 @@ class LogRouter:
         return log
 
 
-def _needed_at_run_time(member: str) -> bool:
-    """What an FMU needs unzipped to run: its binaries and resources (not sources/,
-    documentation/, ...: unzipping and removing them would cost more than the run itself)."""
-    return member == "modelDescription.xml" or member.startswith(("binaries/", "resources/"))
-
-
-def _binaries(member: str) -> bool:
-    return member.startswith("binaries/")
-
-
-class Unzipped:
-    """The folders the FMUs of a session are unzipped into. FMUs without resources/ whose
-    binaries do not collide share one folder (``binaries/<platform>/<model id>.so`` side by
-    side): fewer folders to create and remove, which costs up to several ms per folder on some
-    disks. Others get a folder of their own; an extracted FMU directory is used as it is.
-    :meth:`cleanup` removes them."""
-
-    def __init__(self) -> None:
-        self.folders: list[str] = []
-        self._shared: str | None = None
-        self._shared_files: set[str] = set()
-        self._by_path: dict[str, str] = {}
-
-    def folder(self, path: str, name: str) -> str:
-        """The unzipped folder of the FMU at ``path`` (instance ``name``: the folder's prefix)."""
-        src = os.path.abspath(path)
-        if os.path.isdir(src):
-            return src
-        if src in self._by_path:
-            return self._by_path[src]
-        with zipfile.ZipFile(src) as z:
-            files = [m for m in z.namelist() if not m.endswith("/")]
-        binaries = [m for m in files if _binaries(m)]
-        if any(m.startswith("resources/") for m in files) or self._shared_files & set(binaries):
-            folder = extract(
-                src,
-                unzipdir=tempfile.mkdtemp(prefix=f"robotfmu_{name}_"),
-                include=_needed_at_run_time,
-            )
-            self.folders.append(str(folder))
-        else:
-            if self._shared is None:
-                self._shared = tempfile.mkdtemp(prefix="robotfmu_fmus_")
-                self.folders.append(self._shared)
-            extract(src, unzipdir=self._shared, include=_binaries)
-            self._shared_files.update(binaries)
-            folder = self._shared
-        self._by_path[src] = str(folder)
-        return str(folder)
-
-    def cleanup(self) -> None:
-        """Remove every folder made here; never raises."""
-        for d in self.folders:
-            shutil.rmtree(d, ignore_errors=True)
-        self.folders.clear()
-        self._shared = None
-        self._shared_files.clear()
-        self._by_path.clear()
-
-
 def instantiate(
     inst: Instance,
     caller: Caller,
@@ -265,15 +262,15 @@ def instantiate(
 ) -> None:
     """Load the shared library of ``inst`` and instantiate it (Co-Simulation; FMI 3 with event
     mode iff it has input clocks, no early return)."""
-    spec, md = inst.spec, inst.spec.md
+    spec = inst.spec
     caller.phase = "instantiation"
     inst.log.clear()
     inst.failed_status = None
     inst.used = inst.terminated = False
     common = dict(
-        guid=md.guid,
+        guid=spec.guid,
         unzipDirectory=inst.unzip_dir,
-        modelIdentifier=md.coSimulation.modelIdentifier,
+        modelIdentifier=spec.model_identifier,
         instanceName=inst.name,
         fmiCallLogger=call_logger,
     )
@@ -323,17 +320,17 @@ def initialize(
         settable_in_instantiated,
     )
 
-    spec, fmu, md = inst.spec, inst.fmu, inst.spec.md
-    tol = tolerance
-    if tol is None and md.defaultExperiment is not None:
-        if md.defaultExperiment.tolerance is not None:
-            tol = float(md.defaultExperiment.tolerance)
+    spec, fmu = inst.spec, inst.fmu
+    tol = spec.default_tolerance if tolerance is None else tolerance
     pending = dict(start_values)
+    md = spec.start_values_model(pending) if pending else None
     inst.used = True
     caller.phase = "setting start values (instantiated)"
 
     def apply(settable):
         nonlocal pending
+        if not pending:
+            return
         try:
             pending = apply_start_values(fmu, md, pending, settable=settable)
         except FMICallException:

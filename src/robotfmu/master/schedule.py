@@ -31,18 +31,79 @@ Exchange schemes (the order of ``ops``):
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from .graph import Action, ConfigurationError
+from .graph import Action, ConfigurationError, build_schedule
 from .modeldesc import FMUSpec, VarInfo, initial_value
 
-__all__ = ["EXCHANGES", "ClockSlot", "Op", "Outcome", "Plan", "build_plan", "record_rows"]
+__all__ = [
+    "EXCHANGES",
+    "PLANS",
+    "ClockSlot",
+    "Op",
+    "Outcome",
+    "Plan",
+    "SCHEDULES",
+    "build_plan",
+    "configuration_key",
+    "memo_put",
+    "schedule_of",
+    "record_rows",
+]
 
 EXCHANGES = ("same-step", "jacobi")
+MEMO_SIZE = 16
+#: plans by configuration and run settings (only of FMUs described through the cache: their
+#: model descriptions' keys name them; engines only read a plan)
+PLANS: OrderedDict[tuple, Plan] = OrderedDict()
+
+
+#: evaluation orders by configuration (see :func:`configuration_key`)
+SCHEDULES: OrderedDict[tuple, list[Action]] = OrderedDict()
+
+
+def memo_put(memo: OrderedDict, key: Any, value: Any) -> Any:
+    """Keep ``value`` under ``key`` in ``memo`` (the :data:`MEMO_SIZE` most recent)."""
+    memo[key] = value
+    memo.move_to_end(key)
+    while len(memo) > MEMO_SIZE:
+        memo.popitem(last=False)
+    return value
+
+
+def configuration_key(
+    specs: Mapping[str, FMUSpec], connections: Sequence[tuple[str, str, str, str]]
+) -> tuple[bool, tuple]:
+    """What the evaluation order (and, with a run's settings, the plan) depends on: the FMU
+    instances and the connections. ``shared``: every FMU came through the model-description
+    cache, so the key names them by content (instance name, cache key, :mod:`.mdcache`) and
+    holds for every CoSimulation of this process; else it names the spec objects of one."""
+    shared = all(s.md_key for s in specs.values())
+    fmus = tuple((n, s.md_key if shared else id(s)) for n, s in specs.items())
+    return shared, (fmus, tuple(connections))
+
+
+def schedule_of(
+    specs: Mapping[str, FMUSpec],
+    connections: Sequence[tuple[str, str, str, str]],
+    local: OrderedDict[tuple, list[Action]],
+) -> list[Action]:
+    """:func:`.graph.build_schedule` of this configuration, kept in :data:`SCHEDULES` (shared
+    keys) or in ``local`` (the memo of the one CoSimulation the specs belong to)."""
+    shared, key = configuration_key(specs, connections)
+    memo = SCHEDULES if shared else local
+    if key in memo:
+        memo.move_to_end(key)
+        return memo[key]
+    interfaces = {n: s.interface for n, s in specs.items()}
+    return memo_put(memo, key, build_schedule(interfaces, connections))
+
+
 _DTYPES = {float: np.float64, int: np.int64, bool: np.bool_}
 
 

@@ -13,16 +13,17 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from . import fmi_calls
+from . import engine_native, fmi_calls
 from .engine_python import run_python
 from .fmi_calls import Caller, Instance, LogRouter
 from .graph import Action, ConfigurationError, CoSimulationWarning, ticks_per_interval
 from .result import LogRecord, Result
-from .schedule import EXCHANGES, Plan, build_plan
+from .schedule import EXCHANGES, PLANS, Plan, build_plan, configuration_key, memo_put
 
 if TYPE_CHECKING:
     from .cosim import CoSimulation
@@ -74,6 +75,7 @@ class Session:
         self._calls: list[str] = []
         self._sink: Callable[[str], None] | None = None
         self._open = False
+        self._plans: OrderedDict[tuple, Plan] = OrderedDict()  # of configurations not shared
         self.runs = 0
         """Number of runs started in this session."""
 
@@ -102,7 +104,14 @@ class Session:
         self._open = True
         try:
             for name, spec in sim._specs.items():
-                inst = Instance(spec=spec, unzip_dir=self._unzipped.folder(spec.path, name))
+                folder = self._unzipped.folder(
+                    spec.path,
+                    name,
+                    cache=spec.cache,
+                    xml_crc=spec.xml_crc,
+                    once_per_process=spec.once_per_process,
+                )
+                inst = Instance(spec=spec, unzip_dir=folder)
                 self._insts[name] = inst
                 fmi_calls.instantiate(inst, caller, self._router, self._fmu_sink(name))
                 sim.active_instances.append(name)
@@ -227,8 +236,6 @@ class Session:
 
             engine, reason = "python", "engine='python'"
             if native_wanted:
-                from . import engine_native
-
                 reason = plan.native_obstacle() or engine_native.instance_obstacle(
                     list(insts.values())
                 )
@@ -250,8 +257,6 @@ class Session:
             caller.fmu_seconds = dict.fromkeys(insts, 0.0)
             t_loop = time.perf_counter()
             if engine == "native":
-                from . import engine_native
-
                 outcome = engine_native.run_native(
                     plan, list(insts.values()), caller, profile=native_profile
                 )
@@ -348,9 +353,30 @@ class Session:
                     )
 
     def _plan(self, setup: RunSetup) -> Plan:
+        """The run's plan, kept for runs with the same configuration and settings (in
+        :data:`.schedule.PLANS` for cached FMUs, see :func:`.schedule.configuration_key`;
+        engines only read a plan)."""
         every = {(i.name, c): m for i in self._insts.values() for c, m in i.clock_every.items()}
         offset = {(i.name, c): m for i in self._insts.values() for c, m in i.clock_offset.items()}
-        return build_plan(
+        shared, config = configuration_key(self._sim._specs, self._sim._connections)
+        memo = PLANS if shared else self._plans
+        key = (
+            config,
+            tuple(setup.actions),
+            tuple(setup.rec_vars),
+            tuple(every.items()),
+            tuple(offset.items()),
+            setup.t0,
+            setup.h,
+            setup.n_steps,
+            setup.record_every,
+            setup.exchange,
+            setup.initial_exchange,
+        )
+        if key in memo:
+            memo.move_to_end(key)
+            return memo[key]
+        plan = build_plan(
             self._sim._specs,
             self._sim._connections,
             setup.actions,
@@ -364,6 +390,7 @@ class Session:
             exchange=setup.exchange,
             initial_exchange=setup.initial_exchange,
         )
+        return memo_put(memo, key, plan)
 
 
 def check_engine_args(engine: str, exchange: str, initial_exchange: Any) -> None:
