@@ -45,6 +45,7 @@ def cache(tmp_path, monkeypatch) -> Path:
     for var in ("ROBOTFMU_FMU_CACHE", "ROBOTFMU_FMU_CACHE_MB"):
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setattr(cachedir, "_USABLE", {})
+    monkeypatch.setattr(mdcache, "RECENT", mdcache.OrderedDict())  # entries loaded in-process
     return folder
 
 
@@ -133,6 +134,7 @@ def test_corrupt_md_entry_is_ignored_and_rewritten(built_fmus, cache):
         b"",
     ):
         entry.write_bytes(bad)
+        mdcache.RECENT.clear()  # as in a new process: only the file
         assert mdcache.load(key, modeldesc.Derived) is None
         again = describe("c", ctrl, {}, {})
         assert _spec_fields(again) == _spec_fields(good)
@@ -438,6 +440,14 @@ def test_schedules_and_plans_kept_per_configuration(tmp_path, cache, monkeypatch
     assert_same_run(r1, r2)
     assert r3.n_ticks == 4 and r1.n_ticks == 6
     assert not a._specs["plant"].once_per_process
+    # the loaded entry is shared in this process: one FMU's clock interval is not another's
+    fast = CoSimulation(step_size=0.01, stop_time=0.05)
+    fast.add_fmu("ctrl", fakes["sampler"], clock_intervals={"tick": 0.03})
+    fast.add_fmu("ctrl2", fakes["sampler"])
+    (c3,), (c2,) = (fast._specs[n].clocks.values() for n in ("ctrl", "ctrl2"))
+    assert (c3.interval, c3.user_interval, c2.interval, c2.user_interval) == (0.03, 1, 0.02, 0)
+    assert [fast._specs[n].interface.name for n in ("ctrl", "ctrl2")] == ["ctrl", "ctrl2"]
+    assert fast._specs["ctrl"]._derived is fast._specs["ctrl2"]._derived
     xml = (fakes["integrator"] / "modelDescription.xml").read_text()
     once = tmp_path / "once"
     once.mkdir()

@@ -96,26 +96,31 @@ def private_fallback() -> Path | None:
     return folder if usable else None
 
 
-_USABLE: dict[str, bool] = {}
+_USABLE: dict[tuple, Path | None] = {}
 
 
 def usable_dir(sub: str) -> Path | None:
     """The folder ``sub`` of the cache (created), else of the private fallback; None if neither
-    can be used (the answer is kept per folder for the process)."""
+    can be used (the answer is kept for the process, per folder asked for)."""
+    env = os.environ
+    key = (sub, env.get("ROBOTFMU_CACHE_DIR"), env.get("XDG_CACHE_HOME"), env.get("HOME"))
+    if key not in _USABLE:
+        _USABLE[key] = _find_usable(sub)
+    return _USABLE[key]
+
+
+def _find_usable(sub: str) -> Path | None:
     fallback = fallback_dir()
     for base in (cache_dir(), fallback):
         folder = base / sub
-        key = str(folder)
-        if key not in _USABLE:
-            try:
-                if base == fallback and private_fallback() is None:
-                    raise PermissionError(f"{fallback} is not this user's own")
-                folder.mkdir(parents=True, exist_ok=True)
-                _USABLE[key] = os.access(folder, os.R_OK | os.W_OK | os.X_OK)
-            except OSError:
-                _USABLE[key] = False
-        if _USABLE[key]:
-            return folder
+        try:
+            if base == fallback and private_fallback() is None:
+                continue
+            folder.mkdir(parents=True, exist_ok=True)
+            if os.access(folder, os.R_OK | os.W_OK | os.X_OK):
+                return folder
+        except OSError:
+            continue
     return None
 
 

@@ -330,7 +330,7 @@ def run_native(
         comp = inst.fmu.component
         f.component = comp.value if isinstance(comp, c_void_p) else comp
         for j, name in enumerate(_FN2 if v == 2 else _FN3):
-            f.fn[j] = ctypes.cast(getattr(inst.fmu.dll, name), c_void_p).value
+            f.fn[j] = c_void_p.from_buffer(getattr(inst.fmu.dll, name)).value
         f.fmi_version = v
         f.clocked = 1 if inst.spec.clocks else 0
 

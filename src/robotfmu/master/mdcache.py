@@ -23,6 +23,7 @@ import hashlib
 import os
 import pickle
 import sys
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,10 @@ from . import cachedir
 __all__ = ["cache_key", "load", "store"]
 
 _MAGIC = b"robotfmu-md-1\n"
+RECENT_SIZE = 16
+#: the entries this process loaded or wrote last, by (file, key): a repeated ``add_fmu`` of the
+#: same FMU does not unpickle it again (a file that changed is another key)
+RECENT: OrderedDict[tuple[str, str], Any] = OrderedDict()
 _CODE = ("mdcache.py", "modeldesc.py", "graph.py", "value_names.py")
 
 
@@ -60,11 +65,17 @@ def _folder() -> Path | None:
 
 def load(key: str, expected: type) -> Any | None:
     """The cached object of ``key`` if it is an ``expected`` stored under this key (and mark it
-    used), else None (no entry, or one that is unreadable, corrupt or foreign)."""
+    used), else None (no entry, or one that is unreadable, corrupt or foreign). The
+    :data:`RECENT` entries of this process are kept loaded: callers share them and must not
+    change them."""
     folder = _folder()
     if folder is None:
         return None
     path = folder / f"{key}.pickle"
+    recent = RECENT.get((str(path), key))
+    if recent is not None and isinstance(recent, expected):
+        RECENT.move_to_end((str(path), key))
+        return recent
     try:
         with open(path, "rb") as f:
             data = f.read()
@@ -82,6 +93,13 @@ def load(key: str, expected: type) -> Any | None:
         os.utime(path)  # last use, for the size bound
     except OSError:
         pass
+    return _remember(path, key, obj)
+
+
+def _remember(path: Path, key: str, obj: Any) -> Any:
+    RECENT[(str(path), key)] = obj
+    while len(RECENT) > RECENT_SIZE:
+        RECENT.popitem(last=False)
     return obj
 
 
@@ -98,6 +116,7 @@ def store(key: str, obj: Any) -> None:
     except Exception:
         return
     _prune(folder, keep=path)
+    _remember(path, key, obj)
 
 
 def _prune(folder: Path, keep: Path) -> None:

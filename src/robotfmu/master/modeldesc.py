@@ -12,6 +12,7 @@ shiftDecimal, value names); on a hit it is not parsed at all. The start values a
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import io
 import os
@@ -175,8 +176,28 @@ class Derived:
     interface: FMUInterface
     value_names: dict[str, dict[str, int]]
     once_per_process: bool = False  # canBeInstantiatedOnlyOncePerProcess
-    fmpy_variables: dict[str, bytes] = field(default_factory=dict)  # XML order
+    # pickle of {name: pickle of fmpy's variable} (XML order): one object to load on a hit
+    fmpy_variables: bytes = b""
     fmpy_units: bytes = b""
+
+    def fmpy_names(self) -> list[str]:
+        """The names of fmpy's variables, in XML order."""
+        return list(self._fmpy_pickles())
+
+    def fmpy_variable(self, name: str) -> Any:
+        """fmpy's variable ``name`` (unpickled on first use; fmpy only reads it)."""
+        made = self.__dict__.setdefault("_fmpy_made", {})
+        if name not in made:
+            made[name] = pickle.loads(self._fmpy_pickles()[name])
+        return made[name]
+
+    def _fmpy_pickles(self) -> dict[str, bytes]:
+        if "_fmpy_pickles_" not in self.__dict__:
+            self.__dict__["_fmpy_pickles_"] = pickle.loads(self.fmpy_variables)
+        return self.__dict__["_fmpy_pickles_"]
+
+    def __getstate__(self) -> dict[str, Any]:  # what was unpickled on use stays out
+        return {k: v for k, v in self.__dict__.items() if not k.startswith("_fmpy_")}
 
 
 class _StartValuesModel:
@@ -190,7 +211,7 @@ class _StartValuesModel:
         assert d is not None
         self._spec = spec
         self.fmiVersion = d.fmi_version
-        self.modelVariables = [pickle.loads(b) for n, b in d.fmpy_variables.items() if n in names]
+        self.modelVariables = [d.fmpy_variable(n) for n in d.fmpy_names() if n in names]
         # units matter only for (value, unit) start values
         with_unit = any(isinstance(v, tuple) for v in names.values())
         self.unitDefinitions = pickle.loads(d.fmpy_units) if with_unit else []
@@ -394,7 +415,7 @@ def derive(name: str, path: str, md: Any, xml: bytes, *, pickled: bool) -> Deriv
     )
     if pickled:
         dump = functools.partial(pickle.dumps, protocol=pickle.HIGHEST_PROTOCOL)
-        derived.fmpy_variables = {v.name: dump(v) for v in md.modelVariables}
+        derived.fmpy_variables = dump({v.name: dump(v) for v in md.modelVariables})
         derived.fmpy_units = dump(md.unitDefinitions)
     return derived
 
@@ -423,8 +444,9 @@ def describe(
         derived = derive(name, path, md, xml, pickled=use_cache)
         if use_cache:
             mdcache.store(key, derived)
-    derived.interface.name = name
-    clocks = derived.clocks
+    # ``derived`` may be shared (:func:`.mdcache.load` keeps recent entries): copy what differs
+    interface = dataclasses.replace(derived.interface, name=name)
+    clocks = {n: dataclasses.replace(c) for n, c in derived.clocks.items()}
     variables = derived.variables
     start_values = named_start_values(derived.value_names, start_values, f"FMU {name!r}")
     start_values = check_start_values(
@@ -453,7 +475,7 @@ def describe(
         start_values=dict(start_values),
         variables=variables,
         clocks=clocks,
-        interface=derived.interface,
+        interface=interface,
         guid=derived.guid,
         model_identifier=derived.model_identifier,
         default_tolerance=derived.default_tolerance,
