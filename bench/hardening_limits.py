@@ -8,8 +8,8 @@ times, in wall-clock seconds (best of --repeat):
 
 - the refusals: Ts = 1e-12 on the controller, h_max = 1e-9 on the plant, doStep(0, 1e6) on
   both, and a doStep needing more than max_steps steps;
-- the worst doStep the default caps allow: the plant with max_steps = 100000 steps of h_max
-  (doStep(0, 100) at h_max = 1e-3), the controller with 100000 ticks (doStep(0, 1000) at
+- the worst doStep the default caps allow: the plant with max_steps = 10000 steps of h_max
+  (doStep(0, 10) at h_max = 1e-3), the controller with 100000 ticks (doStep(0, 1000) at
   Ts = 0.01 without event mode).
 
 Run by hand (timings never go in tests); note `uptime`.
@@ -66,7 +66,7 @@ def cases(plant: str, ctl: str) -> dict:
         p = LowLevelFmu(plant)
         p.initialize(h_max=1e-3)
         try:
-            return _timed(lambda: p.do_step(0.0, 100.0))  # 1e5 steps of h_max
+            return _timed(lambda: p.do_step(0.0, 10.0))  # 1e4 steps of h_max (max_steps)
         finally:
             p.free()
 
@@ -83,7 +83,7 @@ def cases(plant: str, ctl: str) -> dict:
         "plant: set h_max = 1e-9": h_max_tiny,
         "plant: doStep(0, 1e6)": lambda: huge_step(plant),
         "controller: doStep(0, 1e6)": lambda: huge_step(ctl),
-        "plant: largest doStep allowed by default (1e5 steps of h_max = 1e-3)": worst_plant,
+        "plant: largest doStep allowed by default (1e4 steps of h_max = 1e-3)": worst_plant,
         "controller: largest doStep allowed (1e5 ticks, Ts = 0.01)": worst_ctl,
     }
 

@@ -359,7 +359,7 @@ def test_sample_period_bound_is_declared(paths):
         md, _ = unpack(paths["plant"][version])
         byname = {v.name: v for v in md.modelVariables}
         assert float(byname["h_max"].min) == 1e-6 and float(byname["h_max"].max) == 10.0
-        assert int(byname["max_steps"].start) == 100000
+        assert int(byname["max_steps"].start) == 10000
         assert float(byname["V_max1"].min) == 1e-3 and float(byname["V_max1"].max) == 1e6
 
 
@@ -385,7 +385,7 @@ def test_h_max_below_its_bound_is_refused(paths, tmp_path, version):
 @pytest.mark.parametrize("version", VERSIONS)
 def test_huge_communication_step_is_refused_at_once(paths, tmp_path, kind, version):
     """doStep(0, 1e6): the plant needs >= 1e8 internal steps of h_max = 0.01 (max_steps =
-    100000), the controller 1e8 ticks (at most 100000 per doStep): refused before any work."""
+    10000), the controller 1e8 ticks (at most 100000 per doStep): refused before any work."""
     calls = _calls(
         run_scenario(
             "set_and_step",
@@ -399,7 +399,7 @@ def test_huge_communication_step_is_refused_at_once(paths, tmp_path, kind, versi
     name, _, ok, msg = calls[-1]
     assert name == "doStep" and not ok
     if kind == "plant":
-        assert "needs at least 100000000 internal steps" in msg and "max_steps = 100000" in msg
+        assert "needs at least 100000000 internal steps" in msg and "max_steps = 10000" in msg
     else:
         assert "100000000 ticks" in msg and "at most 100000" in msg
 

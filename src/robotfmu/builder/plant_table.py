@@ -12,9 +12,10 @@ from .variables import Variable, check_table, joint_family, time_variable
 
 __all__ = ["plant_table", "MAX_STEPS_DEFAULT"]
 
-#: default cap on the integrator steps of one doStep (parameter ``max_steps``): about 1 s of work
-#: for the PUMA 560 (1.17 s, bench/hardening_limits.py); a 0.01 s step takes 1-20 steps
-MAX_STEPS_DEFAULT = 100_000
+#: default cap on the integrator steps of one doStep (parameter ``max_steps``): about 0.1 s of
+#: work for the PUMA 560 at the most (bench/hardening_limits.py), a doStep of up to 100 s at the
+#: default h_max = 0.01 s; a 0.01 s step takes 1-20 steps
+MAX_STEPS_DEFAULT = 10_000
 
 
 def plant_table(robot: RobotDescription) -> list[Variable]:
