@@ -128,6 +128,22 @@ def test_table_checks():
         check_table([Variable("u", causality="input", start=0.0)])
 
 
+@pytest.mark.parametrize("name", ["puma560", "puma560_akb", "planar2", "ur5", "panda"])
+def test_parameter_values_equal_the_table_starts(name):
+    """robot_parameter_values (what a run sets) is the variable table's start values, bit for
+    bit and type for type; a scaled description changes exactly the scaled family."""
+    from robotfmu.builder.robot_params import robot_parameter_values, robot_parameters
+
+    robot = load_robot(name)
+    table = {v.name: v.start for v in robot_parameters(robot)}
+    values = robot_parameter_values(robot)
+    assert list(values) == list(table)
+    assert all(type(values[k]) is type(table[k]) and values[k] == table[k] for k in table)
+    heavier = robot_parameter_values(robot.replace(mass=robot.mass * 1.5))
+    changed = {k for k in values if heavier[k] != values[k]}
+    assert changed == {f"m{j + 1}" for j in range(robot.n) if robot.mass[j] != 0}
+
+
 def test_c_number_round_trips():
     for x in [0.4318, -62.6111, 1e-8, 33e-6, 0.1 + 0.2, 5e-324, 1.7976931348623157e308, 0.0]:
         assert float(c_number(x)) == x

@@ -15,7 +15,14 @@ from robotfmu.description import JOINT_FIELDS, RobotDescription
 
 from .variables import Variable, joint_family
 
-__all__ = ["robot_parameters", "ROBOT_FAMILIES", "ROBOT_SCALARS", "POSITIVE_MIN", "V_MAX_RANGE"]
+__all__ = [
+    "robot_parameters",
+    "robot_parameter_values",
+    "ROBOT_FAMILIES",
+    "ROBOT_SCALARS",
+    "POSITIVE_MIN",
+    "V_MAX_RANGE",
+]
 
 #: smallest accepted value of a parameter that must be > 0 (R, Km): FMI min is inclusive
 POSITIVE_MIN = 1e-12
@@ -98,8 +105,7 @@ ROBOT_FAMILIES: tuple[str, ...] = tuple(
 ROBOT_SCALARS: tuple[str, ...] = ("gravity_x", "gravity_y", "gravity_z", "coulomb_friction")
 
 
-def robot_parameters(robot: RobotDescription) -> list[Variable]:
-    """Every robot-description parameter of ``robot`` as FMU parameters (start = description)."""
+def _check(robot: RobotDescription) -> None:
     if robot.n > RB_MAX_JOINTS:
         raise ValueError(
             f"robot {robot.name!r} has {robot.n} joints: the FMUs' C dynamics hold at most "
@@ -109,21 +115,47 @@ def robot_parameters(robot: RobotDescription) -> list[Variable]:
     missing = known - set(_ROBOT_FIELDS) - _NOT_PARAMETERS
     if missing:
         raise RuntimeError(f"robot description fields without FMU parameters: {sorted(missing)}")
-    out: list[Variable] = []
+
+
+def _families(robot: RobotDescription):
+    """(family spec, per-joint values as Python floats) for every joint family, in table order."""
     for attr, specs in _ROBOT_FIELDS.items():
         data = getattr(robot, attr)
-        for family, comp, lo, hi, unit, desc in specs:
+        for spec in specs:
+            comp = spec[1]
             values = data if comp is None else data[:, comp]
-            out += joint_family(
-                family,
-                [float(v) for v in values],
-                causality="parameter",
-                variability="tunable" if family in _TUNABLE else "fixed",
-                min=lo,
-                max=hi,
-                unit=None if unit == "1" else unit,
-                description=desc,
-            )
+            yield spec, [float(v) for v in values]
+
+
+def robot_parameter_values(robot: RobotDescription) -> dict[str, float | bool]:
+    """name -> start value of :func:`robot_parameters` (the same values, bit for bit), without
+    building the variable table: what a run sets on the FMUs (a study does so per run)."""
+    _check(robot)
+    out: dict[str, float | bool] = {}
+    for (family, *_), values in _families(robot):
+        for j, v in enumerate(values):
+            out[f"{family}{j + 1}"] = v
+    for k, ax in enumerate("xyz"):
+        out[f"gravity_{ax}"] = float(robot.gravity[k])
+    out["coulomb_friction"] = False
+    return out
+
+
+def robot_parameters(robot: RobotDescription) -> list[Variable]:
+    """Every robot-description parameter of ``robot`` as FMU parameters (start = description)."""
+    _check(robot)
+    out: list[Variable] = []
+    for (family, _, lo, hi, unit, desc), values in _families(robot):
+        out += joint_family(
+            family,
+            values,
+            causality="parameter",
+            variability="tunable" if family in _TUNABLE else "fixed",
+            min=lo,
+            max=hi,
+            unit=None if unit == "1" else unit,
+            description=desc,
+        )
     for k, ax in enumerate("xyz"):
         out.append(
             Variable(

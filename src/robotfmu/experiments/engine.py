@@ -101,9 +101,9 @@ def ensure_fmus(
 
 
 def _robot_values(robot: RobotDescription) -> dict[str, float | bool]:
-    from robotfmu.builder.robot_params import robot_parameters
+    from robotfmu.builder.robot_params import robot_parameter_values
 
-    return {v.name: v.start for v in robot_parameters(robot)}
+    return robot_parameter_values(robot)
 
 
 def plant_start_values(
