@@ -16,7 +16,17 @@ one process, loading included, except the session run:
 
 - ``python`` / ``native``: ``CoSimulation(...)``, ``add_fmu`` (reads the model descriptions),
   ``connect``, ``run(engine=...)`` (unzips, loads, instantiates, initializes, steps, frees),
-  recording q only at t_end (``record_every`` = the number of steps) like the ecos run;
+  recording q only at t_end (``record_every`` = the number of steps) like the ecos run, with
+  robotfmu's FMU caches warm (model descriptions and unzipped binaries, ``robotfmu.master.
+  cachedir``; the bench's own cache folder, filled by the warm-up round);
+- ``native, cold caches``: the same whole run as the first run in a fresh cache folder (only
+  the compiled native kernel copied in: it is built once per installation) with the
+  in-process tables cleared too (fmpy's C prototypes, the cache key's code hash, the loaded
+  entries, the schedules and plans): fmpy reads both model descriptions, the binaries are
+  unzipped into the cache, the entries written;
+- ``native, new process``: the whole run as the first one of a new Python process, timed in
+  it like ecos (from ``CoSimulation(...)`` to the result, after ``import robotfmu.master``),
+  with the warm caches of the rows above, and with a fresh cache folder (``cold``);
 - ``native, session``: one more ``Session.run`` on FMUs already loaded (reset + initialize +
   steps): what a study pays per run;
 - ``native, full record``: ``robotfmu run``'s record list (q, qd, i, tau, V, e, q_ref, qd_ref,
@@ -30,15 +40,20 @@ one process, loading included, except the session run:
   C; ``doStep`` = wall time inside the FMUs' doStep calls, ``all calls`` = inside every FMI call
   of the loop (doStep, get, set, clock).
 
-Targets (issue 10): native <= 0.5 x ecos on the FMI 2 pair; native <= 1.3 x the FMUs' own
-compute; real-time factor >= 400 for the FMI 3 pair with the clock ticked. Run by hand, never
-in CI; the numbers depend on the machine's load (``uptime`` is printed before and after).
+Targets (issue 10), whole run, warm and cold caches: native <= 0.5 x ecos on the FMI 2 pair;
+native <= 1.3 x the FMUs' own compute (the fair denominator is ``all calls``: the plant
+evaluates its first right-hand side when V is set, outside doStep); real-time factor >= 400
+for the FMI 3 pair with the clock ticked. Run by hand, never in CI; the numbers depend on the
+machine's load (``uptime`` is printed before and after).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -52,7 +67,14 @@ import numpy as np
 
 from robotfmu.description import load_robot
 from robotfmu.experiments.engine import ensure_fmus
-from robotfmu.master import CoSimulation, CoSimulationWarning
+from robotfmu.master import (
+    CoSimulation,
+    CoSimulationWarning,
+    engine_native,
+    fmi_calls,
+    mdcache,
+    schedule,
+)
 from robotfmu.ssp import robot_connections
 
 TS = 0.01  # s
@@ -90,6 +112,41 @@ _ECOS = textwrap.dedent(
 )
 
 
+_FRESH = textwrap.dedent(
+    """
+    import json, os, sys, time, warnings
+    cfg = json.loads(sys.argv[1])
+    os.environ["ROBOTFMU_CACHE_DIR"] = cfg["cache"]
+    from robotfmu.master import CoSimulation, CoSimulationWarning
+    warnings.simplefilter("ignore", CoSimulationWarning)
+    t0 = time.perf_counter()
+    sim = CoSimulation(step_size=cfg["step"], stop_time=cfg["t_end"])
+    sim.add_fmu("plant", cfg["plant"])
+    sim.add_fmu("controller", cfg["controller"], start_values=cfg["params"])
+    sim.connect_all(cfg["connections"])
+    res = sim.run(record=cfg["record"], record_every=cfg["steps"])
+    wall = time.perf_counter() - t0
+    q = [float(res[n][-1]) for n in cfg["record"]]
+    print(json.dumps({"wall": wall, "engine": res.engine, "q": q}))
+    """
+)
+
+
+def _fresh_once(cfg: dict, cache: Path) -> dict:
+    """One whole run in a new process (see ``native, new process`` above)."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _FRESH, json.dumps({**cfg, "cache": str(cache)})],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"the new-process run failed:\n{proc.stdout}\n{proc.stderr}")
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["engine"] == "native", out
+    return out
+
+
 def _simulation(robot, plant: Path, ctrl: Path, t_end: float) -> CoSimulation:
     sim = CoSimulation(step_size=TS, stop_time=t_end)
     sim.add_fmu("plant", str(plant))
@@ -119,6 +176,33 @@ def _ecos_once(cfg: dict) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@contextlib.contextmanager
+def cache_folder(folder: Path, *, cold: bool = False, clear: bool = True):
+    """Run with ``folder`` as robotfmu's cache folder (the compiled kernel copied in); ``cold``:
+    an empty one (made here, removed after), with the in-process tables cleared (``clear``)."""
+    kernel = Path(engine_native.kernel_library()._name)
+    folder.mkdir(parents=True, exist_ok=True)
+    if not (folder / kernel.name).is_file():
+        shutil.copy2(kernel, folder / kernel.name)
+    if cold and clear:
+        fmi_calls._C_SIGNATURES.clear()
+        mdcache._code_version.cache_clear()
+        mdcache.RECENT.clear()
+        schedule.SCHEDULES.clear()
+        schedule.PLANS.clear()
+    old = os.environ.get("ROBOTFMU_CACHE_DIR")
+    os.environ["ROBOTFMU_CACHE_DIR"] = str(folder)
+    try:
+        yield folder
+    finally:
+        if old is None:
+            del os.environ["ROBOTFMU_CACHE_DIR"]
+        else:
+            os.environ["ROBOTFMU_CACHE_DIR"] = old
+        if cold:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
 def _has_ecos() -> bool:
     try:
         import ecospy  # noqa: F401
@@ -127,9 +211,10 @@ def _has_ecos() -> bool:
     return True
 
 
-def bench_pair(robot, fmu_dir: Path, version: int, t_end: float, repeat: int) -> dict:
+def bench_pair(robot, fmu_dir: Path, cache: Path, version: int, t_end: float, repeat: int) -> dict:
     """One warm-up, then ``repeat`` rounds; each round runs every row once, in turn, so all
-    rows see the same machine load."""
+    rows see the same machine load. ``cache``: the folder for the warm caches (cold runs get
+    a fresh one beside it)."""
     plant, ctrl = ensure_fmus(robot, fmu_dir, f"{version}.0")
     steps = round(t_end / TS)
     q_names = [f"plant.q{j}" for j in range(1, robot.n + 1)]
@@ -157,13 +242,38 @@ def bench_pair(robot, fmu_dir: Path, version: int, t_end: float, repeat: int) ->
         sim = _simulation(robot, plant, ctrl, t_end)
         return sim.run(record=record, record_every=every, engine=engine)
 
-    with warnings.catch_warnings():
+    def cold(i):
+        with cache_folder(cache.parent / f"cold-{version}-{i}", cold=True):
+            timed("native, cold caches", lambda: whole("native"))
+        whole("native")  # untimed: the in-process tables warm again for the rows that follow
+
+    fresh_cfg = {
+        "plant": str(plant),
+        "controller": str(ctrl),
+        "connections": robot_connections(robot.n),
+        "params": CONTROLLER,
+        "step": TS,
+        "t_end": t_end,
+        "steps": steps,
+        "record": q_names,
+    }
+
+    def new_process(i):
+        for label, folder in (("warm", cache), ("cold", cache.parent / f"fresh-{version}-{i}")):
+            with cache_folder(folder, cold=label == "cold", clear=False):
+                out = _fresh_once(fresh_cfg, folder)
+            rows.setdefault(f"native, new process, {label}", []).append(out["wall"])
+            last[f"new process, {label}"] = np.array(out["q"])
+
+    with warnings.catch_warnings(), cache_folder(cache):
         warnings.simplefilter("ignore", CoSimulationWarning)  # external-reference inputs
         sim = _simulation(robot, plant, ctrl, t_end)
         with sim.session() as s:
             for i in range(repeat + 1):
                 timed("python", lambda: whole("python"))
                 timed("native", lambda: whole("native"))
+                cold(i)
+                new_process(i)
                 timed("native, session", lambda: s.run(record=q_names, record_every=steps))
                 timed("native, full record", lambda: whole("native", full_record, 1))
                 prof.append(
@@ -178,11 +288,16 @@ def bench_pair(robot, fmu_dir: Path, version: int, t_end: float, repeat: int) ->
                 if i == 0:  # warm-up: page cache, the native kernel's build, imports
                     rows.clear()
                     prof.clear()
-    res, res_py, full = last["native"], last["python"], last["native, full record"]
+    res, full = last["native"], last["native, full record"]
     assert res.engine == "native", res.engine_reason
     assert last["native, session"].engine == "native"
+    assert last["native, cold caches"].engine == "native"
     q_final = np.array([res[n][-1] for n in q_names])
-    assert np.array_equal(q_final, np.array([res_py[n][-1] for n in q_names])), "native != python"
+    for other in ("python", "native, cold caches", "native, session"):
+        q_other = np.array([last[other][n][-1] for n in q_names])
+        assert np.array_equal(q_final, q_other), f"native != {other}"
+    for other in ("new process, warm", "new process, cold"):
+        assert np.array_equal(q_final, last[other]), f"native != {other}"
     e_max = max(float(np.max(np.abs(full[f"controller.e{j}"]))) for j in range(1, robot.n + 1))
     return {
         "version": version,
@@ -218,10 +333,11 @@ def report(results: list[dict], t_end: float, repeat: int, up: list[str]) -> Non
         f"\npaper scenario: default controller (backward difference, delay = 1) + plant, "
         f"default tolerances, T_s = {TS} s, t_end = {t_end:g} s; median (min-max) of {repeat} "
         "rounds after a warm-up (each round runs every row once, in turn); whole run in one "
-        "process, FMU loading included (except 'native, session')"
+        "process, FMU loading included (except 'native, session'); warm / cold: robotfmu's FMU "
+        "caches filled / empty"
     )
     print(f"uptime before: {up[0]}\nuptime after:  {up[1]}")
-    head = f"{'':24} {'FMI':>3} {'wall [ms]':>22} {'RT factor':>10} {'/ FMU calls':>12}"
+    head = f"{'':28} {'FMI':>3} {'wall [ms]':>22} {'RT factor':>10} {'/ FMU calls':>12}"
     for r in results:
         v = r["version"]
         own = statistics.median(r["all_calls"])
@@ -230,16 +346,17 @@ def report(results: list[dict], t_end: float, repeat: int, up: list[str]) -> Non
         for name, walls in r["rows"].items():
             med = statistics.median(walls)
             label = f"ecos {ecospy_version()}" + name[4:] if name.startswith("ecos") else name
+            label = "native, warm caches" if name == "native" else label
             print(
-                f"{label:<24} {v:>3} {_med(walls, 1e3):>22} {t_end / med:>10.0f} {med / own:>12.2f}"
+                f"{label:<28} {v:>3} {_med(walls, 1e3):>22} {t_end / med:>10.0f} {med / own:>12.2f}"
             )
         print(
-            f"{'FMU compute: doStep':<24} {v:>3} {_med(r['do_step'], 1e3):>22}   (plant "
+            f"{'FMU compute: doStep':<28} {v:>3} {_med(r['do_step'], 1e3):>22}   (plant "
             f"{statistics.median(r['do_step:plant']) * 1e3:.1f}, controller "
             f"{statistics.median(r['do_step:controller']) * 1e3:.2f})"
         )
         print(
-            f"{'FMU compute: all calls':<24} {v:>3} {_med(r['all_calls'], 1e3):>22}   "
+            f"{'FMU compute: all calls':<28} {v:>3} {_med(r['all_calls'], 1e3):>22}   "
             f"(the kernel's loop, timing every call: {statistics.median(r['loop']) * 1e3:.1f})"
         )
         print()
@@ -254,23 +371,33 @@ def report(results: list[dict], t_end: float, repeat: int, up: list[str]) -> Non
             ratios = [x / y for x, y in zip(a, b, strict=True)]
             return f"{statistics.median(ratios):.2f} [{min(ratios):.2f}-{max(ratios):.2f}]"
 
-        nat, ses = rows["native"], rows["native, session"]
+        runs = {
+            "whole run, warm caches": rows["native"],
+            "whole run, cold caches": rows["native, cold caches"],
+            "new process, warm caches": rows["native, new process, warm"],
+            "new process, cold caches": rows["native, new process, cold"],
+            "session run": rows["native, session"],
+        }
+
+        def rtf(w):
+            return f"{t_end / statistics.median(w):.0f} [{t_end / max(w):.0f}-{t_end / min(w):.0f}]"
+
         print(
-            f"  FMI {v}: real-time factor native {t_end / statistics.median(nat):.0f} "
-            f"[{t_end / max(nat):.0f}-{t_end / min(nat):.0f}], session run "
-            f"{t_end / statistics.median(ses):.0f} [{t_end / max(ses):.0f}-{t_end / min(ses):.0f}]"
-            " (target >= 400, FMI 3)"
+            f"  FMI {v}: real-time factor: "
+            + "; ".join(f"{k} {rtf(w)}" for k, w in runs.items())
+            + " (target >= 400, FMI 3)"
         )
-        print(
-            f"  FMI {v}: native / FMU compute: whole run {both(nat, r['do_step'])} x doStep, "
-            f"{both(nat, r['all_calls'])} x all calls; session run {both(ses, r['do_step'])} x "
-            f"doStep, {both(ses, r['all_calls'])} x all calls (target <= 1.3)"
-        )
-        for key in ("ecos, incl. free", "ecos"):
+        for k, w in runs.items():
+            print(
+                f"  FMI {v}: native / FMU compute, {k}: {both(w, r['all_calls'])} x all calls "
+                f"({both(w, r['do_step'])} x doStep) (target <= 1.3)"
+            )
+        for key in ("ecos", "ecos, incl. free"):
             if key in rows:
                 print(
-                    f"  FMI {v}: native / {key}: whole run {both(nat, rows[key])}, session run "
-                    f"{both(ses, rows[key])} (target <= 0.5, FMI 2)"
+                    f"  FMI {v}: native / {key}: "
+                    + "; ".join(f"{k} {both(w, rows[key])}" for k, w in runs.items())
+                    + " (target <= 0.5, FMI 2)"
                 )
         if r["q_ecos"] is not None:
             dq = float(np.max(np.abs(r["q_ecos"] - r["q_final"])))
@@ -298,8 +425,9 @@ def main(argv: list[str] | None = None) -> int:
     robot = load_robot(args.robot)
     up = [_uptime()]
     with tempfile.TemporaryDirectory(prefix="cosim_speed_") as tmp:
-        fmu_dir = args.fmu_dir or Path(tmp)
-        results = [bench_pair(robot, fmu_dir, v, args.t_end, args.repeat) for v in args.fmi]
+        fmu_dir = args.fmu_dir or Path(tmp) / "fmus"
+        cache = Path(tmp) / "cache"
+        results = [bench_pair(robot, fmu_dir, cache, v, args.t_end, args.repeat) for v in args.fmi]
     up.append(_uptime())
     report(results, args.t_end, args.repeat, up)
     return 0

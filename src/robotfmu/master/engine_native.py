@@ -235,13 +235,18 @@ def kernel_library(cc: str | None = None, directory: str | os.PathLike | None = 
         name = f"robotfmu_native_kernel_{_key(cc)}.so"
     except Exception as e:  # no fmpy headers
         raise NativeUnavailable(f"cannot hash the native kernel's sources: {e}") from e
-    if directory is not None:
-        folders = [Path(directory)]
-    else:  # the fallback only if it is this user's own (a library loaded from it runs here)
-        fallback = cachedir.private_fallback()
-        folders = [cachedir.cache_dir(), *([fallback] if fallback is not None else [])]
     problems = []
-    for folder in folders:
+    for i in range(1 if directory is not None else 2):
+        if directory is not None:
+            folder = Path(directory)
+        elif i == 0:
+            folder = cachedir.cache_dir()
+        else:  # the fallback only if it is this user's own (a library loaded from it runs here)
+            fallback = cachedir.private_fallback()
+            if fallback is None:
+                problems.append(f"{cachedir.fallback_dir()} is not this user's own folder")
+                break
+            folder = fallback
         target = folder / name
         path = str(target)
         if path in _LOADED:
