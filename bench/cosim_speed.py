@@ -24,6 +24,8 @@ one process, loading included, except the session run:
   in-process tables cleared too (fmpy's C prototypes, the cache key's code hash, the loaded
   entries, the schedules and plans): fmpy reads both model descriptions, the binaries are
   unzipped into the cache, the entries written;
+- ``native, caches off``: the whole run with ``ROBOTFMU_FMU_CACHE=0`` (every run reads the
+  model descriptions with fmpy and unzips into temporary folders, as before the caches);
 - ``native, new process``: the whole run as the first one of a new Python process, timed in
   it like ecos (from ``CoSimulation(...)`` to the result, after ``import robotfmu.master``),
   with the warm caches of the rows above, and with a fresh cache folder (``cold``);
@@ -203,6 +205,20 @@ def cache_folder(folder: Path, *, cold: bool = False, clear: bool = True):
             shutil.rmtree(folder, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def caches_off():
+    """Run with ``ROBOTFMU_FMU_CACHE=0``."""
+    old = os.environ.get("ROBOTFMU_FMU_CACHE")
+    os.environ["ROBOTFMU_FMU_CACHE"] = "0"
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["ROBOTFMU_FMU_CACHE"]
+        else:
+            os.environ["ROBOTFMU_FMU_CACHE"] = old
+
+
 def _has_ecos() -> bool:
     try:
         import ecospy  # noqa: F401
@@ -273,6 +289,8 @@ def bench_pair(robot, fmu_dir: Path, cache: Path, version: int, t_end: float, re
                 timed("python", lambda: whole("python"))
                 timed("native", lambda: whole("native"))
                 cold(i)
+                with caches_off():
+                    timed("native, caches off", lambda: whole("native"))
                 new_process(i)
                 timed("native, session", lambda: s.run(record=q_names, record_every=steps))
                 timed("native, full record", lambda: whole("native", full_record, 1))
@@ -293,7 +311,7 @@ def bench_pair(robot, fmu_dir: Path, cache: Path, version: int, t_end: float, re
     assert last["native, session"].engine == "native"
     assert last["native, cold caches"].engine == "native"
     q_final = np.array([res[n][-1] for n in q_names])
-    for other in ("python", "native, cold caches", "native, session"):
+    for other in ("python", "native, cold caches", "native, caches off", "native, session"):
         q_other = np.array([last[other][n][-1] for n in q_names])
         assert np.array_equal(q_final, q_other), f"native != {other}"
     for other in ("new process, warm", "new process, cold"):
@@ -374,6 +392,7 @@ def report(results: list[dict], t_end: float, repeat: int, up: list[str]) -> Non
         runs = {
             "whole run, warm caches": rows["native"],
             "whole run, cold caches": rows["native, cold caches"],
+            "whole run, caches off": rows["native, caches off"],
             "new process, warm caches": rows["native, new process, warm"],
             "new process, cold caches": rows["native, new process, cold"],
             "session run": rows["native, session"],

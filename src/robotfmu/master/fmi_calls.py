@@ -72,12 +72,12 @@ class _ReplayedSignatures:
     """fmpy's FMU classes with their C prototypes derived once per process.
 
     fmpy's ``_loadFunctions`` derives the ctypes prototype of every FMI function from its
-    wrapper's annotations (``inspect.getmembers`` and ``inspect.signature``: about 1.5 ms per
-    FMI 2 and 3 ms per FMI 3 instance, more than loading the library). Here the first
-    instance of each class in a process runs fmpy's own ``_loadFunctions``; every later one
-    gets the same prototypes (names, argument types, result type), set on its library's
-    functions when fmpy first calls them (:class:`_Prototyped`), so every function is as fmpy
-    makes it (tests/test_fmu_cache.py compares).
+    wrapper's annotations (``inspect.getmembers`` and ``inspect.signature``): constructing an
+    instance took 1.5 ms (FMI 2) and 3.3 ms (FMI 3) when measured, 0.2 ms with the prototypes
+    replayed. Here the first instance of each class in a process runs fmpy's own
+    ``_loadFunctions``; every later one gets the same prototypes (names, argument types, result
+    type), set on its library's functions when fmpy first calls them (:class:`_Prototyped`),
+    so every function is as fmpy makes it (tests/test_fmu_cache.py compares).
     """
 
     def _loadFunctions(self) -> None:  # noqa: N802 (fmpy's name)

@@ -1,6 +1,8 @@
 """A persistent, content-addressed cache of what the master derives from a modelDescription.xml
-(:class:`~.modeldesc.Derived`): reading it with fmpy and deriving the variables, clocks and
-interface costs about 3 ms per FMU, a cache hit about 0.3 ms.
+(:class:`~.modeldesc.Derived`): reading the project's FMUs with fmpy and deriving the variables,
+clocks and interface took 6-7 ms per FMU when measured, loading an entry 0.3 ms (and nothing
+for an entry this process loaded already, :data:`RECENT`); writing one (pickling fmpy's
+variables one by one) adds about 3 ms to the first run.
 
 Key: the SHA-256 of the modelDescription.xml bytes and of ``sources/buildDescription.xml`` (fmpy
 reads it into an FMI 3 model description), of the versions of fmpy and Python and of the source

@@ -163,8 +163,8 @@ class Derived:
     (cached by :mod:`.mdcache`): the FMI version, the identifiers fmpy loads by, the variables,
     input clocks and interface (named after the instance by :func:`describe`), the value names,
     and fmpy's own variable objects and unit definitions pickled one by one, so that a run
-    unpickles only those it gives start values (fmpy's whole model description takes 2-3 ms
-    to unpickle, more than reading it)."""
+    unpickles only those it gives start values (fmpy's whole model description took 2.3-2.7 ms
+    to unpickle when measured, about as long as reading it)."""
 
     fmi_version: str
     version: int  # 2 or 3
@@ -329,7 +329,7 @@ def derive(name: str, path: str, md: Any, xml: bytes, *, pickled: bool) -> Deriv
             f"FMU {name!r}: FMI version {md.fmiVersion} is not supported (2.0 and 3.0 are)"
         )
     # what fmpy does not keep: the clocks' intervalDecimal/shiftDecimal, the value names (lxml,
-    # fmpy's parser: 2-3 times faster than ElementTree here); most FMUs have neither
+    # fmpy's parser: about twice as fast as ElementTree here); most FMUs have neither
     root = None
     if b"<Clock" in xml or ITEMS_ANNOTATION.encode() in xml:
         root = etree.fromstring(xml, etree.XMLParser(resolve_entities=False, no_network=True))

@@ -1,9 +1,10 @@
 """The folders a session's FMUs are loaded from: :class:`Unzipped`, with a persistent,
 content-addressed cache of unzipped binaries.
 
-Unzipping an FMU's binaries into a temporary folder and removing it again costs about 2.5 ms
-per FMU, each run. The cache keeps them unzipped in ``<cache>/fmus/<key>/`` (see
-:mod:`.cachedir` for the folder, the size bound and ``ROBOTFMU_FMU_CACHE=0``):
+Unzipping an FMU's binaries into a temporary folder and removing it again took 1.4 ms per FMU of
+this project, each run, when measured (more on slower disks); a cache hit, 0.4 ms. The cache
+keeps them unzipped in ``<cache>/fmus/<key>/`` (see :mod:`.cachedir` for the folder, the size
+bound and ``ROBOTFMU_FMU_CACHE=0``):
 
 - key: the SHA-256 of every ``binaries/`` member's name, size, CRC-32 and compressed bytes
   (the FMU's other members do not matter: another file with the same binaries shares the
