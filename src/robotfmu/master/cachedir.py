@@ -1,5 +1,5 @@
 """robotfmu's per-user cache directory and what its caches share: where it is, atomic writes,
-a size bound, and the switch that turns the FMU caches off.
+a size bound, the switch that turns the FMU caches off, and the in-process memos' helpers.
 
 The directory: ``$ROBOTFMU_CACHE_DIR``, else ``$XDG_CACHE_HOME/robotfmu``, else
 ``~/.cache/robotfmu``; if that cannot be written, ``<tmp>/robotfmu-<uid>`` (used only if it is
@@ -20,8 +20,11 @@ from __future__ import annotations
 import os
 import stat
 import tempfile
+import threading
+from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import Any
 
 __all__ = [
     "DEFAULT_MAX_MB",
@@ -29,6 +32,8 @@ __all__ = [
     "fallback_dir",
     "fmu_cache_enabled",
     "fmu_cache_max_bytes",
+    "memo_get",
+    "memo_put",
     "private_enough",
     "private_fallback",
     "prune",
@@ -122,6 +127,28 @@ def _find_usable(sub: str) -> Path | None:
         except OSError:
             continue
     return None
+
+
+_MEMO_LOCK = threading.Lock()  # the in-process memos may be used from several threads
+
+
+def memo_get(memo: OrderedDict, key: Any) -> Any:
+    """The value of ``key`` in the in-process memo ``memo`` (marked recent), else None."""
+    with _MEMO_LOCK:
+        value = memo.get(key)
+        if value is not None:
+            memo.move_to_end(key)
+        return value
+
+
+def memo_put(memo: OrderedDict, key: Any, value: Any, size: int = 16) -> Any:
+    """Keep ``value`` under ``key`` in ``memo`` (the ``size`` most recent); returns it."""
+    with _MEMO_LOCK:
+        memo[key] = value
+        memo.move_to_end(key)
+        while len(memo) > size:
+            memo.popitem(last=False)
+    return value
 
 
 def write_atomic(path: Path, data: bytes) -> None:

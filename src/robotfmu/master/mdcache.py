@@ -74,9 +74,8 @@ def load(key: str, expected: type) -> Any | None:
     if folder is None:
         return None
     path = folder / f"{key}.pickle"
-    recent = RECENT.get((str(path), key))
-    if recent is not None and isinstance(recent, expected):
-        RECENT.move_to_end((str(path), key))
+    recent = cachedir.memo_get(RECENT, (str(path), key))
+    if isinstance(recent, expected):
         return recent
     try:
         with open(path, "rb") as f:
@@ -95,14 +94,7 @@ def load(key: str, expected: type) -> Any | None:
         os.utime(path)  # last use, for the size bound
     except OSError:
         pass
-    return _remember(path, key, obj)
-
-
-def _remember(path: Path, key: str, obj: Any) -> Any:
-    RECENT[(str(path), key)] = obj
-    while len(RECENT) > RECENT_SIZE:
-        RECENT.popitem(last=False)
-    return obj
+    return cachedir.memo_put(RECENT, (str(path), key), obj, RECENT_SIZE)
 
 
 def store(key: str, obj: Any) -> None:
@@ -118,7 +110,7 @@ def store(key: str, obj: Any) -> None:
     except Exception:
         return
     _prune(folder, keep=path)
-    _remember(path, key, obj)
+    cachedir.memo_put(RECENT, (str(path), key), obj, RECENT_SIZE)
 
 
 def _prune(folder: Path, keep: Path) -> None:

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from .cachedir import memo_get, memo_put
 from .graph import Action, ConfigurationError, build_schedule
 from .modeldesc import FMUSpec, VarInfo, initial_value
 
@@ -51,13 +52,11 @@ __all__ = [
     "SCHEDULES",
     "build_plan",
     "configuration_key",
-    "memo_put",
     "schedule_of",
     "record_rows",
 ]
 
 EXCHANGES = ("same-step", "jacobi")
-MEMO_SIZE = 16
 #: plans by configuration and run settings (only of FMUs described through the cache: their
 #: model descriptions' keys name them; engines only read a plan)
 PLANS: OrderedDict[tuple, Plan] = OrderedDict()
@@ -65,15 +64,6 @@ PLANS: OrderedDict[tuple, Plan] = OrderedDict()
 
 #: evaluation orders by configuration (see :func:`configuration_key`)
 SCHEDULES: OrderedDict[tuple, list[Action]] = OrderedDict()
-
-
-def memo_put(memo: OrderedDict, key: Any, value: Any) -> Any:
-    """Keep ``value`` under ``key`` in ``memo`` (the :data:`MEMO_SIZE` most recent)."""
-    memo[key] = value
-    memo.move_to_end(key)
-    while len(memo) > MEMO_SIZE:
-        memo.popitem(last=False)
-    return value
 
 
 def configuration_key(
@@ -97,9 +87,9 @@ def schedule_of(
     keys) or in ``local`` (the memo of the one CoSimulation the specs belong to)."""
     shared, key = configuration_key(specs, connections)
     memo = SCHEDULES if shared else local
-    if key in memo:
-        memo.move_to_end(key)
-        return memo[key]
+    actions = memo_get(memo, key)
+    if actions is not None:
+        return actions
     interfaces = {n: s.interface for n, s in specs.items()}
     return memo_put(memo, key, build_schedule(interfaces, connections))
 

@@ -19,11 +19,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from . import engine_native, fmi_calls
+from .cachedir import memo_get, memo_put
 from .engine_python import run_python
 from .fmi_calls import Caller, Instance, LogRouter
 from .graph import Action, ConfigurationError, CoSimulationWarning, ticks_per_interval
 from .result import LogRecord, Result
-from .schedule import EXCHANGES, PLANS, Plan, build_plan, configuration_key, memo_put
+from .schedule import EXCHANGES, PLANS, Plan, build_plan, configuration_key
 
 if TYPE_CHECKING:
     from .cosim import CoSimulation
@@ -373,9 +374,9 @@ class Session:
             setup.exchange,
             setup.initial_exchange,
         )
-        if key in memo:
-            memo.move_to_end(key)
-            return memo[key]
+        plan = memo_get(memo, key)
+        if plan is not None:
+            return plan
         plan = build_plan(
             self._sim._specs,
             self._sim._connections,

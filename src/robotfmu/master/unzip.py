@@ -35,6 +35,7 @@ import os
 import shutil
 import struct
 import tempfile
+import threading
 import time
 import uuid
 import zipfile
@@ -59,6 +60,7 @@ _STALE_TMP_S = 3600.0  # temporary folders of a process that died
 _UNLOCKED_MIN_AGE_S = 86400.0  # without flock: prune only entries unused for a day
 # entries this process has loaded from (key -> number of Unzipped holding it)
 _IN_USE: Counter[str] = Counter()
+_IN_USE_LOCK = threading.Lock()
 
 
 def _needed_at_run_time(member: str) -> bool:
@@ -123,9 +125,10 @@ class _Held:
         self.key, self.folder, self.fd = key, folder, fd
 
     def release(self) -> None:
-        _IN_USE[self.key] -= 1
-        if _IN_USE[self.key] <= 0:
-            del _IN_USE[self.key]
+        with _IN_USE_LOCK:
+            _IN_USE[self.key] -= 1
+            if _IN_USE[self.key] <= 0:
+                del _IN_USE[self.key]
         if self.fd is not None:
             with contextlib.suppress(OSError):
                 os.close(self.fd)  # releases the flock
@@ -221,7 +224,8 @@ def _from_cache(z: zipfile.ZipFile, members: list[zipfile.ZipInfo], private: boo
             if _intact(entry, members):
                 with contextlib.suppress(OSError):
                     os.utime(entry / _LOCK)  # last use, for the size bound
-                _IN_USE[key] += 1
+                with _IN_USE_LOCK:
+                    _IN_USE[key] += 1
                 return _Held(key, entry, fd)
             if fd is not None:
                 os.close(fd)
