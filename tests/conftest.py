@@ -119,3 +119,64 @@ def pd_fmu_paths(tmp_path_factory) -> dict[int, str]:
         int(v[0]): str(build_fmu(mod.SPEC, robot, v, out, sanitize=SANITIZE))
         for v in ("2.0", "3.0")
     }
+
+
+# -- the runs README's numbers come from (shared by test_paper_claims and test_readme_claims) --
+#: the paper's scenario as README states it: T_s = 0.01 s over 3 s (every joint 0 -> 1 rad in 2 s)
+PAPER_TS, PAPER_T_END = 0.01, 3.0
+#: ... and the horizon of their monolithic references (slow: ~3 s of CPU per simulated second)
+PAPER_CHECK = 2.5
+
+
+@pytest.fixture(scope="session")
+def paper_fmu_dir(built_fmus, tmp_path_factory) -> Path:
+    """The session's puma560 FMUs linked into one folder under the names
+    ``robotfmu.experiments.engine.ensure_fmus`` looks for, so nothing is rebuilt."""
+    d = tmp_path_factory.mktemp("paper_fmus")
+    for path in built_fmus("puma560").values():
+        os.symlink(path, d / Path(path).name)
+    return d
+
+
+@pytest.fixture(scope="session")
+def paper_runs(paper_fmu_dir) -> dict:
+    """What ``robotfmu run`` computes for README's results table, by figure tag: the FMU
+    co-simulations (robotfmu.master, FMI 3.0) of ``robotfmu.experiments.paper._scenarios`` --
+    "tustin", "prewarp20", "backward", "tustin_kb0", "matched" -- over 3 s at T_s = 0.01 s, and
+    "analog", the continuous loop (scipy), on the same tick grid, sampled from "analog_fine",
+    the same solution on a T_s / 4 grid (one solve: ``solve_ivp`` steps the same whatever the
+    output grid)."""
+    from robotfmu import load_robot
+    from robotfmu.experiments.engine import simulate_fmu
+    from robotfmu.experiments.paper import _scenarios
+    from robotfmu.sampled import simulate_analog
+
+    puma = load_robot("puma560")
+    out: dict = {}
+    for _, tag, _, plant, cfg in _scenarios(puma, PAPER_TS):
+        out[tag] = simulate_fmu(plant, cfg, PAPER_TS, PAPER_T_END, fmu_dir=paper_fmu_dir)
+    fine = simulate_analog(puma, PAPER_T_END, output_step=PAPER_TS / 4)
+    out["analog_fine"] = fine
+    out["analog"] = _every(fine, 4, PAPER_TS)
+    return out
+
+
+def _every(res, k: int, ts: float):
+    """``res`` (a robotfmu.sampled.SampledResult) on every ``k``-th sample, step ``ts``."""
+    import dataclasses
+
+    arrays = ("t", "q", "qd", "V", "e", "q_ref", "qd_ref", "qdd_ref", "i", "tau")
+    return dataclasses.replace(res, ts=ts, **{a: getattr(res, a)[::k] for a in arrays})
+
+
+@pytest.fixture(scope="session")
+def paper_monolithic() -> dict:
+    """robotfmu.sampled's monolithic runs (numpy model, scipy DOP853 at rtol 1e-10, same ZOH,
+    same controller) of the default ("default") and the Tustin ("tustin") scenario over
+    [0, PAPER_CHECK]: the references the co-simulations of ``paper_runs`` are checked against."""
+    from robotfmu import load_robot
+    from robotfmu.sampled import ControllerConfig, simulate_sampled
+
+    puma = load_robot("puma560")
+    cfgs = {"default": ControllerConfig(), "tustin": ControllerConfig(method="tustin")}
+    return {n: simulate_sampled(puma, c, PAPER_TS, PAPER_CHECK) for n, c in cfgs.items()}

@@ -1,10 +1,13 @@
 """The controller FMU (issue 4): digital feedback linearization (paper sections III-V, Fig. 2) as a
 clocked FMI 3.0 and an FMI 2.0 Co-Simulation FMU.
 
-Independent references: the design toolkit's C(z) (:func:`robotfmu.design.pd_coefficients`, run by
-scipy ``dlsim``), the numpy reference model (:mod:`robotfmu.dynamics`) for the computed torque
-u = D(q) v + h(q, qd) (eq. 14-19) and the forward dynamics (eq. 27), and hand-written
-difference equations for the PID baseline, the delay and the saturation.
+References: the numpy reference model (:mod:`robotfmu.dynamics`, itself checked against
+Pinocchio) for the computed torque u = D(q) v + h(q, qd) (eq. 14-19) and the forward dynamics
+(eq. 27), and hand-written difference equations for the PID baseline, the delay and the
+saturation. C(z) is compared with the design toolkit's (:func:`robotfmu.design.pd_coefficients`,
+run by scipy ``dlsim``), which comes from the same PD_FORMULAS table as the FMU's C code: those
+are consistency checks; the table-free reference is
+tests/test_design.py::test_c_of_z_without_the_table.
 """
 
 from __future__ import annotations
@@ -383,7 +386,9 @@ def quintic(t, q0=0.0, q1=1.0, t0=0.0, duration=2.0):
 @pytest.mark.parametrize("method", METHODS)
 def test_compensator_step_response_equals_design_toolkit(fmus, method):
     """Unit step of e (external reference held at 0, q = -1): the FMU's v = qdd_ref + C(z) e equals
-    scipy dlsim of the toolkit's C(z) = (b0 z + b1)/(z + a1) to 1e-12, for every method."""
+    scipy dlsim of the toolkit's C(z) = (b0 z + b1)/(z + a1) to 1e-12, for every method. A
+    consistency check (the FMU's C and the toolkit share PD_FORMULAS): it sees the recursion,
+    the clocking and the state, not the formulas."""
     kp, kd, omega = 1000.0, math.sqrt(2000.0), 20.0
     b0, b1, a1 = pd_coefficients(kp, kd, TS, method, omega if method == "prewarp" else None)
     n_ticks = 40
@@ -771,7 +776,8 @@ def test_fmu_state_round_trip(fmus, version):
 )
 def test_equals_monolithic_reference_controller(fmus, params):
     """The FMU equals robotfmu.sampled.DiscreteController (the numpy controller the co-simulation
-    is checked against) tick for tick on the same measurement sequence."""
+    is checked against) tick for tick on the same measurement sequence. For C(z) a consistency
+    check (both take it from PD_FORMULAS); for D^(q), h^(q, qd^) a reference (numpy model)."""
     from robotfmu.sampled import ControllerConfig, DiscreteController
 
     cfg = ControllerConfig(
@@ -836,7 +842,11 @@ def test_default_method_tracks_on_plant_fmu_where_tustin_fails(
 ):
     """Why backward difference is the default: on the plant FMU (full back-EMF), the paper's
     trajectory (0 -> 1 rad in 2 s), T_s = 0.01, it tracks every joint within 2e-3 rad without
-    reaching the 40 V limit; the paper's Tustin C(z) saturates joints 1-3 and errs > 0.05 rad."""
+    reaching the 40 V limit; the paper's Tustin C(z) saturates joints 1-3 and errs > 0.05 rad.
+    Plant and controller share the C model (fmu_src/robot), so a bug in it cancels in the loop
+    and is invisible here (the Coriolis sign flipped passed): the loop with a numpy-model
+    controller on the plant FMU is tests/test_paper_claims.py::
+    test_numpy_controller_on_the_plant_fmu_equals_monolithic."""
     e_bd, v_bd = closed_loop_on_plant(controller_fmu_paths, plant_fmu_paths, {})
     e_tu, v_tu = closed_loop_on_plant(controller_fmu_paths, plant_fmu_paths, {"method": 0})
     assert np.all(e_bd < 2e-3) and np.all(v_bd < 30.0), (e_bd, v_bd)

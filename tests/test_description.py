@@ -1,6 +1,7 @@
 """Robot descriptions: loading, derived quantities and validation messages."""
 
 import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +22,12 @@ def test_shipped_robots():
 def test_puma560_numbers():
     r = load_robot()  # default
     assert r.name == "puma560" and r.n == 6
-    # link-side motor inertia G^2 Jm (puma560.md): 0.784, 2.325, 0.577, 0.191, 0.171, 0.194
-    np.testing.assert_allclose(
-        r.reflected_motor_inertia, [0.784, 2.325, 0.577, 0.191, 0.171, 0.194], atol=6e-4
-    )
+    # link-side motor inertia G^2 Jm from the [drive] block of robots/puma560.toml (Corke &
+    # Armstrong-Helouvry 1994), read here with tomllib rather than the loader
+    drive = tomllib.loads((ROBOTS / "puma560.toml").read_text())["drive"]
+    g2jm = np.array(drive["gear_ratio"]) ** 2 * np.array(drive["motor_inertia"])
+    np.testing.assert_allclose(r.reflected_motor_inertia, g2jm, rtol=1e-15, atol=0)
+    assert 2.32 < r.reflected_motor_inertia[1] < 2.33  # joint 2: 107.815^2 * 200e-6 kg m^2
     # b = G^2 (Bm + Km Kb / R), joint 2: 107.815^2 * (0.817e-3 + 0.228^2/2.1)
     assert r.electrical_damping[1] == pytest.approx(107.815**2 * (0.817e-3 + 0.228**2 / 2.1))
     assert r.dh.alpha[0] == np.pi / 2 and r.dh.alpha[2] == -np.pi / 2

@@ -164,8 +164,47 @@ def test_methods_frequency_response():
     assert (-b1 / b0, a1) == pytest.approx((math.exp(-KP / KD * TS), 0.0), rel=1e-14)
 
 
+def _c_of_z_without_the_table(method: str, ts: float, w0: float = 20.0) -> np.ndarray:
+    """(b0, b1, a1) of C(z) = (b0 z + b1) / (z + a1) for C(s) = Kd s + Kp from the textbook
+    maps, not from PD_FORMULAS: Tustin and prewarping by scipy.signal.bilinear (s = 2 fs
+    (z - 1)/(z + 1), prewarped: 2 fs = w0 / tan(w0 T/2)), backward difference s = (z - 1)/(T z),
+    matched pole-zero: the zero -Kp/Kd mapped by z = exp(s T), the pole at infinity to z = 0
+    (a causal C(z)), the DC gain kept at Kp."""
+    if method in ("tustin", "prewarp"):
+        fs = 1.0 / ts if method == "tustin" else w0 / (2.0 * math.tan(w0 * ts / 2.0))
+        num, den = scipy.signal.bilinear([KD, KP], [1.0], fs=fs)
+        num, den = np.atleast_1d(num) / den[0], np.atleast_1d(den) / den[0]
+        return np.array([num[0], num[1], den[1]])
+    if method == "backward":  # Kp + Kd (z - 1)/(T z) = ((Kp + Kd/T) z - Kd/T) / z
+        return np.array([KP + KD / ts, -KD / ts, 0.0])
+    zero = math.exp(-KP / KD * ts)  # b0 (z - zero) / z with b0 (1 - zero) = Kp
+    b0 = KP / (1.0 - zero)
+    return np.array([b0, -b0 * zero, 0.0])
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_c_of_z_without_the_table(method):
+    """The table-free reference of C(z), one per method (the other C(z) tests -- the generated
+    C, the controller FMU against dlsim, co-simulation against sampled.py -- take the
+    coefficients from PD_FORMULAS on both sides and are consistency checks): the toolkit's
+    coefficients equal the textbook maps at several T_s, and python-control's frequency
+    response of the result equals C(s) at low frequency (and exactly at w0 when prewarped)."""
+    for ts in (0.001, 0.005, 0.01, 0.02):
+        mine = np.array(pd_coefficients(KP, KD, ts, method, 20.0))
+        ref = _c_of_z_without_the_table(method, ts)
+        assert mine == pytest.approx(ref, rel=1e-12, abs=1e-9), (method, ts)
+        tf = control.tf([ref[0], ref[1]], [1.0, ref[2]], ts)
+        w = 2.0
+        assert complex(tf(np.exp(1j * w * ts))) == pytest.approx(KP + 1j * KD * w, rel=2e-2)
+        if method == "prewarp":
+            z0 = np.exp(1j * 20.0 * ts)
+            assert complex(tf(z0)) == pytest.approx(KP + 1j * KD * 20.0, rel=1e-12)
+
+
 @pytest.mark.parametrize("method", METHODS)
 def test_step_response_matches_dlsim(method):
+    """Consistency check: the toolkit's difference equation equals dlsim and python-control's
+    forced response of the toolkit's own C(z) (both from PD_FORMULAS)."""
     c = discretize_pd(KP, KD, TS, method, 20.0)
     e = np.ones(30)
     u = pd_difference_equation(c.coefficients, e)
@@ -329,6 +368,14 @@ def test_undamped_loop_is_idealized_loop_plus_origin():
 
 
 def test_joint2_preliminary_numbers(puma):
+    """Joint 2 alone, at one pose: D_22 = 4.41 kg m^2 (its value at the pose qn, computed by
+    test_dynamics' Pinocchio model) and b = G^2 (Bm + Km Kb / R). Its implemented loop has
+    max |z| 1.057 (Tustin) and 0.853 (backward) at T_s = 0.01 -- not README's 1.065 and 0.866,
+    which are the maxima over all six joints and the 203 poses of the design check
+    (tests/test_readme_claims.py holds README to those)."""
+    from robotfmu.dynamics import mass_matrix
+
+    assert mass_matrix(puma, puma.pose("qn"))[1, 1] == pytest.approx(4.41, abs=5e-3)
     b = float(puma.electrical_damping[1])
     assert b == pytest.approx(107.815**2 * (0.817e-3 + 0.228**2 / 2.1))
     tustin = implemented_loop_poles(4.41, b, TS, pd_coefficients(KP, KD, TS, "tustin"))

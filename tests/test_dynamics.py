@@ -181,23 +181,61 @@ def test_planar2_fkine(planar2):
     )
 
 
-# -- PUMA 560: known values of the consensus model ------------------------------------------------
-def test_puma560_reference_values():
-    """Values printed by the Robotics Toolbox for the same consensus model (p560.inertia(qn),
-    p560.gravload(qz), p560.gravload(qn)), which includes G^2 Jm in its inertia matrix."""
+# -- PUMA 560: the consensus model in an independent library ------------------------------------
+def _pinocchio_from_toml(name: str):
+    """Pinocchio's model of a standard-DH description built straight from its TOML (tomllib,
+    not robotfmu's loader or joint model): joint j rotates about z of DH frame j-1; DH frame j
+    is that frame moved by Tz(d_j) Tx(a_j) Rx(alpha_j), where link j's centre of mass and
+    inertia are given; armature G^2 Jm. Returns (model, the TOML's named poses [rad])."""
+    import tomllib
+
+    pin = pytest.importorskip("pinocchio")
+    from importlib import resources
+
+    raw = tomllib.loads((resources.files("robotfmu") / "robots" / f"{name}.toml").read_text())
+    kin, links, drive = raw["kinematics"], raw["links"], raw["drive"]
+    assert kin["convention"] == "standard" and not any(kin["offset_deg"])
+
+    def dh_fixed(j):  # Tz(d) Tx(a) Rx(alpha) of row j
+        al = np.deg2rad(kin["alpha_deg"][j])
+        rot = np.array([[1, 0, 0], [0, np.cos(al), -np.sin(al)], [0, np.sin(al), np.cos(al)]])
+        return pin.SE3(rot, np.array([kin["a"][j], 0.0, kin["d"][j]]))
+
+    model = pin.Model()
+    model.gravity.linear = np.array(raw["gravity"], dtype=float)
+    parent, placement = 0, pin.SE3.Identity()
+    for j in range(len(kin["d"])):
+        jid = model.addJoint(parent, pin.JointModelRZ(), placement, f"j{j + 1}")
+        ixx, iyy, izz, ixy, iyz, ixz = links["inertia"][j]
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]], dtype=float)
+        body = pin.Inertia(links["mass"][j], np.array(links["com"][j], dtype=float), inertia)
+        model.appendBodyToJoint(jid, body, dh_fixed(j))
+        parent, placement = jid, dh_fixed(j)
+    model.armature = np.array(drive["gear_ratio"]) ** 2 * np.array(drive["motor_inertia"])
+    poses = {k: np.deg2rad(v) for k, v in raw["poses"].items() if k != "source"}
+    return model, poses
+
+
+def test_puma560_against_pinocchio_from_the_dh_table():
+    """The consensus PUMA 560 (mass matrix with G^2 Jm, gravity torques) equals Pinocchio's CRBA
+    and generalized gravity on a model built from the TOML's DH rows, at the named poses and 50
+    random ones. (The values this test used to pin were typed from the Robotics Toolbox's
+    printout; these are computed here.)"""
+    model, poses = _pinocchio_from_toml("puma560")
+    import pinocchio as pin
+
+    data = model.createData()
     r = load_robot("puma560")
-    D = dy.mass_matrix(r, r.pose("qn"))
-    np.testing.assert_allclose(
-        np.diag(D), [3.6594, 4.4137, 0.9378, 0.1925, 0.1713, 0.1941], atol=6e-5
-    )
-    assert D[0, 1] == pytest.approx(-0.4044, abs=6e-5)
-    assert D[1, 2] == pytest.approx(0.3509, abs=6e-5)
-    np.testing.assert_allclose(
-        dy.gravity_torque(r, r.pose("qz")), [0, 37.4837, 0.2489, 0, 0, 0], atol=6e-5
-    )
-    np.testing.assert_allclose(
-        dy.gravity_torque(r, r.pose("qn")), [0, 31.6399, 6.0351, 0, 0.0283, 0], atol=6e-5
-    )
+    states = [poses[k] for k in ("qz", "qr", "qs", "qn")] + list(random_poses(r, 50, seed=14))
+    for q in states:
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        np.testing.assert_allclose(dy.mass_matrix(r, q), M, rtol=0, atol=1e-12)
+        g = pin.computeGeneralizedGravity(model, data, q)
+        np.testing.assert_allclose(dy.gravity_torque(r, q), g, rtol=0, atol=1e-11)
+    # not vacuous: the shoulder carries the arm, the joints couple
+    g_qz = pin.computeGeneralizedGravity(model, data, poses["qz"])
+    assert g_qz[1] > 30.0 and np.abs(pin.crba(model, data, poses["qn"])[0, 1]) > 0.1
 
 
 # -- PUMA 560, both descriptions ------------------------------------------------------------------

@@ -145,7 +145,8 @@ def fmu_dir(tmp_path_factory):
 @pytest.mark.skipif(not fmu_status()[0], reason="FMU sources/master not available")
 def test_fmu_engine_equals_sampled_reference(fmu_dir, puma):
     """The co-simulation (plant FMU + controller FMU + master) equals the monolithic sampled-data
-    simulation: the ZOH exchange adds no error (measured about 1e-13 rad over 3 s)."""
+    simulation: the ZOH exchange adds no error (measured about 1e-13 rad over 3 s). C(z) comes
+    from PD_FORMULAS on both sides: for it a consistency check."""
     cfg = ControllerConfig(method="tustin")
     cosim = simulate(puma, cfg, 0.01, 0.3, engine="fmu", fmu_dir=fmu_dir)
     ref = simulate_sampled(puma, cfg, 0.01, 0.3)

@@ -31,6 +31,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from doc_claims import (
+    DOCS,
+    README,
+    check_digits,
+    check_order,
+    printed,
+    same_digits,
+    table_rows,
+    to_float,
+)
 from fmi_helpers import require_ecospy
 from lxml import etree
 
@@ -40,8 +50,7 @@ N_JOINTS = 6
 TS = 0.01
 N_STEPS = 200  # 2 s: the default reference moves every joint 0 -> 1 rad in 2 s
 STOP = N_STEPS * TS
-DOC = Path(__file__).resolve().parents[1] / "docs" / "using-the-fmus.md"
-README = Path(__file__).resolve().parents[1] / "README.md"
+DOC = DOCS
 
 
 # --------------------------------------------------------------------------------------------
@@ -505,7 +514,10 @@ def test_fmpy_simulate_ssp_equals_master_with_delay(ssp_fmi2, master_runs, jacob
     q_master, e_master = master_runs[1]
     q, e = _fmpy_ssp(ssp_fmi2)
     assert q.shape == (N_STEPS, N_JOINTS)
-    np.testing.assert_allclose(q, q_master[1:], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(q, q_master[1:], rtol=0, atol=1e-13)
+    dev = float(np.abs(q - q_master[1:]).max())
+    if dev > 0:  # docs: round-off (x2); bit for bit is as good
+        check_order(DOC, "(own API and SSP; FMI 2 and 3) | 1 | {} rad (round-off;", dev)
     np.testing.assert_allclose(q, jacobi_runs[(1, False)][1:], rtol=0, atol=1e-12)
     assert np.abs(q[-1] - 1.0).max() < 1e-3  # the arm reached the goal
     assert np.abs(e_master).max() < 0.008  # within the paper's digital tracking spec
@@ -528,6 +540,43 @@ def test_fmpy_simulate_ssp_delay0_is_the_jacobi_exchange(
     np.testing.assert_allclose(q, jacobi_runs[(0, False)][1:], rtol=0, atol=1e-12)
     dev = np.abs(q - master_runs[0][0][1:]).max()
     assert 0.01 < dev < 0.1, dev  # 0.031 rad measured
+
+
+def test_docs_jacobi_table(master_runs, jacobi_runs):
+    """docs/using-the-fmus.md, "Same-step and one-step-delayed masters": the max tracking error
+    of the master with delay 0 and 1 and of the Jacobi exchange (fmpy.ssp's and ecos' scheme:
+    the master's Jacobi runs, which the tests here equal to fmpy.ssp and ecos to 1e-12) with
+    delay 0 and 1, the Jacobi run's deviation from the same-step run, and the q_ref' T_s it
+    is compared with (digits)."""
+    from robotfmu import load_robot
+    from robotfmu.sampled import QuinticTrajectory
+
+    traj = QuinticTrajectory.for_robot(load_robot("puma560"))
+    t = np.arange(N_STEPS + 1) * TS
+    q_ref, qd_ref, _ = traj.sample(t)
+    same = {d: float(np.abs(master_runs[d][1]).max()) for d in (0, 1)}  # the controller's e
+    track = {k: float(np.abs(q_ref - q).max()) for k, q in jacobi_runs.items()}
+    dev = {k: float(np.abs(q - master_runs[k[0]][0]).max()) for k, q in jacobi_runs.items()}
+    rows = table_rows(DOC, "| engine | delay |")
+    assert [r[:2] for r in rows] == [
+        ["robotfmu master", "0"],
+        ["robotfmu master", "1"],
+        ["fmpy.ssp (FMI 2), ecos (own API and SSP; FMI 2 and 3)", "1"],
+        ["fmpy.ssp, ecos", "0"],
+    ]
+    bad = []
+    for (_, delay, vs, err), ref in zip(rows, (same[0], same[1], None, None), strict=True):
+        jac = [track[(int(delay), ie)] for ie in (True, False)] if ref is None else [ref]
+        if not all(same_digits(x, err.split()[0]) for x in jac):
+            bad.append(f"delay {delay}: prints {err}, computed {jac}")
+        if vs.startswith("0.0"):  # the Jacobi run against the same-step run
+            d = [dev[(int(delay), ie)] for ie in (True, False)]
+            if not all(same_digits(x, vs.split()[0]) for x in d):
+                bad.append(f"delay {delay}: prints {vs}, computed {d}")
+    assert not bad, "\n".join(bad)
+    assert dev[(1, True)] == dev[(1, False)] == 0.0  # delay 1: the same run, bit for bit
+    check_digits(DOC, "the tracking error grows to {} rad (paper's spec", track[(0, True)])
+    check_digits(DOC, "up to q̇_ref·T_s ≈ {} rad larger", float(np.max(qd_ref)) * TS)
 
 
 def test_ssp_of_another_robot_planar2(tmp_path):
@@ -584,7 +633,7 @@ def test_fmpy_simulate_ssp_runs_fmi2_only(fmus, tmp_path):
 def test_ecos_own_api_fmi2(fmus, master_runs, jacobi_runs, tmp_path):
     p, c = fmus[("plant", 2)], fmus[("controller", 2)]
     q1 = _ecos(tmp_path, plant=p, controller=c, controller_params={"delay": 1})
-    np.testing.assert_allclose(q1, master_runs[1][0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(q1, master_runs[1][0], rtol=0, atol=1e-13)
     np.testing.assert_allclose(q1, jacobi_runs[(1, True)], rtol=0, atol=1e-12)
     q0 = _ecos(tmp_path, plant=p, controller=c)
     ref = _jacobi(p, c, initial_exchange=True, delay=0)
@@ -599,7 +648,7 @@ def test_ecos_own_api_fmi3(fmus, tmp_path):
     p, c = fmus[("plant", 3)], fmus[("controller", 3)]
     q = _ecos(tmp_path, plant=p, controller=c, controller_params={"delay": 1})
     q_master, _ = _master(p, c, delay=1)  # the master ticks the FMI 3 clock
-    np.testing.assert_allclose(q, q_master, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(q, q_master, rtol=0, atol=1e-13)
     q_jacobi, _ = _master(p, c, delay=1, exchange="jacobi")
     np.testing.assert_allclose(q, q_jacobi, rtol=0, atol=1e-12)
 
@@ -620,7 +669,7 @@ def test_ecos_runs_and_frees_the_controller_without_clock(fmus, built_fmus, tmp_
 
 def test_ecos_loads_the_ssp_archive(ssp_fmi2, master_runs, jacobi_runs, tmp_path):
     q = _ecos(tmp_path, ssp=str(ssp_fmi2), parameter_set=ssp.PARAMETER_SET_NAME)
-    np.testing.assert_allclose(q, master_runs[1][0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(q, master_runs[1][0], rtol=0, atol=1e-13)
     np.testing.assert_allclose(q, jacobi_runs[(1, True)], rtol=0, atol=1e-12)
 
 
@@ -685,8 +734,59 @@ def test_docs_snippets_are_tested():
     } <= set(names), names
 
 
+def _check_clock_sequence(ns: dict, out: str) -> None:
+    """First tick: gravity compensation (q = 0, reference at rest: V = g(0) R / (G Km)); last:
+    every joint saturated at +-V_max (q held at 0 while the reference moved away)."""
+    from robotfmu import dynamics, load_robot
+
+    puma = load_robot("puma560")
+    V = np.array(ns["V"])
+    g = dynamics.gravity_torque(puma, np.zeros(6)) / puma.input_gain
+    np.testing.assert_allclose(V[0], g, rtol=1e-9, atol=1e-12)
+    assert abs(V[0][1]) > 1.0  # the shoulder holds the arm
+    np.testing.assert_array_equal(np.abs(V[-1]), puma.voltage_limit)
+    check_digits(DOC, "last: saturated at +-{} V", float(puma.voltage_limit.max()))
+
+
+def _check_master(ns: dict, out: str) -> None:
+    check_digits(DOC, "for j in range(1, 7))) # {} rad", float(out.split()[-1]))
+
+
+def _check_session(ns: dict, out: str) -> None:
+    errors, engine = ns["errors"], ns["r"].engine
+    texts = printed(DOC, "print(r.engine, errors) # native {{}: {}, {}: {}}")
+    assert engine == "native", engine  # the comment says so (gcc is there: the tests build)
+    assert [to_float(t) for t in texts[0::2]] == list(errors)
+    check_digits(DOC, "# native {{}: {}, {}: {}}", *[x for kp in errors for x in (kp, errors[kp])])
+
+
+def _check_simulate_fmu(ns: dict, out: str) -> None:
+    check_digits(DOC, "# q_ref2(1 s) = {} rad: half way", float(ns["ctl"]["q_ref2"][-1]))
+
+
+def _check_fmpy_ssp(ns: dict, out: str) -> None:
+    """fmpy.ssp's 301 rows for 3 s: the last labelled 3.0 s holds the step that ends at 3.01 s."""
+    r, ex = ns["result"], ns["ex"]
+    texts = printed(DOC, "{} steps for {} s (the last one ends at {} s)")
+    n, stop, end = (to_float(t) for t in texts)
+    assert len(r) == n and (ex.start_time, ex.stop_time, ex.step_size) == (0.0, stop, TS)
+    assert float(r["time"][-1]) + ex.step_size == pytest.approx(end, abs=1e-9)
+
+
+#: what each snippet's printed comment says, checked (the ecos snippets print positions only)
+SNIPPET_CHECKS = {
+    "fmi3-clock-sequence": _check_clock_sequence,
+    "robotfmu-master": _check_master,
+    "robotfmu-session": _check_session,
+    "fmpy-simulate-fmu": _check_simulate_fmu,
+    "fmpy-ssp": _check_fmpy_ssp,
+}
+
+
 @pytest.mark.parametrize("name", [n for n, _ in (_doc_snippets() if DOC.exists() else [])])
-def test_docs_snippet_runs(name, fmus, tmp_path, monkeypatch):
+def test_docs_snippet_runs(name, fmus, tmp_path, monkeypatch, capsys):
+    """Each snippet runs, and what its comments say it prints is what it prints
+    (SNIPPET_CHECKS: the numbers parsed from the comments, to their printed digits)."""
     code = dict(_doc_snippets())[name]
     if "ecospy" in code:
         require_ecospy()
@@ -707,9 +807,12 @@ def test_docs_snippet_runs(name, fmus, tmp_path, monkeypatch):
         )
         assert proc.returncode == 0, proc.stdout + proc.stderr
         return
+    ns = {"__name__": "__snippet__"}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        exec(compile(code, f"{DOC.name}:{name}", "exec"), {"__name__": "__snippet__"})
+        exec(compile(code, f"{DOC.name}:{name}", "exec"), ns)
+    out = capsys.readouterr().out
+    SNIPPET_CHECKS[name](ns, out)
 
 
 def test_readme_snippet_runs_clean(fmus, tmp_path, monkeypatch, capsys):
@@ -727,8 +830,8 @@ def test_readme_snippet_runs_clean(fmus, tmp_path, monkeypatch, capsys):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         exec(compile(code, "README.md:readme-cosimulation", "exec"), {"__name__": "__snippet__"})
-    printed = float(capsys.readouterr().out.strip())
-    assert 1e-4 < printed < 0.008  # the default controller tracks joint 2 (1.2 mrad measured)
+    value = float(capsys.readouterr().out.strip())
+    check_digits(README, 'print(abs(result["controller.e2"]).max()) # {} rad', value)
 
 
 @pytest.mark.parametrize(

@@ -501,6 +501,8 @@ def _pair(project_fmus, vp: int, vc: int, h: float = T_S, stop: float = 1.0, **r
 
 
 def test_pair_fmi2_equals_fmi3(project_fmus):
+    """FMI 2 pair == FMI 3 pair == mixed pair to 1e-12. The tracking bound at the end is of a
+    loop whose plant and controller share the C model (a bug in it cancels there)."""
     r3 = _pair(project_fmus, 3, 3)
     r2 = _pair(project_fmus, 2, 2)
     rx = _pair(project_fmus, 3, 2)  # mixed versions in one run
@@ -597,20 +599,30 @@ def test_swapped_controller_by_name_map(project_fmus, clocked_test_fmu_paths):
     assert np.ptp(q2) > 1e-3 and r.clock_ticks == {"other.sample": 21}
 
 
-def test_cosimulation_equals_monolithic_sampled_data(project_fmus):
-    """Issue 5, check 1: plant FMU + controller FMU through the master == robotfmu.sampled's
-    monolithic sampled-data run (numpy model, scipy DOP853, same ZOH): the exchange adds no error.
-    Both integrators at rtol 1e-8 (measured: 7.5e-11 rad over 1 s; 6.8e-13 rad with both at
-    rtol 1e-10, which takes 4x longer); the issue's bound is 1e-6 rad."""
+@pytest.fixture(scope="module")
+def monolithic_half_second():
+    """robotfmu.sampled's run of the default loop over 0.5 s at rtol 1e-8, with its dense output
+    at T_s / 4 (the samples between the ticks)."""
     from robotfmu.description import load_robot
     from robotfmu.sampled import ControllerConfig, simulate_sampled
 
-    plant, ctrl = _need(project_fmus, ("plant", 3), ("controller", 3))
-    stop = 0.5
-    ref = simulate_sampled(
-        load_robot("puma560"), ControllerConfig(), T_S, stop, rtol=1e-8, atol=1e-10
+    return simulate_sampled(
+        load_robot("puma560"),
+        ControllerConfig(),
+        T_S,
+        0.5,
+        rtol=1e-8,
+        atol=1e-10,
+        dense=True,
+        dense_per_tick=4,
     )
-    sim = CoSimulation(step_size=T_S, stop_time=stop)
+
+
+def _closed_loop(project_fmus, version: int, h: float, stop: float = 0.5):
+    """Plant FMU (FMI 3, rtol 1e-8) + controller FMU (FMI ``version``, T_s = 0.01) through the
+    master at communication step ``h``: (time, q, V)."""
+    plant, ctrl = _need(project_fmus, ("plant", 3), ("controller", version))
+    sim = CoSimulation(step_size=h, stop_time=stop)
     sim.add_fmu("plant", plant, start_values={"rtol": 1e-8, "atol": 1e-10})
     sim.add_fmu("controller", ctrl)
     sim.connect_by_name("plant", "controller")
@@ -620,8 +632,42 @@ def test_cosimulation_equals_monolithic_sampled_data(project_fmus):
         r = sim.run()
     q = np.column_stack([r[f"plant.q{j}"] for j in range(1, 7)])
     v = np.column_stack([r[f"controller.V{j}"] for j in range(1, 7)])
+    return r, q, v
+
+
+def test_cosimulation_equals_monolithic_sampled_data(project_fmus, monolithic_half_second):
+    """Issue 5, check 1: plant FMU + controller FMU through the master == robotfmu.sampled's
+    monolithic sampled-data run (numpy model, scipy DOP853, same ZOH): the exchange adds no error.
+    A reference for the dynamics (numpy, not C) and the exchange; for C(z) a consistency check
+    (both sides from PD_FORMULAS).
+    Both integrators at rtol 1e-8 (measured: 7.5e-11 rad over 1 s; 6.8e-13 rad with both at
+    rtol 1e-10, which takes 4x longer); the issue's bound is 1e-6 rad."""
+    ref = monolithic_half_second
+    r, q, v = _closed_loop(project_fmus, 3, T_S)
     assert q.shape == ref.q.shape == (51, 6)
     np.testing.assert_allclose(r.time, ref.t, rtol=0, atol=1e-15)
     assert np.abs(q - ref.q).max() < 1e-8  # rad
     assert np.abs(v - ref.V).max() < 1e-6  # V
     assert np.abs(ref.q - ref.q[0]).max() > 0.05  # the arm moves
+
+
+@pytest.mark.parametrize("version", [3, 2])
+def test_master_step_of_a_quarter_sample_equals_monolithic(
+    project_fmus, monolithic_half_second, version
+):
+    """The PUMA pair with the master's step h = T_s / 4 (controller clock T_s = 0.01 s: FMI 3
+    ticked every 4th step, FMI 2 sampling itself): the controller's V is held between its ticks
+    and the plant is stepped 4 times per tick, so every sample -- at the ticks and between them
+    -- equals the monolithic run's dense output at T_s / 4 (issue 14, item 6)."""
+    ref = monolithic_half_second
+    r, q, v = _closed_loop(project_fmus, version, T_S / 4)
+    assert q.shape == ref.q_dense.shape == (201, 6)
+    np.testing.assert_allclose(r.time, ref.t_dense, rtol=0, atol=1e-12)
+    if version == 3:
+        assert r.clock_ticks == {"controller.sample": 51}
+    dq = float(np.abs(q - ref.q_dense).max())
+    assert dq < 1e-8, dq  # rad, at every quarter step
+    np.testing.assert_array_equal(v[1::4], v[0:-1:4])  # V held over the quarter steps
+    np.testing.assert_array_equal(v[3::4], v[0:-1:4])
+    assert np.abs(v[::4] - ref.V).max() < 1e-6  # V at the ticks
+    assert np.abs(q[1::4] - q[0:-1:4]).max() > 1e-4  # the plant moves between the ticks

@@ -1,6 +1,10 @@
 """C(z) has one definition (robotfmu.design.discretize.PD_FORMULAS): the design toolkit evaluates
 it in Python and the builder writes it into the controller FMU's C code (pd_formulas.h). The
-compiled C must give the toolkit's coefficients bit for bit."""
+compiled C must give the toolkit's coefficients bit for bit.
+
+Consistency checks: both sides come from PD_FORMULAS, so a wrong formula in the table passes
+here; the table-free reference of C(z), one per method, is
+tests/test_design.py::test_c_of_z_without_the_table."""
 
 import ctypes
 import math

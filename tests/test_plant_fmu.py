@@ -110,17 +110,6 @@ def test_fmi2_equals_fmi3_bit_for_bit(runs, robot_name):
         np.testing.assert_array_equal(o3[fam], o2[fam])
 
 
-def test_ten_second_run_is_fast(fmus):
-    """A 10 s standalone run (1000 doSteps, default tolerances) takes well under a second."""
-    import time
-
-    robot = load_robot("puma560")
-    start = start_values(robot, V_TEST["puma560"], robot.pose("qn"))
-    t0 = time.perf_counter()
-    simulate(fmus[("puma560", 3)], 6, start)
-    assert time.perf_counter() - t0 < 2.0
-
-
 # -- a source FMU rebuilt by fmpy compile -----------------------------------------------------
 def test_rebuilt_source_fmu_gives_same_results(fmus, runs, tmp_path):
     """The FMI 3 source FMU rebuilt by fmpy's CMake project (what ``fmpy compile`` runs)

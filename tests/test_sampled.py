@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from doc_claims import README, check_digits
 
 from robotfmu import dynamics, load_robot
 from robotfmu.design.discretize import pd_coefficients, pd_difference_equation
@@ -16,11 +17,11 @@ from robotfmu.sampled import (
     DiscreteController,
     QuinticTrajectory,
     alternating_component,
-    alternating_growth,
     simulate_analog,
     simulate_batch,
     simulate_sampled,
     tracking_metrics,
+    z_minus_one_mode,
 )
 
 TS = 0.01
@@ -34,10 +35,10 @@ def puma():
 
 @pytest.fixture(scope="module")
 def claim_runs(puma):
-    """Tustin (full plant), Tustin (Kb = 0), backward (full plant) over the trajectory, 2.2 s."""
+    """Tustin (full plant), Tustin (Kb = 0), backward (full plant) over README's 3 s."""
     plants = [puma, puma.replace(back_emf_constant=0.0), puma]
     cfgs = [ControllerConfig(method=m) for m in ("tustin", "tustin", "backward")]
-    return simulate_batch(plants, cfgs, TS, 2.2, max_step=0.01)
+    return simulate_batch(plants, cfgs, TS, 3.0, max_step=0.005)
 
 
 # -- trajectory --
@@ -66,7 +67,8 @@ def test_default_trajectory_and_bad_duration():
 
 # -- controller semantics --
 def test_compensator_recursion_matches_design_toolkit(puma):
-    """w_k of the controller equals the toolkit's difference equation for every method."""
+    """w_k of the controller equals the toolkit's difference equation for every method (a
+    consistency check: both from PD_FORMULAS; the reference is test_design's table-free one)."""
     rng = np.random.default_rng(1)
     qs = rng.normal(scale=0.01, size=(12, puma.n))
     for method in ("tustin", "prewarp", "backward", "matched"):
@@ -182,19 +184,23 @@ def test_backward_difference_on_full_plant_tracks_without_saturation(claim_runs)
 
 
 def test_tustin_on_full_plant_grows_the_alternating_mode(claim_runs):
-    """The z = -1 mode the design toolkit predicts outside the unit circle grows per tick."""
+    """The z = -1 mode the design toolkit predicts outside the unit circle grows per tick: by
+    README's factor, measured with the one estimate every report states (z_minus_one_mode: the
+    whole run, saturated windows left out) on sampled.py's batched engine, which the FMU runs
+    of test_paper_claims equal."""
     tustin, backward = claim_runs[0], claim_runs[2]
     a = np.max(np.abs(alternating_component(tustin.V)), axis=1)
     early, late = a[5:15].max(), a[40:51].max()  # [0.05, 0.15] s and [0.4, 0.5] s
-    assert late > 4.0 * early, (early, late)  # measured: 0.0021 -> 0.0116 V
-    rho = alternating_growth(tustin.V, TS, 0.3, 1.0)
-    assert 1.03 < rho < 1.09  # measured 1.0585; the toolkit's pole moduli are about 1.06
+    assert late > 4.0 * early, (early, late)  # measured: 0.0021 -> 0.0104 V
+    mode = z_minus_one_mode(tustin.V, TS, v_max=tustin.voltage_limit)
+    check_digits(README, "grows by a factor {} per tick and the voltages saturate", mode.growth)
     # backward difference: no mode to measure -- the alternating component stays below the
-    # estimate's floor (measured 2.6e-4 V at most), where it says nothing
+    # estimate's floor in all but one window (the jerk step at the end of the move)
     assert np.abs(alternating_component(backward.V))[:51].max() < ALTERNATING_FLOOR_V
-    assert math.isnan(alternating_growth(backward.V, TS, 0.0, 0.5))
+    assert z_minus_one_mode(backward.V, TS, v_max=backward.voltage_limit).verdict == "below floor"
     # Kb = 0: the Tustin pole at z = -1 is the marginal mode hidden by the cancellation
-    assert 0.99 < alternating_growth(claim_runs[1].V, TS, 0.0, 1.0) < 1.01
+    kb0 = claim_runs[1]
+    assert abs(z_minus_one_mode(kb0.V, TS, v_max=kb0.voltage_limit).growth - 1.0) < 0.01
     # ... and it ends in saturation with centiradian errors on joints 2-3
     m = tustin.metrics()
     assert m["first_saturation"] < 2.2

@@ -11,10 +11,13 @@
 
 from __future__ import annotations
 
+import math
 import os
+import re
 import shutil
 import signal
 import warnings
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +25,17 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
+from doc_claims import (  # noqa: E402
+    NUMBER,
+    README,
+    check_digits,
+    printed,
+    same_digits,
+    table,
+    to_float,
+)
+
+from robotfmu.sampled import ALTERNATING_FLOOR_V  # noqa: E402
 from robotfmu.study import StudyError, study_from_dict  # noqa: E402
 from robotfmu.study.runs import run_point  # noqa: E402
 from robotfmu.study.scenario import scenario  # noqa: E402
@@ -368,3 +382,120 @@ def test_energy_drawn_closes_the_energy_balance(fmu_dir):
     balance = joule + visc + mech
     assert mech > 10.0  # the arm is lifted: a real term, not a rounding
     assert row["energy_J"] == pytest.approx(balance, rel=5e-4), (row["energy_J"], balance)
+
+
+# -- README's shipped study ------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def shipped(client, fmu_dir, tmp_path_factory):
+    """The shipped study payload_mismatch (1024 runs) on the module's two workers: (spec, rows
+    per variant)."""
+    from robotfmu.study import load_study
+    from robotfmu.study.runner import run_study
+
+    spec = load_study("payload_mismatch")
+    out = tmp_path_factory.mktemp("payload_mismatch")
+    quiet = {"figures": False, "progress": lambda *a, **k: None}
+    res = run_study(spec, out, client=client, fmu_dir=fmu_dir, **quiet)
+    rows = read_rows(res.table)
+    assert len(rows) == 1024 and all(r["status"] == "ok" for r in rows)
+    return spec, {v.name: [r for r in rows if r["variant"] == v.name] for v in spec.variants}
+
+
+STUDY_TABLE = "| discretization | payload tolerated (model mass exact) |"
+STUDY_ROWS = {
+    "backward difference (default)": "backward",
+    "matched pole-zero": "matched",
+    "Tustin, Kb = 0": "tustin, Kb = 0",
+    "Tustin, full back-EMF": "tustin, full back-EMF",
+}
+
+
+def _numbers_in(text: str) -> list[str]:
+    return re.findall(rf"(?<![\w.]){NUMBER}", text)
+
+
+def _tolerated_payload(spec, rows, scale: float) -> float:
+    """The largest payload up to which every run at model mass ``scale`` stays in the limit."""
+    levels = sorted(spec.factors["payload_mass"].values)
+    worst = {p: max(r["max_error_rad"] for r in rows if r["nominal_mass_scale"] == scale
+                    and r["payload_mass"] == p) for p in levels}  # fmt: skip
+    top = 0
+    while top + 1 < len(levels) and worst[levels[top + 1]] <= spec.error_limit:
+        top += 1
+    assert worst[levels[0]] <= spec.error_limit
+    return levels[top]
+
+
+def test_readme_study_numbers(shipped, paper_runs):
+    """README's table and prose on the shipped study, recomputed from its 1024 runs (digits;
+    counts exact): per discretization the payload and the model mass scale tolerated within
+    0.008 rad (robotfmu.study.summary.tolerance) with the worst error inside and at the first
+    level beyond, P(max |e| > 8 mrad) over the grid, the z = -1 verdicts; the tolerated payload
+    at 0.85x and 0.7x, the worst error at 1.3x with 1.5 kg, and Tustin's error range."""
+    from robotfmu.study.summary import _at_base, tolerance
+
+    spec, runs = shipped
+    lines = table(README, STUDY_TABLE)
+    assert set(lines) == set(STUDY_ROWS)
+    n_runs = int(to_float(printed(README, "z = −1 mode ({} runs each)")[0]))
+    bad = []
+
+    def same(where, texts, values):
+        ok = len(texts) == len(values)
+        if not (ok and all(same_digits(v, t) for t, v in zip(texts, values, strict=True))):
+            bad.append(f"{where}: prints {texts}, computed {values}")
+
+    def worst_at(rows, factor, level):
+        return max(r["max_error_rad"] for r in _at_base(spec, rows, factor) if r[factor] == level)
+
+    for name, variant in STUDY_ROWS.items():
+        rows = runs[variant]
+        payload, scale, p_text, mode = lines[name]
+        e = np.array([r["max_error_rad"] for r in rows])
+        assert len(rows) == n_runs
+        t = tolerance(spec, rows, "payload_mass")
+        if math.isnan(t["lo"]):  # none tolerated: the smallest error anywhere
+            assert payload.startswith("none (≥") and "everywhere" in payload, payload
+            same(f"{name} payload", _numbers_in(payload), [1e3 * e.min()])
+        else:
+            assert t["lo"] == 0.0 and payload.startswith("≤"), payload
+            above = worst_at(rows, "payload_mass", t["above"])
+            values = [t["hi"], 1e3 * t["worst"], 1e3 * above, t["above"]]
+            same(f"{name} payload", _numbers_in(payload), values)
+        t = tolerance(spec, rows, "nominal_mass_scale")
+        if math.isnan(t["lo"]):
+            assert scale == "none", scale
+        else:
+            beyond = t["below"] if not math.isnan(t["below"]) else t["above"]
+            values = [t["lo"], t["hi"], 1e3 * worst_at(rows, "nominal_mass_scale", beyond), beyond]
+            same(f"{name} mass scale", _numbers_in(scale), values)
+        same(f"{name} P", [p_text], [float(np.mean(e > spec.error_limit))])
+        verdicts = Counter(r["verdict"] for r in rows)
+        if variant in ("backward", "matched"):
+            assert verdicts == {"below floor": n_runs} and mode.startswith("below the"), mode
+            if _numbers_in(mode):  # "below the 1 mV floor in all"
+                same(f"{name} floor", _numbers_in(mode), [1e3 * ALTERNATING_FLOOR_V])
+        elif mode == "grows in all, saturating":
+            assert verdicts == {"unstable": n_runs}
+            assert all(r["saturation_time_s"] > 0 for r in rows)
+        else:
+            counts = [verdicts[v] for v in ("unstable", "marginal", "stable")]
+            assert sum(counts) == n_runs
+            same(f"{name} z = -1", _numbers_in(mode), counts)
+    assert not bad, "\n".join(bad)
+
+    # the prose (the default, backward difference): tolerated payloads at 0.85x and 0.7x, the
+    # worst error with 1.5 kg at 1.3x; Tustin on the torque-source drive and on the real motor
+    dflt = runs["backward"]
+    less = [_tolerated_payload(spec, dflt, 0.85), 0.85, _tolerated_payload(spec, dflt, 0.7), 0.7]
+    check_digits(README, "tolerates less ({} kg at {}×, {} kg at {}×)", *less)
+    assert _tolerated_payload(spec, dflt, 1.3) >= 1.5
+    w = max(r["max_error_rad"] for r in dflt
+            if r["nominal_mass_scale"] == 1.3 and r["payload_mass"] == 1.5)  # fmt: skip
+    check_digits(README, "(at {}×, {} kg stays within {} mrad)", 1.3, 1.5, 1e3 * w)
+    kb0 = Counter(r["verdict"] for r in runs["tustin, Kb = 0"])
+    check_digits(README, "tip it outside in {} of {} runs", kb0["unstable"], n_runs)
+    full = np.array([r["max_error_rad"] for r in runs["tustin, full back-EMF"]])
+    check_digits(README, "its error over the grid is {}–{} rad", full.min(), full.max())
+    tustin = 1e3 * float(np.max(paper_runs["tustin"].metrics()["max_error"]))
+    check_digits(README, "({} mrad with exact constants, `robotfmu run`)", tustin)

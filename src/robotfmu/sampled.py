@@ -49,6 +49,7 @@ __all__ = [
     "ALTERNATING_FLOOR_V",
     "AlternatingSummary",
     "alternating_summary",
+    "z_minus_one_mode",
     "tracking_metrics",
 ]
 
@@ -420,21 +421,16 @@ ALTERNATING_FLOOR_V = 1e-3
 ALTERNATING_MIN_WINDOWS = 3
 
 
-def alternating_growth(
+def _growth_windows(
     V: np.ndarray,
     ts: float,
     t_from: float,
     t_to: float,
-    *,
-    floor: float = ALTERNATING_FLOOR_V,
-    v_max: float | np.ndarray | None = None,
-) -> float:
-    """Per-tick growth factor rho of the alternating component's envelope between ``t_from`` and
-    ``t_to`` [s] (least-squares slope of log max_j |a_k| over the 10-tick windows whose envelope
-    is at least ``floor`` [V] and in which no |V_j| reaches ``v_max`` [V] (saturation caps the
-    mode)): rho > 1 means the z = -1 mode grows (the Tustin loop on the full back-EMF plant),
-    rho < 1 that it decays. NaN -- the estimate says nothing -- with fewer than
-    :data:`ALTERNATING_MIN_WINDOWS` such windows."""
+    floor: float,
+    v_max: float | np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(window starts k, envelope max_j |a_k| per 10-tick window, usable mask: envelope >=
+    ``floor`` and no |V_j| at ``v_max``) over [t_from, t_to]; ValueError below two windows."""
     V = np.asarray(V, dtype=float)
     a = (
         np.max(np.abs(alternating_component(V)), axis=1)
@@ -451,6 +447,26 @@ def alternating_growth(
         lim = np.asarray(v_max, dtype=float) * (1.0 - 1e-9)
         sat = np.any(np.abs(V.reshape(len(V), -1)) >= lim, axis=1)
         ok &= ~np.array([sat[s : s + 10].any() for s in starts])
+    return starts, env, ok
+
+
+def alternating_growth(
+    V: np.ndarray,
+    ts: float,
+    t_from: float,
+    t_to: float,
+    *,
+    floor: float = ALTERNATING_FLOOR_V,
+    v_max: float | np.ndarray | None = None,
+) -> float:
+    """Per-tick growth factor rho of the alternating component's envelope between ``t_from`` and
+    ``t_to`` [s] (least-squares slope of log max_j |a_k| over the 10-tick windows whose envelope
+    is at least ``floor`` [V] and in which no |V_j| reaches ``v_max`` [V] (saturation caps the
+    mode)): rho > 1 means the z = -1 mode grows (the Tustin loop on the full back-EMF plant),
+    rho < 1 that it decays. NaN -- the estimate says nothing -- with fewer than
+    :data:`ALTERNATING_MIN_WINDOWS` such windows. What the reports state is this estimate over
+    the whole run: :func:`z_minus_one_mode`."""
+    starts, env, ok = _growth_windows(V, ts, t_from, t_to, floor, v_max)
     if ok.sum() < max(2, ALTERNATING_MIN_WINDOWS if floor > 0 else 2):
         return math.nan
     slope = np.polyfit(starts[ok], np.log(np.maximum(env[ok], 1e-300)), 1)[0]
@@ -469,11 +485,15 @@ class AlternatingSummary:
     pole magnitude (:func:`robotfmu.design.jury.verdict_from_poles` with tolerance
     :data:`GROWTH_TOL`: "stable", "marginal", "unstable"), or, for NaN, "saturated" (the
     amplifier limit capped the windows) or "below floor" (the component stays under
-    :data:`ALTERNATING_FLOOR_V`: no mode to measure)."""
+    :data:`ALTERNATING_FLOOR_V`: no mode to measure). ``peak`` [V]: the largest 10-tick
+    envelope in the window; ``windows``: how many 10-tick windows the estimate used (at or
+    above the floor, unsaturated)."""
 
     growth: float
     end_amplitude: float
     verdict: str
+    peak: float = math.nan
+    windows: int = 0
 
 
 def alternating_summary(
@@ -490,9 +510,11 @@ def alternating_summary(
 
     V = np.asarray(V, dtype=float)
     try:
+        _, env, ok = _growth_windows(V, ts, t_from, t_to, ALTERNATING_FLOOR_V, v_max)
         rho = alternating_growth(V, ts, t_from, t_to, v_max=v_max)
+        peak, windows = float(env.max()), int(ok.sum())
     except ValueError:  # fewer than two 10-tick windows
-        rho = math.nan
+        rho, peak, windows = math.nan, math.nan, 0
     a = np.abs(alternating_component(V))
     a = np.max(a, axis=1) if a.ndim > 1 else a
     end = float(a[-max(10, len(a) // 20) :].max()) if len(a) else math.nan
@@ -504,7 +526,21 @@ def alternating_summary(
         window = V.reshape(len(V), -1)[k0:k1]
         saturated = lim is not None and bool(np.any(np.abs(window) >= lim))
         verdict = "saturated" if saturated else "below floor"
-    return AlternatingSummary(growth=rho, end_amplitude=end, verdict=verdict)
+    return AlternatingSummary(
+        growth=rho, end_amplitude=end, verdict=verdict, peak=peak, windows=windows
+    )
+
+
+def z_minus_one_mode(
+    V: np.ndarray, ts: float, *, v_max: float | np.ndarray | None = None
+) -> AlternatingSummary:
+    """The z = -1 mode of a run as every report states it -- ``robotfmu run``'s notes, the T_s
+    sweep, a study's rows, README: :func:`alternating_summary` of the voltages ``V`` (ticks
+    t_k = k ``ts`` from 0) over the whole run, the 10-tick windows that reach the amplifier
+    limit ``v_max`` [V] left out. One estimator, one window: the tests hold README's numbers
+    to it (tests/test_readme_claims.py)."""
+    V = np.asarray(V, dtype=float)
+    return alternating_summary(V, ts, 0.0, (len(V) - 1) * ts, v_max=v_max)
 
 
 # -- simulations ---------------------------------------------------------------------------------

@@ -24,11 +24,10 @@ from robotfmu.sampled import (
     ControllerConfig,
     QuinticTrajectory,
     SampledResult,
-    alternating_component,
-    alternating_growth,
     simulate_analog,
     simulate_batch,
     simulate_sampled,
+    z_minus_one_mode,
 )
 
 __all__ = [
@@ -415,28 +414,27 @@ def paper_scenario(
                 f"over [0, {t_chk:g}] s, {name}: max |dq| = {d:.2e} rad "
                 f"({'<' if d < 1e-6 else 'NOT <'} 1e-6 rad)"
             )
-    t_to = min(0.5, t_end)
     for name, tag, *_ in scen:
-        try:
-            rho = alternating_growth(runs[tag].V, ts, 0.0, t_to, v_max=runs[tag].voltage_limit)
-        except ValueError:
-            continue
-        a = np.max(np.abs(alternating_component(runs[tag].V)), axis=1)
-        k = round(t_to / ts)
+        alt = z_minus_one_mode(runs[tag].V, ts, v_max=runs[tag].voltage_limit)
         v = verdicts[tag]
         said = (
             f"the implemented loop is {v[0]} (design toolkit, max |z| = {v[1]:.4f}); " if v else ""
         )
-        measured = (
-            f"measured growth per tick over [0, {t_to:g}] s {rho:.4f}"
-            if math.isfinite(rho)
-            else f"no growth to measure over [0, {t_to:g}] s (below the "
-            f"{1e3 * ALTERNATING_FLOOR_V:g} mV floor)"
-        )
+        if math.isfinite(alt.growth):
+            measured = (
+                f"measured growth per tick over the run {alt.growth:.4f} ({alt.windows} "
+                "10-tick windows above the floor, unsaturated)"
+            )
+        elif alt.verdict == "saturated":
+            measured = "no growth to measure: the voltages saturate"
+        else:
+            measured = (
+                f"no growth to measure (below the {1e3 * ALTERNATING_FLOOR_V:g} mV floor; "
+                f"peak {1e3 * alt.peak:.2g} mV)"
+            )
         result.notes.append(
             f"alternating (z = -1) voltage component, {name}: {said}{measured}; envelope "
-            f"{a[:10].max():.2g} V in the first 10 ticks, {a[max(0, k - 10) : k + 1].max():.2g} V "
-            f"at {t_to:g} s"
+            f"{alt.end_amplitude:.2g} V at the end"
         )
     # analog vs the default digital run on the common grid
     dflt = runs[DEFAULT_METHOD]

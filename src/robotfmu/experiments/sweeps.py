@@ -1,4 +1,6 @@
-"""Parameter sweeps on the fast sampled-data engine (:func:`robotfmu.sampled.simulate_batch`):
+"""Parameter sweeps on the fast sampled-data engine (:func:`robotfmu.sampled.simulate_batch`),
+or, for the T_s sweep and the PID comparison, on the FMUs (``engine="fmu"``: each run a
+co-simulation through :mod:`robotfmu.master`; the numbers agree to 1e-8 rad):
 
 - :func:`backemf_sweep` -- what decides whether the paper's result holds: max tracking error and
   peak voltage of each discretization against the motor's electrical damping, Kb scaled from 0
@@ -38,13 +40,45 @@ from robotfmu.sampled import (
     METHODS,
     ControllerConfig,
     QuinticTrajectory,
-    alternating_summary,
     simulate_batch,
+    z_minus_one_mode,
 )
 
-__all__ = ["backemf_sweep", "ts_sweep", "pid_speed", "ENGINE_NOTE"]
+__all__ = ["backemf_sweep", "ts_sweep", "pid_speed", "ENGINE_NOTE", "SWEEP_ENGINES"]
 
 ENGINE_NOTE = "engine: sampled.py batched RK4 (numpy/scipy), not the FMUs"
+ENGINE_NOTE_FMU = "engine: FMU co-simulation (robotfmu.master, FMI 3.0), one run at a time"
+SWEEP_ENGINES = ("sampled", "fmu")
+
+
+def _runs(
+    robot: RobotDescription,
+    cfgs: Sequence[ControllerConfig],
+    tss: float | Sequence[float],
+    t_end: float,
+    *,
+    engine: str,
+    fmu_dir: str | Path,
+    max_step: float,
+    progress=None,
+):
+    """The sweep's runs on ``engine``: "sampled" (one batched RK4 run, step <= ``max_step`` [s])
+    or "fmu" (each run through robotfmu.master, FMUs from ``fmu_dir``, built if missing)."""
+    if engine not in SWEEP_ENGINES:
+        raise ValueError(f"engine = {engine!r}: choose one of {SWEEP_ENGINES}")
+    if engine == "sampled":
+        return simulate_batch(robot, cfgs, tss, t_end, max_step=max_step, progress=progress), (
+            ENGINE_NOTE
+        )
+    from robotfmu.experiments.engine import simulate_fmu
+
+    tss = [float(tss)] * len(cfgs) if np.isscalar(tss) else list(tss)
+    out = []
+    for i, (cfg, ts) in enumerate(zip(cfgs, tss, strict=True)):
+        if progress is not None:
+            progress(i / len(cfgs))
+        out.append(simulate_fmu(robot, cfg, ts, t_end, fmu_dir=fmu_dir))
+    return out, ENGINE_NOTE_FMU
 
 
 def _config(method: str, **kw) -> ControllerConfig:
@@ -150,13 +184,16 @@ def ts_sweep(
     kp: float = 1000.0,
     kd: float = math.sqrt(2000.0),
     progress=None,
+    engine: str = "sampled",
+    fmu_dir: str | Path = "dist",
 ) -> ExperimentOutput:
     """Max |e| per method for T_s = ``ts_ms`` milliseconds (t_end must be a multiple of each),
     with the sampling-rule band of the design toolkit shaded; the verdict per method and T_s
     from the design toolkit (:meth:`robotfmu.design.sampled.SampledDataCheck.verdict`) beside
     the measured growth of the alternating (z = -1) voltage component
-    (:func:`robotfmu.sampled.alternating_growth`, NaN below its floor or when saturated).
-    ``progress(fraction)``: see :func:`robotfmu.sampled.simulate_batch`.
+    (:func:`robotfmu.sampled.z_minus_one_mode`, NaN below its floor or when saturated).
+    ``progress(fraction)``: see :func:`robotfmu.sampled.simulate_batch`. ``engine``: "sampled"
+    (one batched run) or "fmu" (:func:`_runs`).
     ``ts_sweep.png``/``.csv``."""
     from robotfmu.design import closed_loop_bandwidth, sampled_data_check, sampling_period_range
 
@@ -176,17 +213,20 @@ def ts_sweep(
     # the verdict per method and T_s: the design toolkit's (the same as `robotfmu design`)
     grid = np.array(sorted({t * 1e-3 for t in ts_ms}))
     design = sampled_data_check(robot, kp, kd, float(grid[0]), tuple(methods), ts_grid=grid)
-    results = simulate_batch(robot, cfgs, tss, t_end, max_step=0.005, progress=progress)
-    data, rows, growth = {}, [], {}
+    results, engine_note = _runs(
+        robot, cfgs, tss, t_end, engine=engine, fmu_dir=fmu_dir, max_step=0.005, progress=progress
+    )
+    data, rows, growth, peaks = {}, [], {}, {}
     for (t_ms, m), res in zip(keys, results, strict=True):
         met = res.metrics()
         err = float(np.max(met["max_error"]))
         sat = float(np.max(met["saturation_time"]))
         data[(t_ms, m)] = (err, sat)
-        alt = alternating_summary(res.V, res.ts, 0.0, t_end, v_max=res.voltage_limit)
+        alt = z_minus_one_mode(res.V, res.ts, v_max=res.voltage_limit)
         rho, end_amp = alt.growth, alt.end_amplitude  # NaN: too short, below floor, saturated
         verdict = design.verdict(m, t_ms * 1e-3)
         growth[(t_ms, m)] = (rho, end_amp, verdict, design.max_abs_z(m, t_ms * 1e-3))
+        peaks[(t_ms, m)] = (alt.peak, alt.windows)
         rows.append(
             [
                 t_ms * 1e-3,
@@ -198,6 +238,8 @@ def ts_sweep(
                 growth[(t_ms, m)][3],
                 rho,
                 end_amp,
+                alt.peak,
+                alt.windows,
             ]
         )
     csv_path = _write_csv(
@@ -212,6 +254,8 @@ def ts_sweep(
             "max_abs_z",
             "alternating_growth_per_tick",
             "alternating_amplitude_end_V",
+            "alternating_peak_V",
+            "alternating_windows_used",
         ],
         rows,
     )
@@ -232,11 +276,11 @@ def ts_sweep(
     ax.legend(fontsize=7, loc="upper left")
     footnote(
         fig,
-        f"{ENGINE_NOTE}; stable/unstable: the design toolkit's implemented loop (every joint "
+        f"{engine_note}; stable/unstable: the design toolkit's implemented loop (every joint "
         "and pose), as in `robotfmu design`",
     )
     fig_path = save_figure(fig, out / "ts_sweep.png")
-    notes = [f"T_s sweep: {ENGINE_NOTE}; band T_s in [{lo:.5f}, {hi:.5f}] s"]
+    notes = [f"T_s sweep: {engine_note}; band T_s in [{lo:.5f}, {hi:.5f}] s"]
     disagree = []
     for m in methods:
         xs = [int(t) for t in ts_ms if (int(t), m) in data]
@@ -265,11 +309,19 @@ def ts_sweep(
                 else ""
             )
         )
+    stable = [k for k in peaks if growth[k][2] == "stable" and math.isfinite(peaks[k][0])]
+    trace = (
+        f"; in the runs the verdict calls stable it peaks at "
+        f"{1e3 * max(peaks[k][0] for k in stable):.2g} mV, in at most "
+        f"{max(peaks[k][1] for k in stable)} 10-tick window(s) at or above the floor"
+        if stable
+        else ""
+    )
     notes.append(
         f"T_s sweep: the growth estimate is a measurement on the run: it says nothing where the "
         f"alternating component stays below {1e3 * ALTERNATING_FLOOR_V:g} mV (there it is the "
-        "trace the reference's jerk steps leave in the fourth difference, not a mode) or the "
-        "voltages saturate (which caps the mode); where it says something it "
+        "trace the reference's jerk steps leave in the fourth difference, not a mode"
+        f"{trace}) or the voltages saturate (which caps the mode); where it says something it "
         + (
             "agrees with the verdict (> 1 exactly where unstable)"
             if not disagree
@@ -289,10 +341,13 @@ def pid_speed(
     method: str = "backward",
     pid: ControllerConfig | None = None,
     progress=None,
+    engine: str = "sampled",
+    fmu_dir: str | Path = "dist",
 ) -> ExperimentOutput:
     """PID baseline vs feedback linearization (``method``) on the move of every joint by +1 rad
     from the start pose (0 -> 1 rad on the PUMA 560) in each duration [s];
-    every run lasts max(durations) + ``hold``. ``pid_speed.png``/``.csv``."""
+    every run lasts max(durations) + ``hold``. ``pid_speed.png``/``.csv`` (with each joint's
+    peak |qd|). ``engine``: "sampled" (one batched run) or "fmu" (:func:`_runs`)."""
     check_times(ts)
     out = Path(out)
     t_end = round((max(durations) + hold) / ts) * ts
@@ -304,17 +359,28 @@ def pid_speed(
         keys.append((float(dur), "feedback linearization"))
         cfgs.append(pid.replace(trajectory=traj))
         keys.append((float(dur), "PID baseline"))
-    results = simulate_batch(robot, cfgs, ts, t_end, max_step=min(ts, 0.005), progress=progress)
+    results, engine_note = _runs(
+        robot,
+        cfgs,
+        ts,
+        t_end,
+        engine=engine,
+        fmu_dir=fmu_dir,
+        max_step=min(ts, 0.005),
+        progress=progress,
+    )
     data, rows = {}, []
     for (dur, law), res in zip(keys, results, strict=True):
         met = res.metrics()
         err = float(np.max(met["max_error"]))
         sat = float(np.max(met["saturation_time"]))
         data[(dur, law)] = (err, sat)
-        rows.append([dur, law, err, float(np.max(met["peak_voltage"])), sat])
+        qd_peak = np.max(np.abs(res.qd), axis=0)
+        rows.append([dur, law, err, float(np.max(met["peak_voltage"])), sat, *qd_peak])
     csv_path = _write_csv(
         out / "pid_speed.csv",
-        ["duration_s", "law", "max_error_rad", "peak_voltage_V", "saturation_time_s"],
+        ["duration_s", "law", "max_error_rad", "peak_voltage_V", "saturation_time_s"]
+        + [f"peak_velocity_j{j + 1}_rad_s" for j in range(robot.n)],
         rows,
     )
     fig, ax = new_figure(
@@ -334,11 +400,11 @@ def pid_speed(
     ax.legend(fontsize=7)
     footnote(
         fig,
-        f"{ENGINE_NOTE}; PID gains Kp={pid.pid_kp:g}, Ki={pid.pid_ki:g}, "
+        f"{engine_note}; PID gains Kp={pid.pid_kp:g}, Ki={pid.pid_ki:g}, "
         f"Kd={pid.pid_kd:g} (link side)",
     )
     fig_path = save_figure(fig, out / "pid_speed.png")
-    notes = [f"PID speed sweep: {ENGINE_NOTE}"]
+    notes = [f"PID speed sweep: {engine_note}"]
     for law in ("feedback linearization", "PID baseline"):
         notes.append(
             f"PID speed sweep, {law}: max |e| = "

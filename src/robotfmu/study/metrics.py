@@ -19,7 +19,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from robotfmu.sampled import alternating_summary, tracking_metrics
+from robotfmu.sampled import tracking_metrics, z_minus_one_mode
 
 __all__ = ["VERDICTS", "energy_drawn", "metric_columns", "run_metrics"]
 
@@ -75,7 +75,7 @@ def run_metrics(
     ):
         for j in range(n):
             row[f"{key}_j{j + 1}_{unit}"] = float(m[key][j])
-    alt = alternating_summary(V, ts, 0.0, float(t[-1] - t[0]), v_max=voltage_limit)
+    alt = z_minus_one_mode(V, ts, v_max=voltage_limit)
     row["growth_per_tick"] = alt.growth
     row["alternating_amplitude_V"] = alt.end_amplitude
     row["verdict"] = alt.verdict
