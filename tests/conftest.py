@@ -180,3 +180,36 @@ def paper_monolithic() -> dict:
     puma = load_robot("puma560")
     cfgs = {"default": ControllerConfig(), "tustin": ControllerConfig(method="tustin")}
     return {n: simulate_sampled(puma, c, PAPER_TS, PAPER_CHECK) for n, c in cfgs.items()}
+
+
+@pytest.fixture(scope="session")
+def puma_design():
+    """``robotfmu.design.design_report("puma560")`` with its defaults (what `robotfmu design`
+    prints and README quotes: 203 poses, 23 swept T_s)."""
+    from robotfmu.design import design_report
+
+    return design_report("puma560")
+
+
+@pytest.fixture(scope="session")
+def arm_runs(tmp_path_factory) -> dict:
+    """The URDF arms of README's "Other arms", per robot ("ur5", "panda"): "fmu_dir" (its FMI 3.0
+    plant and controller, what `robotfmu run --robot NAME` builds), the co-simulated 3 s
+    scenario with "backward" (the default) and "tustin", and "monolithic": robotfmu.sampled's run
+    of the default controller over the first second (scipy DOP853, rtol 1e-10)."""
+    from robotfmu import load_robot
+    from robotfmu.experiments.engine import ensure_fmus, simulate_fmu
+    from robotfmu.sampled import ControllerConfig, simulate_sampled
+
+    out = {}
+    for name in ("ur5", "panda"):
+        robot = load_robot(name)
+        d = tmp_path_factory.mktemp(f"fmus_{name}")
+        ensure_fmus(robot, d, "3.0")
+        runs: dict = {"fmu_dir": d}
+        for m in ("backward", "tustin"):
+            cfg = ControllerConfig(method=m)
+            runs[m] = simulate_fmu(robot, cfg, PAPER_TS, PAPER_T_END, fmu_dir=d)
+        runs["monolithic"] = simulate_sampled(robot, ControllerConfig(), PAPER_TS, 1.0)
+        out[name] = runs
+    return out

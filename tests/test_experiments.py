@@ -105,6 +105,14 @@ def test_sweeps_on_small_grids(tmp_path, puma):
     assert pid[("2.0", "PID baseline")] > 10 * pid[("2.0", "feedback linearization")]
 
 
+def test_sweep_engine_is_checked(tmp_path, puma):
+    with pytest.raises(ValueError, match="engine = 'matlab': choose one of"):
+        sweeps.ts_sweep(tmp_path, puma, ts_ms=(10,), methods=("backward",), t_end=0.1,
+                        engine="matlab")  # fmt: skip
+    with pytest.raises(ValueError, match="engine = 'x'"):
+        sweeps.pid_speed(tmp_path, puma, durations=(0.1,), hold=0.0, engine="x")
+
+
 def test_run_command_on_sampled_engine(tmp_path, capsys):
     out = tmp_path / "out"
     rc = main(["run", "--out", str(out), "--engine", "sampled", "--no-sweeps", "--t-end", "0.3"])
@@ -168,7 +176,8 @@ def test_fmu_engine_equals_sampled_reference(fmu_dir, puma):
 )
 def test_fmu_controller_modes_equal_sampled(fmu_dir, puma, changes):
     """Same semantics in C and in sampled.py for the PID baseline, the one-sample delay, the
-    measured-velocity input and a nominal model that differs from the plant."""
+    measured-velocity input and a nominal model that differs from the plant (for C(z) a
+    consistency check: both from PD_FORMULAS)."""
     changes = dict(changes)
     if changes.pop("mismatch", False):
         changes["nominal"] = puma.replace(mass=puma.mass * 1.1, back_emf_constant=0.2)
@@ -179,7 +188,7 @@ def test_fmu_controller_modes_equal_sampled(fmu_dir, puma, changes):
     assert np.max(np.abs(cosim.V - ref.V)) < 1e-6
 
 
-def test_one_verdict_per_method_and_ts(tmp_path, puma):
+def test_one_verdict_per_method_and_ts(tmp_path, puma, puma_design):
     """Issue 13, item 3: `robotfmu design` called backward difference stable at 20 ms while the
     T_s sweep printed a growth of 1.0065 per tick there (of a 1.4e-7 V component). Now the
     verdict per method and T_s is the design toolkit's, in the report, the sweep's CSV and
@@ -187,10 +196,9 @@ def test_one_verdict_per_method_and_ts(tmp_path, puma):
     it says something it agrees (> 1 exactly where unstable)."""
     from pathlib import Path
 
-    from robotfmu.design import design_report
     from robotfmu.design.report import _stable_span, format_report
 
-    rep = design_report(puma)
+    rep = puma_design
     text = format_report(rep)
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     for m in ("tustin", "backward"):

@@ -14,6 +14,11 @@ V(t_k) is read *before* q(t_k) reaches it. Consequences, asserted below:
   and the master's own Jacobi exchange (``exchange="jacobi"``; ``initial_exchange=False`` for
   fmpy.ssp, which starts every connected input at 0.0) equals them to 1e-12 -- the explicit
   loop bit for bit, on both stepping engines, FMI 2 and the FMI 3 clock ticked in Event Mode.
+
+Where a test here bounds a tracking error, plant and controller share the C model, so a bug in
+it would cancel in the loop: the references for the model are the numpy ones of
+tests/test_paper_claims.py. The numbers docs/using-the-fmus.md prints are held to these runs
+(test_docs_jacobi_table, test_docs_limits_arithmetic, the snippets' SNIPPET_CHECKS).
 """
 
 from __future__ import annotations
@@ -577,6 +582,20 @@ def test_docs_jacobi_table(master_runs, jacobi_runs):
     assert dev[(1, True)] == dev[(1, False)] == 0.0  # delay 1: the same run, bit for bit
     check_digits(DOC, "the tracking error grows to {} rad (paper's spec", track[(0, True)])
     check_digits(DOC, "up to q̇_ref·T_s ≈ {} rad larger", float(np.max(qd_ref)) * TS)
+
+
+def test_docs_limits_arithmetic():
+    """The limits table's derived numbers: the longest doStep max_steps allows at the default
+    h_max (the plant table's start values), and the resolution of t at the largest time."""
+    from robotfmu import load_robot
+    from robotfmu.builder.plant_table import plant_table
+
+    start = {v.name: v.start for v in plant_table(load_robot("puma560"))}
+    h_max, _ = printed(DOC, "(at the default h_max = {} s: a `doStep` longer than {} s)")
+    assert to_float(h_max) == start["h_max"]
+    check_digits(DOC, "a `doStep` longer than {} s)", start["max_steps"] * start["h_max"])
+    limit = to_float(printed(DOC, "| \\|t\\| ≤ {} s | keeps t resolved to")[0])
+    check_digits(DOC, "keeps t resolved to {} s", float(np.spacing(limit)))
 
 
 def test_ssp_of_another_robot_planar2(tmp_path):

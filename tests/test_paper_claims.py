@@ -87,7 +87,10 @@ def analog(paper_runs, puma):
     heavy = puma.replace(mass=puma.mass * 1.2)
     return {
         "perfect": paper_runs["analog"],
-        "mismatch": simulate_analog(puma, T_END, nominal=heavy, output_step=TS),
+        # reading 2 compares millirad: rtol 1e-8 is plenty (and 2x faster than 1e-10)
+        "mismatch": simulate_analog(
+            puma, T_END, nominal=heavy, output_step=TS, rtol=1e-8, atol=1e-10
+        ),
     }
 
 

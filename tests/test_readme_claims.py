@@ -148,10 +148,8 @@ def puma():
 
 
 @pytest.fixture(scope="module")
-def design(puma):
-    from robotfmu.design import design_report
-
-    return design_report(puma)
+def design(puma_design):
+    return puma_design
 
 
 # -- the results table and what it says -----------------------------------------------------------
@@ -358,31 +356,23 @@ def test_pid_against_feedback_linearization(pid_speed, puma):
 
 # -- the other arms -------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def arms(tmp_path_factory):
-    """UR5 and Panda: {robot: {"backward": run, "tustin": run, "cross": max |dq| of the default
-    run against robotfmu.sampled over the first second, "max_z": {method: max |z|}}}; their
-    FMI 3.0 plant and controller built here (what `robotfmu run --robot ...` builds)."""
-    from robotfmu.experiments.engine import ensure_fmus, simulate_fmu
+def arms(arm_runs):
+    """UR5 and Panda (tests/conftest.py's ``arm_runs``): {robot: {"backward": run, "tustin":
+    run, "cross": max |dq| of the default run against robotfmu.sampled over the first second,
+    "max_z": {method: max |z| of the design toolkit's check}}}."""
     from robotfmu.experiments.paper import loop_verdict
-    from robotfmu.sampled import simulate_sampled
 
     out = {}
-    for name in ("ur5", "panda"):
+    for name, runs in arm_runs.items():
         robot = load_robot(name)
-        d = tmp_path_factory.mktemp(f"fmus_{name}")
-        ensure_fmus(robot, d, "3.0")
-        runs = {
-            m: simulate_fmu(robot, ControllerConfig(method=m), TS, 3.0, fmu_dir=d)
-            for m in ("backward", "tustin")
-        }
-        ref = simulate_sampled(robot, ControllerConfig(), TS, 1.0)
-        n = len(ref.t)
-        runs["cross"] = float(np.max(np.abs(runs["backward"].q[:n] - ref.q)))
-        runs["max_z"] = {
+        ref = runs["monolithic"]
+        cross = float(np.max(np.abs(runs["backward"].q[: len(ref.t)] - ref.q)))
+        max_z = {
             m: loop_verdict(robot, ControllerConfig(method=m), TS)[1]
             for m in ("tustin", "backward")
         }
-        out[name] = runs
+        out[name] = {"backward": runs["backward"], "tustin": runs["tustin"], "cross": cross,
+                     "max_z": max_z}  # fmt: skip
     return out
 
 
@@ -430,7 +420,10 @@ EXEMPT = (
     ("(implemented loop, T_s = {} to {} ms)", "the design check's T_s grid"),
     ("The {}–{}× bandwidth rule", "the paper's rule"),
     ("`robotfmu run --robot ur5 --out out_ur5`, {} s;", "a wall time (bench number)"),
-    ("`robotfmu run --robot panda --out out_panda`, {} s;", "a wall time (bench number)"),
+    (
+        "`robotfmu run --robot panda --out out_panda`, {} s, both at load {} on this {}-core",
+        "a wall time (bench number)",
+    ),
     ("FMUs with {} and {} joints, FMI {}, default", "the arms' sizes, the FMI version"),
     ("joint by +{} rad in {} s from", "the scenario (input)"),
     ("since joint {}'s limits exclude {})", "a joint limit (input)"),
@@ -439,8 +432,6 @@ EXEMPT = (
     ("Fig. {}, motor voltages", "a figure number"),
     ("(`out/fig0{}_tracking_error_backward.png`, `out/fig0{}_motor", "file names"),
     ("the {}–{}× bandwidth band", "the paper's rule"),
-    ("({} to {} s measured with `time robotfmu run --out out`", "a wall time (bench number)"),
-    ("load average {} to {} on this {}-core machine", "the machine"),
 )
 
 

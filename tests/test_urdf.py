@@ -408,21 +408,20 @@ def test_prismatic_refused_in_descriptions():
 
 
 # -- downstream: the FMUs of a 7-joint arm ---------------------------------------------------
-def test_panda_fmus_cosimulate_the_paper_scenario(tmp_path_factory):
-    """The plant and controller FMUs of the 7-joint Panda (FMI 3.0) co-simulated by the master
-    with the default controller over the first 0.5 s of the paper's scenario (every joint +1 rad
-    in 2 s from the start pose) equal the monolithic sampled-data simulation to 1e-6 rad; the
-    FMUs' default start values are the start pose and start + 1 rad."""
+def test_panda_fmus_cosimulate_the_paper_scenario(arm_runs):
+    """The plant and controller FMUs of the 7-joint Panda (FMI 3.0, tests/conftest.py's
+    ``arm_runs``) co-simulated by the master with the default controller over the first second
+    of the paper's scenario (every joint +1 rad in 2 s from the start pose) equal the monolithic
+    sampled-data simulation to 1e-6 rad; the FMUs' default start values are the start pose and
+    start + 1 rad."""
     from fmpy import read_model_description
 
-    from robotfmu.builder.compile import build_fmus
-    from robotfmu.experiments.engine import simulate_fmu
-    from robotfmu.sampled import ControllerConfig, simulate_sampled
+    from robotfmu.builder.compile import fmu_filename
 
     robot = load_robot("panda")
-    out = tmp_path_factory.mktemp("panda_fmus")
-    plant, ctrl = build_fmus(
-        robot, fmi_versions=["3.0"], which=("plant", "controller"), out_dir=out
+    runs = arm_runs["panda"]
+    plant, ctrl = (
+        runs["fmu_dir"] / fmu_filename("panda", k, "3.0") for k in ("plant", "controller")
     )
     start = {v.name: v.start for v in read_model_description(str(plant)).modelVariables}
     goal = {v.name: v.start for v in read_model_description(str(ctrl)).modelVariables}
@@ -430,14 +429,13 @@ def test_panda_fmus_cosimulate_the_paper_scenario(tmp_path_factory):
         assert float(start[f"q_start{j + 1}"]) == robot.q_start[j]
         assert float(goal[f"ref_goal{j + 1}"]) == robot.q_start[j] + 1.0
     assert "q_start8" not in start
-    cfg = ControllerConfig()
-    res = simulate_fmu(robot, cfg, 0.01, 0.5, fmu_dir=out)
-    ref = simulate_sampled(robot, cfg, 0.01, 0.5)
-    assert res.q.shape == (51, 7)
-    d = np.abs(res.q - ref.q).max()
+    ref = runs["monolithic"]
+    res = runs["backward"]
+    assert res.q.shape == (301, 7) and ref.q.shape == (101, 7)
+    d = np.abs(res.q[:101] - ref.q).max()
     assert d < 1e-6, d
-    assert np.abs(res.q[-1] - robot.q_start).min() > 0.05  # every joint is on its way
-    assert np.abs(res.e).max() < 3e-3
+    assert np.abs(res.q[50] - robot.q_start).min() > 0.05  # every joint is on its way at 0.5 s
+    assert np.abs(res.e[:101]).max() < 3e-3
 
 
 def test_design_toolkit_per_joint_on_the_arms():

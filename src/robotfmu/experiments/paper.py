@@ -429,8 +429,9 @@ def paper_scenario(
             measured = "no growth to measure: the voltages saturate"
         else:
             measured = (
-                f"no growth to measure (below the {1e3 * ALTERNATING_FLOOR_V:g} mV floor; "
-                f"peak {1e3 * alt.peak:.2g} mV)"
+                f"no growth to measure ({alt.windows} 10-tick window(s) at or above the "
+                f"{1e3 * ALTERNATING_FLOOR_V:g} mV floor, fewer than the estimate needs; peak "
+                f"{1e3 * alt.peak:.2g} mV)"
             )
         result.notes.append(
             f"alternating (z = -1) voltage component, {name}: {said}{measured}; envelope "

@@ -1,6 +1,7 @@
 """Parameter sweeps on the fast sampled-data engine (:func:`robotfmu.sampled.simulate_batch`),
 or, for the T_s sweep and the PID comparison, on the FMUs (``engine="fmu"``: each run a
-co-simulation through :mod:`robotfmu.master`; the numbers agree to 1e-8 rad):
+co-simulation through :mod:`robotfmu.master`, faster than the batch when the T_s differ; README's
+numbers, printed from the batch, are held to those runs in tests/test_readme_claims.py):
 
 - :func:`backemf_sweep` -- what decides whether the paper's result holds: max tracking error and
   peak voltage of each discretization against the motor's electrical damping, Kb scaled from 0
@@ -12,8 +13,8 @@ co-simulation through :mod:`robotfmu.master`; the numbers agree to 1e-8 rad):
   same trajectory at rising speeds (durations 4, 2, 1, 0.5 s): the paper's claim that PID
   degrades as speed increases.
 
-The sweeps use sampled.py (not the FMUs) to stay fast; the paper's scenario cross-checks
-sampled.py against the co-simulation.
+By default the sweeps use sampled.py (as `robotfmu run` does); the paper's scenario
+cross-checks sampled.py against the co-simulation.
 """
 
 from __future__ import annotations
