@@ -68,9 +68,8 @@ def _runs(
     if engine not in SWEEP_ENGINES:
         raise ValueError(f"engine = {engine!r}: choose one of {SWEEP_ENGINES}")
     if engine == "sampled":
-        return simulate_batch(robot, cfgs, tss, t_end, max_step=max_step, progress=progress), (
-            ENGINE_NOTE
-        )
+        runs = simulate_batch(robot, cfgs, tss, t_end, max_step=max_step, progress=progress)
+        return runs, ENGINE_NOTE
     from robotfmu.experiments.engine import simulate_fmu
 
     tss = [float(tss)] * len(cfgs) if np.isscalar(tss) else list(tss)
