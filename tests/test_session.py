@@ -223,6 +223,39 @@ def test_clock_interval_follows_parameter_per_run(clocked_test_fmu_paths):
     np.testing.assert_array_equal(got[0.05]["a.y"], [2] * 5 + [4] * 5 + [6])
 
 
+@pytest.mark.parametrize("version", [2, 3])
+def test_step_need_not_divide_the_xml_interval_of_a_parameter_clock(
+    clocked_test_fmu_paths, version
+):
+    """The XML's interval (T_s = 0.01) is only a default when the clock follows a parameter:
+    a step of 0.015 s with T_s = 0.03 s runs (it was refused before loading, which made every
+    run of a study with a ts factor such as 0.003 an error row); the FMU's own interval is
+    checked after initialization."""
+    path = clocked_test_fmu_paths[version]
+    sim = CoSimulation(step_size=0.015, stop_time=0.15)
+    sim.add_fmu("a", path, start_values={"T_s": 0.03, "u": 2.0})
+    r = sim.run(strict=True)
+    if version == 3:
+        assert r.clock_intervals == {"a.sample": 0.03}
+        assert r.clock_ticks == {"a.sample": 6}  # k = 0, 2, ..., 10
+    if version == 2:  # no clocks: the FMU samples itself
+        return
+    with (
+        sim.session() as s,
+        pytest.raises(ConfigurationError, match=r"a\.sample interval 0\.01 s is not"),
+    ):
+        s.run(start_values={"a": {"T_s": 0.01}})  # the FMU's interval, checked after init
+    fixed = CoSimulation(step_size=0.015, stop_time=0.15)
+    fixed.add_fmu(
+        "a", path, {"u": 1.0}, clock_intervals={"sample": 0.03}, query_clock_intervals=False
+    )
+    assert fixed.run(strict=True).clock_ticks == {"a.sample": 6}
+    fixed = CoSimulation(step_size=0.015, stop_time=0.15)
+    fixed.add_fmu("a", path, clock_intervals={"sample": 0.01})
+    with pytest.raises(ConfigurationError, match="not an integer multiple"):
+        fixed.run()  # an interval the user gives is final: refused before loading
+
+
 def test_fmu_error_mid_run_then_a_good_run(clocked_test_fmu_paths):
     """src.y = 6.5 (k + 1) reaches 13 at k = 1, which dst refuses; the next run (u = 1) is the
     fresh run's, bit for bit, on the same instances."""

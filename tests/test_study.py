@@ -339,6 +339,32 @@ def test_base_runs_reproduce_the_experiments_engine(fmu_dir):
     assert 0.99 < rows[2]["growth_per_tick"] < 1.0
 
 
+def test_a_ts_factor_that_does_not_divide_the_xml_period_runs(fmu_dir):
+    """T_s = 3 ms and 7 ms (the controller FMU's XML period is 0.01 s) on one reused session:
+    rows "ok" that equal a fresh co-simulation at that T_s (were: every such run an error row,
+    refused against the XML's period before loading)."""
+    from robotfmu.experiments.engine import simulate_fmu
+    from robotfmu.sampled import ControllerConfig
+    from robotfmu.study.worker import FmuPair, FmuPlugin, execute_run
+
+    base = {"t_end": 0.21, "rtol": 1e-10, "atol": 1e-12}
+    spec = study_from_dict({"name": "ts", "base": base, "factors": {"ts": [0.003, 0.007]}})
+    paths = [next(fmu_dir.glob(f"*_{k}_fmi3.fmu")) for k in ("plant", "controller")]
+    plugin = FmuPlugin(FmuPair.from_files(*paths, spec.robot.n, "3.0"))
+    plugin.setup()
+    try:
+        rows = [execute_run(plugin.runner(), spec, i) for i in range(2)]
+    finally:
+        plugin.teardown()
+    got = [(r["ts"], r["status"], r["error"]) for r in rows]
+    assert got == [(0.003, "ok", ""), (0.007, "ok", "")]
+    for row in rows:
+        ref = simulate_fmu(spec.robot, ControllerConfig(), row["ts"], 0.21, fmu_dir=fmu_dir)
+        m = ref.metrics()
+        assert row["max_error_rad"] == pytest.approx(float(np.max(m["max_error"])), rel=1e-9)
+    assert rows[0]["max_error_rad"] < rows[1]["max_error_rad"]  # a faster loop tracks closer
+
+
 def test_energy_drawn_closes_the_energy_balance(fmu_dir):
     """E = int sum V i dt (the study's column) against the arm's energy balance from the same
     run's other signals: Joule losses int i^2 R, viscous losses int G^2 Bm qd^2, and the change of

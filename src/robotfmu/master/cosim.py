@@ -478,7 +478,14 @@ class CoSimulation:
                         f"{c.interval_variability!r}; this master ticks periodic clocks only "
                         "(constant, fixed, calculated)"
                     )
-                if c.interval is not None:  # fail before loading anything
+                final = (
+                    c.interval_variability in (None, "constant")
+                    or c.user_interval
+                    or not spec.query_clock_intervals
+                )
+                if c.interval is not None and final:  # fail before loading anything
+                    # (a 'fixed' or 'calculated' interval may follow a parameter, e.g. the
+                    # controller's Ts: the FMU's answer after initialization is checked then)
                     ticks_per_interval(c.interval, h, f"{spec.name}.{c.name} interval")
                 if c.shift != 0:
                     ticks_per_interval(c.shift, h, f"{spec.name}.{c.name} shift")
