@@ -254,7 +254,7 @@ def test_clock_interval_override_and_errors(fakes):
     assert res.clock_ticks["ctrl.tick"] == 4  # k = 0, 3, 6, 9
     assert [f.interval for f in FakeBase.created if f.name == "ctrl"] == [0.03]
     with pytest.raises(ConfigurationError, match=r"ctrl.tick interval 0.02 s is not an integer"):
-        _loop(fakes, h=0.008, stop=0.08).run()
+        _loop(fakes, h=0.008, stop=0.08, w=0.0).run()  # checked after initialization
     with pytest.raises(ConfigurationError, match="unknown input clock 'tik'.*closest names: tick"):
         _loop(fakes, clock_intervals={"tik": 0.03})
 
