@@ -300,6 +300,19 @@ def test_cli_on_an_existing_scheduler(client, fmu_dir, tmp_path, capsys):
     assert "(4 runs, 0 failed; 0 run now" in capsys.readouterr().out
 
 
+def _rows_one_by_one(spec, fmu_dir, runs: int) -> list[dict]:
+    """Runs 0 .. runs-1 of ``spec`` in this process, on one runner (one reused session)."""
+    from robotfmu.study.worker import FmuPair, FmuPlugin, execute_run
+
+    paths = [next(fmu_dir.glob(f"*_{k}_fmi3.fmu")) for k in ("plant", "controller")]
+    plugin = FmuPlugin(FmuPair.from_files(*paths, spec.robot.n, "3.0"))
+    plugin.setup()
+    try:
+        return [execute_run(plugin.runner(), spec, i) for i in range(runs)]
+    finally:
+        plugin.teardown()
+
+
 def test_base_runs_reproduce_the_experiments_engine(fmu_dir):
     """The study's runs (plant q_enc wired, one master session reused) against
     robotfmu.experiments.engine.simulate_fmu (fresh co-simulation per run, plant q wired) at the
@@ -307,7 +320,6 @@ def test_base_runs_reproduce_the_experiments_engine(fmu_dir):
     mrad, and the z = -1 verdicts."""
     from robotfmu.experiments.engine import simulate_fmu
     from robotfmu.sampled import ControllerConfig
-    from robotfmu.study.worker import FmuPair, FmuPlugin, execute_run
 
     variants = [
         {"name": "tustin", "method": "tustin"},
@@ -316,13 +328,7 @@ def test_base_runs_reproduce_the_experiments_engine(fmu_dir):
     ]
     base = {"t_end": 3.0, "rtol": 1e-10, "atol": 1e-12}
     spec = study_from_dict({"name": "paper", "base": base, "variants": variants})
-    paths = [next(fmu_dir.glob(f"*_{k}_fmi3.fmu")) for k in ("plant", "controller")]
-    plugin = FmuPlugin(FmuPair.from_files(*paths, spec.robot.n, "3.0"))
-    plugin.setup()
-    try:
-        rows = [execute_run(plugin.runner(), spec, i) for i in range(3)]
-    finally:
-        plugin.teardown()
+    rows = _rows_one_by_one(spec, fmu_dir, 3)
     robot = spec.robot
     plants = [robot, robot, robot.replace(back_emf_constant=0.0)]
     for row, plant, method in zip(rows, plants, ("tustin", "backward", "tustin"), strict=True):
@@ -345,17 +351,10 @@ def test_a_ts_factor_that_does_not_divide_the_xml_period_runs(fmu_dir):
     refused against the XML's period before loading)."""
     from robotfmu.experiments.engine import simulate_fmu
     from robotfmu.sampled import ControllerConfig
-    from robotfmu.study.worker import FmuPair, FmuPlugin, execute_run
 
     base = {"t_end": 0.21, "rtol": 1e-10, "atol": 1e-12}
     spec = study_from_dict({"name": "ts", "base": base, "factors": {"ts": [0.003, 0.007]}})
-    paths = [next(fmu_dir.glob(f"*_{k}_fmi3.fmu")) for k in ("plant", "controller")]
-    plugin = FmuPlugin(FmuPair.from_files(*paths, spec.robot.n, "3.0"))
-    plugin.setup()
-    try:
-        rows = [execute_run(plugin.runner(), spec, i) for i in range(2)]
-    finally:
-        plugin.teardown()
+    rows = _rows_one_by_one(spec, fmu_dir, 2)
     got = [(r["ts"], r["status"], r["error"]) for r in rows]
     assert got == [(0.003, "ok", ""), (0.007, "ok", "")]
     for row in rows:
