@@ -421,22 +421,24 @@ ALTERNATING_FLOOR_V = 1e-3
 ALTERNATING_MIN_WINDOWS = 3
 
 
+def _envelope(V: np.ndarray) -> np.ndarray:
+    """max_j |a_k|: the alternating component's magnitude per tick, largest over the joints."""
+    a = np.abs(alternating_component(V))
+    return np.max(a, axis=1) if a.ndim > 1 else a
+
+
 def _growth_windows(
     V: np.ndarray,
+    a: np.ndarray,
     ts: float,
     t_from: float,
     t_to: float,
     floor: float,
     v_max: float | np.ndarray | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(window starts k, envelope max_j |a_k| per 10-tick window, usable mask: envelope >=
-    ``floor`` and no |V_j| at ``v_max``) over [t_from, t_to]; ValueError below two windows."""
-    V = np.asarray(V, dtype=float)
-    a = (
-        np.max(np.abs(alternating_component(V)), axis=1)
-        if V.ndim > 1
-        else np.abs(alternating_component(V))
-    )
+    """(window starts k, envelope of ``a`` (:func:`_envelope` of ``V``) per 10-tick window,
+    usable mask: envelope >= ``floor`` and no |V_j| at ``v_max``) over [t_from, t_to];
+    ValueError below two windows."""
     k0, k1 = round(t_from / ts), round(t_to / ts)
     starts = np.arange(k0, k1 - 9, 10)
     if len(starts) < 2:
@@ -448,6 +450,14 @@ def _growth_windows(
         sat = np.any(np.abs(V.reshape(len(V), -1)) >= lim, axis=1)
         ok &= ~np.array([sat[s : s + 10].any() for s in starts])
     return starts, env, ok
+
+
+def _growth(starts: np.ndarray, env: np.ndarray, ok: np.ndarray, floor: float) -> float:
+    """exp of the least-squares slope of log envelope over the usable windows (NaN: too few)."""
+    if ok.sum() < max(2, ALTERNATING_MIN_WINDOWS if floor > 0 else 2):
+        return math.nan
+    slope = np.polyfit(starts[ok], np.log(np.maximum(env[ok], 1e-300)), 1)[0]
+    return float(np.exp(slope))
 
 
 def alternating_growth(
@@ -466,11 +476,9 @@ def alternating_growth(
     rho < 1 that it decays. NaN -- the estimate says nothing -- with fewer than
     :data:`ALTERNATING_MIN_WINDOWS` such windows. What the reports state is this estimate over
     the whole run: :func:`z_minus_one_mode`."""
-    starts, env, ok = _growth_windows(V, ts, t_from, t_to, floor, v_max)
-    if ok.sum() < max(2, ALTERNATING_MIN_WINDOWS if floor > 0 else 2):
-        return math.nan
-    slope = np.polyfit(starts[ok], np.log(np.maximum(env[ok], 1e-300)), 1)[0]
-    return float(np.exp(slope))
+    V = np.asarray(V, dtype=float)
+    starts, env, ok = _growth_windows(V, _envelope(V), ts, t_from, t_to, floor, v_max)
+    return _growth(starts, env, ok, floor)
 
 
 #: a measured growth per tick within this of 1 is "marginal" (the estimate's resolution)
@@ -509,14 +517,13 @@ def alternating_summary(
     from robotfmu.design.jury import verdict_from_poles
 
     V = np.asarray(V, dtype=float)
+    a = _envelope(V)
     try:
-        _, env, ok = _growth_windows(V, ts, t_from, t_to, ALTERNATING_FLOOR_V, v_max)
-        rho = alternating_growth(V, ts, t_from, t_to, v_max=v_max)
+        starts, env, ok = _growth_windows(V, a, ts, t_from, t_to, ALTERNATING_FLOOR_V, v_max)
+        rho = _growth(starts, env, ok, ALTERNATING_FLOOR_V)
         peak, windows = float(env.max()), int(ok.sum())
     except ValueError:  # fewer than two 10-tick windows
         rho, peak, windows = math.nan, math.nan, 0
-    a = np.abs(alternating_component(V))
-    a = np.max(a, axis=1) if a.ndim > 1 else a
     end = float(a[-max(10, len(a) // 20) :].max()) if len(a) else math.nan
     if math.isfinite(rho):
         verdict = verdict_from_poles([rho], tol=GROWTH_TOL)

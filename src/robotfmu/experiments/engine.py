@@ -174,13 +174,6 @@ def _known_names(path: Path) -> set[str]:
     return {v.name for v in read_model_description(str(path)).modelVariables}
 
 
-def _has_clock(path: Path, name: str) -> bool:
-    from fmpy import read_model_description
-
-    md = read_model_description(str(path))
-    return any(v.name == name and v.type == "Clock" for v in md.modelVariables)
-
-
 def simulate_fmu(
     plant: RobotDescription,
     controller: ControllerConfig,
@@ -237,16 +230,12 @@ def simulate_fmu(
         "qdd_ref": "controller.qdd_ref",
     }
     record = [f"{prefix}{j}" for prefix in rec.values() for j in range(1, n + 1)]
-    # the FMI 3 controller's clock: its period is T_s for this run, not the XML's default
-    # (0.01 s), which the master would otherwise check the step against before loading
-    clocks = {"controller": {"sample": float(ts)}} if _has_clock(ctrl_fmu, "sample") else {}
     res = cosimulate(
         {"plant": plant_fmu, "controller": ctrl_fmu},
         connections,
         step_size=ts,
         stop_time=t_end,
         start_values={"plant": pv, "controller": cv},
-        clock_intervals=clocks,
         record=record,
         strict=True,  # every input is connected or given (the reference inputs: 0)
     )

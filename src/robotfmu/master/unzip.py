@@ -46,6 +46,7 @@ from typing import IO
 
 from . import cachedir
 from .graph import ConfigurationError
+from .modeldesc import changed_error
 
 __all__ = ["Unzipped", "entry_key"]
 
@@ -301,10 +302,7 @@ class Unzipped:
             if xml_crc is not None:
                 md = next((i for i in infos if i.filename == "modelDescription.xml"), None)
                 if md is None or (md.CRC, md.file_size) != xml_crc:
-                    raise ConfigurationError(
-                        f"FMU {name!r}: {path} changed since add_fmu (its modelDescription.xml "
-                        "differs); add it again"
-                    )
+                    raise changed_error(name, path)
             binaries = [i for i in infos if _binaries(i.filename)]
             resources = any(n.startswith("resources/") for n in names)
             held = None
