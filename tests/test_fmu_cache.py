@@ -1,7 +1,7 @@
 """robotfmu's persistent FMU caches (src/robotfmu/master/cachedir.py, mdcache.py, unzip.py)
 and the replayed fmpy prototypes (fmi_calls._ReplayedSignatures).
 
-A cache must never change a result: a hit gives the same FMUSpec and the same run bit for bit
+A cache must never change a result: a hit gives the same FmuDescription and the same run bit for bit
 as a miss and as no cache at all; a corrupt or truncated entry is ignored and written anew; a
 changed FMU gets an entry of its own; concurrent writers leave whole entries; the size bound
 removes the least recently used entries (never one in use); a fallback folder somebody else
@@ -29,11 +29,11 @@ from robotfmu.master import (
     CoSimulation,
     cachedir,
     fmi_calls,
+    fmu_description,
     mdcache,
-    modeldesc,
     unzip,
 )
-from robotfmu.master.modeldesc import describe
+from robotfmu.master.fmu_description import describe
 from robotfmu.ssp import robot_connections
 
 
@@ -80,14 +80,14 @@ def _no_fmpy_reads(monkeypatch):
     def refuse(*a, **k):
         raise AssertionError("fmpy.read_model_description called on a cache hit")
 
-    monkeypatch.setattr(modeldesc, "read_model_description", refuse)
+    monkeypatch.setattr(fmu_description, "read_model_description", refuse)
 
 
 @pytest.mark.parametrize("version", [3, 2])
 def test_cache_hit_equals_miss_and_no_cache(built_fmus, cache, monkeypatch, version):
     """First add_fmu: a miss (fmpy reads the XML, the entry is written, the binaries are
     unzipped into the cache); second: a hit that calls no fmpy reader and unzips nothing.
-    Both give the FMUSpec of add_fmu(cache=False) and its run bit for bit."""
+    Both give the FmuDescription of add_fmu(cache=False) and its run bit for bit."""
     fmus = built_fmus("puma560")
     plant, ctrl = fmus[("plant", version)], fmus[("controller", version)]
     uncached = _pair(plant, ctrl, cache=False)
@@ -99,7 +99,7 @@ def test_cache_hit_equals_miss_and_no_cache(built_fmus, cache, monkeypatch, vers
     assert len(list((cache / "md").glob("*.pickle"))) == 2
     entries = [p for p in (cache / "fmus").iterdir() if not p.name.startswith(".")]
     assert len(entries) == 2
-    real_reader = modeldesc.read_model_description
+    real_reader = fmu_description.read_model_description
     _no_fmpy_reads(monkeypatch)
     calls = []
     monkeypatch.setattr(unzip, "_unzip_entry", lambda *a: calls.append(a))
@@ -112,8 +112,51 @@ def test_cache_hit_equals_miss_and_no_cache(built_fmus, cache, monkeypatch, vers
         assert c._md is None  # fmpy's model description was not needed
     assert_same_run(r_none, r_miss, "cache miss")
     assert_same_run(r_none, r_hit, "cache hit")
-    monkeypatch.setattr(modeldesc, "read_model_description", real_reader)
+    monkeypatch.setattr(fmu_description, "read_model_description", real_reader)
     assert hit._specs["controller"].md.guid == hit._specs["controller"].guid  # read on demand
+
+
+@pytest.mark.parametrize("version", [3, 2])
+def test_read_description_equals_fmpy(built_fmus, cache, monkeypatch, version):
+    """read_description: fmpy's FMI version, model identifier and, per variable, value
+    reference, type, causality, variability and start (clocks apart); a second read is a hit
+    that calls no fmpy reader; bad paths are ConfigurationErrors naming the path."""
+    from fmpy import read_model_description
+
+    from robotfmu.master import read_description
+
+    path = built_fmus("puma560")[("controller", version)]
+    md = read_model_description(path)
+    info = read_description(path)
+    assert (info.fmi_version, info.model_identifier, info.guid) == (
+        md.fmiVersion,
+        md.coSimulation.modelIdentifier,
+        md.guid,
+    )
+    want = {
+        v.name: (v.valueReference, v.type, v.causality, v.variability, v.start)
+        for v in md.modelVariables
+        if v.type != "Clock"
+    }
+    got = {
+        n: (v.vr, v.type, v.causality, v.variability, v.start) for n, v in info.variables.items()
+    }
+    assert got == want and len(got) > 20
+    inputs = {v.name for v in md.modelVariables if v.type == "Clock" and v.causality == "input"}
+    assert set(info.clocks) == inputs and len(inputs) == (version == 3)
+    _no_fmpy_reads(monkeypatch)
+    again = read_description(Path(path))
+    assert {n: (v.vr, v.type, v.start) for n, v in again.variables.items()} == {
+        n: w[:2] + w[4:] for n, w in want.items()
+    }
+    with pytest.raises(ConfigurationError, match="no such file or directory: .*nothing.fmu"):
+        read_description(cache / "nothing.fmu")
+    with pytest.raises(ConfigurationError, match="must be a str or os.PathLike"):
+        read_description(3)  # type: ignore[arg-type]
+    junk = cache / "junk.fmu"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(ConfigurationError, match="cannot read the model description of .*junk"):
+        read_description(junk)
 
 
 def test_corrupt_md_entry_is_ignored_and_rewritten(built_fmus, cache):
@@ -135,12 +178,12 @@ def test_corrupt_md_entry_is_ignored_and_rewritten(built_fmus, cache):
     ):
         entry.write_bytes(bad)
         mdcache.RECENT.clear()  # as in a new process: only the file
-        assert mdcache.load(key, modeldesc.Derived) is None
+        assert mdcache.load(key, fmu_description.ModelInfo) is None
         again = describe("c", ctrl, {}, {})
         assert _spec_fields(again) == _spec_fields(good)
         assert again._md is not None  # read by fmpy, not from the bad entry
         assert entry.read_bytes() == whole  # rewritten whole
-    assert mdcache.load(key, modeldesc.Derived) is not None
+    assert mdcache.load(key, fmu_description.ModelInfo) is not None
 
 
 def _rezip(src: str, dst: Path, edit) -> Path:
@@ -258,12 +301,12 @@ _WRITER = textwrap.dedent(
     """
     import sys
     from pathlib import Path
-    from robotfmu.master import mdcache, modeldesc, unzip
+    from robotfmu.master import mdcache, fmu_description, unzip
     fmu, out = sys.argv[1], Path(sys.argv[2])
-    xml, build = modeldesc.read_sources("c", fmu)
+    xml, build = fmu_description.read_sources("c", fmu)
     key = mdcache.cache_key(xml, build)
-    md = modeldesc._read_md("c", fmu, xml, build)
-    obj = modeldesc.derive("c", fmu, md, xml, pickled=True)
+    md = fmu_description._read_md("c", fmu, xml, build)
+    obj = fmu_description.derive("c", fmu, md, xml, pickled=True)
     u = unzip.Unzipped()
     folder = u.folder(fmu, "c")
     seen = set()
@@ -299,7 +342,7 @@ def test_concurrent_writers_leave_whole_entries(built_fmus, cache, tmp_path):
     assert [n for n, _ in outs] == ["1", "1"]  # one distinct content ever read
     assert outs[0][1] == outs[1][1]
     (entry,) = (cache / "md").iterdir()
-    assert mdcache.load(entry.stem, modeldesc.Derived) is not None
+    assert mdcache.load(entry.stem, fmu_description.ModelInfo) is not None
     assert [p.name for p in (cache / "fmus").iterdir()] == [Path(outs[0][1]).name]
 
 

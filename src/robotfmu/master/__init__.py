@@ -4,10 +4,12 @@
 ``cosimulate``; results as :class:`Result`. See :mod:`robotfmu.master.cosim` for the step
 algorithm, :mod:`robotfmu.master.graph` for the evaluation order and algebraic-loop detection,
 :mod:`robotfmu.master.schedule` for the exchange schemes and :mod:`robotfmu.master.session` for
-many runs on the same loaded FMUs.
+many runs on the same loaded FMUs. :func:`read_description` is the one cached reader of an
+FMU's model description (:mod:`robotfmu.master.fmu_description`).
 """
 
 from .cosim import CoSimulation, CoSimulationWarning, cosimulate
+from .fmu_description import ModelInfo, read_description
 from .graph import (
     Action,
     AlgebraicLoopError,
@@ -28,8 +30,10 @@ __all__ = [
     "CoSimulationWarning",
     "FMUInterface",
     "LogRecord",
+    "ModelInfo",
     "Result",
     "Session",
     "build_schedule",
     "cosimulate",
+    "read_description",
 ]

@@ -17,7 +17,8 @@ input is written, as ecos and fmpy.ssp do (:mod:`.schedule`). A run over [start_
 makes N = (stop_time - start_time) / T_s + 1 exchanges. Nothing here knows about robots: FMUs,
 variables and connections are given by name.
 
-The parts: :mod:`.modeldesc` (reading model descriptions, checking start values),
+The parts: :mod:`.fmu_description` (reading model descriptions), :mod:`.startvalues` (checking start
+values),
 :mod:`.graph` (evaluation order), :mod:`.schedule` (the precomputed plan of a run),
 :mod:`.fmi_calls` (loading, initializing, freeing, errors), :mod:`.session` (many runs on the
 loaded FMUs), and the two stepping engines :mod:`.engine_python` and :mod:`.engine_native`
@@ -35,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from . import engine_native
+from .fmu_description import FmuDescription, describe
 from .graph import (
     Action,
     AlgebraicLoopError,
@@ -45,17 +47,11 @@ from .graph import (
     unconnected_inputs,
     unknown_name_message,
 )
-from .modeldesc import (
-    FMUSpec,
-    VarInfo,
-    check_start_values,
-    describe,
-    finite_float,
-    named_start_values,
-)
 from .result import LogRecord, Result
 from .schedule import schedule_of
 from .session import CallLoggerArg, RunSetup, Session, check_engine_args
+from .startvalues import check_start_values, finite_float, named_start_values
+from .variables import VarInfo
 
 __all__ = [
     "CoSimulation",
@@ -125,7 +121,7 @@ class CoSimulation:
                 )
         self.relative_tolerance = relative_tolerance
         self.n_steps = _n_steps(self.step_size, self.start_time, self.stop_time)
-        self._specs: dict[str, FMUSpec] = {}
+        self._specs: dict[str, FmuDescription] = {}
         self._connections: list[tuple[str, str, str, str]] = []
         self._schedules: OrderedDict[tuple, list[Action]] = OrderedDict()  # not shared
         self.active_instances: list[str] = []

@@ -54,8 +54,8 @@ from fmpy.fmi1 import FMICallException
 from . import cachedir
 from .engine_python import early_return_error
 from .fmi_calls import Caller, Instance
-from .modeldesc import NATIVE_BOOL, NATIVE_INT, NATIVE_REAL
 from .schedule import Outcome, Plan
+from .variables import NATIVE_BOOL, NATIVE_INT, NATIVE_REAL
 
 __all__ = ["CHUNK_SECONDS", "kernel_library", "kernel_obstacle", "instance_obstacle", "run_native"]
 

@@ -28,10 +28,11 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
+from .fmu_description import FmuDescription
 from .graph import ConfigurationError, CoSimulationError
-from .modeldesc import ClockInfo, FMUSpec
 from .result import LogRecord
 from .unzip import Unzipped
+from .variables import ClockInfo
 
 __all__ = [
     "STATUS",
@@ -105,7 +106,7 @@ class FMU3Slave(_ReplayedSignatures, fmi3.FMU3Slave):
 class Instance:
     """Run-time state of one FMU instance (fmpy object, log, mode flags of the current run)."""
 
-    spec: FMUSpec
+    spec: FmuDescription
     unzip_dir: str
     fmu: Any = None
     log: list[LogRecord] = field(default_factory=list)

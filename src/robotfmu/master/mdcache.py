@@ -1,12 +1,14 @@
-"""A persistent, content-addressed cache of what the master derives from a modelDescription.xml
-(:class:`~.modeldesc.Derived`): reading the project's FMUs with fmpy and deriving the variables,
-clocks and interface took 6-7 ms per FMU when measured, loading an entry 0.3 ms (and nothing
-for an entry this process loaded already, :data:`RECENT`); writing one (pickling fmpy's
-variables one by one) adds about 3 ms to the first run.
+"""A persistent, content-addressed cache of what the master derives from a
+modelDescription.xml (:class:`~.fmu_description.ModelInfo`): reading the project's FMUs with
+fmpy and deriving the variables, clocks and interface took 6-7 ms per FMU when measured,
+loading an entry 0.3 ms (and nothing for an entry this process loaded already,
+:data:`RECENT`); writing one (pickling fmpy's variables one by one) adds about 3 ms to the
+first run.
 
 Key: the SHA-256 of the modelDescription.xml bytes and of ``sources/buildDescription.xml`` (fmpy
 reads it into an FMI 3 model description), of the versions of fmpy and Python and of the source
-of the derivation code (this module, :mod:`.modeldesc`, :mod:`.graph`, :mod:`.value_names`): a
+of the derivation code (this module, :mod:`.fmu_description`, :mod:`.variables`, :mod:`.graph`,
+:mod:`.value_names`): a
 changed FMU, an fmpy upgrade or an edited robotfmu gets a new entry. fmpy stays the parser: a
 miss calls ``fmpy.read_model_description`` on the very bytes the key was computed from.
 
@@ -38,7 +40,7 @@ RECENT_SIZE = 16
 #: the entries this process loaded or wrote last, by (file, key): a repeated ``add_fmu`` of the
 #: same FMU does not unpickle it again (a file that changed is another key)
 RECENT: OrderedDict[tuple[str, str], Any] = OrderedDict()
-_CODE = ("mdcache.py", "modeldesc.py", "graph.py", "value_names.py")
+_CODE = ("mdcache.py", "fmu_description.py", "variables.py", "graph.py", "value_names.py")
 
 
 @functools.cache

@@ -39,8 +39,10 @@ from typing import Any
 import numpy as np
 
 from .cachedir import memo_get, memo_put
+from .fmu_description import FmuDescription
 from .graph import Action, ConfigurationError, build_schedule
-from .modeldesc import FMUSpec, VarInfo, initial_value
+from .startvalues import initial_value
+from .variables import VarInfo
 
 __all__ = [
     "EXCHANGES",
@@ -67,7 +69,7 @@ SCHEDULES: OrderedDict[tuple, list[Action]] = OrderedDict()
 
 
 def configuration_key(
-    specs: Mapping[str, FMUSpec], connections: Sequence[tuple[str, str, str, str]]
+    specs: Mapping[str, FmuDescription], connections: Sequence[tuple[str, str, str, str]]
 ) -> tuple[bool, tuple]:
     """What the evaluation order (and, with a run's settings, the plan) depends on: the FMU
     instances and the connections. ``shared``: every FMU came through the model-description
@@ -79,7 +81,7 @@ def configuration_key(
 
 
 def schedule_of(
-    specs: Mapping[str, FMUSpec],
+    specs: Mapping[str, FmuDescription],
     connections: Sequence[tuple[str, str, str, str]],
     local: OrderedDict[tuple, list[Action]],
 ) -> list[Action]:
@@ -194,7 +196,7 @@ def record_rows(n_steps: int, record_every: int) -> int:
 
 
 def build_plan(
-    specs: Mapping[str, FMUSpec],
+    specs: Mapping[str, FmuDescription],
     connections: Sequence[tuple[str, str, str, str]],
     actions: Sequence[Action],
     rec_vars: Sequence[tuple[str, str]],
@@ -334,5 +336,5 @@ def build_plan(
     )
 
 
-def _var(specs: Mapping[str, FMUSpec], key: tuple[str, str]) -> VarInfo:
+def _var(specs: Mapping[str, FmuDescription], key: tuple[str, str]) -> VarInfo:
     return specs[key[0]].variables[key[1]]

@@ -7,15 +7,13 @@ master's own real-valued settings.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from .graph import ConfigurationError, unknown_name_message
 from .value_names import named_value
-
-if TYPE_CHECKING:
-    from .modeldesc import VarInfo
+from .variables import VarInfo
 
 __all__ = [
     "check_start_value",
@@ -30,8 +28,8 @@ def named_start_values(
     value_names: Mapping[str, Mapping[str, int]], values: Mapping[str, Any], where: str
 ) -> dict[str, Any]:
     """``values`` with the values given by their name (``"backward"`` for an Int32 whose values
-    the FMU names, :mod:`.value_names`; ``value_names`` is :attr:`FMUSpec.value_names`) as
-    their number."""
+    the FMU names, :mod:`.value_names`; ``value_names`` is
+    :attr:`.fmu_description.FmuDescription.value_names`) as their number."""
     if not any(isinstance(x, str) for x in values.values()):
         return dict(values)
     names = value_names

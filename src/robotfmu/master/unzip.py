@@ -45,8 +45,8 @@ from pathlib import Path
 from typing import IO
 
 from . import cachedir
+from .fmu_description import changed_error
 from .graph import ConfigurationError
-from .modeldesc import changed_error
 
 __all__ = ["Unzipped", "entry_key"]
 

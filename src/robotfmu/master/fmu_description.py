@@ -1,13 +1,14 @@
-"""What the master reads from an FMU's modelDescription.xml (no binary is loaded here).
+"""Reading an FMU's modelDescription.xml for the master (no binary is loaded here).
 
-:func:`describe` turns one FMU (``.fmu`` file or extracted directory) into an :class:`FMUSpec`:
-its FMI version, every variable with the fmpy accessor of its type and the input clock it
-belongs to, the input clocks with their interval and shift, and the :class:`~.graph.FMUInterface`
-the scheduler needs (inputs, outputs, declared dependencies). The modelDescription.xml is read
-once per ``add_fmu``; on a miss of the cache of :mod:`.mdcache` fmpy parses it, and it is parsed
-once more here only if it has what fmpy does not keep (the clocks' intervalDecimal and
-shiftDecimal, value names); on a hit it is not parsed at all. The start values are checked by
-:mod:`.startvalues` (re-exported here).
+:func:`read_description` gives the :class:`ModelInfo` of an FMU (``.fmu`` file or extracted
+directory): its FMI version, identifiers, every variable (:class:`~.variables.VarInfo`: value
+reference, type, causality, variability, start, fmpy accessor, input clock), the input clocks
+and the :class:`~.graph.FMUInterface` the scheduler needs (inputs, outputs, declared
+dependencies). :func:`describe` adds one instance's name, start values and clock intervals:
+the :class:`FmuDescription` that ``add_fmu`` keeps. A modelDescription.xml is read once per
+call; on a miss of the cache of :mod:`.mdcache` fmpy parses it, and it is parsed once more here
+only if it has what fmpy does not keep (the clocks' intervalDecimal and shiftDecimal, value
+names); on a hit it is not parsed at all. Start values are checked by :mod:`.startvalues`.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import pickle
 import zipfile
 import zlib
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 from fmpy import read_model_description
@@ -28,137 +29,21 @@ from lxml import etree
 
 from . import cachedir, mdcache
 from .graph import ConfigurationError, FMUInterface, unknown_name_message
-from .startvalues import (
-    check_start_value,
-    check_start_values,
-    finite_float,
-    initial_value,
-    named_start_values,
-)
+from .startvalues import check_start_values, finite_float, named_start_values
 from .value_names import ITEMS_ANNOTATION, value_names_from_xml
+from .variables import ClockInfo, VarInfo, VarTable, access_of, native_code
 
 __all__ = [
-    "ClockInfo",
-    "FMUSpec",
-    "VarInfo",
-    "NATIVE_REAL",
-    "NATIVE_INT",
-    "NATIVE_BOOL",
-    "check_start_value",
-    "check_start_values",
-    "named_start_values",
+    "FmuDescription",
+    "ModelInfo",
+    "changed_error",
     "describe",
-    "finite_float",
-    "initial_value",
+    "read_description",
 ]
 
-_FMI2_ACCESS = {
-    "Real": ("getReal", "setReal", float),
-    "Integer": ("getInteger", "setInteger", int),
-    "Enumeration": ("getInteger", "setInteger", int),
-    "Boolean": ("getBoolean", "setBoolean", bool),
-    "String": ("getString", "setString", str),
-}
-
-#: type codes of the native engine (value slots are doubles: exact for these three)
-NATIVE_REAL, NATIVE_INT, NATIVE_BOOL = 0, 1, 2
-_NATIVE_TYPES = {
-    2: {
-        "Real": NATIVE_REAL,
-        "Integer": NATIVE_INT,
-        "Enumeration": NATIVE_INT,
-        "Boolean": NATIVE_BOOL,
-    },
-    3: {"Float64": NATIVE_REAL, "Int32": NATIVE_INT, "Boolean": NATIVE_BOOL},
-}
-
-
-def _fmi3_access(vtype: str) -> tuple[str, str, type]:
-    if vtype == "Enumeration":
-        return "getInt64", "setInt64", int
-    conv: type = float if vtype.startswith("Float") else bool if vtype == "Boolean" else int
-    if vtype == "String":
-        conv = str
-    return "get" + vtype, "set" + vtype, conv
-
 
 @dataclass
-class VarInfo:
-    """One variable: ``getter``/``setter`` name fmpy's accessor methods, ``conv`` the Python type
-    of its values, ``clock`` the input clock it belongs to (None: not clocked), ``native`` the
-    native engine's type code (None: the native engine cannot exchange it)."""
-
-    name: str
-    vr: int
-    type: str
-    causality: str
-    variability: str | None
-    clock: str | None
-    getter: str
-    setter: str
-    conv: type
-    scalar: bool
-    start: Any = None
-    native: int | None = None
-
-
-_VARINFO_FIELDS = tuple(f.name for f in fields(VarInfo))
-
-
-class VarTable(Mapping[str, VarInfo]):
-    """The variables of an FMU by name (XML order), each :class:`VarInfo` made on first use
-    from its row of field values: a run looks at a few dozen of an FMU's hundreds of
-    variables, and making them all is most of the time of loading a cached model description
-    (:mod:`.mdcache`; pickled as the rows)."""
-
-    def __init__(self, rows: dict[str, tuple]) -> None:
-        self._rows = rows
-        self._made: dict[str, VarInfo] = {}
-
-    @classmethod
-    def of(cls, variables: Mapping[str, VarInfo]) -> VarTable:
-        table = cls(
-            {n: tuple(getattr(v, f) for f in _VARINFO_FIELDS) for n, v in variables.items()}
-        )
-        table._made.update(variables)
-        return table
-
-    def __getitem__(self, name: str) -> VarInfo:
-        var = self._made.get(name)
-        if var is None:
-            var = self._made[name] = VarInfo(*self._rows[name])
-        return var
-
-    def __contains__(self, name: object) -> bool:
-        return name in self._rows
-
-    def __iter__(self):
-        return iter(self._rows)
-
-    def __len__(self) -> int:
-        return len(self._rows)
-
-    def __repr__(self) -> str:
-        return f"VarTable({len(self)} variables: {', '.join(list(self)[:5])}, ...)"
-
-    def __reduce__(self) -> tuple[type, tuple]:
-        return VarTable, (self._rows,)
-
-
-@dataclass
-class ClockInfo:
-    """An input clock: interval [s] from the XML (intervalDecimal) or the user, shift [s]."""
-
-    name: str
-    vr: int
-    interval_variability: str | None
-    interval: float | None
-    shift: float
-    user_interval: bool = False
-
-
-@dataclass
-class Derived:
+class ModelInfo:
     """What the master derives from one modelDescription.xml, independent of the instance
     (cached by :mod:`.mdcache`): the FMI version, the identifiers fmpy loads by, the variables,
     input clocks and interface (named after the instance by :func:`describe`), the value names,
@@ -206,7 +91,7 @@ class _StartValuesModel:
     values for (in XML order; the others it skips). Anything else is taken from the whole
     model description (read on first use)."""
 
-    def __init__(self, spec: FMUSpec, names: Mapping[str, Any]) -> None:
+    def __init__(self, spec: FmuDescription, names: Mapping[str, Any]) -> None:
         d = spec._derived
         assert d is not None
         self._spec = spec
@@ -221,7 +106,7 @@ class _StartValuesModel:
 
 
 @dataclass
-class FMUSpec:
+class FmuDescription:
     """Everything the master knows about one FMU instance before loading it. ``md``: fmpy's
     ModelDescription (read again from ``path`` on first use when the rest came from the
     cache); ``xml_crc``: CRC-32 and size of the modelDescription.xml described, so that a run
@@ -246,7 +131,7 @@ class FMUSpec:
     query_clock_intervals: bool = True
     cache: bool = True
     _md: Any = field(default=None, repr=False)
-    _derived: Derived | None = field(default=None, repr=False)
+    _derived: ModelInfo | None = field(default=None, repr=False)
 
     @property
     def md(self) -> Any:
@@ -315,8 +200,8 @@ def _read_md(name: str, path: str, xml: bytes, build: bytes | None) -> Any:
         ) from e
 
 
-def derive(name: str, path: str, md: Any, xml: bytes, *, pickled: bool) -> Derived:
-    """:class:`Derived` of fmpy's model description ``md`` read from ``xml``; ``pickled``:
+def derive(name: str, path: str, md: Any, xml: bytes, *, pickled: bool) -> ModelInfo:
+    """:class:`ModelInfo` of fmpy's model description ``md`` read from ``xml``; ``pickled``:
     also pickle fmpy's variables and units for the cache."""
     if md.coSimulation is None:
         raise ConfigurationError(f"FMU {name!r} ({path}) has no Co-Simulation interface")
@@ -358,10 +243,7 @@ def derive(name: str, path: str, md: Any, xml: bytes, *, pickled: bool) -> Deriv
             if getattr(c, "name", None) in clocks:
                 clock = c.name
                 break
-        if version == 2:
-            getter, setter, conv = _FMI2_ACCESS.get(v.type, ("getReal", "setReal", float))
-        else:
-            getter, setter, conv = _fmi3_access(v.type)
+        getter, setter, conv = access_of(version, v.type)
         variables[v.name] = VarInfo(
             name=v.name,
             vr=v.valueReference,
@@ -374,7 +256,7 @@ def derive(name: str, path: str, md: Any, xml: bytes, *, pickled: bool) -> Deriv
             conv=conv,
             scalar=not v.shape,
             start=v.start,
-            native=_NATIVE_TYPES[version].get(v.type) if not v.shape else None,
+            native=native_code(version, v.type) if not v.shape else None,
         )
     itf = FMUInterface(name=name, clocks=list(clocks))
     for var in variables.values():
@@ -401,7 +283,7 @@ def derive(name: str, path: str, md: Any, xml: bytes, *, pickled: bool) -> Deriv
         itf.dependencies.setdefault(out, None)
     de = md.defaultExperiment
     tol = de.tolerance if de is not None else None
-    derived = Derived(
+    derived = ModelInfo(
         fmi_version=md.fmiVersion,
         version=version,
         guid=md.guid,
@@ -420,6 +302,41 @@ def derive(name: str, path: str, md: Any, xml: bytes, *, pickled: bool) -> Deriv
     return derived
 
 
+def _load(name: str, path: str, cache: bool) -> tuple[ModelInfo, bytes, str, Any]:
+    """(model info, modelDescription.xml bytes, cache key, fmpy's model description or None on
+    a cache hit) of the FMU at ``path``."""
+    if not (os.path.isfile(path) or os.path.isdir(path)):
+        raise ConfigurationError(f"FMU {name!r}: no such file or directory: {path}")
+    xml, build = read_sources(name, path)
+    use_cache = cache and cachedir.fmu_cache_enabled()
+    key = mdcache.cache_key(xml, build) if use_cache else ""
+    derived = mdcache.load(key, ModelInfo) if use_cache else None
+    md = None
+    if derived is None:
+        md = _read_md(name, path, xml, build)
+        derived = derive(name, path, md, xml, pickled=use_cache)
+        if use_cache:
+            mdcache.store(key, derived)
+    return derived, xml, key, md
+
+
+def read_description(path: str | os.PathLike, *, cache: bool = True) -> ModelInfo:
+    """The :class:`ModelInfo` of the Co-Simulation FMU at ``path`` (a .fmu file or an extracted
+    directory): ``fmi_version``, ``model_identifier``, ``guid``, ``variables`` by name (each
+    with ``vr``, ``type``, ``causality``, ``variability``, ``start`` as in the XML; input clocks
+    are in ``clocks``). Read through the cache of :mod:`.mdcache` unless ``cache`` is False or
+    ``$ROBOTFMU_FMU_CACHE`` turns it off; the object may be shared: do not change it. An
+    unreadable file or one without a Co-Simulation interface raises
+    :class:`~.graph.ConfigurationError` naming it."""
+    if not isinstance(path, str | os.PathLike):
+        raise ConfigurationError(
+            f"FMU path = {path!r}: must be a str or os.PathLike (a .fmu file or an extracted "
+            "FMU directory)"
+        )
+    path = os.fspath(path)
+    return _load(os.path.basename(os.path.normpath(path)), path, cache)[0]
+
+
 def describe(
     name: str,
     path: str,
@@ -427,23 +344,11 @@ def describe(
     clock_intervals: Mapping[str, float],
     *,
     cache: bool = True,
-) -> FMUSpec:
-    """Read the model description of the FMU at ``path`` (through the cache of
-    :mod:`.mdcache` unless ``cache`` is False or ``$ROBOTFMU_FMU_CACHE`` turns it off) and
-    check the user's start values and clock intervals against it (:class:`ConfigurationError`
-    naming the FMU and the variable)."""
-    if not (os.path.isfile(path) or os.path.isdir(path)):
-        raise ConfigurationError(f"FMU {name!r}: no such file or directory: {path}")
-    xml, build = read_sources(name, path)
-    use_cache = cache and cachedir.fmu_cache_enabled()
-    key = mdcache.cache_key(xml, build) if use_cache else ""
-    derived = mdcache.load(key, Derived) if use_cache else None
-    md = None
-    if derived is None:
-        md = _read_md(name, path, xml, build)
-        derived = derive(name, path, md, xml, pickled=use_cache)
-        if use_cache:
-            mdcache.store(key, derived)
+) -> FmuDescription:
+    """The :class:`FmuDescription` of instance ``name`` of the FMU at ``path``
+    (:func:`read_description`), with the user's start values and clock intervals checked
+    against it (:class:`ConfigurationError` naming the FMU and the variable)."""
+    derived, xml, key, md = _load(name, path, cache)
     # ``derived`` may be shared (:func:`.mdcache.load` keeps recent entries): copy what differs
     interface = dataclasses.replace(derived.interface, name=name)
     clocks = {n: dataclasses.replace(c) for n, c in derived.clocks.items()}
@@ -468,7 +373,7 @@ def describe(
                 )
         c.interval = float(interval)
         c.user_interval = True
-    return FMUSpec(
+    return FmuDescription(
         name=name,
         path=str(path),
         version=derived.version,
