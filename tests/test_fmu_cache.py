@@ -107,13 +107,14 @@ def test_cache_hit_equals_miss_and_no_cache(built_fmus, cache, monkeypatch, vers
     r_hit = _run(hit)
     assert calls == []
     for name in ("plant", "controller"):
-        a, b, c = (s._specs[name] for s in (uncached, miss, hit))
+        a, b, c = (s.system.specs[name] for s in (uncached, miss, hit))
         assert _spec_fields(a) == _spec_fields(b) == _spec_fields(c), name
         assert c._md is None  # fmpy's model description was not needed
     assert_same_run(r_none, r_miss, "cache miss")
     assert_same_run(r_none, r_hit, "cache hit")
     monkeypatch.setattr(fmu_description, "read_model_description", real_reader)
-    assert hit._specs["controller"].md.guid == hit._specs["controller"].guid  # read on demand
+    spec = hit.system.specs["controller"]
+    assert spec.md.guid == spec.guid  # read on demand
 
 
 @pytest.mark.parametrize("version", [3, 2])
@@ -471,8 +472,8 @@ def test_schedules_and_plans_kept_per_configuration(tmp_path, cache, monkeypatch
     again = loop({"plant.x": "ctrl.e", "ctrl.v": "plant.u"})
     assert again.schedule() == sa and len(schedule.SCHEDULES) == 2
     for sim in (a, b):
-        interfaces = {n: s.interface for n, s in sim._specs.items()}
-        assert sim.schedule() == build_schedule(interfaces, sim._connections)
+        interfaces = {n: s.interface for n, s in sim.system.specs.items()}
+        assert sim.schedule() == build_schedule(interfaces, sim.system.connections)
     uncached = loop({"plant.x": "ctrl.e", "ctrl.v": "plant.u"}, cache=False)
     assert uncached.schedule() == sa and len(schedule.SCHEDULES) == 2  # kept in the sim only
     with a.session() as s:
@@ -482,15 +483,15 @@ def test_schedules_and_plans_kept_per_configuration(tmp_path, cache, monkeypatch
     assert len(schedule.PLANS) == 2
     assert_same_run(r1, r2)
     assert r3.n_ticks == 4 and r1.n_ticks == 6
-    assert not a._specs["plant"].once_per_process
+    assert not a.system.specs["plant"].once_per_process
     # the loaded entry is shared in this process: one FMU's clock interval is not another's
     fast = CoSimulation(step_size=0.01, stop_time=0.05)
     fast.add_fmu("ctrl", fakes["sampler"], clock_intervals={"tick": 0.03})
     fast.add_fmu("ctrl2", fakes["sampler"])
-    (c3,), (c2,) = (fast._specs[n].clocks.values() for n in ("ctrl", "ctrl2"))
+    (c3,), (c2,) = (fast.system.specs[n].clocks.values() for n in ("ctrl", "ctrl2"))
     assert (c3.interval, c3.user_interval, c2.interval, c2.user_interval) == (0.03, 1, 0.02, 0)
-    assert [fast._specs[n].interface.name for n in ("ctrl", "ctrl2")] == ["ctrl", "ctrl2"]
-    assert fast._specs["ctrl"]._derived is fast._specs["ctrl2"]._derived
+    assert [fast.system.specs[n].interface.name for n in ("ctrl", "ctrl2")] == ["ctrl", "ctrl2"]
+    assert fast.system.specs["ctrl"]._derived is fast.system.specs["ctrl2"]._derived
     xml = (fakes["integrator"] / "modelDescription.xml").read_text()
     once = tmp_path / "once"
     once.mkdir()

@@ -419,7 +419,7 @@ def test_switches_by_name_in_the_master(controller_fmu_paths, version):
     ]
     sim = CoSimulation(step_size=0.01, stop_time=0.05)
     sim.add_fmu("c", path, start_values={"method": "tustin", "law": "pid", "delay": 1})
-    assert sim._specs["c"].start_values == {"method": 0, "law": 1, "delay": 1}
+    assert sim.system.specs["c"].start_values == {"method": 0, "law": 1, "delay": 1}
     with pytest.raises(
         ConfigurationError,
         match=r"FMU 'd': start value method = 'tustn': expected an integer or one of "

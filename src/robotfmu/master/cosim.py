@@ -17,41 +17,34 @@ input is written, as ecos and fmpy.ssp do (:mod:`.schedule`). A run over [start_
 makes N = (stop_time - start_time) / T_s + 1 exchanges. Nothing here knows about robots: FMUs,
 variables and connections are given by name.
 
-The parts: :mod:`.fmu_description` (reading model descriptions), :mod:`.startvalues` (checking start
-values),
-:mod:`.graph` (evaluation order), :mod:`.schedule` (the precomputed plan of a run),
-:mod:`.fmi_calls` (loading, initializing, freeing, errors), :mod:`.session` (many runs on the
-loaded FMUs), and the two stepping engines :mod:`.engine_python` and :mod:`.engine_native`
-(a C loop over the FMUs' own entry points; ``engine="auto"`` picks it when the run allows).
+The parts: :mod:`.fmu_description` (reading model descriptions; :mod:`.variables`,
+:mod:`.startvalues` checks start values), :mod:`.system` (the FMUs, connections and time grid,
+and :meth:`~.system.System.prepare`, which checks a run's :mod:`.options`), :mod:`.graph`
+(evaluation order), :mod:`.schedule` (the precomputed plan of a run), :mod:`.fmi_calls`
+(loading, initializing, freeing, errors), :mod:`.session` (many runs on the loaded FMUs), and
+the two stepping engines :mod:`.engine_python` and :mod:`.engine_native` (a C loop over the
+FMUs' own entry points; ``engine="auto"`` picks it when the run allows).
 """
 
 from __future__ import annotations
 
 import os
-import warnings
-from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
-import numpy as np
-
-from . import engine_native
-from .fmu_description import FmuDescription, describe
+from .fmu_description import describe
 from .graph import (
     Action,
     AlgebraicLoopError,
     ConfigurationError,
     CoSimulationError,
     CoSimulationWarning,
-    ticks_per_interval,
-    unconnected_inputs,
     unknown_name_message,
 )
+from .options import CallLoggerArg, RunOptions
 from .result import LogRecord, Result
-from .schedule import schedule_of
-from .session import CallLoggerArg, RunSetup, Session, check_engine_args
-from .startvalues import check_start_values, finite_float, named_start_values
-from .variables import VarInfo
+from .session import Session
+from .system import System
 
 __all__ = [
     "CoSimulation",
@@ -64,26 +57,6 @@ __all__ = [
 ]
 
 ConnectionsLike = Iterable[tuple[str, str]] | Mapping[str, str | Sequence[str]]
-
-
-def _split(qualified: str) -> tuple[str, str]:
-    if not isinstance(qualified, str) or "." not in qualified:
-        raise ConfigurationError(
-            f"variable {qualified!r} must be written 'instance.variable', e.g. 'plant.V1'"
-        )
-    inst, var = qualified.split(".", 1)
-    return inst, var
-
-
-def _n_steps(step_size: float, start_time: float, stop_time: float) -> int:
-    """Communication steps over [start_time, stop_time] (an integer multiple of step_size)."""
-    if step_size <= 0:
-        raise ConfigurationError(f"step_size = {step_size!r} s: must be > 0")
-    if stop_time < start_time:
-        raise ConfigurationError(f"stop_time {stop_time} s is before start_time {start_time} s")
-    if stop_time == start_time:
-        return 0
-    return ticks_per_interval(stop_time - start_time, step_size, "simulated time span")
 
 
 class CoSimulation:
@@ -110,24 +83,37 @@ class CoSimulation:
         start_time: float = 0.0,
         relative_tolerance: float | None = None,
     ) -> None:
-        self.step_size = finite_float(step_size, "step_size")
-        self.start_time = finite_float(start_time, "start_time")
-        self.stop_time = finite_float(stop_time, "stop_time")
-        if relative_tolerance is not None:
-            tol = finite_float(relative_tolerance, "relative_tolerance")
-            if tol <= 0:
-                raise ConfigurationError(
-                    f"relative_tolerance = {relative_tolerance!r}: must be > 0 (or None)"
-                )
-        self.relative_tolerance = relative_tolerance
-        self.n_steps = _n_steps(self.step_size, self.start_time, self.stop_time)
-        self._specs: dict[str, FmuDescription] = {}
-        self._connections: list[tuple[str, str, str, str]] = []
-        self._schedules: OrderedDict[tuple, list[Action]] = OrderedDict()  # not shared
-        self.active_instances: list[str] = []
-        """Names of FMU instances currently instantiated (empty outside :meth:`run`)."""
+        self.system = System(step_size, stop_time, start_time, relative_tolerance)
+        """The FMU instances, connections and time grid (:class:`~.system.System`)."""
 
     # ---------------------------------------------------------------- setup
+    @property
+    def step_size(self) -> float:
+        """Communication step T_s [s]."""
+        return self.system.step_size
+
+    @property
+    def start_time(self) -> float:
+        return self.system.start_time
+
+    @property
+    def stop_time(self) -> float:
+        return self.system.stop_time
+
+    @property
+    def relative_tolerance(self) -> float | None:
+        return self.system.relative_tolerance
+
+    @property
+    def n_steps(self) -> int:
+        """Communication steps of a full run: (stop_time - start_time) / T_s."""
+        return self.system.n_steps
+
+    @property
+    def active_instances(self) -> list[str]:
+        """Names of FMU instances currently instantiated (empty outside :meth:`run`)."""
+        return self.system.active_instances
+
     @property
     def n_ticks(self) -> int:
         """Number of exchanges a full run makes: (stop_time - start_time) / T_s + 1."""
@@ -136,12 +122,12 @@ class CoSimulation:
     @property
     def fmus(self) -> list[str]:
         """Instance names in the order they were added."""
-        return list(self._specs)
+        return list(self.system.specs)
 
     @property
     def connections(self) -> list[tuple[str, str]]:
         """Connections as ("src.var", "dst.var") pairs."""
-        return [(f"{a}.{b}", f"{c}.{d}") for a, b, c, d in self._connections]
+        return [(f"{a}.{b}", f"{c}.{d}") for a, b, c, d in self.system.connections]
 
     def add_fmu(
         self,
@@ -171,7 +157,7 @@ class CoSimulation:
         """
         if not name or "." in name or not isinstance(name, str):
             raise ConfigurationError(f"instance name {name!r} must be a non-empty name without '.'")
-        if name in self._specs:
+        if name in self.system.specs:
             raise ConfigurationError(f"an FMU instance named {name!r} was already added")
         if not isinstance(path, str | os.PathLike):
             raise ConfigurationError(
@@ -196,31 +182,7 @@ class CoSimulation:
                 raise ConfigurationError(
                     f"FMU {name!r} ({path}) is not valid:\n  " + "\n  ".join(map(str, problems))
                 )
-        self._specs[name] = spec
-
-    def _lookup(self, qualified: str, role: str) -> tuple[str, VarInfo]:
-        inst, var = _split(qualified)
-        if inst not in self._specs:
-            raise ConfigurationError(
-                unknown_name_message("FMU instance", inst, self._specs) + f" (in {qualified!r})"
-            )
-        spec = self._specs[inst]
-        if var not in spec.variables:
-            if role == "output":
-                pool = spec.interface.outputs
-            elif role == "input":
-                pool = spec.interface.inputs
-            else:
-                pool = list(spec.variables)
-            raise ConfigurationError(
-                unknown_name_message(role, var, pool or spec.variables, where=f"FMU {inst!r}")
-            )
-        v = spec.variables[var]
-        if not v.scalar:
-            raise ConfigurationError(
-                f"{qualified} is an array variable; only scalars are supported"
-            )
-        return inst, v
+        self.system.add(spec)
 
     def connect(self, src: str | ConnectionsLike, dst: str | None = None) -> None:
         """Connect output ``src`` ("controller.V1") to input ``dst`` ("plant.V1").
@@ -232,26 +194,7 @@ class CoSimulation:
                 raise ConfigurationError(f"connect({src!r}) needs a destination input")
             self.connect_all(src)
             return
-        if not isinstance(src, str):
-            raise ConfigurationError(f"connection source {src!r} must be 'instance.variable'")
-        sf, sv = self._lookup(src, "output")
-        df, dv = self._lookup(dst, "input")
-        if sv.causality != "output":
-            raise ConfigurationError(
-                f"{src} cannot be a connection source: its causality is {sv.causality!r}, "
-                "not 'output'"
-            )
-        if dv.causality != "input":
-            raise ConfigurationError(
-                f"{dst} cannot be a connection target: its causality is {dv.causality!r}, "
-                "not 'input'"
-            )
-        if (sv.conv is str) != (dv.conv is str):
-            raise ConfigurationError(f"cannot connect {src} ({sv.type}) to {dst} ({dv.type})")
-        for a, b, c, d in self._connections:
-            if (c, d) == (df, dv.name):
-                raise ConfigurationError(f"{dst} is already connected (from {a}.{b})")
-        self._connections.append((sf, sv.name, df, dv.name))
+        self.system.connect(src, dst)
 
     def connect_all(self, connections: ConnectionsLike) -> None:
         """Add connections given as (src, dst) pairs or a dict src -> dst (or list of dst)."""
@@ -282,9 +225,8 @@ class CoSimulation:
         """
         name_map = dict(name_map or {})
         for f in (src_fmu, dst_fmu):
-            if f not in self._specs:
-                raise ConfigurationError(unknown_name_message("FMU instance", f, self._specs))
-        s_itf, d_itf = self._specs[src_fmu].interface, self._specs[dst_fmu].interface
+            self.system.spec(f)
+        s_itf, d_itf = self.system.specs[src_fmu].interface, self.system.specs[dst_fmu].interface
         for a, b in name_map.items():
             if a not in s_itf.outputs:
                 raise ConfigurationError(
@@ -313,14 +255,12 @@ class CoSimulation:
     def schedule(self) -> list[Action]:
         """Evaluation order of one tick (raises :class:`AlgebraicLoopError` on a loop); derived
         once per configuration (:func:`.schedule.schedule_of`)."""
-        return list(schedule_of(self._specs, self._connections, self._schedules))
+        return self.system.schedule()
 
     def unconnected_inputs(self) -> list[str]:
         """Inputs ("fmu.var") neither connected nor given a start value."""
-        return unconnected_inputs(
-            {n: s.interface for n, s in self._specs.items()},
-            self._connections,
-            {n: s.start_values for n, s in self._specs.items()},
+        return self.system.unconnected_inputs(
+            {n: s.start_values for n, s in self.system.specs.items()}
         )
 
     # ---------------------------------------------------------------- runs
@@ -338,7 +278,7 @@ class CoSimulation:
 
         See :class:`~.session.Session` and :meth:`Session.run <.session.Session.run>`.
         """
-        return Session(self, logger=logger, fmi_call_logger=fmi_call_logger)
+        return Session(self.system, logger=logger, fmi_call_logger=fmi_call_logger)
 
     def run(
         self,
@@ -380,7 +320,7 @@ class CoSimulation:
         function, the time and the FMU's log; the FMUs are terminated and freed in any case
         (also on KeyboardInterrupt).
         """
-        setup = self._prepare(
+        options = RunOptions(
             record=record,
             record_every=record_every,
             strict=strict,
@@ -388,143 +328,11 @@ class CoSimulation:
             exchange=exchange,
             initial_exchange=initial_exchange,
             step_callback=step_callback,
-            fmi_call_logger=fmi_call_logger,
-        )
+            profile=profile,
+        )  # logger, fmi_call_logger: the session's
+        setup = self.system.prepare(options, call_logger=fmi_call_logger)
         with self.session(logger=logger, fmi_call_logger=fmi_call_logger) as s:
-            return s._run(
-                setup,
-                step_callback=step_callback,
-                logger=None,
-                fmi_call_logger=None,
-                profile=profile,
-            )
-
-    def _prepare(
-        self,
-        *,
-        start_values: Mapping[str, Mapping[str, Any]] | None = None,
-        step_size: float | None = None,
-        stop_time: float | None = None,
-        record: Sequence[str] | None,
-        record_every: int,
-        strict: bool,
-        engine: str,
-        exchange: str,
-        initial_exchange: bool,
-        step_callback: Any,
-        fmi_call_logger: Any,
-    ) -> RunSetup:
-        """Validate a run's settings before any FMU is touched."""
-        if not self._specs:
-            raise ConfigurationError("no FMU was added")
-        if isinstance(record_every, bool) or not isinstance(record_every, int | np.integer):
-            raise ConfigurationError(f"record_every = {record_every!r}: must be an integer >= 1")
-        if record_every < 1:
-            raise ConfigurationError(f"record_every must be >= 1, not {record_every}")
-        if isinstance(record, str):
-            raise ConfigurationError(
-                f"record = {record!r} must be a list of 'instance.variable' names, e.g. "
-                f"[{record!r}]"
-            )
-        check_engine_args(engine, exchange, initial_exchange)
-        if engine == "native":
-            if step_callback is not None:
-                raise ConfigurationError(
-                    "engine='native' runs no Python per step: step_callback needs "
-                    "engine='python' (or 'auto')"
-                )
-            if fmi_call_logger is not None and fmi_call_logger is not False:
-                raise ConfigurationError(
-                    "engine='native' calls the FMUs from C: fmi_call_logger needs "
-                    "engine='python' (or 'auto')"
-                )
-            reason = engine_native.kernel_obstacle()
-            if reason is not None:
-                raise ConfigurationError(f"engine='native' is not available: {reason}")
-        h = self.step_size if step_size is None else finite_float(step_size, "step_size")
-        t_end = self.stop_time if stop_time is None else finite_float(stop_time, "stop_time")
-        t0 = self.start_time
-        n_steps = _n_steps(h, t0, t_end)
-
-        if start_values is not None and not isinstance(start_values, Mapping):
-            raise ConfigurationError(
-                f"start_values = {start_values!r} must be a mapping instance name -> "
-                "{variable: value}"
-            )
-        merged = {n: dict(s.start_values) for n, s in self._specs.items()}
-        for name, values in (start_values or {}).items():
-            if name not in self._specs:
-                raise ConfigurationError(
-                    unknown_name_message("FMU instance", name, self._specs) + " (start_values)"
-                )
-            if not isinstance(values, Mapping):
-                raise ConfigurationError(
-                    f"FMU {name!r}: start_values = {values!r} must be a mapping variable name "
-                    "-> value"
-                )
-            spec = self._specs[name]
-            values = named_start_values(spec.value_names, values, f"FMU {name!r}")
-            merged[name].update(
-                check_start_values(
-                    spec.variables, values, f"FMU {name!r}", f"FMU {name!r} ({spec.path})"
-                )
-            )
-
-        actions = self.schedule()
-        for spec in self._specs.values():
-            for c in spec.clocks.values():
-                if c.interval_variability not in (None, "constant", "fixed", "calculated"):
-                    raise ConfigurationError(
-                        f"FMU {spec.name!r}: input clock {c.name!r} has intervalVariability="
-                        f"{c.interval_variability!r}; this master ticks periodic clocks only "
-                        "(constant, fixed, calculated)"
-                    )
-                final = (
-                    c.interval_variability in (None, "constant")
-                    or c.user_interval
-                    or not spec.query_clock_intervals
-                )
-                if c.interval is not None and final:  # fail before loading anything
-                    # (a 'fixed' or 'calculated' interval may follow a parameter, e.g. the
-                    # controller's Ts: the FMU's answer after initialization is checked then)
-                    ticks_per_interval(c.interval, h, f"{spec.name}.{c.name} interval")
-                if c.shift != 0:
-                    ticks_per_interval(c.shift, h, f"{spec.name}.{c.name} shift")
-
-        if record is None:
-            rec_vars = [(n, v) for n, s in self._specs.items() for v in s.interface.outputs]
-        else:
-            rec_vars = []
-            for q in record:
-                inst, var = self._lookup(q, "variable")
-                if var.conv is str:
-                    raise ConfigurationError(f"{q} is a String variable; it cannot be recorded")
-                rec_vars.append((inst, var.name))
-
-        missing = unconnected_inputs(
-            {n: s.interface for n, s in self._specs.items()}, self._connections, merged
-        )
-        if missing:
-            msg = (
-                f"{len(missing)} input(s) neither connected nor given a start value (they keep "
-                "the FMU's default start): " + ", ".join(missing)
-            )
-            if strict:
-                raise ConfigurationError(msg)
-            warnings.warn(msg, CoSimulationWarning, stacklevel=3)
-        return RunSetup(
-            h=h,
-            t0=t0,
-            t_end=t_end,
-            n_steps=n_steps,
-            record_every=int(record_every),
-            rec_vars=rec_vars,
-            actions=actions,
-            start_values=merged,
-            engine=engine,
-            exchange=exchange,
-            initial_exchange=initial_exchange,
-        )
+            return s.run_prepared(setup)
 
 
 def cosimulate(

@@ -15,45 +15,24 @@ import time
 import warnings
 from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from . import engine_native, fmi_calls
 from .cachedir import memo_get, memo_put
 from .engine_python import run_python
 from .fmi_calls import Caller, Instance, LogRouter
-from .graph import Action, ConfigurationError, CoSimulationWarning, ticks_per_interval
+from .graph import ConfigurationError, CoSimulationWarning, ticks_per_interval
+from .options import ENGINES, CallLoggerArg, RunOptions, RunSetup
 from .result import LogRecord, Result
-from .schedule import EXCHANGES, PLANS, Plan, build_plan, configuration_key
+from .schedule import PLANS, Plan, build_plan, configuration_key
+from .system import System
 
-if TYPE_CHECKING:
-    from .cosim import CoSimulation
-
-__all__ = ["ENGINES", "RunSetup", "Session"]
-
-ENGINES = ("auto", "native", "python")
-CallLoggerArg = Callable[[str], None] | bool | None
-
-
-@dataclass
-class RunSetup:
-    """A run's settings, validated before any FMU is touched (see CoSimulation._prepare)."""
-
-    h: float
-    t0: float
-    t_end: float
-    n_steps: int
-    record_every: int
-    rec_vars: list[tuple[str, str]]
-    actions: list[Action]
-    start_values: dict[str, dict[str, Any]]
-    engine: str
-    exchange: str
-    initial_exchange: bool
+__all__ = ["ENGINES", "Session"]
 
 
 class Session:
-    """Loaded, instantiated FMUs of a :class:`~.cosim.CoSimulation` for many runs.
+    """Loaded, instantiated FMUs of a :class:`~.system.System` (a
+    :class:`~.cosim.CoSimulation`'s) for many runs.
 
     Use it as a context manager (``with sim.session() as s: s.run(...)``). ``logger`` and
     ``fmi_call_logger`` are the defaults of every run (and see the loading and freeing calls);
@@ -62,12 +41,12 @@ class Session:
 
     def __init__(
         self,
-        sim: CoSimulation,
+        system: System,
         *,
         logger: Callable[[LogRecord], None] | None = None,
         fmi_call_logger: CallLoggerArg = None,
     ) -> None:
-        self._sim = sim
+        self._system = system
         self._insts: dict[str, Instance] = {}
         self._unzipped = fmi_calls.Unzipped()
         self._router = LogRouter(self._insts)
@@ -96,15 +75,15 @@ class Session:
         """Unzip, load and instantiate every FMU (once; :meth:`close` undoes it)."""
         if self._open:
             return
-        sim = self._sim
-        if not sim._specs:
+        system = self._system
+        if not system.specs:
             raise ConfigurationError("no FMU was added")
         self._router.logger = self._logger
         self._set_sink(self._call_logger)
         caller = Caller()
         self._open = True
         try:
-            for name, spec in sim._specs.items():
+            for name, spec in system.specs.items():
                 folder = self._unzipped.folder(
                     spec.path,
                     name,
@@ -115,7 +94,7 @@ class Session:
                 inst = Instance(spec=spec, unzip_dir=folder)
                 self._insts[name] = inst
                 fmi_calls.instantiate(inst, caller, self._router, self._fmu_sink(name))
-                sim.active_instances.append(name)
+                system.active_instances.append(name)
         except BaseException:
             self.close()
             raise
@@ -124,8 +103,8 @@ class Session:
         """Terminate and free every instance and remove the unzipped FMUs; never raises."""
         for inst in reversed(list(self._insts.values())):
             fmi_calls.free(inst)
-            if inst.name in self._sim.active_instances:
-                self._sim.active_instances.remove(inst.name)
+            if inst.name in self._system.active_instances:
+                self._system.active_instances.remove(inst.name)
         self._insts.clear()
         self._unzipped.cleanup()
         self._open = False
@@ -164,10 +143,7 @@ class Session:
         <.cosim.CoSimulation.run>`, plus ``start_values`` (instance -> {variable: value},
         overlaid on the base start values of ``add_fmu``, checked as ``add_fmu`` checks them)
         and ``step_size`` / ``stop_time`` [s] (None: the CoSimulation's)."""
-        setup = self._sim._prepare(
-            start_values=start_values,
-            step_size=step_size,
-            stop_time=stop_time,
+        options = RunOptions(
             record=record,
             record_every=record_every,
             strict=strict,
@@ -175,39 +151,35 @@ class Session:
             exchange=exchange,
             initial_exchange=initial_exchange,
             step_callback=step_callback,
-            fmi_call_logger=fmi_call_logger if fmi_call_logger is not None else self._call_logger,
-        )
-        return self._run(
-            setup,
-            step_callback=step_callback,
             logger=logger,
             fmi_call_logger=fmi_call_logger,
             profile=profile,
+            start_values=start_values,
+            step_size=step_size,
+            stop_time=stop_time,
         )
+        call_logger = fmi_call_logger if fmi_call_logger is not None else self._call_logger
+        return self.run_prepared(self._system.prepare(options, call_logger=call_logger))
 
-    def _run(
-        self,
-        setup: RunSetup,
-        *,
-        step_callback: Callable[[int, float], bool | None] | None,
-        logger: Callable[[LogRecord], None] | None,
-        fmi_call_logger: CallLoggerArg,
-        profile: bool,
-    ) -> Result:
+    def run_prepared(self, setup: RunSetup) -> Result:
+        """The run of ``setup`` (:meth:`.system.System.prepare` of this session's system)."""
+        options = setup.options
+        step_callback, logger = options.step_callback, options.logger
+        fmi_call_logger, profile = options.fmi_call_logger, options.profile
         if not self._open:
             raise ConfigurationError(
                 "the session is not open: use `with sim.session() as s: s.run(...)`"
             )
-        sim, insts = self._sim, self._insts
+        system, insts = self._system, self._insts
         self._router.logger = logger if logger is not None else self._logger
         call_arg = fmi_call_logger if fmi_call_logger is not None else self._call_logger
         if self.runs > 0 or fmi_call_logger is not None:  # (the first run keeps the loading calls)
             self._set_sink(call_arg)
         self.runs += 1
         calls = self._calls
-        native_profile = profile and setup.engine == "native"
+        native_profile = profile and options.engine == "native"
         native_wanted = (
-            setup.engine != "python"
+            options.engine != "python"
             and step_callback is None
             and self._sink is None
             and (native_profile or not profile)
@@ -218,8 +190,8 @@ class Session:
             for name, inst in insts.items():
                 if inst.used or inst.fmu is None:
                     fmi_calls.reset(inst, caller, self._router, self._fmu_sink(name))
-                    if name not in sim.active_instances:
-                        sim.active_instances.append(name)
+                    if name not in system.active_instances:
+                        system.active_instances.append(name)
                 if inst.fmu is not None:
                     inst.fmu.fmiCallLogger = self._fmu_sink(name)
             for name, inst in insts.items():
@@ -227,7 +199,7 @@ class Session:
                     inst,
                     caller,
                     setup.start_values[name],
-                    sim.relative_tolerance,
+                    system.relative_tolerance,
                     setup.t0,
                     setup.t_end,
                 )
@@ -244,9 +216,9 @@ class Session:
                     reason = engine_native.kernel_obstacle()
                 if reason is None:
                     engine = "native"
-                elif setup.engine == "native":
+                elif options.engine == "native":
                     raise ConfigurationError(f"engine='native' cannot run this: {reason}")
-            elif setup.engine == "auto":
+            elif options.engine == "auto":
                 reason = (
                     "step_callback needs the python engine"
                     if step_callback is not None
@@ -303,7 +275,7 @@ class Session:
             timing=timing,
             engine=engine,
             engine_reason=None if engine == "native" else reason,
-            exchange=setup.exchange,
+            exchange=options.exchange,
         )
 
     def _clock_intervals(self, h: float, caller: Caller) -> None:
@@ -359,7 +331,7 @@ class Session:
         engines only read a plan)."""
         every = {(i.name, c): m for i in self._insts.values() for c, m in i.clock_every.items()}
         offset = {(i.name, c): m for i in self._insts.values() for c, m in i.clock_offset.items()}
-        shared, config = configuration_key(self._sim._specs, self._sim._connections)
+        shared, config = configuration_key(self._system.specs, self._system.connections)
         memo = PLANS if shared else self._plans
         key = (
             config,
@@ -370,16 +342,16 @@ class Session:
             setup.t0,
             setup.h,
             setup.n_steps,
-            setup.record_every,
-            setup.exchange,
-            setup.initial_exchange,
+            setup.options.record_every,
+            setup.options.exchange,
+            setup.options.initial_exchange,
         )
         plan = memo_get(memo, key)
         if plan is not None:
             return plan
         plan = build_plan(
-            self._sim._specs,
-            self._sim._connections,
+            self._system.specs,
+            self._system.connections,
             setup.actions,
             setup.rec_vars,
             every,
@@ -387,27 +359,8 @@ class Session:
             t0=setup.t0,
             h=setup.h,
             n_steps=setup.n_steps,
-            record_every=setup.record_every,
-            exchange=setup.exchange,
-            initial_exchange=setup.initial_exchange,
+            record_every=setup.options.record_every,
+            exchange=setup.options.exchange,
+            initial_exchange=setup.options.initial_exchange,
         )
         return memo_put(memo, key, plan)
-
-
-def check_engine_args(engine: str, exchange: str, initial_exchange: Any) -> None:
-    """``engine`` / ``exchange`` / ``initial_exchange`` are among the accepted values."""
-    if engine not in ENGINES:
-        raise ConfigurationError(
-            f"engine = {engine!r}: must be one of {', '.join(map(repr, ENGINES))}"
-        )
-    if exchange not in EXCHANGES:
-        raise ConfigurationError(
-            f"exchange = {exchange!r}: must be one of {', '.join(map(repr, EXCHANGES))}"
-        )
-    if not isinstance(initial_exchange, bool):
-        raise ConfigurationError(f"initial_exchange = {initial_exchange!r}: must be True or False")
-    if not initial_exchange and exchange != "jacobi":
-        raise ConfigurationError(
-            "initial_exchange=False applies to exchange='jacobi' only (a same-step master "
-            "passes every output at t_0 on before the first step)"
-        )
