@@ -3,9 +3,10 @@
 clock) from fmu_src/ into dist/.
 
     python build_fmu.py [--robot puma560] [--fmi-version {2,3,both}] [--out dist]
-                        [--which {plant,controller,controller_noclock,all}] [--quiet]
+                        [--which KIND|all] [--quiet]
 
-A thin entry over :mod:`robotfmu.builder` (the same as ``robotfmu build``).
+A thin entry over :mod:`robotfmu.builder` (the same as ``robotfmu build``); the kinds are
+:data:`robotfmu.builder.kinds.REGISTRY`.
 """
 
 from __future__ import annotations

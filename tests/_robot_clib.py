@@ -13,12 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from robotfmu.builder.robot_params import RB_MAX_JOINTS  # read from the C header
 from robotfmu.description import RobotDescription
 from robotfmu.joint_model import rpy_to_matrix
 
 ROOT = Path(__file__).resolve().parents[1]
 FMU_SRC = ROOT / "fmu_src"
-RB_MAX_JOINTS = 8
 
 _SHIM = r"""
 #include <stddef.h>

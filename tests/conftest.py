@@ -80,7 +80,7 @@ def controller_fmu_paths(built_fmus) -> dict[int, str]:
     try:
         return built_fmus.kind("puma560", "controller")
     except KeyError:
-        pytest.skip("the controller FMU cannot be built yet (no controller_table.py / sources)")
+        pytest.skip("the controller FMU cannot be built yet (no fmu_src/controller/ sources)")
 
 
 @pytest.fixture(scope="session")

@@ -17,9 +17,9 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
+from robotfmu._fmu_src.plant.variables import plant_table
 from robotfmu.builder.cgen import c_number
 from robotfmu.builder.compile import BuildError, fmi_include_dir, fmu_filename, model_identifier
-from robotfmu.builder.plant_table import plant_table
 from robotfmu.builder.variables import Variable, check_table, families, time_variable
 from robotfmu.description import load_robot
 
@@ -441,13 +441,14 @@ def test_build_fmu_py_entry(tmp_path):
 
 
 def test_compile_error_is_reported(tmp_path):
-    from robotfmu.builder.compile import FmuSpec, build_fmu
+    from robotfmu.builder.compile import build_fmu
+    from robotfmu.builder.kinds import FmuKind
 
     bad = tmp_path / "bad"
     bad.mkdir()
     (bad / "model_data.h").write_text("typedef struct { double x; } ModelData;\n")
     (bad / "bad_model.c").write_text('#include "fmu.h"\nint broken(void) { return }\n')
-    spec = FmuSpec(
+    spec = FmuKind(
         kind="bad", model_dir=bad, table=lambda r: [time_variable()], shared_dirs=("fmi",)
     )
     with pytest.raises(BuildError, match="compiling planar2_bad.so failed"):

@@ -885,7 +885,7 @@ def test_planar2_controller(built_fmus):
 def test_default_method_is_the_one_the_design_check_finds_stable(fmus):
     """The FMU's default discretization (the table's DEFAULTS) is stable on every joint in the
     design toolkit's sampled-data check of the default plant at T_s = 0.01; Tustin is not."""
-    from robotfmu.builder.controller_table import DEFAULTS
+    from robotfmu._fmu_src.controller.variables import DEFAULTS
     from robotfmu.design import sampled_data_check
 
     check = sampled_data_check(PUMA, 1000.0, math.sqrt(2000.0), TS, n_poses=20, ts_grid=[TS])

@@ -68,8 +68,8 @@ def test_row_from_result_marks_divergence(puma):
 
 
 def test_controller_start_values_match_the_controller_fmu_table(puma):
-    pytest.importorskip("robotfmu.builder.controller_table")
-    from robotfmu.builder.controller_table import controller_table
+    pytest.importorskip("robotfmu._fmu_src.controller.variables")
+    from robotfmu._fmu_src.controller.variables import controller_table
 
     names = {v.name for v in controller_table(puma)}
     values = controller_start_values(

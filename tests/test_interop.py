@@ -588,7 +588,7 @@ def test_docs_limits_arithmetic():
     """The limits table's derived numbers: the longest doStep max_steps allows at the default
     h_max (the plant table's start values), and the resolution of t at the largest time."""
     from robotfmu import load_robot
-    from robotfmu.builder.plant_table import plant_table
+    from robotfmu._fmu_src.plant.variables import plant_table
 
     start = {v.name: v.start for v in plant_table(load_robot("puma560"))}
     h_max, _ = printed(DOC, "(at the default h_max = {} s: a `doStep` longer than {} s)")

@@ -405,7 +405,7 @@ def test_master_setup_errors_already_right(
 def test_switches_by_name_in_the_master(controller_fmu_paths, version):
     """method = "tustin" is method 0 (was: "expected an integer"); a misspelt name lists the
     choices; the names come from the FMU's own annotation, one per value."""
-    from robotfmu.builder.controller_table import ITEMS
+    from robotfmu._fmu_src.controller.variables import ITEMS
     from robotfmu.master.value_names import read_value_names
 
     path = controller_fmu_paths[version]

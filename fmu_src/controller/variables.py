@@ -65,28 +65,18 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+from robotfmu.builder.robot_params import robot_parameters
+from robotfmu.builder.variables import Variable, check_table, joint_family, time_variable
 from robotfmu.description import RobotDescription
 from robotfmu.design.discretize import METHODS as _DESIGN_METHODS
 
-from .robot_params import robot_parameters
-from .variables import Variable, check_table, joint_family, time_variable
-
 __all__ = [
     "controller_table",
-    "DESCRIPTION",
-    "SHARED_DIRS",
     "METHODS",
     "ITEMS",
     "DEFAULTS",
     "TS_MIN",
 ]
-
-DESCRIPTION = (
-    "discrete (sampled, clock 'sample') feedback-linearization controller with a "
-    "discretized PD compensator, seed paper Fig. 2, eq. (14)-(26)"
-)
-#: shared C directories compiled into the controller (no integrator: it has no continuous part)
-SHARED_DIRS = ("fmi", "robot")
 
 
 def generated_sources() -> dict[str, str]:

@@ -5,10 +5,9 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from robotfmu.builder.robot_params import robot_parameters
+from robotfmu.builder.variables import Variable, check_table, joint_family, time_variable
 from robotfmu.description import RobotDescription
-
-from .robot_params import robot_parameters
-from .variables import Variable, check_table, joint_family, time_variable
 
 __all__ = ["plant_table", "MAX_STEPS_DEFAULT"]
 

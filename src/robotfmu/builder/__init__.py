@@ -2,12 +2,14 @@
 header -> gcc -> .fmu files in ``dist/``. Entry points: :func:`build_fmus`, ``robotfmu build``,
 ``build_fmu.py``."""
 
-from .compile import BuildError, FmuSpec, build_fmu, build_fmus, fmu_filename, known_specs
+from .compile import BuildError, build_fmu, build_fmus, fmu_filename, known_specs
+from .kinds import KINDS, FmuKind
 from .variables import Variable, joint_family
 
 __all__ = [
     "BuildError",
-    "FmuSpec",
+    "FmuKind",
+    "KINDS",
     "Variable",
     "build_fmu",
     "build_fmus",

@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import argparse
 
+from .kinds import KINDS, REGISTRY
+
 __all__ = ["add_parser", "configure", "run", "DESCRIPTION"]
 
 _VERSIONS = {"2": ("2.0",), "3": ("3.0",), "both": ("2.0", "3.0")}
-_WHICH = {
-    "plant": ("plant",),
-    "controller": ("controller",),
-    "controller_noclock": ("controller_noclock",),
-    "all": ("plant", "controller", "controller_noclock"),
-}
+_WHICH = {**{k: (k,) for k in KINDS}, "all": KINDS}
 DESCRIPTION = (
     "Generate modelDescription.xml and the C value-reference header from the robot "
     "description, compile with gcc against fmpy's FMI headers and zip .fmu files named "
@@ -36,8 +33,9 @@ def configure(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--which",
         choices=sorted(_WHICH),
         default="all",
-        help="which FMUs: plant, controller (with the clock in FMI 3.0), controller_noclock "
-        "(FMI 3.0 without the clock: samples itself every T_s) or all (default)",
+        help="which FMUs: "
+        + ", ".join(k.summary or k.kind for k in REGISTRY.values())
+        + " or all (default)",
     )
     p.add_argument(
         "--quiet",

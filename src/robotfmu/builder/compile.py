@@ -1,10 +1,11 @@
 """Compile the C sources of an FMU with gcc and zip it into ``dist/``.
 
-An FMU is described by an :class:`FmuSpec` (kind, model source directory, table function); the
-builder generates ``fmu_vars.h``/``fmu_vars.c`` and modelDescription.xml from the table, copies
-the generic FMI layer, the shared C libraries and the model's sources *flat* into ``sources/``
-(exactly what ships in the FMU, so ``fmpy compile`` rebuilds the same thing), compiles them
-against the FMI headers of the installed fmpy and zips::
+An FMU is described by a :class:`~robotfmu.builder.kinds.FmuKind` (the registry of kinds:
+:mod:`robotfmu.builder.kinds`); the builder generates ``fmu_vars.h``/``fmu_vars.c`` and
+modelDescription.xml from the kind's variable table, copies the generic FMI layer, the shared
+C libraries and the model's sources *flat* into ``sources/`` (exactly what ships in the FMU, so
+``fmpy compile`` rebuilds the same thing), compiles them against the FMI headers of the
+installed fmpy and zips::
 
     modelDescription.xml
     binaries/x86_64-linux/<id>.so   (FMI 3)  or  binaries/linux64/<id>.so   (FMI 2)
@@ -13,10 +14,8 @@ against the FMI headers of the installed fmpy and zips::
 
 from __future__ import annotations
 
-import dataclasses
 import errno
 import hashlib
-import importlib
 import json
 import os
 import re
@@ -25,18 +24,19 @@ import subprocess
 import tempfile
 import zipfile
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import robotfmu
 from robotfmu.description import RobotDescription, load_robot
 
 from .cgen import fmu_vars_c, fmu_vars_h
+from .kinds import KINDS, FmuKind, available_kinds
 from .modeldesc import ModelInfo, build_description_xml, model_description_xml
+from .source_tree import BuildError, fmu_src_dir
 from .variables import Variable, check_table
 
 __all__ = [
-    "FmuSpec",
+    "FmuKind",
     "BuildError",
     "fmu_src_dir",
     "fmi_include_dir",
@@ -72,47 +72,6 @@ SANITIZE_CFLAGS = (
     "-g",
 )
 FMI_VERSIONS = ("2.0", "3.0")
-_SHARED_DIRS = ("fmi", "robot", "solver")
-
-
-class BuildError(RuntimeError):
-    """The FMU could not be built (missing sources, compiler error); the message says why."""
-
-
-@dataclass(frozen=True)
-class FmuSpec:
-    """One kind of FMU: ``kind`` (``"plant"``), the model's directory under fmu_src/ (or an
-    absolute path), and ``table(robot) -> list[Variable]``. The FMU is clocked iff its table has
-    a variable of type ``"Clock"``."""
-
-    kind: str
-    model_dir: str | Path
-    table: Callable[[RobotDescription], list[Variable]]
-    description: str = ""
-    shared_dirs: tuple[str, ...] = _SHARED_DIRS
-    stop_time: float = 10.0
-    step_size: float = 0.01
-    #: further generated sources, file name -> text (e.g. the controller's pd_formulas.h)
-    generated_sources: Callable[[], dict[str, str]] | None = None
-    #: the FMI versions this kind is built for
-    fmi_versions: tuple[str, ...] = ("2.0", "3.0")
-    #: False: the FMI 3.0 XML leaves the table's clock out (no Event Mode; the FMU samples
-    #: itself every period, as the FMI 2.0 build does) -- for importers that cannot load an FMU
-    #: with a <Clock>
-    clock: bool = True
-
-
-def fmu_src_dir() -> Path:
-    """The C sources: ``robotfmu/_fmu_src`` inside an installed package, else the repo's
-    top-level ``fmu_src/`` (editable install / source tree)."""
-    pkg = Path(robotfmu.__file__).resolve().parent
-    candidates = [pkg / "_fmu_src", pkg.parent.parent / "fmu_src"]
-    for c in candidates:
-        if (c / "fmi" / "fmu.h").is_file():
-            return c
-    raise BuildError(
-        "cannot find the FMU C sources (fmi/fmu.h) in " + ", ".join(str(c) for c in candidates)
-    )
 
 
 def fmi_include_dir() -> Path:
@@ -126,71 +85,10 @@ def fmi_include_dir() -> Path:
         raise BuildError(str(e)) from None
 
 
-def _plant_spec() -> FmuSpec:
-    from .plant_table import plant_table
-
-    return FmuSpec(
-        kind="plant",
-        model_dir="plant",
-        table=plant_table,
-        description="electrically driven robot arm (DC motors + rigid serial chain), "
-        "seed paper eq. (1), (2), (13)-(15)",
-    )
-
-
-def _controller_spec() -> FmuSpec | None:
-    """The controller (engineer E's ``controller_table.py`` + ``fmu_src/controller/``) if both
-    are present, else None."""
-    try:
-        mod = importlib.import_module("robotfmu.builder.controller_table")
-    except ModuleNotFoundError as exc:
-        if exc.name == "robotfmu.builder.controller_table":
-            return None
-        raise
-    try:
-        src = fmu_src_dir() / "controller"
-    except BuildError:
-        return None
-    if not any(src.glob("*.c")):
-        return None
-    return FmuSpec(
-        kind="controller",
-        model_dir="controller",
-        table=mod.controller_table,
-        description=getattr(
-            mod,
-            "DESCRIPTION",
-            "discrete (sampled) feedback-linearization controller, seed paper Fig. 2",
-        ),
-        shared_dirs=tuple(getattr(mod, "SHARED_DIRS", _SHARED_DIRS)),
-        stop_time=float(getattr(mod, "STOP_TIME", 10.0)),
-        step_size=float(getattr(mod, "STEP_SIZE", 0.01)),
-        generated_sources=getattr(mod, "generated_sources", None),
-    )
-
-
-#: every kind of FMU the project builds (the controller ones only when their sources exist)
-KINDS = ("plant", "controller", "controller_noclock")
-
-
-def known_specs() -> dict[str, FmuSpec]:
-    """The FMUs this project builds, by kind; the controller only when its sources exist.
-    ``controller_noclock``: the controller's FMI 3.0 build without the clock ``sample`` (no
-    Event Mode, it samples itself every T_s), for importers that cannot load an FMI 3.0 FMU
-    with a ``<Clock>``; it computes exactly what the clocked build computes without event mode."""
-    specs = {"plant": _plant_spec()}
-    c = _controller_spec()
-    if c is not None:
-        specs["controller"] = c
-        specs["controller_noclock"] = dataclasses.replace(
-            c,
-            kind="controller_noclock",
-            description=c.description.replace("(sampled, clock 'sample')", "(sampled)")
-            + "; FMI 3.0 build without the clock: samples itself every Ts inside doStep",
-            fmi_versions=("3.0",),
-            clock=False,
-        )
-    return specs
+def known_specs() -> dict[str, FmuKind]:
+    """The FMUs this project builds (:data:`~robotfmu.builder.kinds.REGISTRY`), by kind, those
+    whose C sources are in this installation."""
+    return available_kinds()
 
 
 def model_identifier(robot_name: str, kind: str) -> str:
@@ -214,7 +112,7 @@ def _token(table: Sequence[Variable], ident: str) -> str:
     return "{" + f"{h[0:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}" + "}"
 
 
-def _collect_sources(src_root: Path, spec: FmuSpec, fmi_version: str) -> dict[str, Path]:
+def _collect_sources(src_root: Path, spec: FmuKind, fmi_version: str) -> dict[str, Path]:
     model_dir = Path(spec.model_dir)
     if not model_dir.is_absolute():
         model_dir = src_root / model_dir
@@ -276,7 +174,7 @@ def compile_sources(
 
 
 def build_fmu(
-    spec: FmuSpec,
+    spec: FmuKind,
     robot: RobotDescription,
     fmi_version: str,
     out_dir: str | Path = "dist",

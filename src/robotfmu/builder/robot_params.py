@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from robotfmu.description import JOINT_FIELDS, RobotDescription
 
+from .source_tree import header_define
 from .variables import Variable, joint_family
 
 __all__ = [
@@ -29,8 +30,8 @@ POSITIVE_MIN = 1e-12
 #: declared range of the amplifier limits V_max [V]: 1 mV .. 1 MV (V_max G Km / R stays far from
 #: overflow; "no saturation" in a study is V_max = 1e6)
 V_MAX_RANGE = (1e-3, 1e6)
-#: the most joints the C dynamics hold (RB_MAX_JOINTS in fmu_src/robot/robot_dynamics.h)
-RB_MAX_JOINTS = 8
+#: the most joints the C dynamics hold, read from fmu_src/robot/robot_dynamics.h (its one source)
+RB_MAX_JOINTS = header_define("robot/robot_dynamics.h", "RB_MAX_JOINTS")
 
 # attribute -> [(family name, component index or None, min, max, unit, description)]
 _ROBOT_FIELDS: dict[str, list[tuple[str, int | None, float | None, float | None, str, str]]] = {

@@ -127,8 +127,8 @@ def controller_start_values(
     config: ControllerConfig, nominal: RobotDescription, ts: float
 ) -> dict[str, float | int | bool]:
     """Start values of the controller FMU for ``config`` (names of fmu_src/controller and
-    builder/controller_table.py): nominal model, gains, T_s, method, delay, law, reference."""
-    from robotfmu.builder.controller_table import ITEMS
+    fmu_src/controller/variables.py): nominal model, gains, T_s, method, delay, law, reference."""
+    from robotfmu._fmu_src.controller.variables import ITEMS
 
     if not config.saturate:
         raise ValueError("the controller FMU always saturates at V_max: use saturate=True")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from robotfmu.builder.compile import FmuSpec
+from robotfmu.builder.kinds import FmuKind
 from robotfmu.builder.variables import Variable, check_table, time_variable
 
 HERE = Path(__file__).resolve().parent
@@ -89,7 +89,7 @@ def clocked_table(robot) -> list[Variable]:
     )
 
 
-SPEC = FmuSpec(
+SPEC = FmuKind(
     kind="clocked",
     model_dir=HERE,
     table=clocked_table,

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from robotfmu.builder.compile import FmuSpec
+from robotfmu.builder.kinds import FmuKind
 from robotfmu.builder.variables import Variable, check_table, joint_family, time_variable
 
 HERE = Path(__file__).resolve().parent
@@ -124,7 +124,7 @@ def pd_table(robot) -> list[Variable]:
     return check_table(table)
 
 
-SPEC = FmuSpec(
+SPEC = FmuKind(
     kind="pd_joint",
     model_dir=HERE,
     table=pd_table,
