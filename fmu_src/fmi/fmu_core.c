@@ -2,8 +2,9 @@
  * fmu_core.c -- the generic FMI layer shared by every FMU of the project and by both FMI
  * versions: instance memory, the call-sequence state machine, logging, get/set dispatch over
  * VAR_TABLE (type, causality, variability, mode, finiteness and min/max checks), FMU state
- * snapshots (fmu_state.c), the sample-clock scheduling and the bounds that keep every doStep's
- * work finite (FMU_TIME_MAX, FMU_SAMPLE_PERIOD_MIN, FMU_MAX_TICKS_PER_STEP in fmu.h).
+ * snapshots (fmu_state.c), the calls into the sample clock (sample_clock.c) and the bounds that
+ * keep every doStep's work finite (FMU_TIME_MAX, FMU_SAMPLE_PERIOD_MIN, FMU_MAX_TICKS_PER_STEP
+ * in fmu.h).
  *
  * Error policy: a rejected call (bad argument, illegal call sequence, bad value) logs a message
  * naming the function, the variable and the value, returns ST_ERROR and leaves the instance as it
@@ -11,40 +12,10 @@
  * from a model_* function) puts the instance in MODE_ERROR: only get, get/set FMU state, reset
  * and free are then allowed.
  *
- * ---- Sample clock semantics (compiled when MODEL_HAS_CLOCK) --------------------------------
- * Ticks are t_k = start_time + k * T_s for integer k >= 0, T_s = model_sample_period(); the
- * integer s.tick is the index of the next tick not yet committed. A tick is "pending"
- * (s.sample_pending) when the instance sits at t_k and tick k has not been committed. Per tick
- * the model sees: any number of model_sample_evaluate calls (outputs from the current inputs and
- * the discrete state; s.sample_evaluated tells whether the current inputs were evaluated), then
- * exactly one model_sample_commit (advance the discrete state).
- *
- * (a) FMI 3 with eventModeUsed = true (clock-aware importer): after fmi3ExitInitializationMode
- *     the FMU is in Event Mode at t_0. fmi3SetClock(sample, true), allowed only in Event Mode,
- *     activates the tick at the current time (k = round((time - start_time) / T_s); a time off
- *     the tick grid by more than 1e-9 T_s, or a tick already committed, is an error): the
- *     tick is pending. Clocked variables may be got/set only while the clock is active (else
- *     error; in Initialization Mode they are accessible as usual). Getting an output while the
- *     tick is pending and not evaluated for the current inputs calls model_sample_evaluate.
- *     fmi3UpdateDiscreteStates commits the pending tick (evaluating first if the inputs changed
- *     since), deactivates the clock and sets tick = k + 1. fmi3SetClock(sample, false) drops an
- *     uncommitted tick. fmi3EnterStepMode with the clock still active is an error. fmi3DoStep
- *     never samples: if a tick lies strictly inside (t, t + h) (beyond 1e-9 T_s) and
- *     earlyReturnAllowed, it returns early at the tick (earlyReturn, eventHandlingNeeded,
- *     lastSuccessfulTime = t_k); without earlyReturnAllowed it steps over the tick and logs a
- *     warning (status Warning).
- * (b) FMI 3 with eventModeUsed = false, and every FMI 2 instance (internal sampling): after
- *     exitInitializationMode the tick at t_0 is pending. An output get evaluates it lazily.
- *     fmi*DoStep(t, h) first commits a pending tick (evaluating it if needed), then for every
- *     tick t_k strictly inside (t, t + h) -- more than 1e-9 T_s from both ends -- advances the
- *     continuous part to t_k (model_do_step), evaluates with the held inputs and commits; then
- *     steps to t + h. A tick within 1e-9 T_s of t + h is left pending at t + h, to be evaluated
- *     by the next get (with the inputs set then) and committed by the next doStep. So a master
- *     that sets inputs at t, reads outputs and steps gets exactly the clock-driven behaviour of
- *     (a), whatever its communication step.
- * --------------------------------------------------------------------------------------------
+ * The sample clock (ticks, pending/evaluated, internal sampling) is sample_clock.c.
  */
 #include "fmu_core.h"
+#include "sample_clock.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -201,13 +172,10 @@ Status fmu_unsupported(Instance *inst, const char *fn, const char *why) {
     return ST_ERROR;
 }
 
-/* A model function failed: the instance goes to Error mode. */
-static Status model_result(Instance *inst, Status st) {
+Status fmu_model_result(Instance *inst, Status st) {
     if (st >= ST_ERROR) inst->s.mode = MODE_ERROR;
     return st;
 }
-
-static Status worst(Status a, Status b) { return a > b ? a : b; }
 
 /* ---- instance lifecycle ------------------------------------------------------------------- */
 static void load_start_values(Instance *inst) {
@@ -289,65 +257,6 @@ Status fmu_reset(Instance *inst, const char *fn) {
     return ST_OK;
 }
 
-/* ---- clock helpers ------------------------------------------------------------------------ */
-#if MODEL_HAS_CLOCK
-static double tick_time(const Instance *inst, int64_t k) {
-    return inst->s.start_time + (double)k * model_sample_period(inst);
-}
-
-static Status evaluate_pending(Instance *inst) {
-    Status st;
-    if (!inst->s.sample_pending || inst->s.sample_evaluated) return ST_OK;
-    st = model_result(inst, model_sample_evaluate(inst));
-    if (st < ST_ERROR) inst->s.sample_evaluated = true;
-    return st;
-}
-
-static Status commit_pending(Instance *inst) {
-    Status st = evaluate_pending(inst);
-    if (st >= ST_ERROR) return st;
-    st = worst(st, model_result(inst, model_sample_commit(inst)));
-    if (st >= ST_ERROR) return st;
-    inst->s.sample_pending = false;
-    inst->s.sample_evaluated = false;
-    inst->s.tick += 1;
-    return st;
-}
-
-static bool period_ok(Instance *inst, const char *fn, double *ts) {
-    *ts = model_sample_period(inst);
-    if (!(*ts >= FMU_SAMPLE_PERIOD_MIN) || !(*ts <= FMU_TIME_MAX)) {
-        fmu_log_error(inst,
-                      "%s: sample period T_s = %.17g s of clock 'sample' must lie in [%g, %g] s",
-                      fn, *ts, FMU_SAMPLE_PERIOD_MIN, FMU_TIME_MAX);
-        return false;
-    }
-    return true;
-}
-
-/* floor((x - start_time) / T_s) as an integer, or false if it would not fit (|q| >= 2^62: the
- * float-to-int conversion would be undefined). With the time range and FMU_SAMPLE_PERIOD_MIN,
- * |q| <= 2e14 for every valid instance. */
-static bool tick_floor(const Instance *inst, double x, double ts, int64_t *k) {
-    double q = floor((x - inst->s.start_time) / ts);
-    if (!(fabs(q) < 4611686018427387904.0)) return false;
-    *k = (int64_t)q;
-    return true;
-}
-
-/* The smallest tick index k >= 0 with t_k >= x (false if out of range). */
-static bool first_tick_at_or_after(const Instance *inst, double x, double ts, int64_t *k) {
-    int64_t j;
-    int n;
-    if (!tick_floor(inst, x, ts, &j)) return false;
-    if (j < 0) j = 0;
-    for (n = 0; n < 4 && j > 0 && tick_time(inst, j - 1) >= x; ++n) j -= 1; /* rounding */
-    for (n = 0; n < 4 && tick_time(inst, j) < x; ++n) j += 1;
-    *k = j;
-    return true;
-}
-#endif
-
 /* ---- mode transitions --------------------------------------------------------------------- */
 Status fmu_enter_initialization(Instance *inst, const char *fn, double start_time,
                                 bool stop_time_defined, double stop_time) {
@@ -379,7 +288,7 @@ Status fmu_enter_initialization(Instance *inst, const char *fn, double start_tim
 Status fmu_exit_initialization(Instance *inst, const char *fn) {
     Status st;
     if (fmu_check_mode(inst, fn, M_INIT) != ST_OK) return ST_ERROR;
-    st = model_result(inst, model_initialize(inst));
+    st = fmu_model_result(inst, model_initialize(inst));
     if (st >= ST_ERROR) {
         fmu_log_error(inst, "%s: model initialization failed at t = %.17g (see the message above)",
                       fn, inst->s.time);
@@ -387,16 +296,9 @@ Status fmu_exit_initialization(Instance *inst, const char *fn) {
     }
     inst->s.outputs_dirty = false;
 #if MODEL_HAS_CLOCK
-    {
-        double ts;
-        if (!period_ok(inst, fn, &ts)) {
-            inst->s.mode = MODE_ERROR;
-            return ST_ERROR;
-        }
-        inst->s.tick = 0;
-        inst->s.sample_evaluated = false;
-        /* internal sampling: the tick at t_0 is pending; event mode: wait for fmi3SetClock */
-        inst->s.sample_pending = !inst->event_mode_used;
+    if (!sample_clock_start(inst, fn)) {
+        inst->s.mode = MODE_ERROR;
+        return ST_ERROR;
     }
 #endif
     inst->s.mode = inst->event_mode_used ? MODE_EVENT : MODE_STEP;
@@ -443,13 +345,13 @@ Status fmu_update_discrete_states(Instance *inst, const char *fn, bool *values_c
     if (fmu_check_mode(inst, fn, M_EVENT) != ST_OK) return ST_ERROR;
 #if MODEL_HAS_CLOCK
     if (inst->s.sample_pending) {
-        st = commit_pending(inst);
+        st = sample_clock_commit(inst);
         if (st >= ST_ERROR) return st;
         *values_changed = true;
     }
 #endif
     if (inst->s.outputs_dirty) {
-        st = worst(st, model_result(inst, model_update_outputs(inst)));
+        st = fmu_worst(st, fmu_model_result(inst, model_update_outputs(inst)));
         if (st >= ST_ERROR) return st;
         inst->s.outputs_dirty = false;
     }
@@ -457,11 +359,11 @@ Status fmu_update_discrete_states(Instance *inst, const char *fn, bool *values_c
 }
 
 /* ---- doStep ------------------------------------------------------------------------------- */
-static Status advance(Instance *inst, double t_to) {
+Status fmu_advance(Instance *inst, double t_to) {
     double t = inst->s.time;
     Status st = ST_OK;
     if (t_to > t) {
-        st = model_result(inst, model_do_step(inst, t, t_to - t));
+        st = fmu_model_result(inst, model_do_step(inst, t, t_to - t));
         if (st >= ST_ERROR) return st;
     }
     inst->s.time = t_to;
@@ -511,80 +413,10 @@ Status fmu_do_step(Instance *inst, const char *fn, double t, double h, bool *eve
     if (model_check_step(inst, t, h) >= ST_ERROR) return ST_ERROR; /* refused: unchanged */
     inst->s.time = t; /* adopt the master's value (within the tolerance) */
 #if MODEL_HAS_CLOCK
-    {
-        double ts, eps;
-        int64_t k;
-        if (!period_ok(inst, fn, &ts)) return ST_ERROR;
-        eps = 1e-9 * ts;
-        if (inst->event_mode_used) {
-            /* first tick strictly after t */
-            if (!first_tick_at_or_after(inst, t + eps, ts, &k)) {
-                fmu_log_error(inst, "%s: t = %.17g is off the tick range of T_s = %.17g", fn, t, ts);
-                return ST_ERROR;
-            }
-            if (tick_time(inst, k) <= t + eps) k += 1;
-            if (tick_time(inst, k) < t_end - eps) {
-                double tk = tick_time(inst, k);
-                if (inst->early_return_allowed) {
-                    st = worst(st, advance(inst, tk));
-                    if (st >= ST_ERROR) return st;
-                    *event_needed = true;
-                    *early_return = true;
-                    *last_successful_time = tk;
-                    return st;
-                }
-                fmu_log_warning(inst,
-                                "%s(%.17g, %.17g) steps over the tick of clock 'sample' at t = "
-                                "%.17g: the tick is missed (use earlyReturnAllowed or a step "
-                                "that ends at the tick)",
-                                fn, t, h, tk);
-                st = worst(st, ST_WARNING);
-            }
-        } else {
-            /* ticks to run: the pending one at t, then every t_k in (t + eps, t_end - eps); a
-             * doStep with more than FMU_MAX_TICKS_PER_STEP is refused before any work */
-            int64_t k_end, k_next;
-            if (!first_tick_at_or_after(inst, t_end - eps, ts, &k_end) ||
-                !first_tick_at_or_after(inst, t + eps, ts, &k_next)) {
-                fmu_log_error(inst, "%s(%.17g, %.17g) is off the tick range of T_s = %.17g", fn,
-                              t, h, ts);
-                return ST_ERROR;
-            }
-            if (inst->s.tick > k_next) k_next = inst->s.tick;
-            if ((k_end - k_next) + (inst->s.sample_pending ? 1 : 0) > FMU_MAX_TICKS_PER_STEP) {
-                fmu_log_error(inst,
-                              "%s(%.17g, %.17g) would run %lld ticks of clock 'sample' (T_s = "
-                              "%.17g s); at most %d per doStep: take shorter communication "
-                              "steps",
-                              fn, t, h,
-                              (long long)((k_end - k_next) + (inst->s.sample_pending ? 1 : 0)),
-                              ts, FMU_MAX_TICKS_PER_STEP);
-                return ST_ERROR;
-            }
-            if (inst->s.sample_pending) {
-                st = worst(st, commit_pending(inst));
-                if (st >= ST_ERROR) return st;
-            }
-            /* s.tick is the next tick not committed; skip ticks already behind (defensive) */
-            if (inst->s.tick < k_next) inst->s.tick = k_next;
-            while (tick_time(inst, inst->s.tick) < t_end - eps) {
-                st = worst(st, advance(inst, tick_time(inst, inst->s.tick)));
-                if (st >= ST_ERROR) return st;
-                inst->s.sample_pending = true;
-                inst->s.sample_evaluated = false;
-                st = worst(st, commit_pending(inst));
-                if (st >= ST_ERROR) return st;
-            }
-        }
-        st = worst(st, advance(inst, t_end));
-        if (st >= ST_ERROR) return st;
-        if (!inst->event_mode_used && tick_time(inst, inst->s.tick) <= t_end + eps) {
-            inst->s.sample_pending = true;
-            inst->s.sample_evaluated = false;
-        }
-    }
+    st = sample_clock_do_step(inst, fn, t, h, event_needed, early_return, last_successful_time);
+    if (st >= ST_ERROR || *early_return) return st;
 #else
-    st = worst(st, advance(inst, t_end));
+    st = fmu_worst(st, fmu_advance(inst, t_end));
     if (st >= ST_ERROR) return st;
 #endif
     *last_successful_time = inst->s.time;
@@ -646,12 +478,12 @@ Status fmu_get_begin(Instance *inst, const char *fn, const uint32_t *vr, size_t 
         return st;
     }
     if (inst->s.outputs_dirty) {
-        st = model_result(inst, model_update_outputs(inst));
+        st = fmu_model_result(inst, model_update_outputs(inst));
         if (st >= ST_ERROR) return st;
         inst->s.outputs_dirty = false;
     }
 #if MODEL_HAS_CLOCK
-    st = worst(st, evaluate_pending(inst));
+    st = fmu_worst(st, sample_clock_evaluate(inst));
 #endif
     return st;
 }
@@ -742,7 +574,7 @@ Status fmu_set_end(Instance *inst, const char *fn, const uint32_t *vr, size_t nv
     if (inst->s.mode != MODE_STEP && inst->s.mode != MODE_EVENT) return ST_OK;
     for (i = 0; i < nvr; ++i) {
         if (VAR_TABLE[vr[i]].causality == CAUS_PARAMETER)
-            return model_result(inst, model_parameters_changed(inst));
+            return fmu_model_result(inst, model_parameters_changed(inst));
     }
     return ST_OK;
 }
@@ -794,47 +626,8 @@ Status fmu_set_clock(Instance *inst, const char *fn, const uint32_t *vr, size_t 
     if (check_clock_vr(inst, fn, vr, nvr) != ST_OK) return ST_ERROR;
     if (fmu_check_mode(inst, fn, M_EVENT) != ST_OK) return ST_ERROR;
 #if MODEL_HAS_CLOCK
-    {
-        size_t i;
-        double ts;
-        if (!values) return fmu_check_array(inst, fn, vr, nvr, values, nvr);
-        if (!period_ok(inst, fn, &ts)) return ST_ERROR;
-        for (i = 0; i < nvr; ++i) {
-            if (values[i]) {
-                int64_t k;
-                if (!tick_floor(inst, inst->s.time + 0.5 * ts, ts, &k)) {
-                    fmu_log_error(inst, "%s: t = %.17g is off the tick range of T_s = %.17g", fn,
-                                  inst->s.time, ts);
-                    return ST_ERROR;
-                }
-                if (fabs(inst->s.time - tick_time(inst, k)) > 1e-9 * ts || k < 0) {
-                    fmu_log_error(inst,
-                                  "%s: clock 'sample' activated at t = %.17g, which is not a "
-                                  "tick t_k = %.17g + k*%.17g (nearest: %.17g)",
-                                  fn, inst->s.time, inst->s.start_time, ts,
-                                  tick_time(inst, k < 0 ? 0 : k));
-                    return ST_ERROR;
-                }
-                if (!inst->s.sample_pending && inst->s.tick > k) {
-                    fmu_log_error(inst,
-                                  "%s: clock 'sample' already ticked at t = %.17g (tick %lld "
-                                  "was committed by fmi3UpdateDiscreteStates); the next tick is "
-                                  "at t = %.17g",
-                                  fn, inst->s.time, (long long)k, tick_time(inst, inst->s.tick));
-                    return ST_ERROR;
-                }
-                if (!inst->s.sample_pending || inst->s.tick != k) {
-                    inst->s.tick = k;
-                    inst->s.sample_pending = true;
-                    inst->s.sample_evaluated = false;
-                }
-            } else {
-                inst->s.sample_pending = false;
-                inst->s.sample_evaluated = false;
-            }
-        }
-        return ST_OK;
-    }
+    if (!values) return fmu_check_array(inst, fn, vr, nvr, values, nvr);
+    return sample_clock_set(inst, fn, values, nvr);
 #else
     (void)values;
     return ST_OK; /* no clocks: check_clock_vr let only nvr = 0 through */

@@ -114,4 +114,11 @@ Status fmu_deserialize(Instance *inst, const char *fn, const unsigned char *buf,
 
 /* An unsupported entry point: logs "<fn> is not supported by this FMU (<why>)". */
 Status fmu_unsupported(Instance *inst, const char *fn, const char *why);
+
+/* The result of a model_* function: ST_ERROR or worse puts the instance in MODE_ERROR. */
+Status fmu_model_result(Instance *inst, Status st);
+/* The more severe of two statuses. */
+static inline Status fmu_worst(Status a, Status b) { return a > b ? a : b; }
+/* Advance the continuous part to t_to (model_do_step if t_to > time), set time = t_to. */
+Status fmu_advance(Instance *inst, double t_to);
 #endif /* ROBOTFMU_FMU_CORE_H */
