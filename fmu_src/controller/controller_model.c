@@ -77,8 +77,7 @@ static Status derive(Instance *inst)
         return ST_ERROR;
     }
     if (method < 0 || method >= PD_N_METHODS) {
-        fmu_log_error(inst, "method = %d: must be 0 (tustin), 1 (prewarp), 2 (backward) or "
-                      "3 (matched)", method);
+        fmu_log_error(inst, "method = %d: must be " ITEMS_method, method);
         return ST_ERROR;
     }
     if (method == PD_PREWARP && !(omega > 0.0 && omega * ts < M_PI)) {
@@ -163,8 +162,8 @@ Status model_check_value(Instance *inst, int vr, double value)
     }
     if ((vr == VR_Kp || vr == VR_Kd) && (int)fmu_state(inst)->values[VR_method] == PD_MATCHED
         && !(value > 0.0)) {
-        fmu_log_error(inst, "%s = %g: the matched pole-zero method (method = 3) needs Kp > 0 and "
-                      "Kd > 0", name, value);
+        fmu_log_error(inst, "%s = %g: the matched pole-zero method (method = %d) needs Kp > 0 "
+                      "and Kd > 0", name, value, (int)PD_MATCHED);
         return ST_ERROR;
     }
     if (vr == VR_prewarp_omega && !(value > 0.0)) {
@@ -178,8 +177,7 @@ Status model_check_value(Instance *inst, int vr, double value)
         return ST_ERROR;
     }
     if (vr == VR_method && (value < 0.0 || value >= PD_N_METHODS)) {
-        fmu_log_error(inst, "%s = %g: must be 0 (tustin), 1 (prewarp), 2 (backward) or "
-                      "3 (matched)", name, value);
+        fmu_log_error(inst, "%s = %g: must be " ITEMS_method, name, value);
         return ST_ERROR;
     }
     if (in_family(vr, VR_ref_duration(0)) && !(value > 0.0)) {

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 from .variables import Variable, families
 
-__all__ = ["fmu_vars_h", "fmu_vars_c", "c_number"]
+__all__ = ["fmu_vars_h", "fmu_vars_c", "c_number", "items_text"]
 
 _VT = {"Float64": "VT_FLOAT64", "Int32": "VT_INT32", "Boolean": "VT_BOOLEAN", "Clock": "VT_CLOCK"}
 _CAUS = {
@@ -45,6 +45,12 @@ def _c_string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
+def items_text(items: Sequence[str]) -> str:
+    """``"0 (tustin), 1 (prewarp), 2 (backward) or 3 (matched)"``: the values of a switch."""
+    named = [f"{i} ({x})" for i, x in enumerate(items)]
+    return named[0] if len(named) == 1 else ", ".join(named[:-1]) + " or " + named[-1]
+
+
 def fmu_vars_h(
     table: Sequence[Variable],
     model_identifier: str,
@@ -79,6 +85,11 @@ def fmu_vars_h(
     for fam, vrs in families(table).items():
         lines.append(f"#define VR_{fam}(j) (VR_{fam}1 + (j))")
         lines.append(f"#define N_{fam} {len(vrs)}")
+    named = [v for v in table if v.items]
+    if named:
+        lines += ["", "/* the named values of each Int32 switch (its items), for messages */"]
+    for v in named:
+        lines.append(f"#define ITEMS_{v.name} {_c_string(items_text(v.items))}")
     if clock:
         c = table[clock[0]]
         lines += [
