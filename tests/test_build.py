@@ -150,6 +150,42 @@ def test_c_number_round_trips():
     assert c_number(3) == "3.0"
 
 
+def test_switch_names_generated_for_the_c_messages():
+    from robotfmu._fmu_src.controller.variables import controller_table
+    from robotfmu.builder.cgen import fmu_vars_h, items_text
+
+    assert items_text(("fl", "pid")) == "0 (fl) or 1 (pid)"
+    header = fmu_vars_h(controller_table(PUMA), "x", "{t}", PUMA.n)
+    assert '#define ITEMS_method "0 (tustin), 1 (prewarp), 2 (backward) or 3 (matched)"' in header
+    assert '#define ITEMS_law "0 (fl) or 1 (pid)"' in header
+
+
+def test_rb_max_joints_is_read_from_the_c_header(tmp_path, monkeypatch):
+    from robotfmu.builder import source_tree
+    from robotfmu.builder.robot_params import RB_MAX_JOINTS
+
+    header = (REPO / "fmu_src" / "robot" / "robot_dynamics.h").read_text()
+    assert f"#define RB_MAX_JOINTS {RB_MAX_JOINTS}\n" in header
+    (tmp_path / "robot").mkdir()
+    (tmp_path / "robot" / "x.h").write_text("#define RB_MAX_JOINTS 12\n#define OTHER 3\n")
+    monkeypatch.setattr(source_tree, "fmu_src_dir", lambda: tmp_path)
+    assert source_tree.header_define("robot/x.h", "RB_MAX_JOINTS") == 12
+    with pytest.raises(BuildError, match="no '#define MISSING <integer>'"):
+        source_tree.header_define("robot/x.h", "MISSING")
+
+
+def test_every_registry_kind_is_in_the_docs_and_the_cli():
+    from robotfmu.builder import cli
+    from robotfmu.builder.kinds import KINDS, REGISTRY
+
+    docs = (REPO / "docs" / "using-the-fmus.md").read_text()
+    for name, kind in REGISTRY.items():
+        versions = "`, `".join(f"..._fmi{v[0]}.fmu" for v in kind.fmi_versions[1:])
+        row = f"| `dist/puma560_{name}_fmi{kind.fmi_versions[0][0]}.fmu`"
+        assert row + (f", `{versions}`" if versions else "") + " |" in docs, name
+    assert cli._WHICH["all"] == KINDS == ("plant", "controller", "controller_noclock")
+
+
 def test_identifiers():
     assert model_identifier("puma560", "plant") == "puma560_plant"
     assert model_identifier("my-robot.v2", "plant") == "my_robot_v2_plant"
@@ -476,6 +512,8 @@ def test_wheel_contains_fmu_sources_and_builds_from_them(tmp_path):
         names = z.namelist()
         assert "robotfmu/_fmu_src/fmi/fmu.h" in names
         assert "robotfmu/_fmu_src/plant/plant_model.c" in names
+        assert "robotfmu/_fmu_src/plant/variables.py" in names  # the table beside its C
+        assert "robotfmu/_fmu_src/controller/variables.py" in names
         assert "robotfmu/master/native_kernel.c" in names  # compiled on first use
         site = tmp_path / "site"
         z.extractall(site)
