@@ -21,7 +21,7 @@ _SUBCOMMANDS = (
     ("robotfmu.experiments.cli", "add_parser"),
     ("robotfmu.ssp", "add_parser"),
     ("robotfmu.animation", "add_parser"),
-    ("robotfmu.urdf", "add_parser"),
+    ("robotfmu.importers.urdf", "add_parser"),
     ("robotfmu.study.cli", "add_parser"),
 )
 

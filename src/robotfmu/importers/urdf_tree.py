@@ -1,4 +1,4 @@
-"""The URDF tree behind :mod:`robotfmu.urdf`: parsing (``urdf_parser_py``, the ROS project's
+"""The URDF tree behind :mod:`robotfmu.importers.urdf`: parsing (``urdf_parser_py``, the ROS project's
 parser, PyPI ``urdfdom-py``) with structural checks, the chain from a base link to a tip link,
 and the rigid bodies the chain moves (fixed joints and frozen joints merged: masses, centres of
 mass and inertias combined in the moving link's frame; fixed joints between moving joints folded

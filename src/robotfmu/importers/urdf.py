@@ -1,0 +1,350 @@
+"""Any serial arm from its URDF: ``robotfmu import-urdf`` and the way back (:func:`write_urdf`).
+
+:func:`import_urdf` reads a URDF (parsed by ``urdf_parser_py``, the ROS project's parser,
+PyPI ``urdfdom-py``) and a motor table, and returns an ordinary robot description table
+(:mod:`robotfmu.description`, general joint form) that names its source:
+
+* the chain runs from ``base`` (default: the URDF's root link) to ``tip`` (default: follow the
+  only branch that moves, to the child of its last moving joint);
+* fixed joints are merged: a link attached by fixed joints to a moving link becomes part of it
+  (masses, centres of mass and inertias combined, in the moving link's frame); fixed joints
+  between two moving joints are folded into the next joint's placement, and those after the
+  last one into the tool frame (``tip``); a movable joint off the chain can be frozen at a
+  position with ``fix`` (``{"panda_finger_joint1": 0.0}``) and is then merged like a fixed one;
+* joint variables are the URDF joint positions (same zero, same sign); position, velocity and
+  effort limits are carried over; ``<dynamics damping friction>`` (link side) is added to the
+  motor's viscous friction Bm (as damping / G^2) and Coulomb friction Tc+/- (as friction / |G|);
+* the drive and electrical data (G, Jm, Bm, Tc+/-, Km, Kb, R, V_max) come from the motor table
+  (TOML, blocks ``[drive]`` and ``[electrical]`` as in a description, each with ``source`` and
+  ``assumed``; per-joint lists or one value for every joint; optional ``joints`` naming the
+  chain's joints in order, ``[poses]`` in degrees and ``start_pose``, ``title``).
+
+What the URDF lacks, or holds that the model cannot represent, is a :class:`UrdfError` naming
+the element: no chain from base to tip, a branch where a chain is expected, a missing
+``<inertial>`` or ``<limit>``, a zero-mass link on the chain, an unknown or unsupported joint type
+(prismatic, planar, floating on the chain: see :mod:`robotfmu.joint_model`), a bad axis, a
+coupled (``<mimic>``) joint on the chain, non-finite numbers.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from robotfmu.joint_model import inertia_vector, matrix_to_rpy
+from robotfmu.importers.urdf_tree import UrdfError, chain, parse_urdf
+
+__all__ = ["UrdfError", "import_urdf", "load_motor_table", "write_urdf", "add_parser"]
+
+DRIVE_KEYS = (
+    "gear_ratio",
+    "motor_inertia",
+    "viscous_friction",
+    "coulomb_friction_pos",
+    "coulomb_friction_neg",
+)
+ELECTRICAL_KEYS = ("torque_constant", "back_emf_constant", "resistance", "voltage_limit")
+
+
+# -- the motor table -----------------------------------------------------------------------------
+def load_motor_table(path: str | Path) -> dict:
+    """Parse a motor table TOML file (see the module docstring); UrdfError naming the file."""
+    p = Path(path)
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UrdfError(f"motor table {str(p)!r} not found") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise UrdfError(f"{p}: not valid TOML: {exc}") from None
+
+
+def _motor_block(motors: dict, block: str, keys: tuple[str, ...], n: int, where: str) -> dict:
+    b = motors.get(block)
+    if not isinstance(b, dict):
+        raise UrdfError(f"{where}: missing block [{block}] ({', '.join(keys)}, source)")
+    unknown = sorted(set(b) - set(keys) - {"source", "assumed"})
+    if unknown:
+        raise UrdfError(f"{where}: [{block}] has unknown keys {unknown} (known: {list(keys)})")
+    if not str(b.get("source", "")).strip():
+        raise UrdfError(f"{where}: [{block}] source: say where the numbers come from (and mark "
+                        "assumptions with assumed = true)")  # fmt: skip
+    out = {"source": str(b["source"])}
+    if b.get("assumed"):
+        out["assumed"] = True
+    for key in keys:
+        if key not in b:
+            raise UrdfError(f"{where}: [{block}] {key} is missing")
+        raw = b[key]
+        vals = [raw] * n if isinstance(raw, int | float) else raw
+        try:
+            arr = np.array(vals, dtype=float)
+        except (TypeError, ValueError):
+            arr = np.array([])
+        if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+            raise UrdfError(f"{where}: [{block}] {key} = {raw!r}: expected one finite number or "
+                            f"{n} (one per joint of the chain)")  # fmt: skip
+        out[key] = arr
+    return out
+
+
+# -- the import -----------------------------------------------------------------------------------
+def import_urdf(
+    urdf: str | Path,
+    motors: dict | str | Path,
+    *,
+    base: str | None = None,
+    tip: str | None = None,
+    fix: dict[str, float] | None = None,
+    name: str | None = None,
+    gravity=(0.0, 0.0, -9.81),
+) -> tuple[dict, list[str]]:
+    """A robot description table (general joint form) of the chain ``base`` -> ``tip`` of the
+    URDF file ``urdf`` with the drive data of ``motors`` (a table or a TOML path); and notes
+    (what was merged, folded, read as 'not given', the parser's warnings). Raises UrdfError."""
+    path = Path(urdf)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise UrdfError(f"URDF file {str(path)!r} not found") from None
+    where = path.name
+    u = parse_urdf(data.decode("utf-8", errors="replace"), where)
+    roots = [link for link in u.links if link not in u.parent_joint]
+    if base is None:
+        if len(roots) != 1:
+            raise UrdfError(f"{where}: the URDF has {len(roots)} root links {roots}: give --base")
+        base = roots[0]
+    fix = dict(fix or {})
+    ch = chain(u, base, tip, fix)
+    n = len(ch["joints"])
+    motor_where = "motor table"
+    if not isinstance(motors, dict):
+        motor_where = str(motors)
+        motors = load_motor_table(motors)
+    names = [j["name"] for j in ch["joints"]]
+    if "joints" in motors and list(motors["joints"]) != names:
+        raise UrdfError(f"{motor_where}: joints = {list(motors['joints'])} but the chain's joints "
+                        f"are {names} (in this order)")  # fmt: skip
+    drive = _motor_block(motors, "drive", DRIVE_KEYS, n, motor_where)
+    electrical = _motor_block(motors, "electrical", ELECTRICAL_KEYS, n, motor_where)
+    damping = np.array([j["damping"] for j in ch["joints"]])
+    friction = np.array([j["friction"] for j in ch["joints"]])
+    if np.any(damping) or np.any(friction):
+        G = drive["gear_ratio"]
+        if np.any(G == 0):
+            raise UrdfError(f"{motor_where}: [drive] gear_ratio holds a zero")
+        drive["viscous_friction"] = drive["viscous_friction"] + damping / G**2
+        drive["coulomb_friction_pos"] = drive["coulomb_friction_pos"] + friction / np.abs(G)
+        drive["coulomb_friction_neg"] = drive["coulomb_friction_neg"] - friction / np.abs(G)
+        drive["source"] += (
+            f" Plus the URDF's link-side <dynamics>: damping {damping.tolist()} N.m.s/rad added "
+            f"as damping/G^2 to viscous_friction, friction {friction.tolist()} N.m as "
+            "friction/|G| to the Coulomb friction."
+        )
+    lo = np.array([j["limits"][0] for j in ch["joints"]])
+    hi = np.array([j["limits"][1] for j in ch["joints"]])
+    poses: dict = {"source": "robotfmu import-urdf: qz (zero, if within the limits), mid (the "
+                             "middle of each joint's range)"}  # fmt: skip
+    zero_ok = bool(np.all((lo <= 0) & (hi >= 0)))
+    if zero_ok:
+        poses["qz"] = [0.0] * n
+    bounded = np.isfinite(lo) & np.isfinite(hi)
+    mid = np.where(bounded, 0.5 * (np.where(bounded, lo, 0.0) + np.where(bounded, hi, 0.0)), 0.0)
+    poses["mid"] = np.rad2deg(mid)
+    if isinstance(motors.get("poses"), dict):
+        extra = dict(motors["poses"])
+        src = extra.pop("source", "")
+        poses["source"] += f"; {src}" if src else ""
+        poses.update(extra)
+    start = motors.get("start_pose", "qz" if zero_ok else "mid")
+    digest = hashlib.sha256(data).hexdigest()[:16]
+    merged = "; ".join(ch["merged"]) or "none"
+    robot_name = name or motors.get("name") or u.name
+    kin: dict = {
+        "source": (
+            f"robotfmu import-urdf from {where} (sha256 {digest}...): the chain {base} -> "
+            f"{ch['tip']}; joint variables are the URDF joint positions (same zero, same "
+            "sign); placements and axes are the joints' <origin> and <axis>"
+        ),
+        "convention": "general",
+        "joint_names": names,
+        "type": [j["type"] for j in ch["joints"]],
+        "xyz": [j["xyz"] for j in ch["joints"]],
+        "rpy": [j["rpy"] for j in ch["joints"]],
+        "axis": [j["axis"] for j in ch["joints"]],
+    }
+    tool = ch["tool"]
+    if not np.array_equal(tool, np.eye(4)):
+        kin["tool_xyz"] = tool[:3, 3]
+        kin["tool_rpy"] = matrix_to_rpy(tool[:3, :3])
+    table = {
+        "name": str(robot_name),
+        "title": str(motors.get("title", f"{u.name} from {where}")),
+        "source_file": f"{where} (sha256 {digest}...)",
+        "gravity": list(gravity),
+        "start_pose": start,
+        "kinematics": kin,
+        "links": {
+            "source": (
+                f"URDF <inertial> of each moving link ({where}), about its centre of mass in the "
+                f"link frame; fixed children merged (mass, COM, inertia combined): {merged}"
+            ),
+            "mass": [j["mass"] for j in ch["joints"]],
+            "com": [j["com"] for j in ch["joints"]],
+            "inertia": [inertia_vector(j["inertia"]) for j in ch["joints"]],
+        },
+        "drive": drive,
+        "electrical": electrical,
+        "limits": {
+            "source": f"URDF <limit> of each joint ({where}): position, velocity, effort",
+            "q_min_deg": np.rad2deg(lo),
+            "q_max_deg": np.rad2deg(hi),
+            "qd_max": [j["limits"][2] for j in ch["joints"]],
+            "tau_max": [j["limits"][3] for j in ch["joints"]],
+        },
+        "poses": poses,
+    }
+    notes = ch["notes"] + [f"merged: {merged}"]
+    if fix:
+        notes.append(f"frozen joints: {fix}")
+    notes += [f"URDF parser: {w}" for w in u.warnings[:3]]
+    if len(u.warnings) > 3:
+        notes.append(f"URDF parser: {len(u.warnings) - 3} more warnings of this kind")
+    return table, notes
+
+
+# -- the way back ---------------------------------------------------------------------------------
+def write_urdf(robot, *, base_link: str = "base") -> str:
+    """URDF text of a description's rigid arm (joints, placements, axes, link inertials,
+    position/velocity/effort limits, the tool frame as a fixed joint): the same dynamics for any
+    URDF tool (Pinocchio in the tests). Motors are not part of URDF."""
+
+    def f(x) -> str:
+        return repr(float(x))
+
+    def v3(a) -> str:
+        return " ".join(f(x) for x in a)
+
+    lines = [f'<robot name="{robot.name}">', f'  <link name="{base_link}"/>']
+    parent = base_link
+    for j in range(robot.n):
+        link = f"link{j + 1}"
+        I = robot.inertia[j]  # noqa: E741
+        lines += [
+            f'  <link name="{link}">',
+            "    <inertial>",
+            f'      <origin xyz="{v3(robot.com[j])}" rpy="0 0 0"/>',
+            f'      <mass value="{f(robot.mass[j])}"/>',
+            f'      <inertia ixx="{f(I[0])}" iyy="{f(I[1])}" izz="{f(I[2])}" ixy="{f(I[3])}" '
+            f'iyz="{f(I[4])}" ixz="{f(I[5])}"/>',
+            "    </inertial>",
+            "  </link>",
+        ]
+        jt = robot.joint_type[j]
+        lim = ""
+        vel = robot.qd_max[j] if np.isfinite(robot.qd_max[j]) else 0.0
+        eff = robot.tau_max[j] if np.isfinite(robot.tau_max[j]) else 0.0
+        if jt == "revolute":
+            lim = (f'    <limit lower="{f(robot.q_min[j])}" upper="{f(robot.q_max[j])}" '
+                   f'velocity="{f(vel)}" effort="{f(eff)}"/>')  # fmt: skip
+        lines += [
+            f'  <joint name="{robot.joint_names[j]}" type="{jt}">',
+            f'    <parent link="{parent}"/>',
+            f'    <child link="{link}"/>',
+            f'    <origin xyz="{v3(robot.joint_xyz[j])}" rpy="{v3(robot.joint_rpy[j])}"/>',
+            f'    <axis xyz="{v3(robot.joint_axis[j])}"/>',
+            *([lim] if lim else []),
+            "  </joint>",
+        ]
+        parent = link
+    tool = robot.frame_offsets[-1] @ robot.tool
+    lines += [
+        '  <link name="tool"/>',
+        '  <joint name="tool_fixed" type="fixed">',
+        f'    <parent link="{parent}"/>',
+        '    <child link="tool"/>',
+        f'    <origin xyz="{v3(tool[:3, 3])}" rpy="{v3(matrix_to_rpy(tool[:3, :3]))}"/>',
+        "  </joint>",
+        "</robot>",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+# -- CLI ------------------------------------------------------------------------------------------
+def _parse_fix(items: list[str]) -> dict[str, float]:
+    out = {}
+    for item in items or []:
+        name, _, value = item.partition("=")
+        try:
+            out[name] = float(value) if value else 0.0
+        except ValueError:
+            raise UrdfError(
+                f"--fix {item!r}: expected JOINT or JOINT=POSITION (a number)"
+            ) from None
+    return out
+
+
+def _cmd_import(args) -> int:
+    from robotfmu.description import RobotDescriptionError, from_dict
+    from robotfmu.description_toml import dump_description
+
+    table, notes = import_urdf(
+        args.urdf, args.motors, base=args.base, tip=args.tip, fix=_parse_fix(args.fix),
+        name=args.name, gravity=tuple(args.gravity),
+    )  # fmt: skip
+    out = Path(args.out)
+    try:  # the result must load as an ordinary description
+        robot = from_dict(table, origin=str(out))
+    except RobotDescriptionError as exc:
+        raise UrdfError(f"the converted description does not validate: {exc}") from None
+    command = (
+        f"robotfmu import-urdf {Path(args.urdf).name} --motors {Path(args.motors).name}"
+        + (f" --base {args.base}" if args.base else "")
+        + (f" --tip {args.tip}" if args.tip else "")
+        + "".join(f" --fix {x}" for x in args.fix or [])
+    )
+    header = (
+        f"{robot.title}.\nConverted by `{command}`.\n"
+        "SI units; angles in degrees where the key ends in _deg, rpy in radians."
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(dump_description(table, header), encoding="utf-8")
+    for note in notes:
+        print(f"  {note}")
+    print(f"wrote {out}: {robot.n} joints {list(robot.joint_names)}")
+    return 0
+
+
+def add_parser(subparsers) -> None:
+    """Register ``import-urdf`` on the ``robotfmu`` command's subparsers."""
+    p = subparsers.add_parser(
+        "import-urdf",
+        help="convert a URDF serial chain + a motor table into a robot description TOML",
+        description="Convert the chain BASE -> TIP of a URDF into a robot description (general "
+        "joint form): fixed joints merged, limits carried over, the drive and electrical data "
+        "from MOTORS.toml ([drive], [electrical]; see robotfmu.urdf).",
+    )
+    p.add_argument("urdf", metavar="FILE.urdf", help="the URDF file")
+    p.add_argument("--motors", required=True, metavar="MOTORS.toml", help="the motor table")
+    p.add_argument("--out", required=True, metavar="ROBOT.toml", help="the description to write")
+    p.add_argument("--base", help="first link of the chain (default: the URDF's root link)")
+    p.add_argument("--tip", help="last link of the chain (default: follow the moving branch)")
+    p.add_argument(
+        "--fix",
+        action="append",
+        metavar="JOINT[=POS]",
+        help="freeze a joint at POS (default 0; rad or m) and merge it like a fixed joint "
+        "(repeatable), e.g. gripper fingers",
+    )
+    p.add_argument("--name", help="the robot's name (default: the motor table's or the URDF's)")
+    p.add_argument(
+        "--gravity",
+        type=float,
+        nargs=3,
+        default=[0.0, 0.0, -9.81],
+        metavar=("GX", "GY", "GZ"),
+        help="gravity in the base frame [m/s2] (0 0 -9.81)",
+    )
+    p.set_defaults(func=_cmd_import)
