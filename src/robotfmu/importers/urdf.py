@@ -1,8 +1,9 @@
 """Any serial arm from its URDF: ``robotfmu import-urdf`` and the way back (:func:`write_urdf`).
 
 :func:`import_urdf` reads a URDF (parsed by ``urdf_parser_py``, the ROS project's parser,
-PyPI ``urdfdom-py``) and a motor table, and returns an ordinary robot description table
-(:mod:`robotfmu.description`, general joint form) that names its source:
+PyPI ``urdfdom-py``) into a :class:`~robotfmu.importers.chain.Chain` and, with a motor table,
+returns an ordinary robot description table (:func:`robotfmu.importers.chain.write_description`:
+general joint form) that names its source:
 
 * the chain runs from ``base`` (default: the URDF's root link) to ``tip`` (default: follow the
   only branch that moves, to the child of its last moving joint);
@@ -15,9 +16,7 @@ PyPI ``urdfdom-py``) and a motor table, and returns an ordinary robot descriptio
   effort limits are carried over; ``<dynamics damping friction>`` (link side) is added to the
   motor's viscous friction Bm (as damping / G^2) and Coulomb friction Tc+/- (as friction / |G|);
 * the drive and electrical data (G, Jm, Bm, Tc+/-, Km, Kb, R, V_max) come from the motor table
-  (TOML, blocks ``[drive]`` and ``[electrical]`` as in a description, each with ``source`` and
-  ``assumed``; per-joint lists or one value for every joint; optional ``joints`` naming the
-  chain's joints in order, ``[poses]`` in degrees and ``start_pose``, ``title``).
+  (format: :mod:`robotfmu.importers.chain`).
 
 What the URDF lacks, or holds that the model cannot represent, is a :class:`UrdfError` naming
 the element: no chain from base to tip, a branch where a chain is expected, a missing
@@ -29,65 +28,21 @@ coupled (``<mimic>``) joint on the chain, non-finite numbers.
 from __future__ import annotations
 
 import hashlib
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from robotfmu.joint_model import inertia_vector, matrix_to_rpy
+from robotfmu.importers.chain import Chain, write_description
+from robotfmu.importers.chain import load_motor_table as _load_motor_table
 from robotfmu.importers.urdf_tree import UrdfError, chain, parse_urdf
+from robotfmu.joint_model import matrix_to_rpy
 
 __all__ = ["UrdfError", "import_urdf", "load_motor_table", "write_urdf", "add_parser"]
 
-DRIVE_KEYS = (
-    "gear_ratio",
-    "motor_inertia",
-    "viscous_friction",
-    "coulomb_friction_pos",
-    "coulomb_friction_neg",
-)
-ELECTRICAL_KEYS = ("torque_constant", "back_emf_constant", "resistance", "voltage_limit")
 
-
-# -- the motor table -----------------------------------------------------------------------------
 def load_motor_table(path: str | Path) -> dict:
-    """Parse a motor table TOML file (see the module docstring); UrdfError naming the file."""
-    p = Path(path)
-    try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UrdfError(f"motor table {str(p)!r} not found") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise UrdfError(f"{p}: not valid TOML: {exc}") from None
-
-
-def _motor_block(motors: dict, block: str, keys: tuple[str, ...], n: int, where: str) -> dict:
-    b = motors.get(block)
-    if not isinstance(b, dict):
-        raise UrdfError(f"{where}: missing block [{block}] ({', '.join(keys)}, source)")
-    unknown = sorted(set(b) - set(keys) - {"source", "assumed"})
-    if unknown:
-        raise UrdfError(f"{where}: [{block}] has unknown keys {unknown} (known: {list(keys)})")
-    if not str(b.get("source", "")).strip():
-        raise UrdfError(f"{where}: [{block}] source: say where the numbers come from (and mark "
-                        "assumptions with assumed = true)")  # fmt: skip
-    out = {"source": str(b["source"])}
-    if b.get("assumed"):
-        out["assumed"] = True
-    for key in keys:
-        if key not in b:
-            raise UrdfError(f"{where}: [{block}] {key} is missing")
-        raw = b[key]
-        vals = [raw] * n if isinstance(raw, int | float) else raw
-        try:
-            arr = np.array(vals, dtype=float)
-        except (TypeError, ValueError):
-            arr = np.array([])
-        if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-            raise UrdfError(f"{where}: [{block}] {key} = {raw!r}: expected one finite number or "
-                            f"{n} (one per joint of the chain)")  # fmt: skip
-        out[key] = arr
-    return out
+    """Parse a motor table TOML file (:mod:`robotfmu.importers.chain`); UrdfError naming it."""
+    return _load_motor_table(path, UrdfError)
 
 
 # -- the import -----------------------------------------------------------------------------------
@@ -118,94 +73,34 @@ def import_urdf(
         base = roots[0]
     fix = dict(fix or {})
     ch = chain(u, base, tip, fix)
-    n = len(ch["joints"])
     motor_where = "motor table"
     if not isinstance(motors, dict):
         motor_where = str(motors)
         motors = load_motor_table(motors)
-    names = [j["name"] for j in ch["joints"]]
-    if "joints" in motors and list(motors["joints"]) != names:
-        raise UrdfError(f"{motor_where}: joints = {list(motors['joints'])} but the chain's joints "
-                        f"are {names} (in this order)")  # fmt: skip
-    drive = _motor_block(motors, "drive", DRIVE_KEYS, n, motor_where)
-    electrical = _motor_block(motors, "electrical", ELECTRICAL_KEYS, n, motor_where)
-    damping = np.array([j["damping"] for j in ch["joints"]])
-    friction = np.array([j["friction"] for j in ch["joints"]])
-    if np.any(damping) or np.any(friction):
-        G = drive["gear_ratio"]
-        if np.any(G == 0):
-            raise UrdfError(f"{motor_where}: [drive] gear_ratio holds a zero")
-        drive["viscous_friction"] = drive["viscous_friction"] + damping / G**2
-        drive["coulomb_friction_pos"] = drive["coulomb_friction_pos"] + friction / np.abs(G)
-        drive["coulomb_friction_neg"] = drive["coulomb_friction_neg"] - friction / np.abs(G)
-        drive["source"] += (
-            f" Plus the URDF's link-side <dynamics>: damping {damping.tolist()} N.m.s/rad added "
-            f"as damping/G^2 to viscous_friction, friction {friction.tolist()} N.m as "
-            "friction/|G| to the Coulomb friction."
-        )
-    lo = np.array([j["limits"][0] for j in ch["joints"]])
-    hi = np.array([j["limits"][1] for j in ch["joints"]])
-    poses: dict = {"source": "robotfmu import-urdf: qz (zero, if within the limits), mid (the "
-                             "middle of each joint's range)"}  # fmt: skip
-    zero_ok = bool(np.all((lo <= 0) & (hi >= 0)))
-    if zero_ok:
-        poses["qz"] = [0.0] * n
-    bounded = np.isfinite(lo) & np.isfinite(hi)
-    mid = np.where(bounded, 0.5 * (np.where(bounded, lo, 0.0) + np.where(bounded, hi, 0.0)), 0.0)
-    poses["mid"] = np.rad2deg(mid)
-    if isinstance(motors.get("poses"), dict):
-        extra = dict(motors["poses"])
-        src = extra.pop("source", "")
-        poses["source"] += f"; {src}" if src else ""
-        poses.update(extra)
-    start = motors.get("start_pose", "qz" if zero_ok else "mid")
     digest = hashlib.sha256(data).hexdigest()[:16]
     merged = "; ".join(ch["merged"]) or "none"
-    robot_name = name or motors.get("name") or u.name
-    kin: dict = {
-        "source": (
+    typed = Chain(
+        name=u.name,
+        title=f"{u.name} from {where}",
+        joints=ch["joints"],
+        tool=ch["tool"],
+        importer="robotfmu import-urdf",
+        source_file=f"{where} (sha256 {digest}...)",
+        kinematics_source=(
             f"robotfmu import-urdf from {where} (sha256 {digest}...): the chain {base} -> "
             f"{ch['tip']}; joint variables are the URDF joint positions (same zero, same "
             "sign); placements and axes are the joints' <origin> and <axis>"
         ),
-        "convention": "general",
-        "joint_names": names,
-        "type": [j["type"] for j in ch["joints"]],
-        "xyz": [j["xyz"] for j in ch["joints"]],
-        "rpy": [j["rpy"] for j in ch["joints"]],
-        "axis": [j["axis"] for j in ch["joints"]],
-    }
-    tool = ch["tool"]
-    if not np.array_equal(tool, np.eye(4)):
-        kin["tool_xyz"] = tool[:3, 3]
-        kin["tool_rpy"] = matrix_to_rpy(tool[:3, :3])
-    table = {
-        "name": str(robot_name),
-        "title": str(motors.get("title", f"{u.name} from {where}")),
-        "source_file": f"{where} (sha256 {digest}...)",
-        "gravity": list(gravity),
-        "start_pose": start,
-        "kinematics": kin,
-        "links": {
-            "source": (
-                f"URDF <inertial> of each moving link ({where}), about its centre of mass in the "
-                f"link frame; fixed children merged (mass, COM, inertia combined): {merged}"
-            ),
-            "mass": [j["mass"] for j in ch["joints"]],
-            "com": [j["com"] for j in ch["joints"]],
-            "inertia": [inertia_vector(j["inertia"]) for j in ch["joints"]],
-        },
-        "drive": drive,
-        "electrical": electrical,
-        "limits": {
-            "source": f"URDF <limit> of each joint ({where}): position, velocity, effort",
-            "q_min_deg": np.rad2deg(lo),
-            "q_max_deg": np.rad2deg(hi),
-            "qd_max": [j["limits"][2] for j in ch["joints"]],
-            "tau_max": [j["limits"][3] for j in ch["joints"]],
-        },
-        "poses": poses,
-    }
+        links_source=(
+            f"URDF <inertial> of each moving link ({where}), about its centre of mass in the "
+            f"link frame; fixed children merged (mass, COM, inertia combined): {merged}"
+        ),
+        limits_source=f"URDF <limit> of each joint ({where}): position, velocity, effort",
+        friction_source="URDF's link-side <dynamics>",
+        error=UrdfError,
+    )
+    table, _ = write_description(typed, motors, motor_where=motor_where, name=name,
+                                 gravity=gravity)  # fmt: skip
     notes = ch["notes"] + [f"merged: {merged}"]
     if fix:
         notes.append(f"frozen joints: {fix}")
@@ -324,7 +219,7 @@ def add_parser(subparsers) -> None:
         help="convert a URDF serial chain + a motor table into a robot description TOML",
         description="Convert the chain BASE -> TIP of a URDF into a robot description (general "
         "joint form): fixed joints merged, limits carried over, the drive and electrical data "
-        "from MOTORS.toml ([drive], [electrical]; see robotfmu.urdf).",
+        "from MOTORS.toml ([drive], [electrical]; see robotfmu.importers.chain).",
     )
     p.add_argument("urdf", metavar="FILE.urdf", help="the URDF file")
     p.add_argument("--motors", required=True, metavar="MOTORS.toml", help="the motor table")

@@ -1,9 +1,9 @@
-"""The URDF tree behind :mod:`robotfmu.importers.urdf`: parsing (``urdf_parser_py``, the ROS project's
-parser, PyPI ``urdfdom-py``) with structural checks, the chain from a base link to a tip link,
-and the rigid bodies the chain moves (fixed joints and frozen joints merged: masses, centres of
-mass and inertias combined in the moving link's frame; fixed joints between moving joints folded
-into the next placement, those after the last one into the tool frame). Every failure is a
-:class:`UrdfError` naming the element.
+"""The URDF tree behind :mod:`robotfmu.importers.urdf`: parsing (``urdf_parser_py``, the ROS
+project's parser, PyPI ``urdfdom-py``) with structural checks, the chain from a base link to a tip
+link (as :class:`~robotfmu.importers.chain.Joint` objects), and the rigid bodies the chain moves
+(fixed joints and frozen joints merged: masses, centres of mass and inertias combined in the
+moving link's frame; fixed joints between moving joints folded into the next placement, those
+after the last one into the tool frame). Every failure is a :class:`UrdfError` naming the element.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from robotfmu.importers.chain import ChainError, Joint, Limits, Link
 from robotfmu.joint_model import (
     axis_rotation,
     inertia_tensor,
@@ -26,7 +27,7 @@ __all__ = ["UrdfError", "parse_urdf", "chain"]
 MOVING = ("revolute", "continuous")
 
 
-class UrdfError(ValueError):
+class UrdfError(ChainError):
     """The URDF (or the motor table) cannot become a robot description; the message names the
     element and what to do."""
 
@@ -277,6 +278,8 @@ def _merge(
 
 
 def chain(u: _Urdf, base: str, tip: str | None, fix: dict[str, float]) -> dict:
+    """The chain base -> tip: ``joints`` (list of :class:`~robotfmu.importers.chain.Joint`),
+    ``tool`` (4x4), ``tip``, ``merged`` (what was merged into which link), ``notes``."""
     if base not in u.links:
         raise UrdfError(f"{u.where}: --base {base!r} is not a link of the URDF")
     for name, pos in fix.items():
@@ -312,7 +315,6 @@ def chain(u: _Urdf, base: str, tip: str | None, fix: dict[str, float]) -> dict:
                         f"{tip or path[-1].child if path else base!r}")  # fmt: skip
     joints, merged_links, notes = [], [], []
     T_acc = np.eye(4)  # fixed joints since the last moving link
-    prev = base
     folded: list[str] = []
     k = 0
     for i, j in enumerate(path):
@@ -341,23 +343,18 @@ def chain(u: _Urdf, base: str, tip: str | None, fix: dict[str, float]) -> dict:
                 raise UrdfError(f"{where}: <dynamics damping={damping!r} friction={friction!r}>: "
                                 "must be finite and >= 0")  # fmt: skip
         joints.append(
-            {
-                "name": j.name,
-                "type": j.type,
-                "xyz": xyz,
-                "rpy": rpy,
-                "axis": _axis(j, where),
-                "link": j.child,
-                "mass": M,
-                "com": com,
-                "inertia": inertia,
-                "limits": (lo, hi, vel, eff),
-                "damping": damping,
-                "friction": friction,
-                "parent": prev,
-            }
+            Joint(
+                name=j.name,
+                type=j.type,
+                xyz=xyz,
+                rpy=rpy,
+                axis=_axis(j, where),
+                link=Link(j.child, M, com, inertia),
+                limits=Limits(lo, hi, vel, eff),
+                damping=damping,
+                friction=friction,
+            )
         )
-        prev = j.child
         T_acc = np.eye(4)
         folded = []
         k += 1

@@ -1,0 +1,100 @@
+"""Denavit-Hartenberg tables as a :class:`~robotfmu.importers.chain.Chain`: the second importer
+behind the seam (the first is :mod:`robotfmu.importers.urdf`).
+
+A DH table (standard or modified rows d, a, alpha, offset, radians; each link's mass, COM and
+inertia in DH frame j) is rewritten in the general joint form by
+:func:`robotfmu.joint_model.dh_to_general`; a standard table's last DH frame
+(``Tx(a_n) Rx(alpha_n)`` on the last general link frame) becomes the tool frame. The joint
+variables are the DH joint angles theta_j minus their offsets, as in a DH description.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from robotfmu.description import DHTable
+from robotfmu.importers.chain import Chain, ChainError, Joint, Limits, Link
+from robotfmu.joint_model import dh_to_general, inertia_tensor
+
+__all__ = ["DHError", "dh_chain"]
+
+
+class DHError(ChainError):
+    """A DH table (or its motor table) cannot become a robot description."""
+
+
+def _rows(value, shape: tuple[int, ...], what: str) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise DHError(f"DH table: {what} = {value!r}: expected numbers of shape {shape}") from None
+    if arr.shape != shape:
+        raise DHError(f"DH table: {what} has shape {arr.shape}, expected {shape} (one per row)")
+    return arr
+
+
+def dh_chain(
+    dh: DHTable,
+    mass,
+    com,
+    inertia,
+    q_min,
+    q_max,
+    qd_max=None,
+    tau_max=None,
+    *,
+    joint_names: list[str] | None = None,
+    name: str = "dh_robot",
+    title: str | None = None,
+    source: str = "a DH table",
+) -> Chain:
+    """The chain of a DH table ``dh`` with per-row ``mass`` (n,), ``com`` (n, 3), ``inertia``
+    (n, 6) [Ixx Iyy Izz Ixy Iyz Ixz] in DH frame j, position limits ``q_min``/``q_max`` [rad]
+    (+-inf: a continuous joint), optional velocity/effort limits (default: none given).
+    ``source`` says where the numbers come from (it enters every block's ``source``)."""
+    n = np.shape(dh.d)[0] if np.ndim(dh.d) == 1 else 0
+    if n < 1:
+        raise DHError(f"DH table: d = {dh.d!r}: expected one number per row (at least one row)")
+    rows = {k: _rows(getattr(dh, k), (n,), k) for k in ("d", "a", "alpha", "offset")}
+    m = _rows(mass, (n,), "mass")
+    c = _rows(com, (n, 3), "com")
+    inertia_rows = _rows(inertia, (n, 6), "inertia")
+    lo, hi = _rows(q_min, (n,), "q_min"), _rows(q_max, (n,), "q_max")
+    vel = _rows(np.full(n, math.inf) if qd_max is None else qd_max, (n,), "qd_max")
+    eff = _rows(np.full(n, math.inf) if tau_max is None else tau_max, (n,), "tau_max")
+    names = list(joint_names) if joint_names is not None else [f"joint{j + 1}" for j in range(n)]
+    if len(names) != n:
+        raise DHError(f"DH table: joint_names = {names!r}: expected {n} names")
+    for key, arr in {**rows, "mass": m, "com": c, "inertia": inertia_rows}.items():
+        if not np.all(np.isfinite(arr)):
+            raise DHError(f"DH table: {key} = {arr.tolist()}: not finite")
+    general = dh_to_general(dh.convention, **rows, com=c, inertia=inertia_rows)
+    tensors = [inertia_tensor(v) for v in general["inertia"]]
+    joints = [
+        Joint(
+            name=names[j],
+            type="continuous" if np.isinf(lo[j]) and np.isinf(hi[j]) else "revolute",
+            xyz=general["joint_xyz"][j],
+            rpy=general["joint_rpy"][j],
+            axis=general["joint_axis"][j],
+            link=Link(f"link{j + 1}", float(m[j]), general["com"][j], tensors[j]),
+            limits=Limits(float(lo[j]), float(hi[j]), float(vel[j]), float(eff[j])),
+        )
+        for j in range(n)
+    ]
+    return Chain(
+        name=name,
+        title=title or f"{name} from {source}",
+        joints=joints,
+        tool=general["frame_offsets"][-1],
+        importer="robotfmu.importers.dh",
+        source_file=source,
+        kinematics_source=f"{source}: {dh.convention} DH rows in the general joint form "
+        "(robotfmu.joint_model.dh_to_general); the last DH frame is the tool frame",
+        links_source=f"{source}: mass, COM and inertia of each link, moved from DH frame j into "
+        "the general link frame",
+        limits_source=f"{source}: joint limits",
+        error=DHError,
+    )
