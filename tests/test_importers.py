@@ -26,7 +26,9 @@ def _dh_import(name: str):
     dh = DHTable(k["convention"], np.array(k["d"]), np.array(k["a"]),
                  np.deg2rad(k["alpha_deg"]), np.deg2rad(k["offset_deg"]))  # fmt: skip
     q_min, q_max = np.deg2rad(lim["q_min_deg"]), np.deg2rad(lim["q_max_deg"])
-    ch = dh_chain(dh, links["mass"], links["com"], links["inertia"], q_min, q_max, name=name)
+    exempt = links.get("triangle_inequality_exempt", ())
+    ch = dh_chain(dh, links["mass"], links["com"], links["inertia"], q_min, q_max, name=name,
+                  triangle_exempt=exempt)  # fmt: skip
     motors = {"drive": t["drive"], "electrical": t["electrical"], "start_pose": "qz"}
     table, notes = write_description(ch, motors, gravity=t["gravity"])
     assert notes == []  # no link-side friction in a DH table

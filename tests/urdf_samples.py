@@ -25,7 +25,7 @@ MOTORS = {
 }
 
 
-def _inertial(m, xyz="0 0 0", rpy="0 0 0", I=(0.01, 0.02, 0.03, 0.001, -0.002, 0.003)):  # noqa: E741
+def _inertial(m, xyz="0 0 0", rpy="0 0 0", I=(0.02, 0.03, 0.04, 0.001, -0.002, 0.003)):  # noqa: E741
     ixx, iyy, izz, ixy, iyz, ixz = I
     return (f'<inertial><origin xyz="{xyz}" rpy="{rpy}"/><mass value="{m}"/>'
             f'<inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="{ixy}" iyz="{iyz}" '

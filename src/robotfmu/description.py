@@ -21,7 +21,9 @@ Top level: ``name``, ``title``, ``gravity`` (base frame), optional ``start_pose`
 pose in ``[poses]``: where the paper's scenario starts; default ``qz``, or all zeros), optional
 ``source_file`` (what the description was converted from). ``[limits]``: ``q_min_deg``,
 ``q_max_deg`` (``-inf``/``inf`` allowed for continuous joints), optional ``qd_max`` [rad/s] and
-``tau_max`` [N.m].
+``tau_max`` [N.m]. ``[links]``: every inertia positive semi-definite and, for a link with mass,
+its principal moments within the triangle inequality (:func:`robotfmu.joint_model.inertia_problem`)
+unless the link is listed in ``triangle_inequality_exempt`` (1-based; published numbers kept).
 
 The same object feeds the numpy reference model (:mod:`robotfmu.dynamics`), the design toolkit
 and the FMU builder (generated C header and modelDescription start values).
@@ -38,7 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
-from robotfmu.joint_model import JOINT_TYPES, dh_to_general, inertia_tensor, transform
+from robotfmu.joint_model import (
+    JOINT_TYPES,
+    dh_to_general,
+    inertia_problem,
+    inertia_tensor,
+    transform,
+)
 from robotfmu.joint_model import rpy_to_matrix as _rpy_to_matrix
 
 __all__ = [
@@ -152,6 +160,8 @@ class RobotDescription:
     sources: dict[str, str] = field(default_factory=dict)
     assumed: dict[str, bool] = field(default_factory=dict)
     source_file: str = ""
+    #: links (1-based) whose published inertia breaks the triangle inequality, kept as published
+    triangle_exempt: tuple[int, ...] = ()
     origin: str = "<memory>"
 
     def __post_init__(self) -> None:
@@ -368,6 +378,10 @@ def from_dict(table: dict, origin: str = "<dict>") -> RobotDescription:
         if not sources[b].strip():
             raise RobotDescriptionError(f"{origin}: missing field '[{b}] source' (say where from)")
     assumed = {b: bool(blocks[b].get("assumed", False)) for b in _BLOCKS}
+    exempt = blocks["links"].get("triangle_inequality_exempt", [])
+    if not isinstance(exempt, list) or not all(isinstance(k, int) for k in exempt):
+        raise RobotDescriptionError(f"{origin}: [links] triangle_inequality_exempt = {exempt!r}: "
+                                    "expected a list of link numbers (1-based)")  # fmt: skip
     return RobotDescription(
         name=str(table["name"]),
         title=str(table.get("title", table["name"])),
@@ -382,6 +396,7 @@ def from_dict(table: dict, origin: str = "<dict>") -> RobotDescription:
         sources=sources,
         assumed=assumed,
         source_file=str(table.get("source_file", "")),
+        triangle_exempt=tuple(exempt),
         origin=origin,
         **values,
     )
@@ -497,12 +512,23 @@ def _validate(r: RobotDescription) -> None:
                 f"{o}: [limits] joint {j + 1}: q_min = {math.degrees(r.q_min[j])} deg must be "
                 f"below q_max = {math.degrees(r.q_max[j])} deg"
             )
-        eig = np.linalg.eigvalsh(r.inertia_matrix(j))
-        scale = max(1.0, float(np.max(np.abs(r.inertia[j]))))
-        if eig.min() < -1e-12 * scale:
+    bad_exempt = [k for k in r.triangle_exempt if not 1 <= k <= n]
+    if bad_exempt:
+        raise RobotDescriptionError(
+            f"{o}: [links] triangle_inequality_exempt = {list(r.triangle_exempt)}: link numbers "
+            f"are 1..{n} (1-based, as in the messages)"
+        )
+    for j in range(n):
+        exempt = j + 1 in r.triangle_exempt
+        problem = inertia_problem(r.inertia_matrix(j), 0.0 if exempt else r.mass[j])
+        if problem:
+            hint = "" if "semi-definite" in problem else (
+                "; if these are the published numbers, keep them by listing the link in [links] "
+                f"triangle_inequality_exempt = [{j + 1}]"
+            )  # fmt: skip
             raise RobotDescriptionError(
-                f"{o}: [links] inertia[{j}] = {r.inertia[j].tolist()} (link {j + 1}) is not"
-                f" positive (semi-)definite: eigenvalues {np.round(eig, 9).tolist()}"
+                f"{o}: [links] inertia[{j}] = {r.inertia[j].tolist()} (link {j + 1}) {problem}"
+                f"{hint}"
             )
     for pname, q in r.poses.items():
         if np.shape(q) != (n,) or not np.all(np.isfinite(q)):

@@ -129,6 +129,8 @@ def general_table(robot: RobotDescription) -> dict:
     }
     if robot.source_file:
         table["source_file"] = robot.source_file
+    if robot.triangle_exempt:
+        table["links"]["triangle_inequality_exempt"] = list(robot.triangle_exempt)
     for attr in ("gear_ratio", "motor_inertia", "viscous_friction", "coulomb_friction_pos",
                  "coulomb_friction_neg"):  # fmt: skip
         table["drive"][attr] = getattr(robot, attr)

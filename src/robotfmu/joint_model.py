@@ -36,6 +36,7 @@ __all__ = [
     "dh_to_general",
     "inertia_vector",
     "inertia_tensor",
+    "inertia_problem",
 ]
 
 #: the joint types of the model (both rotate about the axis; continuous has no position limits)
@@ -106,6 +107,23 @@ def inertia_vector(J) -> np.ndarray:
     """[Ixx, Iyy, Izz, Ixy, Iyz, Ixz] of a 3x3 tensor (symmetrized)."""
     J = 0.5 * (np.asarray(J, dtype=float) + np.asarray(J, dtype=float).T)
     return np.array([J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[1, 2], J[0, 2]])
+
+
+def inertia_problem(J, mass: float) -> str | None:
+    """Why ``J`` (3x3, about the centre of mass) is not the inertia of a rigid body of mass
+    ``mass``, or None: not positive semi-definite, or (mass > 0) principal moments that break
+    the triangle inequality I3 <= I1 + I2 (each moment is a sum of two of the body's second
+    moments of mass, so no body has I3 > I1 + I2). A body of mass 0 may carry a lumped inertia
+    (a rotor, or a link reported only by its moment about the joint axis)."""
+    J = np.asarray(J, dtype=float)
+    eig = np.linalg.eigvalsh(0.5 * (J + J.T))
+    tol = 1e-12 * max(1.0, float(np.abs(J).max()))
+    if eig.min() < -tol:
+        return f"is not positive semi-definite (eigenvalues {np.round(eig, 12).tolist()})"
+    if mass > 0 and eig[2] > eig[0] + eig[1] + tol:
+        return (f"breaks the triangle inequality of its principal moments: {eig[2]:.6g} > "
+                f"{eig[0]:.6g} + {eig[1]:.6g} (no rigid body has these moments)")  # fmt: skip
+    return None
 
 
 def _clean(x: np.ndarray, scale: float) -> np.ndarray:

@@ -99,6 +99,8 @@ class Chain:
     limits_source: str
     friction_source: str = "link-side friction"  # what a folded damping/friction is called
     error: type[ChainError] = ChainError  # the importer's exception class
+    #: links (1-based) whose published inertia breaks the triangle inequality, kept as published
+    triangle_exempt: tuple[int, ...] = ()
     notes: list[str] = field(default_factory=list)
 
 
@@ -244,4 +246,6 @@ def write_description(
         },
         "poses": poses,
     }
+    if chain.triangle_exempt:
+        table["links"]["triangle_inequality_exempt"] = list(chain.triangle_exempt)
     return table, notes

@@ -49,11 +49,14 @@ def dh_chain(
     name: str = "dh_robot",
     title: str | None = None,
     source: str = "a DH table",
+    triangle_exempt: tuple[int, ...] = (),
 ) -> Chain:
     """The chain of a DH table ``dh`` with per-row ``mass`` (n,), ``com`` (n, 3), ``inertia``
     (n, 6) [Ixx Iyy Izz Ixy Iyz Ixz] in DH frame j, position limits ``q_min``/``q_max`` [rad]
     (+-inf: a continuous joint), optional velocity/effort limits (default: none given).
-    ``source`` says where the numbers come from (it enters every block's ``source``)."""
+    ``source`` says where the numbers come from (it enters every block's ``source``);
+    ``triangle_exempt``: links (1-based) whose published inertia is kept although it breaks the
+    triangle inequality (:func:`robotfmu.joint_model.inertia_problem`)."""
     n = np.shape(dh.d)[0] if np.ndim(dh.d) == 1 else 0
     if n < 1:
         raise DHError(f"DH table: d = {dh.d!r}: expected one number per row (at least one row)")
@@ -97,4 +100,5 @@ def dh_chain(
         "the general link frame",
         limits_source=f"{source}: joint limits",
         error=DHError,
+        triangle_exempt=tuple(triangle_exempt),
     )

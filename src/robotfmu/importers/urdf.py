@@ -14,7 +14,10 @@ general joint form) that names its source:
   position with ``fix`` (``{"panda_finger_joint1": 0.0}``) and is then merged like a fixed one;
 * joint variables are the URDF joint positions (same zero, same sign); position, velocity and
   effort limits are carried over; ``<dynamics damping friction>`` (link side) is added to the
-  motor's viscous friction Bm (as damping / G^2) and Coulomb friction Tc+/- (as friction / |G|);
+  motor's viscous friction Bm (as damping / G^2) and Coulomb friction Tc+/- (as friction / |G|),
+  and a note says so (``fold_friction=False``, ``--no-urdf-friction``: left out);
+* a frozen joint that ``<mimic>``s a frozen joint must sit where the coupling puts it; a gripper
+  joint at the end of the chain and a robot name taken from ``<robot name>`` are pointed out;
 * the drive and electrical data (G, Jm, Bm, Tc+/-, Km, Kb, R, V_max) come from the motor table
   (format: :mod:`robotfmu.importers.chain`).
 
@@ -22,12 +25,15 @@ What the URDF lacks, or holds that the model cannot represent, is a :class:`Urdf
 the element: no chain from base to tip, a branch where a chain is expected, a missing
 ``<inertial>`` or ``<limit>``, a zero-mass link on the chain, an unknown or unsupported joint type
 (prismatic, planar, floating on the chain: see :mod:`robotfmu.joint_model`), a bad axis, a
-coupled (``<mimic>``) joint on the chain, non-finite numbers.
+coupled (``<mimic>``) joint on the chain, non-finite numbers, an inertia no rigid body has (not
+positive semi-definite, or principal moments breaking the triangle inequality), a xacro file (run
+xacro first), an XML entity (entities are not read).
 """
 
 from __future__ import annotations
 
 import hashlib
+import re
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +44,9 @@ from robotfmu.importers.urdf_tree import UrdfError, chain, parse_urdf
 from robotfmu.joint_model import matrix_to_rpy
 
 __all__ = ["UrdfError", "import_urdf", "load_motor_table", "write_urdf", "add_parser"]
+
+#: joint names that say "gripper" (Unitree Z1 jointGripper, SO-100/101 Jaw or gripper, fingers)
+_GRIPPER = re.compile(r"grip|finger|jaw|claw", re.IGNORECASE)
 
 
 def load_motor_table(path: str | Path) -> dict:
@@ -55,10 +64,13 @@ def import_urdf(
     fix: dict[str, float] | None = None,
     name: str | None = None,
     gravity=(0.0, 0.0, -9.81),
+    fold_friction: bool = True,
 ) -> tuple[dict, list[str]]:
     """A robot description table (general joint form) of the chain ``base`` -> ``tip`` of the
     URDF file ``urdf`` with the drive data of ``motors`` (a table or a TOML path); and notes
-    (what was merged, folded, read as 'not given', the parser's warnings). Raises UrdfError."""
+    (what was merged, folded, read as 'not given', the parser's warnings). ``fold_friction``:
+    add the URDF's ``<dynamics damping friction>`` to the motors (else left out, and said so).
+    Raises UrdfError."""
     path = Path(urdf)
     try:
         data = path.read_bytes()
@@ -99,9 +111,36 @@ def import_urdf(
         friction_source="URDF's link-side <dynamics>",
         error=UrdfError,
     )
-    table, _ = write_description(typed, motors, motor_where=motor_where, name=name,
-                                 gravity=gravity)  # fmt: skip
-    notes = ch["notes"] + [f"merged: {merged}"]
+    last = ch["joints"][-1].name
+    gripper_hint = None
+    if "joints" not in motors and _GRIPPER.search(last):
+        gripper_hint = (f"the chain's last moving joint {last!r} looks like a gripper: it is "
+                        f"imported as joint {len(ch['joints'])} of the arm; to leave it out, "
+                        f"freeze it with --fix {last}[=POSITION] (or list the arm's joints in "
+                        "the motor table's `joints`)")  # fmt: skip
+    try:
+        table, folded = write_description(typed, motors, motor_where=motor_where, name=name,
+                                          gravity=gravity, fold_friction=fold_friction)  # fmt: skip
+    except UrdfError as exc:
+        if gripper_hint is None:
+            raise
+        raise UrdfError(f"{exc}; {gripper_hint}") from None
+    notes = ch["notes"] + [f"merged: {merged}"] + [f"{n}; --no-urdf-friction leaves it out"
+                                                    for n in folded]  # fmt: skip
+    if not fold_friction and any(j.damping or j.friction for j in typed.joints):
+        notes.append(
+            f"left out (--no-urdf-friction): the URDF's <dynamics> damping "
+            f"{[j.damping for j in typed.joints]} N.m.s/rad and friction "
+            f"{[j.friction for j in typed.joints]} N.m; the motors' friction is the table's"
+        )
+    if gripper_hint:
+        notes.append(gripper_hint)
+    if not (name or motors.get("name")):
+        from robotfmu.builder.compile import fmu_filename
+
+        notes.append(f"robot name {u.name!r} taken from the URDF's <robot name>: it names the "
+                     f"FMUs ({fmu_filename(u.name, 'plant', '2.0')}, ...); give --name NAME "
+                     "for another")  # fmt: skip
     if fix:
         notes.append(f"frozen joints: {fix}")
     notes += [f"URDF parser: {w}" for w in u.warnings[:3]]
@@ -187,7 +226,7 @@ def _cmd_import(args) -> int:
 
     table, notes = import_urdf(
         args.urdf, args.motors, base=args.base, tip=args.tip, fix=_parse_fix(args.fix),
-        name=args.name, gravity=tuple(args.gravity),
+        name=args.name, gravity=tuple(args.gravity), fold_friction=not args.no_urdf_friction,
     )  # fmt: skip
     out = Path(args.out)
     try:  # the result must load as an ordinary description
@@ -199,6 +238,8 @@ def _cmd_import(args) -> int:
         + (f" --base {args.base}" if args.base else "")
         + (f" --tip {args.tip}" if args.tip else "")
         + "".join(f" --fix {x}" for x in args.fix or [])
+        + (f" --name {args.name}" if args.name else "")
+        + (" --no-urdf-friction" if args.no_urdf_friction else "")
     )
     header = (
         f"{robot.title}.\nConverted by `{command}`.\n"
@@ -233,7 +274,14 @@ def add_parser(subparsers) -> None:
         help="freeze a joint at POS (default 0; rad or m) and merge it like a fixed joint "
         "(repeatable), e.g. gripper fingers",
     )
-    p.add_argument("--name", help="the robot's name (default: the motor table's or the URDF's)")
+    p.add_argument("--name", help="the robot's name, which names the FMUs (default: the motor "
+                   "table's, else the URDF's <robot name>)")  # fmt: skip
+    p.add_argument(
+        "--no-urdf-friction",
+        action="store_true",
+        help="leave the URDF's <dynamics damping friction> out of the motors' Bm and Tc "
+        "(default: added, as damping/G^2 and friction/|G|, and printed)",
+    )
     p.add_argument(
         "--gravity",
         type=float,

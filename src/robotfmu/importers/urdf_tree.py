@@ -9,6 +9,7 @@ after the last one into the tool frame). Every failure is a :class:`UrdfError` n
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy as np
 from robotfmu.importers.chain import ChainError, Joint, Limits, Link
 from robotfmu.joint_model import (
     axis_rotation,
+    inertia_problem,
     inertia_tensor,
     matrix_to_rpy,
     rpy_to_matrix,
@@ -25,6 +27,9 @@ from robotfmu.joint_model import (
 __all__ = ["UrdfError", "parse_urdf", "chain"]
 
 MOVING = ("revolute", "continuous")
+#: what only an unexpanded xacro file holds: xacro elements, ${...} and $(...) substitutions
+#: (xacro's output may keep the xmlns:xacro declaration: that alone is no sign)
+_XACRO = re.compile(r"<xacro:|\$\{|\$\(")
 
 
 class UrdfError(ChainError):
@@ -52,6 +57,14 @@ def parse_urdf(text: str, where: str) -> _Urdf:
         raise UrdfError(
             f"the URDF parser is not installed (pip install urdfdom-py): {exc}"
         ) from exc
+    xacro = _XACRO.search(text)
+    if xacro:
+        out = where.removesuffix(".xacro") if where.endswith(".xacro") else f"{where}.expanded"
+        raise UrdfError(
+            f"{where}: a xacro file (it holds {xacro.group()!r}), not a URDF: run xacro first "
+            f"(`xacro {where} > {out}`: ROS, or the PyPI package xacro) and "
+            "import the URDF it writes"
+        )
     warnings: list[str] = []
     saved = core.on_error
     core.on_error = warnings.append  # the parser's own warnings (unknown tags): collected
@@ -59,6 +72,13 @@ def parse_urdf(text: str, where: str) -> _Urdf:
         robot = up.URDF.from_xml_string(text.encode("utf-8"))
     except Exception as exc:  # lxml syntax errors, ParseError with the element's path, ...
         msg = " ".join(str(exc).split())  # one line
+        entity = re.search(r"Entity '([^']*)' not defined", msg)
+        if entity:
+            msg = (
+                f"the XML entity {entity.group(1)!r} is not defined in the file: external "
+                "entities (SYSTEM files or URLs) are not read, so that importing a URDF opens no "
+                "other file; write the value in its place"
+            )
         raise UrdfError(f"{where}: cannot parse the URDF: {msg}") from None
     finally:
         core.on_error = saved
@@ -248,10 +268,9 @@ def _merge(
         ii = inertial.inertia
         I_in = inertia_tensor(_finite([ii.ixx, ii.iyy, ii.izz, ii.ixy, ii.iyz, ii.ixz],
                                       f"{where} <inertia>"))  # fmt: skip
-        eig = np.linalg.eigvalsh(I_in)
-        if eig.min() < -1e-12 * max(1.0, float(np.abs(eig).max())):
-            raise UrdfError(f"{where}: <inertia> is not positive semi-definite (eigenvalues "
-                            f"{np.round(eig, 12).tolist()})")  # fmt: skip
+        problem = inertia_problem(I_in, m)
+        if problem:
+            raise UrdfError(f"{where}: <inertia> {problem}")
         xyz, rpy = (np.zeros(3), np.zeros(3)) if inertial.origin is None else (
             _finite(inertial.origin.xyz or [0, 0, 0], f"{where} <inertial><origin xyz>"),
             _finite(inertial.origin.rpy or [0, 0, 0], f"{where} <inertial><origin rpy>"),
@@ -293,6 +312,7 @@ def chain(u: _Urdf, base: str, tip: str | None, fix: dict[str, float]) -> dict:
             if not (lo - 1e-12 <= pos <= hi + 1e-12):
                 raise UrdfError(f"{u.where}: --fix {name}={pos!r} is outside its limits [{lo}, "
                                 f"{hi}]")  # fmt: skip
+    mimic_notes = _check_mimic(u, fix)
     path = _path(u, base, tip, set(fix))
     moving_idx = [i for i, j in enumerate(path) if j.type != "fixed" and j.name not in fix]
     for i in moving_idx:
@@ -313,7 +333,7 @@ def chain(u: _Urdf, base: str, tip: str | None, fix: dict[str, float]) -> dict:
     if not moving_idx:
         raise UrdfError(f"{u.where}: no moving joint on the chain from {base!r} to "
                         f"{tip or path[-1].child if path else base!r}")  # fmt: skip
-    joints, merged_links, notes = [], [], []
+    joints, merged_links, notes = [], [], mimic_notes
     T_acc = np.eye(4)  # fixed joints since the last moving link
     folded: list[str] = []
     k = 0
@@ -370,6 +390,32 @@ def chain(u: _Urdf, base: str, tip: str | None, fix: dict[str, float]) -> dict:
         "merged": merged_links,
         "notes": notes,
     }
+
+
+def _check_mimic(u: _Urdf, fix: dict[str, float]) -> list[str]:
+    """A frozen joint that ``<mimic>``s another must sit where the coupling puts it (UrdfError);
+    notes for one whose leader still moves (the coupling is then not modelled)."""
+    notes = []
+    for name, pos in fix.items():
+        mimic = u.joints[name].mimic
+        if mimic is None:
+            continue
+        leader = mimic.joint
+        k = 1.0 if mimic.multiplier is None else float(mimic.multiplier)
+        off = 0.0 if mimic.offset is None else float(mimic.offset)
+        if leader not in fix:
+            notes.append(f"--fix {name}: it <mimic>s {leader!r}, which is not frozen: the coupling "
+                         f"{name} = {k:g}*{leader} + {off:g} is not modelled")  # fmt: skip
+            continue
+        want = k * fix[leader] + off
+        if abs(pos - want) > 1e-9 * max(1.0, abs(want)):
+            raise UrdfError(
+                f"{u.where}: --fix {name}={pos!r} breaks its <mimic> of {leader!r}: the URDF "
+                f"couples {name} = {k:g}*{leader} + {off:g}, so with --fix {leader}="
+                f"{fix[leader]!r} it must be {name} = {want:.12g} (= {k:g}*{fix[leader]!r} + "
+                f"{off:g}): give --fix {name}={want:.12g}"
+            )
+    return notes
 
 
 def _reachable(u: _Urdf, base: str) -> set[str]:
