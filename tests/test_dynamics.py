@@ -83,7 +83,8 @@ def random_general_robot(rng, n: int) -> RobotDescription:
     inertia = []
     for _ in range(n):
         M = rng.normal(size=(3, 3))
-        J = M @ M.T * 0.05 + 0.005 * np.eye(3)
+        S = M @ M.T * 0.05 + 0.005 * np.eye(3)  # a second-moment matrix: J a body's inertia
+        J = np.trace(S) * np.eye(3) - S
         inertia.append([J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[1, 2], J[0, 2]])
     axes = rng.normal(size=(n, 3))
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
@@ -438,7 +439,8 @@ def test_standard_to_modified_general_chain():
     inertia = []
     for _ in range(n):
         M = rng.normal(size=(3, 3))
-        J = M @ M.T * 0.1 + 0.01 * np.eye(3)
+        S = M @ M.T * 0.1 + 0.01 * np.eye(3)  # a second-moment matrix: J a body's inertia
+        J = np.trace(S) * np.eye(3) - S
         inertia.append([J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[1, 2], J[0, 2]])
     std = dh_robot(
         "standard",
