@@ -175,7 +175,8 @@ def paper_monolithic() -> dict:
     same controller) of the default ("default") and the Tustin ("tustin") scenario over
     [0, PAPER_CHECK]: the references the co-simulations of ``paper_runs`` are checked against."""
     from robotfmu import load_robot
-    from robotfmu.sampled import ControllerConfig, simulate_sampled
+    from robotfmu.control import ControllerConfig
+    from robotfmu.sampled import simulate_sampled
 
     puma = load_robot("puma560")
     cfgs = {"default": ControllerConfig(), "tustin": ControllerConfig(method="tustin")}
@@ -198,8 +199,9 @@ def arm_runs(tmp_path_factory) -> dict:
     scenario with "backward" (the default) and "tustin", and "monolithic": robotfmu.sampled's run
     of the default controller over the first second (scipy DOP853, rtol 1e-10)."""
     from robotfmu import load_robot
+    from robotfmu.control import ControllerConfig
     from robotfmu.experiments.engine import ensure_fmus, simulate_fmu
-    from robotfmu.sampled import ControllerConfig, simulate_sampled
+    from robotfmu.sampled import simulate_sampled
 
     out = {}
     for name in ("ur5", "panda"):

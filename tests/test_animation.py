@@ -11,8 +11,9 @@ from PIL import Image
 from robotfmu import load_robot
 from robotfmu.animation import animate_arm, arm_points, read_trajectory
 from robotfmu.cli import main
+from robotfmu.control import ControllerConfig
 from robotfmu.experiments.paper import write_trajectory
-from robotfmu.sampled import ControllerConfig, simulate_batch
+from robotfmu.sampled import simulate_batch
 
 
 @pytest.fixture(scope="module")

@@ -778,7 +778,8 @@ def test_equals_monolithic_reference_controller(fmus, params):
     """The FMU equals robotfmu.sampled.DiscreteController (the numpy controller the co-simulation
     is checked against) tick for tick on the same measurement sequence. For C(z) a consistency
     check (both take it from PD_FORMULAS); for D^(q), h^(q, qd^) a reference (numpy model)."""
-    from robotfmu.sampled import ControllerConfig, DiscreteController
+    from robotfmu.control import ControllerConfig
+    from robotfmu.sampled import DiscreteController
 
     cfg = ControllerConfig(
         law=("fl", "pid")[params.get("law", 0)],

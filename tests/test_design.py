@@ -319,7 +319,7 @@ def test_zoh_damped_plant_matches_control_c2d():
 
 
 @pytest.mark.parametrize("method", METHODS)
-@pytest.mark.parametrize("velocity", ["backward", "measured", "none"])
+@pytest.mark.parametrize("velocity", ["difference", "measured", "none"])
 def test_implemented_loop_matches_python_control_feedback(method, velocity):
     coeffs = pd_coefficients(KP, KD, TS, method, 20.0)
     mine = np.sort_complex(implemented_loop_poles(4.41, 297.24, TS, coeffs, velocity))

@@ -11,10 +11,11 @@ import pytest
 
 from robotfmu import load_robot
 from robotfmu.cli import main
+from robotfmu.control import ControllerConfig
 from robotfmu.experiments import sweeps
 from robotfmu.experiments.engine import controller_start_values, fmu_status, simulate
 from robotfmu.experiments.results import ResultRow, row_from_result, write_results_table
-from robotfmu.sampled import ControllerConfig, simulate_batch, simulate_sampled
+from robotfmu.sampled import simulate_batch, simulate_sampled
 
 
 @pytest.fixture(scope="module")

@@ -554,7 +554,7 @@ def test_docs_jacobi_table(master_runs, jacobi_runs):
     delay 0 and 1, the Jacobi run's deviation from the same-step run, and the q_ref' T_s it
     is compared with (digits)."""
     from robotfmu import load_robot
-    from robotfmu.sampled import QuinticTrajectory
+    from robotfmu.control import QuinticTrajectory
 
     traj = QuinticTrajectory.for_robot(load_robot("puma560"))
     t = np.arange(N_STEPS + 1) * TS

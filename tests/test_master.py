@@ -603,8 +603,9 @@ def test_swapped_controller_by_name_map(project_fmus, clocked_test_fmu_paths):
 def monolithic_half_second():
     """robotfmu.sampled's run of the default loop over 0.5 s at rtol 1e-8, with its dense output
     at T_s / 4 (the samples between the ticks)."""
+    from robotfmu.control import ControllerConfig
     from robotfmu.description import load_robot
-    from robotfmu.sampled import ControllerConfig, simulate_sampled
+    from robotfmu.sampled import simulate_sampled
 
     return simulate_sampled(
         load_robot("puma560"),

@@ -29,6 +29,13 @@ from conftest import PAPER_CHECK, PAPER_T_END
 from doc_claims import README, check_digits
 
 from robotfmu import load_robot
+from robotfmu.analysis import (
+    ALTERNATING_FLOOR_V,
+    ALTERNATING_MIN_WINDOWS,
+    alternating_component,
+    z_minus_one_mode,
+)
+from robotfmu.control import ControllerConfig
 from robotfmu.experiments.engine import (
     controller_start_values,
     fmu_status,
@@ -36,15 +43,7 @@ from robotfmu.experiments.engine import (
     simulate_fmu,
 )
 from robotfmu.experiments.results import row_from_result, write_results_table
-from robotfmu.sampled import (
-    ALTERNATING_FLOOR_V,
-    ALTERNATING_MIN_WINDOWS,
-    ControllerConfig,
-    DiscreteController,
-    alternating_component,
-    simulate_analog,
-    z_minus_one_mode,
-)
+from robotfmu.sampled import DiscreteController, simulate_analog
 
 pytestmark = pytest.mark.skipif(not fmu_status()[0], reason="FMU sources/master not available")
 
@@ -241,7 +240,7 @@ def test_tustin_on_full_plant_grows_the_alternating_mode(runs):
     """The design toolkit puts a Tustin closed-loop pole outside the unit circle near z = -1 on
     the full back-EMF plant (|z| about 1.06): the FMU run's alternating voltage component grows
     per tick -- by README's factor, measured with the one estimate every report uses
-    (robotfmu.sampled.z_minus_one_mode: the whole run, saturated windows left out) -- and ends
+    (robotfmu.analysis.z_minus_one_mode: the whole run, saturated windows left out) -- and ends
     in saturation with centiradian errors on joints 2-3; the default (backward) loop's
     component stays below the estimate's floor, and with Kb = 0 the Tustin mode is marginal
     (|z| = 1 up to the viscous friction's 1.004)."""

@@ -50,8 +50,9 @@ from doc_claims import (
 )
 
 from robotfmu import load_robot
+from robotfmu.analysis import ALTERNATING_FLOOR_V, z_minus_one_mode
+from robotfmu.control import ControllerConfig
 from robotfmu.experiments.engine import fmu_status
-from robotfmu.sampled import ALTERNATING_FLOOR_V, ControllerConfig, z_minus_one_mode
 
 pytestmark = pytest.mark.skipif(not fmu_status()[0], reason="FMU sources/master not available")
 
@@ -168,7 +169,7 @@ def test_results_table(paper_runs):
 def test_tustin_loop_numbers(paper_runs, design, puma):
     """The Tustin loop on the full plant: the design check's max |z| over every joint and the
     203 poses, joint 2's at the pose qn; the run's growth per tick of the z = -1 component (the
-    one estimate, robotfmu.sampled.z_minus_one_mode) and its saturation at V_max."""
+    one estimate, robotfmu.analysis.z_minus_one_mode) and its saturation at V_max."""
     from robotfmu.design import implemented_loop_poles, joint_inertia_samples, pd_coefficients
     from robotfmu.dynamics import mass_matrix
 
@@ -327,7 +328,7 @@ def pid_speed(puma, paper_fmu_dir, tmp_path_factory):
 
 def test_pid_against_feedback_linearization(pid_speed, puma):
     """The PID baseline's and feedback linearization's max |e| for the 4, 2, 1 and 0.5 s moves
-    (the baseline's gains are robotfmu.sampled.ControllerConfig's: halving pid_ki fails this);
+    (the baseline's gains are robotfmu.control.ControllerConfig's: halving pid_ki fails this);
     both saturate exactly for the 1 s move and faster, where joint 2 peaks near its back-EMF
     limited speed."""
     texts = printed(README, CLAIMS["pid"])

@@ -10,19 +10,15 @@ import pytest
 from doc_claims import README, check_digits
 
 from robotfmu import dynamics, load_robot
-from robotfmu.design.discretize import pd_coefficients, pd_difference_equation
-from robotfmu.sampled import (
+from robotfmu.analysis import (
     ALTERNATING_FLOOR_V,
-    ControllerConfig,
-    DiscreteController,
-    QuinticTrajectory,
     alternating_component,
-    simulate_analog,
-    simulate_batch,
-    simulate_sampled,
     tracking_metrics,
     z_minus_one_mode,
 )
+from robotfmu.control import ControllerConfig, QuinticTrajectory
+from robotfmu.design.discretize import pd_coefficients, pd_difference_equation
+from robotfmu.sampled import DiscreteController, simulate_analog, simulate_batch, simulate_sampled
 
 TS = 0.01
 KD = math.sqrt(2000.0)  # the exact LQR gain (eq. 22 prints 44.7)

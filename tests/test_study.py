@@ -35,7 +35,7 @@ from doc_claims import (  # noqa: E402
     to_float,
 )
 
-from robotfmu.sampled import ALTERNATING_FLOOR_V  # noqa: E402
+from robotfmu.analysis import ALTERNATING_FLOOR_V  # noqa: E402
 from robotfmu.study import StudyError, study_from_dict  # noqa: E402
 from robotfmu.study.runs import run_point  # noqa: E402
 from robotfmu.study.scenario import scenario  # noqa: E402
@@ -318,8 +318,8 @@ def test_base_runs_reproduce_the_experiments_engine(fmu_dir):
     robotfmu.experiments.engine.simulate_fmu (fresh co-simulation per run, plant q wired) at the
     same tolerances: Tustin, backward, Tustin with Kb = 0 -- the README's 91.1 / 1.23 / 0.066
     mrad, and the z = -1 verdicts."""
+    from robotfmu.control import ControllerConfig
     from robotfmu.experiments.engine import simulate_fmu
-    from robotfmu.sampled import ControllerConfig
 
     variants = [
         {"name": "tustin", "method": "tustin"},
@@ -349,8 +349,8 @@ def test_a_ts_factor_that_does_not_divide_the_xml_period_runs(fmu_dir):
     """T_s = 3 ms and 7 ms (the controller FMU's XML period is 0.01 s) on one reused session:
     rows "ok" that equal a fresh co-simulation at that T_s (were: every such run an error row,
     refused against the XML's period before loading)."""
+    from robotfmu.control import ControllerConfig
     from robotfmu.experiments.engine import simulate_fmu
-    from robotfmu.sampled import ControllerConfig
 
     base = {"t_end": 0.21, "rtol": 1e-10, "atol": 1e-12}
     spec = study_from_dict({"name": "ts", "base": base, "factors": {"ts": [0.003, 0.007]}})

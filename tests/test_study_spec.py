@@ -356,7 +356,7 @@ def test_energy_integral_on_a_known_signal():
     ("rho", "verdict"), [(1.05, "unstable"), (1.0, "marginal"), (0.9, "stable")]
 )
 def test_alternating_summary_on_a_known_mode(rho, verdict):
-    from robotfmu.sampled import alternating_summary
+    from robotfmu.analysis import alternating_summary
 
     ts = 0.01
     k = np.arange(100)

@@ -226,7 +226,7 @@ def test_shipped_descriptions_are_the_conversion(name, urdf, kw):
     # the paper's 1 rad moves stay within the limits from the start pose
     q0 = shipped.q_start
     assert np.all(q0 >= shipped.q_min) and np.all(q0 + 1.0 <= shipped.q_max)
-    from robotfmu.sampled import QuinticTrajectory
+    from robotfmu.control import QuinticTrajectory
 
     assert QuinticTrajectory.for_robot(shipped).limit_violations(shipped) == []
 
@@ -458,7 +458,7 @@ def test_design_toolkit_per_joint_on_the_arms():
 def test_reference_limit_violations_are_reported():
     """The paper's PUMA 560 move (0 -> 1 rad on every joint) takes joint 3 past its 45 deg
     limit: said, not enforced; the shipped URDF arms' moves stay within theirs."""
-    from robotfmu.sampled import QuinticTrajectory
+    from robotfmu.control import QuinticTrajectory
 
     puma = load_robot("puma560")
     lines = QuinticTrajectory.for_robot(puma).limit_violations(puma)

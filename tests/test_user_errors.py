@@ -294,8 +294,9 @@ def test_master_argument_types(plant_fmu_paths):
 # robotfmu.sampled, robotfmu.experiments
 # --------------------------------------------------------------------------------------------
 def test_sampled_bad_arguments():
+    from robotfmu.control import ControllerConfig
     from robotfmu.description import load_robot
-    from robotfmu.sampled import ControllerConfig, simulate_analog, simulate_sampled
+    from robotfmu.sampled import simulate_analog, simulate_sampled
 
     robot, cfg = load_robot("planar2"), ControllerConfig()
     for ts in ("0.01", None, True):  # "must be real number, not str"; True ran at T_s = 1 s
@@ -533,11 +534,12 @@ def test_export_ssp_warns_or_refuses(capsys, tmp_path, plant_fmu_paths, controll
 def test_start_outside_joint_limits_and_a_clock_that_never_ticks(
     plant_fmu_paths, controller_fmu_paths
 ):
+    from robotfmu.control import ControllerConfig
     from robotfmu.description import load_robot
     from robotfmu.experiments.engine import reference_inputs_unused
     from robotfmu.joint_limits import JointLimitWarning
     from robotfmu.master import CoSimulationWarning
-    from robotfmu.sampled import ControllerConfig, simulate_sampled
+    from robotfmu.sampled import simulate_sampled
     from robotfmu.ssp import robot_connections
 
     puma = load_robot("puma560")

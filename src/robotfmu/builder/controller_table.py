@@ -32,7 +32,7 @@ Parameters and defaults
   wrist joints stable at T_s = 0.01), turned into volts by the nominal diag(R / (G Km)); the arm
   model D^, h^ is not used. Torque gains, not voltage gains: G < 0 on PUMA joints 1 and 3, so
   one positive voltage gain for every joint would be positive feedback there. Same semantics
-  and defaults as :class:`robotfmu.sampled.ControllerConfig`.
+  and defaults as :class:`robotfmu.control.ControllerConfig`.
 - ``ref_start{j}`` = the description's start pose (0 for the PUMA 560), ``ref_goal{j}`` = start
   + 1 rad, ``ref_t0{j}`` = 0 s, ``ref_duration{j}`` = 2 s: the internal rest-to-rest quintic per
   joint, held at the goal after the end.
@@ -62,11 +62,12 @@ that imperfect cancellation pushes the z = -1 mode outside the unit circle. Evid
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
+from robotfmu.control import DEFAULTS as CONTROL_DEFAULTS
+from robotfmu.control import LAWS, REFERENCES, VELOCITIES
+from robotfmu.control import METHODS as CONTROL_METHODS
 from robotfmu.description import RobotDescription
-from robotfmu.design.discretize import METHODS as _DESIGN_METHODS
 
 from .robot_params import robot_parameters
 from .variables import Variable, check_table, joint_family, time_variable
@@ -100,23 +101,23 @@ def generated_sources() -> dict[str, str]:
 #: bounds the ticks (and so the work) of every doStep; declared as the min of ``Ts``
 TS_MIN = 1e-6
 
-#: discretization methods in the order of the ``method`` parameter (the design toolkit's)
-METHODS = _DESIGN_METHODS
+#: discretization methods in the order of the ``method`` parameter (robotfmu.control's)
+METHODS = CONTROL_METHODS
 
-#: default parameter values (also the start values in the table)
+#: default parameter values (also the start values in the table): robotfmu.control.DEFAULTS
 DEFAULTS = {
-    "Ts": 0.01,
-    "Kp": 1000.0,
-    "Kd": math.sqrt(2000.0),
-    "method": METHODS.index("backward"),
-    "prewarp_omega": 20.0,
-    "delay": 0,
-    "law": 0,
-    "pid_Kp": 1000.0,
-    "pid_Ki": 2000.0,
-    "pid_Kd": 30.0,
-    "velocity_source": 0,
-    "reference_source": 0,
+    "Ts": CONTROL_DEFAULTS["ts"],
+    "Kp": CONTROL_DEFAULTS["kp"],
+    "Kd": CONTROL_DEFAULTS["kd"],
+    "method": METHODS.index(CONTROL_DEFAULTS["method"]),
+    "prewarp_omega": CONTROL_DEFAULTS["prewarp_omega"],
+    "delay": CONTROL_DEFAULTS["delay"],
+    "law": LAWS.index(CONTROL_DEFAULTS["law"]),
+    "pid_Kp": CONTROL_DEFAULTS["pid_kp"],
+    "pid_Ki": CONTROL_DEFAULTS["pid_ki"],
+    "pid_Kd": CONTROL_DEFAULTS["pid_kd"],
+    "velocity_source": VELOCITIES.index(CONTROL_DEFAULTS["velocity"]),
+    "reference_source": REFERENCES.index(CONTROL_DEFAULTS["reference"]),
 }
 
 
@@ -131,10 +132,10 @@ def _param(name: str, description: str, **kw) -> Variable:
 #: annotation of each variable; robotfmu's APIs (the master's start values, export-ssp --set)
 #: accept the names, other importers need the numbers. The names are ControllerConfig's.
 ITEMS: dict[str, tuple[str, ...]] = {
-    "method": tuple(METHODS),
-    "law": ("fl", "pid"),
-    "velocity_source": ("difference", "measured"),
-    "reference_source": ("internal", "external"),
+    "method": METHODS,
+    "law": LAWS,
+    "velocity_source": VELOCITIES,
+    "reference_source": REFERENCES,
 }
 
 

@@ -21,7 +21,7 @@ import control
 import numpy as np
 from scipy.optimize import brentq
 
-from robotfmu.design._checks import positive
+from robotfmu.validators import positive
 
 __all__ = ["BANDWIDTH_DEFINITIONS", "pd_compensator", "pd_closed_loop", "closed_loop_bandwidth"]
 

@@ -20,8 +20,8 @@ are done here by hand. Methods (T = T_s [s]):
   C(z) = k (z - alpha)/z, k = Kp/(1 - alpha), alpha = exp(-(Kp/Kd) T);
   b0 = k, b1 = -k alpha, a1 = 0.
 
-Both Tustin variants put a pole of C(z) at z = -1 (see :mod:`robotfmu.design.sampled` for why that
-matters); backward difference and matched pole-zero put it at z = 0.
+Both Tustin variants put a pole of C(z) at z = -1 (see :mod:`robotfmu.design.discrete_loops` for
+why that matters); backward difference and matched pole-zero put it at z = 0.
 """
 
 from __future__ import annotations
@@ -33,7 +33,8 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from robotfmu.design._checks import finite, positive
+from robotfmu.control import METHODS
+from robotfmu.validators import finite, positive
 
 __all__ = [
     "METHODS",
@@ -44,8 +45,6 @@ __all__ = [
     "discretize_pd",
     "pd_difference_equation",
 ]
-
-METHODS = ("tustin", "prewarp", "backward", "matched")
 
 
 #: The one definition of C(z) per method (the docstring above derives them): named intermediate
@@ -62,7 +61,7 @@ PD_FORMULAS: dict[str, tuple[tuple[tuple[str, str], ...], tuple[str, str, str]]]
         ("k", "-k * alpha", "0.0"),
     ),
 }
-assert tuple(PD_FORMULAS) == METHODS
+assert tuple(PD_FORMULAS) == METHODS, "one formula per robotfmu.control.METHODS entry"
 
 _ARGS = ("kp", "kd", "ts", "w")
 _FUNCS = {"exp": math.exp, "tan": math.tan}

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from robotfmu.design._checks import finite_matrix, nonnegative, positive
+from robotfmu.validators import finite_matrix, nonnegative, positive
 
 __all__ = [
     "LqrDesign",

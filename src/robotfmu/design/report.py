@@ -14,8 +14,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robotfmu.description import RobotDescription, load_robot
-from robotfmu.design._checks import positive
 from robotfmu.design.bandwidth import closed_loop_bandwidth
+from robotfmu.design.discrete_loops import (
+    IdealizedLoop,
+    SampledDataCheck,
+    idealized_loop,
+    implemented_loop_poles,
+    joint_inertia_samples,
+    sampled_data_check,
+)
 from robotfmu.design.discretize import METHODS, DiscretePD, discretize_pd
 from robotfmu.design.jury import verdict_from_poles
 from robotfmu.design.lqr import (
@@ -24,15 +31,8 @@ from robotfmu.design.lqr import (
     lqr_double_integrator,
     paper_weights_check,
 )
-from robotfmu.design.sampled import (
-    IdealizedLoop,
-    SampledDataCheck,
-    idealized_loop,
-    implemented_loop_poles,
-    joint_inertia_samples,
-    sampled_data_check,
-)
-from robotfmu.design.sampling import sampling_period_range, sampling_ratio
+from robotfmu.design.sampling_rule import sampling_period_range, sampling_ratio
+from robotfmu.validators import positive
 
 __all__ = ["DesignReport", "design_report", "format_report"]
 
@@ -126,7 +126,7 @@ def design_report(
         ts,
         METHODS,
         prewarp_omega,
-        "backward",
+        "difference",
         inertia=inertia,
         inertia_source=source,
     )

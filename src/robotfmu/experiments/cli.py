@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from robotfmu.control import DEFAULTS, METHODS
+
 __all__ = ["add_parser"]
 
 
@@ -90,11 +92,11 @@ def _report(exp, out: Path, stem: str, robot, args, reference: str) -> int:
 
 
 def _cmd_experiment(args) -> int:
+    from robotfmu.control import ControllerConfig
     from robotfmu.experiments import paper, sweeps
     from robotfmu.experiments.design_figures import design_figures
     from robotfmu.experiments.results import scenario_reference
     from robotfmu.progress import Progress
-    from robotfmu.sampled import ControllerConfig
 
     out, robot = _load(args)
     name = args.experiment
@@ -185,11 +187,18 @@ def add_parser(subparsers) -> None:
     _engine(exp)
     exp.add_argument(
         "--method",
-        choices=("tustin", "prewarp", "backward", "matched"),
-        default="backward",
-        help="discretization for 'digital' (backward)",
+        choices=METHODS,
+        default=DEFAULTS["method"],
+        help=f"discretization for 'digital' ({DEFAULTS['method']})",
     )
-    exp.add_argument("--prewarp-omega", type=float, default=20.0, help="[rad/s] (20)")
-    exp.add_argument("--delay", type=int, choices=(0, 1), default=0, help="samples (0)")
+    exp.add_argument(
+        "--prewarp-omega",
+        type=float,
+        default=DEFAULTS["prewarp_omega"],
+        help=f"[rad/s] ({DEFAULTS['prewarp_omega']:g})",
+    )
+    exp.add_argument(
+        "--delay", type=int, choices=(0, 1), default=DEFAULTS["delay"], help="samples (0)"
+    )
     exp.add_argument("--kb0", action="store_true", help="'digital' on the Kb = 0 plant")
     exp.set_defaults(func=_cmd_experiment)

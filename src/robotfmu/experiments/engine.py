@@ -16,16 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
+from robotfmu.control import ControllerConfig, QuinticTrajectory
 from robotfmu.description import RobotDescription
 from robotfmu.joint_limits import warn_outside_limits
-from robotfmu.sampled import (
-    ControllerConfig,
-    QuinticTrajectory,
-    SampledResult,
-    simulate_batch,
-    simulate_sampled,
-    tick_count,
-)
+from robotfmu.sampled import SampledResult, simulate_batch, simulate_sampled
+from robotfmu.validators import tick_count
 
 __all__ = [
     "ENGINES",

@@ -16,19 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
+from robotfmu.analysis import ALTERNATING_FLOOR_V, z_minus_one_mode
+from robotfmu.control import DEFAULTS, ControllerConfig, QuinticTrajectory
 from robotfmu.description import RobotDescription
 from robotfmu.experiments.engine import ENGINE_SAMPLED, check_times, max_difference, simulate
 from robotfmu.experiments.results import ExperimentOutput, plot_joints, row_from_result
-from robotfmu.sampled import (
-    ALTERNATING_FLOOR_V,
-    ControllerConfig,
-    QuinticTrajectory,
-    SampledResult,
-    simulate_analog,
-    simulate_batch,
-    simulate_sampled,
-    z_minus_one_mode,
-)
+from robotfmu.sampled import SampledResult, simulate_analog, simulate_batch, simulate_sampled
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -41,7 +34,7 @@ __all__ = [
 
 #: the project's default discretization (stable on the full back-EMF plant: see the design
 #: toolkit's sampled-data check and the back-EMF sweep)
-DEFAULT_METHOD = "backward"
+DEFAULT_METHOD = DEFAULTS["method"]
 ASSUMED = "electrical constants: assumed values"
 
 
@@ -201,14 +194,14 @@ def loop_verdict(
     plant: RobotDescription, config: ControllerConfig, ts: float, inertia=None
 ) -> tuple[str, float] | None:
     """The design toolkit's verdict on the implemented loop of ``config`` on ``plant`` at
-    ``ts`` and its max |z| (:meth:`robotfmu.design.sampled.SampledDataCheck.verdict`, the same
-    as ``robotfmu design`` and the T_s sweep); None where it does not model the controller
+    ``ts`` and its max |z| (:meth:`robotfmu.design.discrete_loops.SampledDataCheck.verdict`, the
+    same as ``robotfmu design`` and the T_s sweep); None where it does not model the controller
     (PID law, a computation delay)."""
     from robotfmu.design import sampled_data_check
 
     if config.law != "fl" or config.delay != 0:
         return None
-    velocity = "measured" if config.velocity == "measured" else "backward"
+    velocity = config.velocity  # robotfmu.control.VELOCITIES, the design toolkit's names too
     chk = sampled_data_check(
         plant,
         config.kp,

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from robotfmu.analysis import ALTERNATING_FLOOR_V, z_minus_one_mode
+from robotfmu.control import METHODS, ControllerConfig, QuinticTrajectory
 from robotfmu.description import RobotDescription
 from robotfmu.experiments.engine import check_times
 from robotfmu.experiments.results import (
@@ -36,14 +38,7 @@ from robotfmu.experiments.results import (
     new_figure,
     save_figure,
 )
-from robotfmu.sampled import (
-    ALTERNATING_FLOOR_V,
-    METHODS,
-    ControllerConfig,
-    QuinticTrajectory,
-    simulate_batch,
-    z_minus_one_mode,
-)
+from robotfmu.sampled import simulate_batch
 
 __all__ = ["backemf_sweep", "ts_sweep", "pid_speed", "ENGINE_NOTE", "SWEEP_ENGINES"]
 
@@ -189,9 +184,9 @@ def ts_sweep(
 ) -> ExperimentOutput:
     """Max |e| per method for T_s = ``ts_ms`` milliseconds (t_end must be a multiple of each),
     with the sampling-rule band of the design toolkit shaded; the verdict per method and T_s
-    from the design toolkit (:meth:`robotfmu.design.sampled.SampledDataCheck.verdict`) beside
+    from the design toolkit (:meth:`robotfmu.design.discrete_loops.SampledDataCheck.verdict`) beside
     the measured growth of the alternating (z = -1) voltage component
-    (:func:`robotfmu.sampled.z_minus_one_mode`, NaN below its floor or when saturated).
+    (:func:`robotfmu.analysis.z_minus_one_mode`, NaN below its floor or when saturated).
     ``progress(fraction)``: see :func:`robotfmu.sampled.simulate_batch`. ``engine``: "sampled"
     (one batched run) or "fmu" (:func:`_runs`).
     ``ts_sweep.png``/``.csv``."""

@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from robotfmu.sampled import LAWS, METHODS
+from robotfmu.control import DEFAULTS, LAWS, METHODS, VELOCITIES
 
 __all__ = [
     "BASE_ONLY",
@@ -100,16 +100,48 @@ def _gt0(v: float) -> bool:
 
 
 _F = FactorDef
+_D = DEFAULTS  # robotfmu.control: the controller factors default to its defaults
 FACTORS: dict[str, FactorDef] = {
     f.name: f
     for f in (
-        _F("method", str, "backward", "", "discretization of C(s)", choices=METHODS),
-        _F("law", str, "fl", "", "fl: feedback linearization, pid: the baseline", choices=LAWS),
-        _F("kp", float, 1000.0, "1/s^2", "PD gain Kp of C(s) = Kd s + Kp", ">= 0", _ge0),
-        _F("kd", float, math.sqrt(2000.0), "1/s", "PD gain Kd", ">= 0", _ge0),
-        _F("prewarp_omega", float, 20.0, "rad/s", "prewarping frequency", "> 0", _gt0),
-        _F("ts", float, 0.01, "s", "sampling period T_s (controller Ts, master step)", "> 0", _gt0),
-        _F("delay", int, 0, "samples", "computation delay", "0 or 1", lambda v: v in (0, 1)),
+        _F("method", str, _D["method"], "", "discretization of C(s)", choices=METHODS),
+        _F(
+            "law",
+            str,
+            _D["law"],
+            "",
+            "fl: feedback linearization, pid: the baseline",
+            choices=LAWS,
+        ),
+        _F("kp", float, _D["kp"], "1/s^2", "PD gain Kp of C(s) = Kd s + Kp", ">= 0", _ge0),
+        _F("kd", float, _D["kd"], "1/s", "PD gain Kd", ">= 0", _ge0),
+        _F(
+            "prewarp_omega",
+            float,
+            _D["prewarp_omega"],
+            "rad/s",
+            "prewarping frequency",
+            "> 0",
+            _gt0,
+        ),
+        _F(
+            "ts",
+            float,
+            _D["ts"],
+            "s",
+            "sampling period T_s (controller Ts, master step)",
+            "> 0",
+            _gt0,
+        ),
+        _F(
+            "delay",
+            int,
+            _D["delay"],
+            "samples",
+            "computation delay",
+            "0 or 1",
+            lambda v: v in (0, 1),
+        ),
         _F(
             "encoder_counts",
             int,
@@ -122,10 +154,10 @@ FACTORS: dict[str, FactorDef] = {
         _F(
             "velocity",
             str,
-            "difference",
+            DEFAULTS["velocity"],
             "",
             "velocity estimate",
-            choices=("difference", "measured"),
+            choices=VELOCITIES,
         ),  # fmt: skip
         _F("duration", float, 2.0, "s", "duration of every joint's quintic move", "> 0", _gt0),
         _F("goal", float, 1.0, "rad", "goal of every joint's move (from 0 rad)", "finite"),

@@ -1,9 +1,9 @@
 """A run's numbers (one table row) from the recorded ticks of the co-simulation.
 
 - max |e|, RMS e, peak |V| and time in saturation per joint:
-  :func:`robotfmu.sampled.tracking_metrics` (the experiments' definitions);
-- the z = -1 mode: :func:`robotfmu.sampled.alternating_summary` over the whole run, the
-  estimate of the T_s sweep (:func:`robotfmu.sampled.alternating_growth`: growth per tick of
+  :func:`robotfmu.analysis.tracking_metrics` (the experiments' definitions);
+- the z = -1 mode: :func:`robotfmu.analysis.alternating_summary` over the whole run, the
+  estimate of the T_s sweep (:func:`robotfmu.analysis.alternating_growth`: growth per tick of
   the alternating voltage component, NaN below its 1 mV floor or where the amplifier
   saturates), its amplitude at the end, and the verdict: stable / marginal / unstable from the
   growth, else "below floor" or "saturated";
@@ -19,7 +19,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from robotfmu.sampled import tracking_metrics, z_minus_one_mode
+from robotfmu.analysis import tracking_metrics, z_minus_one_mode
 
 __all__ = ["VERDICTS", "energy_drawn", "metric_columns", "run_metrics"]
 

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from robotfmu.control import ControllerConfig, QuinticTrajectory
 from robotfmu.description import RobotDescription
-from robotfmu.sampled import ControllerConfig, QuinticTrajectory
 
 from .factors import is_raw
 

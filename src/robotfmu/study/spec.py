@@ -425,7 +425,7 @@ def _possible(spec: StudySpec, name: str) -> list:
 
 def _check_times(spec: StudySpec) -> None:
     """Every possible T_s divides t_end; prewarping keeps omega T_s < pi."""
-    from robotfmu.sampled import tick_count
+    from robotfmu.validators import tick_count
 
     t_end = spec.base["t_end"]
     ts_values = _possible(spec, "ts")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from robotfmu.design._checks import positive
+from robotfmu.validators import positive
 
 __all__ = ["sampling_period_range", "sampling_ratio"]
 

@@ -34,10 +34,11 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
+from robotfmu.control import DEFAULTS, VELOCITIES
 from robotfmu.description import RobotDescription
-from robotfmu.design._checks import finite, nonnegative, positive
 from robotfmu.design.discretize import METHODS, DiscretePD, discretize_pd, pd_coefficients
 from robotfmu.design.jury import JuryResult, jury_test, verdict_from_poles
+from robotfmu.validators import finite, nonnegative, positive
 
 __all__ = [
     "VELOCITY_ESTIMATES",
@@ -55,7 +56,8 @@ __all__ = [
     "sampled_data_check",
 ]
 
-VELOCITY_ESTIMATES = ("backward", "measured", "none")
+#: the velocity the controller sees: robotfmu.control.VELOCITIES, or none (the model's b unused)
+VELOCITY_ESTIMATES = (*VELOCITIES, "none")
 
 
 class CancellationWarning(UserWarning):
@@ -205,7 +207,7 @@ def _zoh_damped(d: np.ndarray, b: float, ts: float) -> tuple[np.ndarray, np.ndar
 
 
 def _velocity_row(velocity: str, ts: float) -> np.ndarray:
-    if velocity == "backward":
+    if velocity == "difference":
         return np.array([1.0 / ts, 0.0, -1.0 / ts, 0.0])
     if velocity == "measured":
         return np.array([0.0, 1.0, 0.0, 0.0])
@@ -219,7 +221,7 @@ def implemented_loop_matrix(
     b: float,
     ts: float,
     coefficients: tuple[float, float, float],
-    velocity: str = "backward",
+    velocity: str = DEFAULTS["velocity"],
     d_hat: float | None = None,
     b_hat: float | None = None,
 ) -> np.ndarray:
@@ -268,7 +270,7 @@ def implemented_loop_poles(
     b: float,
     ts: float,
     coefficients: tuple[float, float, float],
-    velocity: str = "backward",
+    velocity: str = DEFAULTS["velocity"],
     d_hat: float | None = None,
     b_hat: float | None = None,
 ) -> np.ndarray:
@@ -283,7 +285,7 @@ def implemented_loop_system(
     b: float,
     ts: float,
     coefficients: tuple[float, float, float],
-    velocity: str = "backward",
+    velocity: str = DEFAULTS["velocity"],
 ) -> control.StateSpace:
     """The same loop built with python-control: :func:`control.c2d` (ZOH) of the damped plant
     (outputs q, q') and :func:`control.feedback` with the controller as a discrete state-space
@@ -400,7 +402,7 @@ def sampled_data_check(
     ts: float = 0.01,
     methods: tuple[str, ...] = METHODS,
     prewarp_omega: float = 20.0,
-    velocity: str = "backward",
+    velocity: str = DEFAULTS["velocity"],
     inertia: np.ndarray | None = None,
     n_poses: int = 200,
     seed: int = 0,
