@@ -67,8 +67,8 @@ from pathlib import Path
 
 import numpy as np
 
+from robotfmu.closed_loop import ensure_fmus, robot_connections
 from robotfmu.description import load_robot
-from robotfmu.experiments.engine import ensure_fmus
 from robotfmu.master import (
     CoSimulation,
     CoSimulationWarning,
@@ -77,7 +77,6 @@ from robotfmu.master import (
     mdcache,
     schedule,
 )
-from robotfmu.ssp import robot_connections
 
 TS = 0.01  # s
 CONTROLLER = {"delay": 1}

@@ -64,7 +64,7 @@ def uptime() -> str:
 def serial(spec, fmu_dir: Path, runs: int) -> dict:
     """Runs in this process, each split into scenario -> start values, the master's run and
     the metrics (the same steps as robotfmu.study.worker.execute_run)."""
-    from robotfmu.experiments.engine import ensure_fmus
+    from robotfmu.closed_loop import ensure_fmus
     from robotfmu.study.metrics import run_metrics
     from robotfmu.study.runs import run_point
     from robotfmu.study.scenario import scenario

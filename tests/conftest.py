@@ -131,7 +131,7 @@ PAPER_CHECK = 2.5
 @pytest.fixture(scope="session")
 def paper_fmu_dir(built_fmus, tmp_path_factory) -> Path:
     """The session's puma560 FMUs linked into one folder under the names
-    ``robotfmu.experiments.engine.ensure_fmus`` looks for, so nothing is rebuilt."""
+    ``robotfmu.closed_loop.ensure_fmus`` looks for, so nothing is rebuilt."""
     d = tmp_path_factory.mktemp("paper_fmus")
     for path in built_fmus("puma560").values():
         os.symlink(path, d / Path(path).name)
@@ -199,8 +199,9 @@ def arm_runs(tmp_path_factory) -> dict:
     scenario with "backward" (the default) and "tustin", and "monolithic": robotfmu.sampled's run
     of the default controller over the first second (scipy DOP853, rtol 1e-10)."""
     from robotfmu import load_robot
+    from robotfmu.closed_loop import ensure_fmus
     from robotfmu.control import ControllerConfig
-    from robotfmu.experiments.engine import ensure_fmus, simulate_fmu
+    from robotfmu.experiments.engine import simulate_fmu
     from robotfmu.sampled import simulate_sampled
 
     out = {}

@@ -11,9 +11,10 @@ import pytest
 
 from robotfmu import load_robot
 from robotfmu.cli import main
+from robotfmu.closed_loop import controller_start_values, fmu_status
 from robotfmu.control import ControllerConfig
 from robotfmu.experiments import sweeps
-from robotfmu.experiments.engine import controller_start_values, fmu_status, simulate
+from robotfmu.experiments.engine import simulate
 from robotfmu.experiments.results import ResultRow, row_from_result, write_results_table
 from robotfmu.sampled import simulate_batch, simulate_sampled
 
@@ -226,7 +227,7 @@ def test_run_builds_the_two_fmi3_fmus_readme_names(tmp_path, puma, monkeypatch):
     from pathlib import Path
 
     from robotfmu.builder import compile as comp
-    from robotfmu.experiments.engine import ensure_fmus
+    from robotfmu.closed_loop import ensure_fmus
 
     built = []
 

@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 from cosim_helpers import assert_same_run, quiet_run
 
+from robotfmu.closed_loop import robot_connections
 from robotfmu.master import (
     ConfigurationError,
     CoSimulation,
@@ -34,7 +35,6 @@ from robotfmu.master import (
     unzip,
 )
 from robotfmu.master.modeldesc import describe
-from robotfmu.ssp import robot_connections
 
 
 @pytest.fixture

@@ -35,13 +35,9 @@ from robotfmu.analysis import (
     alternating_component,
     z_minus_one_mode,
 )
+from robotfmu.closed_loop import controller_start_values, fmu_status, plant_start_values
 from robotfmu.control import ControllerConfig
-from robotfmu.experiments.engine import (
-    controller_start_values,
-    fmu_status,
-    plant_start_values,
-    simulate_fmu,
-)
+from robotfmu.experiments.engine import simulate_fmu
 from robotfmu.experiments.results import row_from_result, write_results_table
 from robotfmu.sampled import DiscreteController, simulate_analog
 

@@ -51,8 +51,8 @@ from doc_claims import (
 
 from robotfmu import load_robot
 from robotfmu.analysis import ALTERNATING_FLOOR_V, z_minus_one_mode
+from robotfmu.closed_loop import fmu_status
 from robotfmu.control import ControllerConfig
-from robotfmu.experiments.engine import fmu_status
 
 pytestmark = pytest.mark.skipif(not fmu_status()[0], reason="FMU sources/master not available")
 

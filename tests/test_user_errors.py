@@ -315,9 +315,9 @@ def test_sampled_bad_arguments():
 
 def test_experiments_check_times_before_work(tmp_path):
     from robotfmu.description import load_robot
-    from robotfmu.experiments.engine import check_times
     from robotfmu.experiments.paper import paper_scenario
     from robotfmu.experiments.runner import run_all
+    from robotfmu.validators import check_times
 
     check_times(0.01, 3.0)
     check_times(0.001, 0.5)
@@ -534,9 +534,9 @@ def test_export_ssp_warns_or_refuses(capsys, tmp_path, plant_fmu_paths, controll
 def test_start_outside_joint_limits_and_a_clock_that_never_ticks(
     plant_fmu_paths, controller_fmu_paths
 ):
+    from robotfmu.closed_loop import reference_inputs_unused
     from robotfmu.control import ControllerConfig
     from robotfmu.description import load_robot
-    from robotfmu.experiments.engine import reference_inputs_unused
     from robotfmu.joint_limits import JointLimitWarning
     from robotfmu.master import CoSimulationWarning
     from robotfmu.sampled import simulate_sampled

@@ -45,6 +45,7 @@ from typing import Any
 
 from lxml import etree
 
+from robotfmu.closed_loop import robot_connections  # documented here (docs/using-the-fmus.md)
 from robotfmu.master.value_names import named_value, read_value_names
 
 __all__ = [
@@ -417,21 +418,6 @@ def _lookup(interfaces: Mapping[str, Mapping[str, _Var]], comp: str, var: str, q
 # --------------------------------------------------------------------------------------------
 # the robot system
 # --------------------------------------------------------------------------------------------
-def robot_connections(n_joints: int, *, measured_velocity: bool = False) -> list[tuple[str, str]]:
-    """The loop of Fig. 2 by variable name: controller.V{j} -> plant.V{j},
-    plant.q{j} -> controller.q{j}, and plant.qd{j} -> controller.qd{j} if the controller uses
-    the measured velocity (``velocity_source = 1``) instead of its backward difference."""
-    if n_joints < 1:
-        raise ValueError(f"n_joints = {n_joints}: must be >= 1")
-    out = []
-    for j in range(1, n_joints + 1):
-        out.append((f"controller.V{j}", f"plant.V{j}"))
-        out.append((f"plant.q{j}", f"controller.q{j}"))
-        if measured_velocity:
-            out.append((f"plant.qd{j}", f"controller.qd{j}"))
-    return out
-
-
 def _robot_parameter_names() -> re.Pattern:
     from robotfmu.builder.robot_params import ROBOT_FAMILIES, ROBOT_SCALARS
 

@@ -50,10 +50,11 @@ b = G^2 (Bm + Km Kb / R) (about 288 N.m.s/rad on joint 2) from a sampled velocit
 that imperfect cancellation pushes the z = -1 mode outside the unit circle. Evidence:
 
 - the design toolkit's sampled-data check (``robotfmu.design.sampled_data_check(robot, 1000,
-  sqrt(2000), 0.01)``, D_jj over 100 poses): max |z| per joint 1-6 is 1.040 1.063 1.065 1.021
-  1.022 1.020 for Tustin (unstable; prewarp alike), 0.821 0.862 0.866 0.771 0.773 0.768 for
-  backward difference, 0.848 0.880 0.884 0.812 0.813 0.810 for matched pole-zero (both stable;
-  backward has the most margin);
+  sqrt(2000), 0.01)``, D_jj over the named and 200 random poses): max |z| per joint 1-6 is
+  1.040 1.063 1.065 1.021 1.022 1.020 for Tustin (unstable; prewarp alike),
+  0.821 0.862 0.866 0.771 0.773 0.768 for backward difference,
+  0.848 0.880 0.884 0.812 0.813 0.810 for matched pole-zero (both stable; backward has the
+  most margin);
 - the closed loop of this FMU on the plant FMU (tests/test_controller_fmu.py, default
   trajectory, 3 s, T_s = 0.01): backward difference tracks within 1.23e-3 rad (joint 2) at
   26.0 V peak, never saturating; Tustin saturates joints 1-3 at 40 V and errs 0.091 rad

@@ -13,15 +13,17 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from robotfmu.analysis import ALTERNATING_FLOOR_V, z_minus_one_mode
 from robotfmu.control import DEFAULTS, ControllerConfig, QuinticTrajectory
 from robotfmu.description import RobotDescription
-from robotfmu.experiments.engine import ENGINE_SAMPLED, check_times, max_difference, simulate
+from robotfmu.experiments.engine import ENGINE_SAMPLED, max_difference, simulate
 from robotfmu.experiments.results import ExperimentOutput, plot_joints, row_from_result
 from robotfmu.sampled import SampledResult, simulate_analog, simulate_batch, simulate_sampled
+from robotfmu.validators import check_times
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -216,41 +218,50 @@ def loop_verdict(
     return chk.verdict(config.method, ts), chk.max_abs_z(config.method, ts)
 
 
-def _scenarios(
-    robot: RobotDescription, ts: float = 0.01
-) -> list[tuple[str, str, str, RobotDescription, ControllerConfig]]:
-    """(row name, figure tag, title, plant, controller) of the paper's digital runs."""
+class DigitalScenario(NamedTuple):
+    """One of the paper's digital runs: results-table row name, figure tag, figure title, plant
+    and controller."""
+
+    name: str
+    tag: str
+    title: str
+    plant: RobotDescription
+    config: ControllerConfig
+
+
+def _scenarios(robot: RobotDescription, ts: float = 0.01) -> list[DigitalScenario]:
+    """The paper's digital runs."""
     kb0 = robot.replace(back_emf_constant=0.0)
     return [
-        (
+        DigitalScenario(
             "Tustin, full plant",
             "tustin",
             f"Tustin, T_s = {ts:g} s",
             robot,
             ControllerConfig(method="tustin"),
         ),
-        (
+        DigitalScenario(
             "prewarp 20 rad/s, full plant",
             "prewarp20",
             f"prewarp at 20 rad/s, T_s = {ts:g} s",
             robot,
             ControllerConfig(method="prewarp", prewarp_omega=20.0),
         ),
-        (
+        DigitalScenario(
             f"{DEFAULT_METHOD} (default), full plant",
             DEFAULT_METHOD,
             f"{DEFAULT_METHOD} difference (default), T_s = {ts:g} s",
             robot,
             ControllerConfig(method=DEFAULT_METHOD),
         ),
-        (
+        DigitalScenario(
             "Tustin, Kb = 0 (torque-source drive)",
             "tustin_kb0",
             f"Tustin, Kb = 0, T_s = {ts:g} s",
             kb0,
             ControllerConfig(method="tustin"),
         ),
-        (
+        DigitalScenario(
             "matched, full plant",
             "matched",
             f"matched pole-zero, T_s = {ts:g} s",
@@ -322,12 +333,12 @@ def paper_scenario(
     from robotfmu.design import joint_inertia_samples
 
     inertia = joint_inertia_samples(robot)  # the rigid arm is the same in every scenario
-    verdicts = {tag: loop_verdict(plant, cfg, ts, inertia) for _, tag, _, plant, cfg in scen}
+    verdicts = {s.tag: loop_verdict(s.plant, s.config, ts, inertia) for s in scen}
     batch = None
     if engine == "sampled":  # one batched run for all scenarios (fast)
         batch = simulate_batch(
-            [s[3] for s in scen],
-            [s[4] for s in scen],
+            [s.plant for s in scen],
+            [s.config for s in scen],
             ts,
             t_end,
             max_step=min(ts, 0.0025),
@@ -368,14 +379,14 @@ def paper_scenario(
         runs[tag] = res
     engines = sorted({r.info.get("engine", "") for r in runs.values()})
     result.notes.append(f"digital runs: {', '.join(engines)}")
-    files = [write_trajectory(out / f"trajectory_{tag}.csv", runs[tag]) for _, tag, *_ in scen]
+    files = [write_trajectory(out / f"trajectory_{s.tag}.csv", runs[s.tag]) for s in scen]
     result.files = (result.files or []) + files
     if animate:
         from robotfmu.animation import animate_arm
 
         report(0.95, "animation")
         dflt_run = runs[DEFAULT_METHOD]
-        dflt_title = next(x[2] for x in scen if x[1] == DEFAULT_METHOD).replace("T_s", "$T_s$")
+        dflt_title = next(s.title for s in scen if s.tag == DEFAULT_METHOD).replace("T_s", "$T_s$")
         gif = animate_arm(
             robot,
             dflt_run.t,
@@ -407,7 +418,8 @@ def paper_scenario(
                 f"over [0, {t_chk:g}] s, {name}: max |dq| = {d:.2e} rad "
                 f"({'<' if d < 1e-6 else 'NOT <'} 1e-6 rad)"
             )
-    for name, tag, *_ in scen:
+    for sc in scen:
+        name, tag = sc.name, sc.tag
         alt = z_minus_one_mode(runs[tag].V, ts, v_max=runs[tag].voltage_limit)
         v = verdicts[tag]
         said = (

@@ -10,14 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
+from robotfmu.plotting import new_figure, save_figure
+
 __all__ = [
     "ExperimentOutput",
     "ResultRow",
-    "save_figure",
     "row_from_result",
     "write_results_table",
     "plot_joints",
-    "new_figure",
     "METHOD_STYLE",
     "method_labels",
     "footnote",
@@ -218,32 +218,6 @@ def write_results_table(
                     ]
                 )
     return md_path, csv_path
-
-
-def new_figure(title: str, ylabel: str, xlabel: str = "time [s]"):
-    """A matplotlib figure and axes on the Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=110)
-    ax.set_title(title, fontsize=10)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.grid(True, alpha=0.3)
-    return fig, ax
-
-
-def save_figure(fig, path: str | Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout(rect=(0, 0.035 if fig.texts else 0, 1, 1))
-    fig.savefig(path)
-    plt.close(fig)
-    return path
 
 
 def plot_joints(

@@ -6,14 +6,16 @@ import math
 import time
 from pathlib import Path
 
+from robotfmu.closed_loop import ensure_fmus, fmu_status
 from robotfmu.description import RobotDescription, load_robot
-from robotfmu.experiments.engine import ENGINES, check_times, ensure_fmus, fmu_status
+from robotfmu.experiments.engine import BACKENDS
 from robotfmu.experiments.results import (
     ExperimentOutput,
     preamble,
     scenario_reference,
     write_results_table,
 )
+from robotfmu.validators import check_times
 
 __all__ = ["run_all"]
 
@@ -40,9 +42,10 @@ def run_all(
     figures and (``sweeps``) the back-EMF, T_s and PID-speed sweeps; write PNGs, the GIF of the
     arm and ``results.md``/``results.csv`` into ``out``. ``quick``: fewer sweep points;
     ``check_horizon`` [s]: how much of each co-simulated run is checked against sampled.py at
-    rtol 1e-10 (slow: about 7 s of CPU per simulated second). ``progress``: a progress line
-    inside each stage on stderr (None: only if stderr is a terminal). ``command``: how the
-    table says it was made. Returns the table paths and everything collected."""
+    rtol 1e-10 (the slow part of a run: its cost grows with the horizon). ``progress``: a
+    progress line inside each stage on stderr (None: only if stderr is a terminal).
+    ``command``: how the table says it was made. Returns the table paths and everything
+    collected."""
     from robotfmu.experiments import paper
     from robotfmu.experiments import sweeps as sw
     from robotfmu.experiments.design_figures import design_figures
@@ -51,8 +54,8 @@ def run_all(
     check_times(ts, t_end)
     if not (math.isfinite(check_horizon) and check_horizon >= 0):
         raise ValueError(f"check_horizon = {check_horizon!r} s: must be a finite number >= 0")
-    if engine not in ENGINES:
-        raise ValueError(f"engine = {engine!r}: choose one of {ENGINES}")
+    if engine not in BACKENDS:
+        raise ValueError(f"engine = {engine!r}: choose one of {BACKENDS}")
     robot = load_robot(robot) if isinstance(robot, str) else robot
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

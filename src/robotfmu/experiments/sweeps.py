@@ -1,6 +1,6 @@
 """Parameter sweeps on the fast sampled-data engine (:func:`robotfmu.sampled.simulate_batch`),
 or, for the T_s sweep and the PID comparison, on the FMUs (``engine="fmu"``: each run a
-co-simulation through :mod:`robotfmu.master`, faster than the batch when the T_s differ; README's
+co-simulation through :mod:`robotfmu.master`, which ticks each run at its own T_s; README's
 numbers, printed from the batch, are held to those runs in tests/test_readme_claims.py):
 
 - :func:`backemf_sweep` -- what decides whether the paper's result holds: max tracking error and
@@ -29,22 +29,21 @@ import numpy as np
 from robotfmu.analysis import ALTERNATING_FLOOR_V, z_minus_one_mode
 from robotfmu.control import METHODS, ControllerConfig, QuinticTrajectory
 from robotfmu.description import RobotDescription
-from robotfmu.experiments.engine import check_times
 from robotfmu.experiments.results import (
     METHOD_STYLE,
     ExperimentOutput,
     footnote,
     method_labels,
-    new_figure,
-    save_figure,
 )
+from robotfmu.plotting import new_figure, save_figure
 from robotfmu.sampled import simulate_batch
+from robotfmu.validators import check_times
 
-__all__ = ["backemf_sweep", "ts_sweep", "pid_speed", "ENGINE_NOTE", "SWEEP_ENGINES"]
+__all__ = ["backemf_sweep", "ts_sweep", "pid_speed", "ENGINE_NOTE", "SWEEP_BACKENDS"]
 
 ENGINE_NOTE = "engine: sampled.py batched RK4 (numpy/scipy), not the FMUs"
 ENGINE_NOTE_FMU = "engine: FMU co-simulation (robotfmu.master, FMI 3.0), one run at a time"
-SWEEP_ENGINES = ("sampled", "fmu")
+SWEEP_BACKENDS = ("sampled", "fmu")
 
 
 def _runs(
@@ -60,8 +59,8 @@ def _runs(
 ):
     """The sweep's runs on ``engine``: "sampled" (one batched RK4 run, step <= ``max_step`` [s])
     or "fmu" (each run through robotfmu.master, FMUs from ``fmu_dir``, built if missing)."""
-    if engine not in SWEEP_ENGINES:
-        raise ValueError(f"engine = {engine!r}: choose one of {SWEEP_ENGINES}")
+    if engine not in SWEEP_BACKENDS:
+        raise ValueError(f"engine = {engine!r}: choose one of {SWEEP_BACKENDS}")
     if engine == "sampled":
         runs = simulate_batch(robot, cfgs, tss, t_end, max_step=max_step, progress=progress)
         return runs, ENGINE_NOTE

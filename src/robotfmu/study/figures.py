@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from robotfmu.experiments.results import save_figure
+from robotfmu.plotting import pyplot, save_figure
 
 from .factors import Levels
 from .spec import StudySpec
@@ -38,15 +38,6 @@ FIGURE_METRICS: tuple[tuple[str, str, bool], ...] = (
     ("energy_J", "energy drawn [J]", False),
 )
 _BINS = 8
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _groups(spec: StudySpec, rows: list[dict], factor: str) -> tuple[list, list[list[dict]], bool]:
@@ -83,7 +74,7 @@ def _variants(spec: StudySpec, rows: list[dict]) -> list[tuple[str, list[dict]]]
 
 
 def _colors(k: int):
-    plt = _plt()
+    plt = pyplot()
     cmap = plt.get_cmap("tab10")
     return [cmap(i % 10) for i in range(k)]
 
@@ -109,7 +100,7 @@ def _footer(fig, spec: StudySpec, rows: list[dict], failed: int) -> None:
 
 
 def metric_figure(spec: StudySpec, ok: list[dict], failed: int, factor: str, path: Path) -> Path:
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 3, figsize=(12.0, 6.8), dpi=100)
     variants = _variants(spec, ok)
     colors = _colors(len(variants))
@@ -148,7 +139,7 @@ def metric_figure(spec: StudySpec, ok: list[dict], failed: int, factor: str, pat
 def probability_figure(
     spec: StudySpec, ok: list[dict], failed: int, factor: str, path: Path
 ) -> Path:
-    plt = _plt()
+    plt = pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11.0, 4.2), dpi=100)
     variants = _variants(spec, ok)
     for (vname, vrows), color in zip(variants, _colors(len(variants)), strict=True):
@@ -187,7 +178,7 @@ def stability_map(spec: StudySpec, ok: list[dict], failed: int, path: Path) -> P
     if pair is None:
         return None
     fx, fy = pair
-    plt = _plt()
+    plt = pyplot()
     from matplotlib.colors import TwoSlopeNorm
 
     variants = _variants(spec, ok)

@@ -201,7 +201,7 @@ def run_study(
     rows``: the Dask task (default :func:`~robotfmu.study.worker.run_batch`; the tests give
     one that kills its worker)."""
     import robotfmu
-    from robotfmu.experiments.engine import ensure_fmus
+    from robotfmu.closed_loop import ensure_fmus
 
     from .worker import FmuPair, FmuPlugin, one_line, run_batch
 

@@ -1,7 +1,7 @@
 """A run's scenario: factor values -> the plant and the controller's nominal model (robot
 descriptions), the controller configuration, and from them the FMUs' start values through the
-project's own helpers (:func:`robotfmu.experiments.engine.plant_start_values`,
-:func:`~robotfmu.experiments.engine.controller_start_values`, which take every parameter name
+project's own helpers (:func:`robotfmu.closed_loop.plant_start_values`,
+:func:`~robotfmu.closed_loop.controller_start_values`, which take every parameter name
 from the builder's tables), so no robot-parameter name is written here.
 
 - payload (plant only): the last link becomes link + payload, mass m + m_p, centre of mass and
@@ -18,14 +18,13 @@ from typing import Any
 
 import numpy as np
 
+from robotfmu.closed_loop import controller_start_values, plant_start_values
 from robotfmu.control import ControllerConfig, QuinticTrajectory
 from robotfmu.description import RobotDescription
 
 from .factors import is_raw
 
-__all__ = ["Scenario", "scenario", "with_payload", "sphere_inertia", "CONNECTIONS_DOC"]
-
-CONNECTIONS_DOC = "plant.q_enc{j} -> controller.q{j}, plant.qd{j} -> controller.qd{j}, controller.V{j} -> plant.V{j}"  # noqa: E501
+__all__ = ["Scenario", "scenario", "with_payload", "sphere_inertia"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,7 +116,6 @@ class _PlantValues:
         self.size, self.cache = size, {}
 
     def __call__(self, plant, q0, qd0, rtol, atol) -> dict[str, Any]:
-        from robotfmu.experiments.engine import plant_start_values
 
         key = (_digest(plant), q0.tobytes(), qd0.tobytes(), rtol, atol)
         hit = self.cache.get(key)
@@ -134,7 +132,6 @@ _plant_values = _PlantValues()
 def scenario(robot: RobotDescription, values: dict[str, Any]) -> Scenario:
     """The scenario of one run of ``robot`` with the resolved factor ``values`` (a
     :class:`~robotfmu.study.runs.RunPoint`'s)."""
-    from robotfmu.experiments.engine import controller_start_values
 
     n = robot.n
     motor = robot

@@ -29,15 +29,14 @@ from typing import Any
 import numpy as np
 from distributed import WorkerPlugin, get_worker
 
+from robotfmu import closed_loop
+
 from .metrics import run_metrics
 from .runs import run_point
 from .scenario import Scenario, scenario
 from .spec import StudySpec
 
 __all__ = ["FmuPair", "FmuPlugin", "FmuRunner", "execute_run", "run_batch", "one_line"]
-
-#: recorded families: controller.e{j}, controller.V{j}, plant.i{j}
-RECORD = (("e", "controller.e"), ("V", "controller.V"), ("i", "plant.i"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,14 +82,8 @@ class FmuRunner:
 
     def __init__(self, plant_dir: str | Path, controller_dir: str | Path, n: int) -> None:
         self.plant_dir, self.controller_dir, self.n = str(plant_dir), str(controller_dir), n
-        self.connections = []
-        for j in range(1, n + 1):
-            self.connections += [
-                (f"plant.q_enc{j}", f"controller.q{j}"),
-                (f"plant.qd{j}", f"controller.qd{j}"),
-                (f"controller.V{j}", f"plant.V{j}"),
-            ]
-        self.record = [f"{prefix}{j}" for _, prefix in RECORD for j in range(1, n + 1)]
+        self.connections = closed_loop.robot_connections(n, measured_velocity=True, encoder=True)
+        self.record = closed_loop.record_names(n, closed_loop.METRIC_SIGNALS)
         self._session = None
         self._xml_start = {
             "plant": _xml_starts(self.plant_dir),
@@ -115,8 +108,10 @@ class FmuRunner:
         from robotfmu.master import CoSimulation
 
         sim = CoSimulation(step_size=scen.ts, stop_time=scen.t_end)
-        sim.add_fmu("plant", self.plant_dir)
-        sim.add_fmu("controller", self.controller_dir)
+        for kind, folder in zip(
+            closed_loop.FMU_KINDS, (self.plant_dir, self.controller_dir), strict=True
+        ):
+            sim.add_fmu(kind, folder)
         sim.connect_all(self.connections)
         session = sim.session()
         session.open()
@@ -145,10 +140,7 @@ class FmuRunner:
                 f"the run was stopped early at t = {res.time[-1]:g} s by {res.terminated_by}"
             )
         out = {"t": np.asarray(res.time, dtype=float)}
-        for key, prefix in RECORD:
-            out[key] = np.column_stack(
-                [np.asarray(res[f"{prefix}{j}"], dtype=float) for j in range(1, self.n + 1)]
-            )
+        out.update(closed_loop.signal_arrays(res, self.n, closed_loop.METRIC_SIGNALS))
         return out, res.engine
 
     def close(self) -> None:
