@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from robotfmu.control import DEFAULTS, LAWS, METHODS, VELOCITIES
+from robotfmu.validators import require_real
 
 __all__ = [
     "BASE_ONLY",
@@ -76,8 +77,7 @@ class FactorDef:
             if not isinstance(value, str) or value not in self.choices:
                 raise ValueError(f"{where} = {value!r}: must be one of {list(self.choices)}")
             return value
-        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-            raise ValueError(f"{where} = {value!r}: must be a number [{self.unit}]")
+        require_real(value, where, self.unit, error=ValueError)
         if self.type is int:
             if not float(value).is_integer():
                 raise ValueError(f"{where} = {value!r}: must be a whole number")
