@@ -32,7 +32,7 @@ Parameters and defaults
   wrist joints stable at T_s = 0.01), turned into volts by the nominal diag(R / (G Km)); the arm
   model D^, h^ is not used. Torque gains, not voltage gains: G < 0 on PUMA joints 1 and 3, so
   one positive voltage gain for every joint would be positive feedback there. Same semantics
-  and defaults as :class:`robotfmu.sampled.ControllerConfig`.
+  and defaults as :class:`robotfmu.control.ControllerConfig`.
 - ``ref_start{j}`` = the description's start pose (0 for the PUMA 560), ``ref_goal{j}`` = start
   + 1 rad, ``ref_t0{j}`` = 0 s, ``ref_duration{j}`` = 2 s: the internal rest-to-rest quintic per
   joint, held at the goal after the end.
@@ -50,10 +50,11 @@ b = G^2 (Bm + Km Kb / R) (about 288 N.m.s/rad on joint 2) from a sampled velocit
 that imperfect cancellation pushes the z = -1 mode outside the unit circle. Evidence:
 
 - the design toolkit's sampled-data check (``robotfmu.design.sampled_data_check(robot, 1000,
-  sqrt(2000), 0.01)``, D_jj over 100 poses): max |z| per joint 1-6 is 1.040 1.063 1.065 1.021
-  1.022 1.020 for Tustin (unstable; prewarp alike), 0.821 0.862 0.866 0.771 0.773 0.768 for
-  backward difference, 0.848 0.880 0.884 0.812 0.813 0.810 for matched pole-zero (both stable;
-  backward has the most margin);
+  sqrt(2000), 0.01)``, D_jj over the named and 200 random poses): max |z| per joint 1-6 is
+  1.040 1.063 1.065 1.021 1.022 1.020 for Tustin (unstable; prewarp alike),
+  0.821 0.862 0.866 0.771 0.773 0.768 for backward difference,
+  0.848 0.880 0.884 0.812 0.813 0.810 for matched pole-zero (both stable; backward has the
+  most margin);
 - the closed loop of this FMU on the plant FMU (tests/test_controller_fmu.py, default
   trajectory, 3 s, T_s = 0.01): backward difference tracks within 1.23e-3 rad (joint 2) at
   26.0 V peak, never saturating; Tustin saturates joints 1-3 at 40 V and errs 0.091 rad
@@ -62,13 +63,14 @@ that imperfect cancellation pushes the z = -1 mode outside the unit circle. Evid
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 from robotfmu.builder.robot_params import robot_parameters
 from robotfmu.builder.variables import Variable, check_table, joint_family, time_variable
+from robotfmu.control import DEFAULTS as CONTROL_DEFAULTS
+from robotfmu.control import LAWS, REFERENCES, VELOCITIES
+from robotfmu.control import METHODS as CONTROL_METHODS
 from robotfmu.description import RobotDescription
-from robotfmu.design.discretize import METHODS as _DESIGN_METHODS
 
 __all__ = [
     "controller_table",
@@ -90,23 +92,23 @@ def generated_sources() -> dict[str, str]:
 #: bounds the ticks (and so the work) of every doStep; declared as the min of ``Ts``
 TS_MIN = 1e-6
 
-#: discretization methods in the order of the ``method`` parameter (the design toolkit's)
-METHODS = _DESIGN_METHODS
+#: discretization methods in the order of the ``method`` parameter (robotfmu.control's)
+METHODS = CONTROL_METHODS
 
-#: default parameter values (also the start values in the table)
+#: default parameter values (also the start values in the table): robotfmu.control.DEFAULTS
 DEFAULTS = {
-    "Ts": 0.01,
-    "Kp": 1000.0,
-    "Kd": math.sqrt(2000.0),
-    "method": METHODS.index("backward"),
-    "prewarp_omega": 20.0,
-    "delay": 0,
-    "law": 0,
-    "pid_Kp": 1000.0,
-    "pid_Ki": 2000.0,
-    "pid_Kd": 30.0,
-    "velocity_source": 0,
-    "reference_source": 0,
+    "Ts": CONTROL_DEFAULTS["ts"],
+    "Kp": CONTROL_DEFAULTS["kp"],
+    "Kd": CONTROL_DEFAULTS["kd"],
+    "method": METHODS.index(CONTROL_DEFAULTS["method"]),
+    "prewarp_omega": CONTROL_DEFAULTS["prewarp_omega"],
+    "delay": CONTROL_DEFAULTS["delay"],
+    "law": LAWS.index(CONTROL_DEFAULTS["law"]),
+    "pid_Kp": CONTROL_DEFAULTS["pid_kp"],
+    "pid_Ki": CONTROL_DEFAULTS["pid_ki"],
+    "pid_Kd": CONTROL_DEFAULTS["pid_kd"],
+    "velocity_source": VELOCITIES.index(CONTROL_DEFAULTS["velocity"]),
+    "reference_source": REFERENCES.index(CONTROL_DEFAULTS["reference"]),
 }
 
 
@@ -121,10 +123,10 @@ def _param(name: str, description: str, **kw) -> Variable:
 #: annotation of each variable; robotfmu's APIs (the master's start values, export-ssp --set)
 #: accept the names, other importers need the numbers. The names are ControllerConfig's.
 ITEMS: dict[str, tuple[str, ...]] = {
-    "method": tuple(METHODS),
-    "law": ("fl", "pid"),
-    "velocity_source": ("difference", "measured"),
-    "reference_source": ("internal", "external"),
+    "method": METHODS,
+    "law": LAWS,
+    "velocity_source": VELOCITIES,
+    "reference_source": REFERENCES,
 }
 
 
