@@ -1,4 +1,5 @@
-"""Numbers printed in README.md and docs/using-the-fmus.md, read back for the tests (issue 14).
+"""Numbers printed in README.md and docs/ (results.md, studies.md, using-the-fmus.md), read back
+for the tests (issue 14).
 
 A claim is written as the document's own text with ``{}`` where a number stands, e.g.
 ``"grows by a factor {} per tick"``: :func:`printed` finds its one occurrence (whitespace and
@@ -21,6 +22,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 DOCS = ROOT / "docs" / "using-the-fmus.md"
+RESULTS_MD = ROOT / "docs" / "results.md"
+STUDIES_MD = ROOT / "docs" / "studies.md"
 
 #: a number as the documents print it (the Unicode minus too)
 NUMBER = r"[-\u2212]?\d+(?:,\d{3})*(?:\.\d+)?(?:e[-\u2212+]?\d+)?"

@@ -200,7 +200,7 @@ def test_one_verdict_per_method_and_ts(tmp_path, puma, puma_design):
 
     rep = puma_design
     text = format_report(rep)
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "results.md").read_text()
     for m in ("tustin", "backward"):
         span = _stable_span(rep.sampled, m)
         assert span in text and span in readme, (m, span)
@@ -237,7 +237,7 @@ def test_run_builds_the_two_fmi3_fmus_readme_names(tmp_path, puma, monkeypatch):
     ensure_fmus(puma, tmp_path, "3.0")
     assert built == [(("plant",), ("3.0",)), (("controller",), ("3.0",))]
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    assert "build the two FMI 3.0 FMUs it co-simulates (plant and controller)" in readme
+    assert "builds the two FMI 3.0 FMUs it co-simulates (plant and controller)" in readme
     assert "the four FMUs" not in readme
 
 

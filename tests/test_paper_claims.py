@@ -26,7 +26,7 @@ import warnings
 import numpy as np
 import pytest
 from conftest import PAPER_CHECK, PAPER_T_END
-from doc_claims import README, check_digits
+from doc_claims import RESULTS_MD, check_digits
 
 from robotfmu import load_robot
 from robotfmu.experiments.engine import (
@@ -210,7 +210,7 @@ def test_default_controller_on_full_plant_tracks_without_saturation(runs, puma):
     assert np.all(m["max_error"] < SPEC), f"max |e| per joint = {_mrad(m['max_error'])}"
     assert np.all(m["saturation_time"] == 0.0), m["saturation_time"]
     assert np.all(m["peak_voltage"] < 0.9 * puma.voltage_limit), m["peak_voltage"]
-    assert m["max_error"].max() > 1e-4  # not trivially zero: README says 1.23 mrad
+    assert m["max_error"].max() > 1e-4  # not trivially zero: docs/results.md says 1.23 mrad
 
 
 def test_results_table_reports_the_fmu_numbers(runs, tmp_path):
@@ -260,7 +260,7 @@ def test_tustin_on_full_plant_grows_the_alternating_mode(runs):
     )
     assert late > 4.0 * early, (early, late)  # measured 0.0021 -> 0.0104 V
     assert mode.verdict == "unstable"
-    check_digits(README, "grows by a factor {} per tick and the voltages saturate", mode.growth)
+    check_digits(RESULTS_MD, "grows by a factor {} per tick and the voltages saturate", mode.growth)
     # the default loop has no mode to measure: its alternating component stays below the
     # estimate's floor (where it says nothing)
     assert mode_d.verdict == "below floor" and mode_d.windows < ALTERNATING_MIN_WINDOWS

@@ -1,7 +1,8 @@
-"""Every number README.md prints from a run, recomputed and held to README (issue 14).
+"""Every number docs/results.md and README.md print from a run, recomputed and held to them
+(issue 14).
 
-Each claim is README's own text with ``{}`` for its numbers (:data:`CLAIMS`; tests/doc_claims.py
-finds its one occurrence, line breaks aside) or one of README's tables; the test recomputes the
+Each claim is the page's own text with ``{}`` for its numbers (:data:`CLAIMS`; tests/doc_claims.py
+finds its one occurrence, line breaks aside) or one of its tables; the test recomputes the
 numbers with the code that printed them and compares:
 
 - **digits**: the computed value, rounded to the printed significant digits, is the printed
@@ -21,9 +22,9 @@ Where the numbers come from (the runs are cached for the session and shared):
   40 s, the same numbers to 1e-8 rad; `robotfmu run` uses the RK4);
 - the other arms: their FMUs built for the session (UR5, Panda).
 
-The numbers of the shipped study are held to README in tests/test_study.py (on its Dask
+The numbers of the shipped study are held to RESULTS_MD in tests/test_study.py (on its Dask
 cluster), those of docs/using-the-fmus.md in tests/test_interop.py. Timings (wall times, speeds)
-are bench numbers, measured by hand: README says so where it prints them, and
+are bench numbers, measured by hand: RESULTS_MD says so where it prints them, and
 :func:`test_every_number_of_the_result_sections_is_claimed` lists them as such.
 """
 
@@ -38,6 +39,7 @@ import pytest
 from doc_claims import (
     NUMBER,
     README,
+    RESULTS_MD,
     check_digits,
     check_order,
     claim_regex,
@@ -57,7 +59,7 @@ pytestmark = pytest.mark.skipif(not fmu_status()[0], reason="FMU sources/master 
 
 TS = 0.01
 
-#: README's claims, name -> its text with ``{}`` for each number (the test of each is named
+#: docs/results.md's claims, name -> its text with ``{}`` for each number (the test of each is named
 #: after it); the tables are parsed whole (RESULTS, VERDICTS, ARMS)
 CLAIMS = {
     # the paper's numbers (design toolkit)
@@ -122,7 +124,7 @@ def _cell(text: str) -> tuple[str, str]:
 
 
 def _row_problems(where: str, cells: list[str], res, round_off: bool = False) -> list[str]:
-    """The cells max |e| (joint), max RMS e, peak |V|, time in saturation of a README results
+    """The cells max |e| (joint), max RMS e, peak |V|, time in saturation of a RESULTS_MD results
     row against ``res.metrics()``: what does not match."""
     m = res.metrics()
     e = 1e3 * np.asarray(m["max_error"])
@@ -154,14 +156,16 @@ def design(puma_design):
 
 # -- the results table and what it says -----------------------------------------------------------
 def test_results_table(paper_runs):
-    """README's results table row by row: max |e| [mrad] with its joint, max RMS e [mrad],
-    peak |V| [V], time in saturation [s] of ``robotfmu run``'s runs (digits; the analog loop's
-    round-off errors: x2)."""
-    rows = table(README, RESULTS)
-    assert set(rows) == set(RESULT_ROWS), sorted(rows)
+    """The results table of docs/results.md and of README, row by row: max |e| [mrad] with its
+    joint, max RMS e [mrad], peak |V| [V], time in saturation [s] of ``robotfmu run``'s runs
+    (digits; the analog loop's round-off errors: x2)."""
     bad = []
-    for name, tag in RESULT_ROWS.items():
-        bad += _row_problems(name, rows[name], paper_runs[tag], round_off=tag == "analog")
+    for doc in (RESULTS_MD, README):
+        rows = table(doc, RESULTS)
+        assert set(rows) == set(RESULT_ROWS), (doc.name, sorted(rows))
+        for name, tag in RESULT_ROWS.items():
+            where = f"{doc.name}: {name}"
+            bad += _row_problems(where, rows[name], paper_runs[tag], round_off=tag == "analog")
     assert not bad, "\n".join(bad)
 
 
@@ -177,14 +181,13 @@ def test_tustin_loop_numbers(paper_runs, design, puma):
     coeffs = pd_coefficients(1000.0, math.sqrt(2000.0), TS, "tustin")
     joint2 = np.max(np.abs(implemented_loop_poles(d22, b2, TS, coeffs)))
     poses = joint_inertia_samples(puma).shape[0]
-    check_digits(
-        README, CLAIMS["tustin_max_z"], design.sampled.max_abs_z("tustin", TS), poses, d22, joint2
-    )
+    z = design.sampled.max_abs_z("tustin", TS)
+    check_digits(RESULTS_MD, CLAIMS["tustin_max_z"], z, poses, d22, joint2)
     run = paper_runs["tustin"]
     mode = z_minus_one_mode(run.V, run.ts, v_max=run.voltage_limit)
     assert mode.verdict == "unstable"
-    check_digits(README, CLAIMS["tustin_growth"], mode.growth, np.max(np.abs(run.V)))
-    check_digits(README, CLAIMS["verdict_poses"], poses)
+    check_digits(RESULTS_MD, CLAIMS["tustin_growth"], mode.growth, np.max(np.abs(run.V)))
+    check_digits(RESULTS_MD, CLAIMS["verdict_poses"], poses)
 
 
 def test_kb0_and_backward_numbers(paper_runs, design, puma):
@@ -196,10 +199,10 @@ def test_kb0_and_backward_numbers(paper_runs, design, puma):
     from robotfmu.experiments.paper import loop_verdict
 
     kb0 = paper_runs["tustin_kb0"].metrics()
-    check_digits(README, CLAIMS["kb0_tracks"], float(np.max(kb0["max_error"])))
+    check_digits(RESULTS_MD, CLAIMS["kb0_tracks"], float(np.max(kb0["max_error"])))
     kb0_plant = puma.replace(back_emf_constant=0.0)
     _, z_kb0 = loop_verdict(kb0_plant, ControllerConfig(method="tustin"), TS)
-    check_digits(README, CLAIMS["kb0_max_z"], z_kb0)
+    check_digits(RESULTS_MD, CLAIMS["kb0_max_z"], z_kb0)
     d22 = float(mass_matrix(puma, puma.pose("qn"))[1, 1])
     coeffs = pd_coefficients(1000.0, math.sqrt(2000.0), TS, "backward")
     b2 = float(puma.electrical_damping[1])
@@ -207,7 +210,7 @@ def test_kb0_and_backward_numbers(paper_runs, design, puma):
     m = paper_runs["backward"].metrics()
     assert np.all(m["saturation_time"] == 0.0)
     check_digits(
-        README,
+        RESULTS_MD,
         CLAIMS["backward_max_z"],
         design.sampled.max_abs_z("backward", TS),
         joint2,
@@ -224,30 +227,30 @@ def test_cross_check_of_the_paper_runs(paper_runs, paper_monolithic):
         float(np.max(np.abs(paper_runs[tag].q[:n] - paper_monolithic[name].q[:n])))
         for tag, name in (("backward", "default"), ("tustin", "tustin"))
     )
-    check_order(README, CLAIMS["cross_check"], dq)
+    check_order(RESULTS_MD, CLAIMS["cross_check"], dq)
 
 
 # -- the design toolkit ---------------------------------------------------------------------------
 def test_design_numbers(design):
     """The paper's numbers as `robotfmu design` computes them: K (eq. 22), the bandwidth, the
     T_s range (eq. 24), Tustin's C(z) (eq. 26) and the idealized loop (eq. 31-32)."""
-    check_digits(README, CLAIMS["gains"], design.kp, design.kd)
-    check_digits(README, CLAIMS["bandwidth"], design.bandwidth)
-    check_digits(README, CLAIMS["ts_range"], *design.ts_range)
+    check_digits(RESULTS_MD, CLAIMS["gains"], design.kp, design.kd)
+    check_digits(RESULTS_MD, CLAIMS["bandwidth"], design.bandwidth)
+    check_digits(RESULTS_MD, CLAIMS["ts_range"], *design.ts_range)
     c = design.controllers["tustin"]
     assert c.a1 == 1.0
-    check_digits(README, CLAIMS["eq26"], c.b0, -c.b1)
+    check_digits(RESULTS_MD, CLAIMS["eq26"], c.b0, -c.b1)
     loop = design.idealized["tustin"]
     poly = np.asarray(loop.reduced_polynomial) / loop.reduced_polynomial[0]
     pole = max(loop.poles, key=lambda z: z.imag)
-    check_digits(README, CLAIMS["eq31"], -poly[1], poly[2], pole.real, pole.imag)
+    check_digits(RESULTS_MD, CLAIMS["eq31"], -poly[1], poly[2], pole.real, pole.imag)
 
 
 def test_verdict_table(design):
     """One verdict per method over the 23 swept T_s, and max |z| at 1, 10 and 20 ms."""
     from robotfmu.design.report import _stable_span
 
-    rows = table(README, VERDICTS)
+    rows = table(RESULTS_MD, VERDICTS)
     chk = design.sampled
     assert [r.split()[0] for r in rows] == ["tustin", "prewarp", "backward", "matched"]
     bad = []
@@ -290,26 +293,26 @@ def test_ts_sweep_numbers(ts_sweep):
 
     assert grid == [1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20]
     assert all(ok(t, "backward") for t in grid)
-    check_digits(README, CLAIMS["backward_meets"], grid[0], grid[-1])
-    t_run, t_max = (to_float(x) for x in printed(README, CLAIMS["tustin_meets"]))
+    check_digits(RESULTS_MD, CLAIMS["backward_meets"], grid[0], grid[-1])
+    t_run, t_max = (to_float(x) for x in printed(RESULTS_MD, CLAIMS["tustin_meets"]))
     tustin_ok = [t for t in grid if ok(t, "tustin")]
     assert t_run == 3.0 and tustin_ok == [t for t in grid if t <= t_max], tustin_ok
-    texts = printed(README, CLAIMS["tustin_sweep_growth"])
+    texts = printed(RESULTS_MD, CLAIMS["tustin_sweep_growth"])
     at = [int(to_float(x)) for x in texts[1:6:2]] + [int(to_float(x)) for x in texts[6:8]]
     growth = {t: float(rows[(t, "tustin")]["alternating_growth_per_tick"]) for t in grid}
     values = []
     for t in at[:3]:
         values += [growth[t], t]
     values += [at[3], at[4], 1e3 * ALTERNATING_FLOOR_V, 3.0]
-    check_digits(README, CLAIMS["tustin_sweep_growth"], *values)
+    check_digits(RESULTS_MD, CLAIMS["tustin_sweep_growth"], *values)
     assert [t for t in grid if math.isnan(growth[t])] == at[3:5]
     assert {rows[(t, "tustin")]["verdict"] for t in grid} == {"unstable"}
-    check_digits(README, CLAIMS["floor"], 1e3 * ALTERNATING_FLOOR_V)
+    check_digits(RESULTS_MD, CLAIMS["floor"], 1e3 * ALTERNATING_FLOOR_V)
     stable = [r for r in rows.values() if r["verdict"] == "stable"]
     assert {r["method"] for r in stable} == {"backward", "matched"} and len(stable) == 22
     assert all(math.isnan(float(r["alternating_growth_per_tick"])) for r in stable)
     peak = max(float(r["alternating_peak_V"]) for r in stable)
-    check_digits(README, CLAIMS["floor_trace"], 1e3 * peak)
+    check_digits(RESULTS_MD, CLAIMS["floor_trace"], 1e3 * peak)
     assert 1 <= max(int(r["alternating_windows_used"]) for r in stable) <= 2  # "a window or two"
     assert any("agrees with the verdict" in n for n in notes), notes
 
@@ -330,7 +333,7 @@ def test_pid_against_feedback_linearization(pid_speed, puma):
     (the baseline's gains are robotfmu.sampled.ControllerConfig's: halving pid_ki fails this);
     both saturate exactly for the 1 s move and faster, where joint 2 peaks near its back-EMF
     limited speed."""
-    texts = printed(README, CLAIMS["pid"])
+    texts = printed(RESULTS_MD, CLAIMS["pid"])
     durations = [to_float(x) for x in texts[4:8]]
     assert durations == [4.0, 2.0, 1.0, 0.5]
 
@@ -343,7 +346,7 @@ def test_pid_against_feedback_linearization(pid_speed, puma):
     qd2 = [float(r["peak_velocity_j2_rad_s"]) for (d, _), r in pid_speed.items() if d <= fast]
     assert len({f"{v:.2g}" for v in qd2}) == 1, qd2
     check_digits(
-        README,
+        RESULTS_MD,
         CLAIMS["pid"],
         *[err(d, "PID baseline") for d in durations],
         *durations,
@@ -379,7 +382,7 @@ def arms(arm_runs):
 def test_other_arms(arms):
     """The UR5 and Panda table, their loops' max |z| (design toolkit) and the cross-check of
     their default runs against robotfmu.sampled over the first second (x2: round-off)."""
-    lines = table(README, ARMS)
+    lines = table(RESULTS_MD, ARMS)
     keys = {(k, v[0]): v[1:] for k, v in lines.items()}
     assert set(keys) == set(ARM_ROWS), sorted(keys)
     bad = []
@@ -388,20 +391,24 @@ def test_other_arms(arms):
     assert not bad, "\n".join(bad)
     z = {r: arms[r]["max_z"] for r in ("ur5", "panda")}
     check_digits(
-        README,
+        RESULTS_MD,
         CLAIMS["arms_max_z"],
         z["ur5"]["tustin"],
         z["panda"]["tustin"],
         z["ur5"]["backward"],
         z["panda"]["backward"],
     )
-    check_order(README, CLAIMS["arms_cross"], arms["ur5"]["cross"], arms["panda"]["cross"])
+    check_order(RESULTS_MD, CLAIMS["arms_cross"], arms["ur5"]["cross"], arms["panda"]["cross"])
 
 
-# -- README and the claims cannot drift ----------------------------------------------------------
-SECTIONS = (("## What comes out", "## Robot descriptions"),)
+# -- the pages and the claims cannot drift ------------------------------------------------------
+#: (page, first heading, heading after the section or None for the page's end)
+SECTIONS = (
+    (RESULTS_MD, "## What comes out", None),
+    (README, "## What it finds", "## Where to go next"),
+)
 
-#: numbers in those sections that are not results of a run: (README text with ``{}`` for the
+#: numbers in those sections that are not results of a run: (the page's text with ``{}`` for the
 #: numbers, why it is not asserted here)
 EXEMPT = (
     ("(PUMA {} consensus set, every joint {} → {} rad in {} s,", "the scenario (input)"),
@@ -429,6 +436,9 @@ EXEMPT = (
     ("since joint {}'s limits exclude {})", "a joint limit (input)"),
     ("DOP853 at rtol {}, same ZOH", "the reference's tolerance (input)"),
     ("Fig. {}, tracking error", "a figure number"),
+    ("the PUMA {} moves {} → {} rad in {} s (quintic), T_s = {} s, {} s.", "the scenario (input)"),
+    ("The (z + {}) of C(z) cancels", "the Nyquist point z = -1"),
+    ("zero at z = −{}. Compensating", "the Nyquist point z = -1"),
     ("Fig. {}, motor voltages", "a figure number"),
     ("(`out/fig0{}_tracking_error_backward.png`, `out/fig0{}_motor", "file names"),
     ("the {}–{}× bandwidth band", "the paper's rule"),
@@ -443,14 +453,14 @@ def _claimed_spans(text: str) -> list[tuple[int, int]]:
 
 
 def test_every_number_of_the_result_sections_is_claimed():
-    """Every number in README's result sections ("What comes out" to the robot descriptions)
-    is a claim this module asserts, a cell of one of its tables, or in :data:`EXEMPT` (inputs,
-    equation numbers, wall times): a number added to those sections without a test fails here,
-    as does a claim whose text README no longer has."""
-    full = README.read_text(encoding="utf-8")
+    """Every number in the result sections (docs/results.md from "What comes out", README's
+    "What it finds") is a claim this module asserts, a cell of one of its tables, or in
+    :data:`EXEMPT` (inputs, equation numbers, wall times): a number added to those sections
+    without a test fails here, as does a claim whose text the results page no longer has."""
     missing = []
-    for start, stop in SECTIONS:
-        section = full[full.index(start) : full.index(stop)]
+    for doc, start, stop in SECTIONS:
+        full = doc.read_text(encoding="utf-8")
+        section = full[full.index(start) : full.index(stop) if stop else len(full)]
         lines = [
             line
             for line in section.splitlines()
@@ -461,11 +471,12 @@ def test_every_number_of_the_result_sections_is_claimed():
         spans = _claimed_spans(text)
         for m in re.finditer(rf"(?<![\w.]){NUMBER}", text):
             if not any(a <= m.start() and m.end() <= b for a, b in spans):
-                missing.append(
-                    f"{m.group()!r} in ...{text[max(0, m.start() - 40) : m.end() + 20]}..."
-                )
+                context = text[max(0, m.start() - 40) : m.end() + 20]
+                missing.append(f"{doc.name}: {m.group()!r} in ...{context}...")
     assert not missing, "numbers without a claim:\n" + "\n".join(missing)
-    stale = [t for t, _ in EXEMPT if not re.search(claim_regex(t), doc_text(README))]
-    assert not stale, f"EXEMPT entries README no longer has: {stale}"
+    pages = " ".join(doc_text(doc) for doc, _, _ in SECTIONS)
+    stale = [t for t, _ in EXEMPT if not re.search(claim_regex(t), pages)]
+    assert not stale, f"EXEMPT entries the pages no longer have: {stale}"
     for name, template in CLAIMS.items():
-        assert re.search(claim_regex(template), doc_text(README)), f"claim {name}: not in README"
+        found = re.search(claim_regex(template), doc_text(RESULTS_MD))
+        assert found, f"claim {name}: not in docs/results.md"

@@ -27,7 +27,7 @@ distributed = pytest.importorskip("distributed")
 
 from doc_claims import (  # noqa: E402
     NUMBER,
-    README,
+    STUDIES_MD,
     check_digits,
     printed,
     same_digits,
@@ -409,7 +409,7 @@ def test_energy_drawn_closes_the_energy_balance(fmu_dir):
     assert row["energy_J"] == pytest.approx(balance, rel=5e-4), (row["energy_J"], balance)
 
 
-# -- README's shipped study ------------------------------------------------------------------------
+# -- docs/studies.md: the shipped study ------------------------------------------------------
 @pytest.fixture(scope="module")
 def shipped(client, fmu_dir, tmp_path_factory):
     """The shipped study payload_mismatch (1024 runs) on the module's two workers: (spec, rows
@@ -452,17 +452,17 @@ def _tolerated_payload(spec, rows, scale: float) -> float:
 
 
 def test_readme_study_numbers(shipped, paper_runs):
-    """README's table and prose on the shipped study, recomputed from its 1024 runs (digits;
-    counts exact): per discretization the payload and the model mass scale tolerated within
+    """docs/studies.md's table and prose on the shipped study, recomputed from its 1024 runs
+    (digits; counts exact): per discretization the payload and the model mass scale tolerated within
     0.008 rad (robotfmu.study.summary.tolerance) with the worst error inside and at the first
     level beyond, P(max |e| > 8 mrad) over the grid, the z = -1 verdicts; the tolerated payload
     at 0.85x and 0.7x, the worst error at 1.3x with 1.5 kg, and Tustin's error range."""
     from robotfmu.study.summary import _at_base, tolerance
 
     spec, runs = shipped
-    lines = table(README, STUDY_TABLE)
+    lines = table(STUDIES_MD, STUDY_TABLE)
     assert set(lines) == set(STUDY_ROWS)
-    n_runs = int(to_float(printed(README, "z = −1 mode ({} runs each)")[0]))
+    n_runs = int(to_float(printed(STUDIES_MD, "z = −1 mode ({} runs each)")[0]))
     bad = []
 
     def same(where, texts, values):
@@ -513,14 +513,14 @@ def test_readme_study_numbers(shipped, paper_runs):
     # worst error with 1.5 kg at 1.3x; Tustin on the torque-source drive and on the real motor
     dflt = runs["backward"]
     less = [_tolerated_payload(spec, dflt, 0.85), 0.85, _tolerated_payload(spec, dflt, 0.7), 0.7]
-    check_digits(README, "tolerates less ({} kg at {}×, {} kg at {}×)", *less)
+    check_digits(STUDIES_MD, "tolerates less ({} kg at {}×, {} kg at {}×)", *less)
     assert _tolerated_payload(spec, dflt, 1.3) >= 1.5
     w = max(r["max_error_rad"] for r in dflt
             if r["nominal_mass_scale"] == 1.3 and r["payload_mass"] == 1.5)  # fmt: skip
-    check_digits(README, "(at {}×, {} kg stays within {} mrad)", 1.3, 1.5, 1e3 * w)
+    check_digits(STUDIES_MD, "(at {}×, {} kg stays within {} mrad)", 1.3, 1.5, 1e3 * w)
     kb0 = Counter(r["verdict"] for r in runs["tustin, Kb = 0"])
-    check_digits(README, "tip it outside in {} of {} runs", kb0["unstable"], n_runs)
+    check_digits(STUDIES_MD, "tip it outside in {} of {} runs", kb0["unstable"], n_runs)
     full = np.array([r["max_error_rad"] for r in runs["tustin, full back-EMF"]])
-    check_digits(README, "its error over the grid is {}–{} rad", full.min(), full.max())
+    check_digits(STUDIES_MD, "its error over the grid is {}–{} rad", full.min(), full.max())
     tustin = 1e3 * float(np.max(paper_runs["tustin"].metrics()["max_error"]))
-    check_digits(README, "({} mrad with exact constants, `robotfmu run`)", tustin)
+    check_digits(STUDIES_MD, "({} mrad with exact constants, `robotfmu run`)", tustin)
