@@ -110,9 +110,9 @@ def ensure_fmus(
 
 def known_names(path: str | Path) -> set[str]:
     """The variable names an FMU (file or unzipped folder) declares."""
-    from fmpy import read_model_description
+    from robotfmu.master import read_description
 
-    return {v.name for v in read_model_description(str(path)).modelVariables}
+    return set(read_description(path).variables)
 
 
 # -- the connections -----------------------------------------------------------------------------

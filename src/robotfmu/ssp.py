@@ -134,7 +134,7 @@ class _Var:
 
 def _fmu_interface(path: str | os.PathLike) -> tuple[str, dict[str, _Var]]:
     """(fmiVersion, name -> variable) of a Co-Simulation FMU; errors name the file."""
-    from fmpy import read_model_description
+    from robotfmu.master import ConfigurationError, read_description
 
     if not isinstance(path, str | os.PathLike):
         raise TypeError(f"FMU path = {path!r}: must be a str or os.PathLike (a .fmu file)")
@@ -142,17 +142,15 @@ def _fmu_interface(path: str | os.PathLike) -> tuple[str, dict[str, _Var]]:
     if not os.path.isfile(path):
         raise FileNotFoundError(f"FMU {path!r} does not exist (build it with `robotfmu build`)")
     try:
-        md = read_model_description(path, validate=False)
-    except Exception as exc:  # not a zip, no modelDescription.xml, bad XML
+        info = read_description(path)
+    except ConfigurationError as exc:  # not a zip, no modelDescription.xml, bad XML, no CS
         raise ValueError(f"{path}: not a readable FMU ({exc})") from exc
-    if md.coSimulation is None:
-        raise ValueError(f"{path}: not a Co-Simulation FMU (SSP importers run Co-Simulation)")
     out: dict[str, _Var] = {}
-    for v in md.modelVariables:
-        if v.type not in _SSP_TYPE:  # clocks, binaries: nothing an SSP connector can carry
+    for v in info.variables.values():
+        if v.type not in _SSP_TYPE:  # binaries (clocks are apart): nothing a connector carries
             continue
         out[v.name] = _Var(v.name, _SSP_TYPE[v.type], v.causality, v.variability, v.start)
-    return md.fmiVersion, out
+    return info.fmi_version, out
 
 
 # --------------------------------------------------------------------------------------------
@@ -780,14 +778,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def _robot_of(plant_fmu, robot_name: str):
     """The description of ``--robot`` if ``plant_fmu`` is its plant (model identifier), else
     None (then no joint limits are known)."""
-    from fmpy import read_model_description
-
     from robotfmu.builder.compile import model_identifier
     from robotfmu.description import load_robot
+    from robotfmu.master import read_description
 
     try:
         robot = load_robot(robot_name)
-        ident = read_model_description(str(plant_fmu), validate=False).coSimulation.modelIdentifier
+        ident = read_description(plant_fmu).model_identifier
     except Exception:  # noqa: BLE001 -- export_ssp reports unreadable FMUs itself
         return None
     return robot if ident == model_identifier(robot.name, "plant") else None

@@ -118,11 +118,11 @@ def check_against_fmus(spec: StudySpec, plant_fmu: Path, controller_fmu: Path) -
     ``plant.*`` / ``controller.*`` factor exists in the built FMUs with a fitting type."""
     import difflib
 
-    from fmpy import read_model_description
+    from robotfmu.master import read_description
 
     kinds = {}
     for key, path in (("plant", plant_fmu), ("controller", controller_fmu)):
-        kinds[key] = {v.name: v.type for v in read_model_description(str(path)).modelVariables}
+        kinds[key] = {n: v.type for n, v in read_description(path).variables.items()}
     per_variant = spec.grid_size * spec.samples
     for v in range(len(spec.variants)):
         point = run_point(spec, v * per_variant)

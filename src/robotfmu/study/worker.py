@@ -152,10 +152,10 @@ class FmuRunner:
 
 def _xml_starts(fmu_dir: str) -> dict[str, Any]:
     """name -> start value (float, int or bool) of every variable with one in the FMU's XML."""
-    from fmpy import read_model_description
+    from robotfmu.master import read_description
 
     out: dict[str, Any] = {}
-    for v in read_model_description(fmu_dir).modelVariables:
+    for v in read_description(fmu_dir).variables.values():
         if v.start is None or v.type in ("String", "Binary", "Clock"):
             continue
         if v.type == "Boolean":
