@@ -7,6 +7,7 @@ from _reference_dynamics import column_mass_matrix, dh_frames, dh_rne, dh_table
 from robotfmu import dynamics as dy
 from robotfmu import load_robot
 from robotfmu.description import RobotDescription, from_dict
+from robotfmu.importers import dh
 
 
 @pytest.fixture(scope="module")
@@ -408,7 +409,7 @@ def test_general_chain_crba_and_energy():
 
 def test_standard_to_modified_same_torques():
     std = load_robot("puma560")
-    mod = dy.standard_to_modified(std)
+    mod = dh.standard_to_modified(std)
     assert mod.convention == "modified" and mod.dh.convention == "modified"
     rng = np.random.default_rng(8)
     q = random_poses(std, 200, seed=8)
@@ -427,7 +428,7 @@ def test_standard_to_modified_same_torques():
             dh_rne(tab_mod, q[k], qd[k], qdd[k]), t_std[k], atol=1e-12 * np.abs(t_std[k]).max()
         )
     # kinematics: standard frame n = modified frame n * tool
-    tool = dy.standard_to_modified_tool(std)
+    tool = dh.standard_to_modified_tool(std)
     np.testing.assert_allclose(dy.fkine(mod, q) @ tool, dy.fkine(std, q), atol=1e-14)
 
 
@@ -453,7 +454,7 @@ def test_standard_to_modified_general_chain():
         inertia=np.array(inertia),
         gravity=[1.0, -2.0, -9.0],
     )
-    mod = dy.standard_to_modified(std)
+    mod = dh.standard_to_modified(std)
     q = random_poses(std, 50, seed=10)
     qd = rng.uniform(-2, 2, q.shape)
     qdd = rng.uniform(-5, 5, q.shape)
@@ -462,7 +463,7 @@ def test_standard_to_modified_general_chain():
         dy.kinetic_energy(mod, q, qd), dy.kinetic_energy(std, q, qd), rtol=1e-12
     )
     np.testing.assert_allclose(dy.potential_energy(mod, q), dy.potential_energy(std, q), atol=1e-12)
-    tool = dy.standard_to_modified_tool(std)
+    tool = dh.standard_to_modified_tool(std)
     np.testing.assert_allclose(dy.fkine(mod, q) @ tool, dy.fkine(std, q), atol=1e-14)
     # the general form equals the DH path of this chain too
     tab = {
@@ -488,7 +489,7 @@ def test_standard_to_modified_general_chain():
 
 def test_standard_to_modified_rejects_modified():
     with pytest.raises(ValueError, match="already in modified DH"):
-        dy.standard_to_modified(load_robot("puma560_akb"))
+        dh.standard_to_modified(load_robot("puma560_akb"))
 
 
 # -- motor model, eq. (1), (13)-(15) --------------------------------------------------------------

@@ -11,7 +11,8 @@ This is the independent model the C plant and controller FMUs are tested against
   u = diag(G Km / R) V, :func:`forward_dynamics`, :func:`inverse_dynamics_voltage`,
   :func:`motor_current`, :func:`load_torque`;
 * energies, forward kinematics, a state-space right-hand side and a scipy simulation
-  (:func:`rhs`, :func:`simulate`, :func:`simulate_zoh`), and :func:`standard_to_modified`.
+  (:func:`rhs`, :func:`simulate`, :func:`simulate_zoh`); a standard-DH table rewritten in
+  modified DH: :func:`robotfmu.importers.dh.standard_to_modified`.
 
 Conventions (see :mod:`robotfmu.description`, :mod:`robotfmu.joint_model`)
 ---------------------------------------------------------------------------
@@ -34,7 +35,6 @@ Every function accepts a single state (arrays of length n) and, unless noted, a 
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -68,8 +68,6 @@ __all__ = [
     "state_derivative",
     "simulate",
     "simulate_zoh",
-    "standard_to_modified",
-    "standard_to_modified_tool",
 ]
 
 VoltageInput = np.ndarray | Callable[[float, np.ndarray], np.ndarray]
@@ -616,50 +614,3 @@ def simulate_zoh(
         )
         x[k + 1] = xs[-1]
     return t_points, x
-
-
-# -- convention change ----------------------------------------------------------------------------
-def standard_to_modified(robot: RobotDescription) -> RobotDescription:
-    """The same physical arm described in modified (Craig) DH.
-
-    Regrouping the standard product prod_j Rz(theta_j) Tz(d_j) Tx(a_j) Rx(alpha_j) gives modified
-    row j = (a_{j-1}, alpha_{j-1}) of standard row j-1 (zero for j = 1) with d_j, theta_j, and a
-    fixed tool Tx(a_n) Rx(alpha_n) (:func:`standard_to_modified_tool`, not part of the
-    description).  The general joint form (and so every torque) is the same: a standard table is
-    converted through these very modified rows; only the named link frames change (standard
-    frame j = modified frame j * Tx(a_j) Rx(alpha_j)).
-    """
-    from robotfmu.description import DHTable
-
-    robot = _check_robot(robot)
-    if robot.dh is None or robot.dh.convention != "standard":
-        raise ValueError(
-            f"robot {robot.name!r} is not a standard-DH description "
-            f"(convention {robot.convention!r}): nothing to rewrite"
-            + (" (already in modified DH)" if robot.convention == "modified" else "")
-        )
-    dh = robot.dh
-    mod = DHTable(
-        convention="modified",
-        d=dh.d.copy(),
-        a=np.concatenate([[0.0], dh.a[:-1]]),
-        alpha=np.concatenate([[0.0], dh.alpha[:-1]]),
-        offset=dh.offset.copy(),
-    )
-    return dataclasses.replace(
-        robot,
-        name=f"{robot.name}_mdh",
-        title=f"{robot.title} (rewritten in modified DH)",
-        convention="modified",
-        dh=mod,
-        frame_offsets=None,
-        origin=f"standard_to_modified({robot.origin})",
-    )
-
-
-def standard_to_modified_tool(robot: RobotDescription) -> np.ndarray:
-    """Fixed 4x4 transform Tx(a_n) Rx(alpha_n): standard frame n = modified frame n * tool."""
-    robot = _check_robot(robot)
-    if robot.dh is None or robot.dh.convention != "standard":
-        raise ValueError(f"robot {robot.name!r} is not a standard-DH description")
-    return robot.frame_offsets[-1].copy()

@@ -10,15 +10,16 @@ variables are the DH joint angles theta_j minus their offsets, as in a DH descri
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
-from robotfmu.description import DHTable
+from robotfmu.description import DHTable, RobotDescription
 from robotfmu.importers.chain import Chain, ChainError, Joint, Limits, Link
 from robotfmu.joint_model import dh_to_general, inertia_tensor
 
-__all__ = ["DHError", "dh_chain"]
+__all__ = ["DHError", "dh_chain", "standard_to_modified", "standard_to_modified_tool"]
 
 
 class DHError(ChainError):
@@ -102,3 +103,57 @@ def dh_chain(
         error=DHError,
         triangle_exempt=tuple(triangle_exempt),
     )
+
+
+# -- a standard table rewritten in modified DH ------------------------------------------------
+def standard_to_modified(robot: RobotDescription) -> RobotDescription:
+    """The same physical arm described in modified (Craig) DH.
+
+    Regrouping the standard product prod_j Rz(theta_j) Tz(d_j) Tx(a_j) Rx(alpha_j) gives modified
+    row j = (a_{j-1}, alpha_{j-1}) of standard row j-1 (zero for j = 1) with d_j, theta_j, and a
+    fixed tool Tx(a_n) Rx(alpha_n) (:func:`standard_to_modified_tool`, not part of the
+    description).  The general joint form (and so every torque) is the same: a standard table is
+    converted through these very modified rows; only the named link frames change (standard
+    frame j = modified frame j * Tx(a_j) Rx(alpha_j)).
+    """
+    robot = _check_robot(robot)
+    if robot.dh is None or robot.dh.convention != "standard":
+        raise ValueError(
+            f"robot {robot.name!r} is not a standard-DH description "
+            f"(convention {robot.convention!r}): nothing to rewrite"
+            + (" (already in modified DH)" if robot.convention == "modified" else "")
+        )
+    dh = robot.dh
+    mod = DHTable(
+        convention="modified",
+        d=dh.d.copy(),
+        a=np.concatenate([[0.0], dh.a[:-1]]),
+        alpha=np.concatenate([[0.0], dh.alpha[:-1]]),
+        offset=dh.offset.copy(),
+    )
+    return dataclasses.replace(
+        robot,
+        name=f"{robot.name}_mdh",
+        title=f"{robot.title} (rewritten in modified DH)",
+        convention="modified",
+        dh=mod,
+        frame_offsets=None,
+        origin=f"standard_to_modified({robot.origin})",
+    )
+
+
+def standard_to_modified_tool(robot: RobotDescription) -> np.ndarray:
+    """Fixed 4x4 transform Tx(a_n) Rx(alpha_n): standard frame n = modified frame n * tool."""
+    robot = _check_robot(robot)
+    if robot.dh is None or robot.dh.convention != "standard":
+        raise ValueError(f"robot {robot.name!r} is not a standard-DH description")
+    return robot.frame_offsets[-1].copy()
+
+
+def _check_robot(robot) -> RobotDescription:
+    if not isinstance(robot, RobotDescription):
+        raise TypeError(
+            "robot must be a RobotDescription (use robotfmu.load_robot), "
+            f"got {type(robot).__name__}"
+        )
+    return robot
