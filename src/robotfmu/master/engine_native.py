@@ -55,7 +55,7 @@ from . import cachedir
 from .engine_python import early_return_error
 from .fmi_calls import Caller, Instance
 from .schedule import Outcome, Plan
-from .variables import NATIVE_BOOL, NATIVE_INT, NATIVE_REAL
+from .var_info import NATIVE_BOOL, NATIVE_INT, NATIVE_REAL
 
 __all__ = ["CHUNK_SECONDS", "kernel_library", "kernel_obstacle", "instance_obstacle", "run_native"]
 

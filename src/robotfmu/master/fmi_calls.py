@@ -32,7 +32,7 @@ from .fmu_description import FmuDescription
 from .graph import ConfigurationError, CoSimulationError
 from .result import LogRecord
 from .unzip import Unzipped
-from .variables import ClockInfo
+from .var_info import ClockInfo
 
 __all__ = [
     "STATUS",

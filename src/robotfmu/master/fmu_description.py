@@ -31,7 +31,7 @@ from . import cachedir, mdcache
 from .graph import ConfigurationError, FMUInterface, unknown_name_message
 from .startvalues import check_start_values, finite_float, named_start_values
 from .value_names import ITEMS_ANNOTATION, value_names_from_xml
-from .variables import ClockInfo, VarInfo, VarTable, access_of, native_code
+from .var_info import ClockInfo, VarInfo, VarTable, access_of, native_code
 
 __all__ = [
     "FmuDescription",

@@ -40,7 +40,7 @@ RECENT_SIZE = 16
 #: the entries this process loaded or wrote last, by (file, key): a repeated ``add_fmu`` of the
 #: same FMU does not unpickle it again (a file that changed is another key)
 RECENT: OrderedDict[tuple[str, str], Any] = OrderedDict()
-_CODE = ("mdcache.py", "fmu_description.py", "variables.py", "graph.py", "value_names.py")
+_CODE = ("mdcache.py", "fmu_description.py", "var_info.py", "graph.py", "value_names.py")
 
 
 @functools.cache

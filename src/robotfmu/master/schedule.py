@@ -42,7 +42,7 @@ from .cachedir import memo_get, memo_put
 from .fmu_description import FmuDescription
 from .graph import Action, ConfigurationError, build_schedule
 from .startvalues import initial_value
-from .variables import VarInfo
+from .var_info import VarInfo
 
 __all__ = [
     "EXCHANGES",

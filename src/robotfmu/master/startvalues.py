@@ -13,7 +13,7 @@ import numpy as np
 
 from .graph import ConfigurationError, unknown_name_message
 from .value_names import named_value
-from .variables import VarInfo
+from .var_info import VarInfo
 
 __all__ = [
     "check_start_value",

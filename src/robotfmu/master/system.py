@@ -24,7 +24,7 @@ from .graph import (
 from .options import CallLoggerArg, RunOptions, RunSetup
 from .schedule import schedule_of
 from .startvalues import check_start_values, finite_float, named_start_values
-from .variables import VarInfo
+from .var_info import VarInfo
 
 __all__ = ["Connection", "System", "n_steps_of", "split_name"]
 
