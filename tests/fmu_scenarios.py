@@ -242,7 +242,62 @@ def set_interval_and_clock(path: str, interval: float) -> dict:
     return res
 
 
+def fmi2_printf_logger(path: str, token: str, instance: str, category: str) -> dict:
+    """The FMI 2 build with an importer whose logger formats the message printf-style (fmpy's
+    logger proxy, as fmpy.simulate_fmu and the master use): a GUID, an instance name and a log
+    category that contain printf directives, each echoed in an error message. Returns every
+    message as the importer's logger received it (after its formatting)."""
+    from ctypes import byref, c_void_p
+
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        FMU2Slave,
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+    from fmpy.logging import addLoggerProxy
+    from fmi_helpers import unpack
+
+    messages: list[str] = []
+
+    def log(env, instance_name, status, cat, message):
+        messages.append(message.decode("utf-8", "replace"))
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(log)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(cb))  # the logger now sees vsnprintf(message, ...)
+    md, unzip = unpack(path)
+    kw = dict(unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier)
+    out: dict = {}
+    bad = FMU2Slave(guid=token, instanceName="plain", **kw)
+    try:
+        bad.instantiate(callbacks=cb)
+        out["bad_guid_instantiated"] = True
+    except Exception:
+        out["bad_guid_instantiated"] = False
+    out["guid"] = list(messages)
+    del messages[:]
+    fmu = FMU2Slave(guid=md.guid, instanceName=instance, **kw)
+    fmu.instantiate(callbacks=cb)
+    for call, args in (
+        (fmu.setDebugLogging, (True, [category] * 16)),
+        (fmu.setFMUState, (c_void_p(0x1234),)),
+    ):
+        try:
+            call(*args)
+        except FMICallException:
+            pass
+    out["instance"] = list(messages)
+    fmu.freeInstance()
+    return out
+
+
 SCENARIOS = {
+    "fmi2_printf_logger": fmi2_printf_logger,
     "foreign_state": foreign_state,
     "cross_build_blob": cross_build_blob,
     "set_and_step": set_and_step,

@@ -501,3 +501,32 @@ def test_serialized_state_has_no_uninitialised_bytes(paths, tmp_path, kind):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "uninitialised" not in proc.stderr
     assert out.stat().st_size > 1000
+
+
+# ---- issue 19: FMI 2 messages are data, never a format string ------------------------------------
+PRINTF_TRAPS = ("{%s%n%p%p%p}", "inst%s%n%s%n%p", "%s%n%p%x%s%n")
+
+
+def test_fmi2_messages_reach_a_formatting_logger_as_text(paths, tmp_path):
+    """fmi2CallbackLogger's message is a printf format (fmpy's logger proxy formats it): a `%`
+    the FMU echoes from the importer's GUID, instance name or log category must arrive as
+    text. Before the fix `%n` made the child die with SIGSEGV and `%p` printed stack words."""
+    guid, name, category = PRINTF_TRAPS
+    for kind in ("plant", "controller"):
+        res = _only(
+            run_scenario(
+                "fmi2_printf_logger",
+                tmp_path,
+                WATCHDOG,
+                path=paths[kind][2],
+                token=guid,
+                instance=name,
+                category=category,
+            )
+        )
+        assert not res["bad_guid_instantiated"]
+        assert len(res["guid"]) == 1 and f"GUID '{guid}' does not match" in res["guid"][0]
+        unknown, foreign = res["instance"]
+        assert f"unknown log category '{category}'" in unknown, unknown
+        assert f"is not a state of this instance ({name} of FMU" in foreign, foreign
+        assert "0x1234 is not a state" in foreign  # the FMU's own %p: formatted once, in the FMU

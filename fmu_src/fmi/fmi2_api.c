@@ -16,10 +16,28 @@
         if (!c) return fmi2Error;         \
     } while (0)
 
+/* fmi2CallbackLogger's message is a printf format (importers such as fmpy format it with the
+ * variadic arguments): the finished text goes out with every '%' doubled, so that a '%' the FMU
+ * echoes from the importer (GUID, instance name, log category) is printed, never read as a
+ * directive. ("%s" with the text as argument would be as safe for a formatting importer, but an
+ * importer that prints the format as it is would then show "%s" for every message; the doubled
+ * '%' costs such an importer only a cosmetic "%%" where the text has a '%'.) */
+static void escape_percent(const char *message, char *out, size_t n) {
+    size_t j = 0;
+    for (; *message && j + 2 < n; ++message) {
+        if (*message == '%') out[j++] = '%';
+        out[j++] = *message;
+    }
+    out[j] = '\0';
+}
+
 static void sink2(Instance *inst, Status status, const char *category, const char *message) {
     fmi2CallbackLogger cb = (fmi2CallbackLogger)inst->log_cb;
-    if (cb) cb((fmi2ComponentEnvironment)inst->env, inst->instance_name, (fmi2Status)status,
-               category, message);
+    char text[2 * FMU_LOG_MESSAGE_MAX + 1];
+    if (!cb) return;
+    escape_percent(message, text, sizeof text);
+    cb((fmi2ComponentEnvironment)inst->env, inst->instance_name, (fmi2Status)status, category,
+       text);
 }
 
 /* ---- common functions --------------------------------------------------------------------- */

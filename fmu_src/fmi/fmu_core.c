@@ -160,7 +160,7 @@ Status fmu_set_debug_logging(Instance *inst, const char *fn, bool logging_on, si
 }
 
 void fmu_log(Instance *inst, Status status, const char *category, const char *fmt, ...) {
-    char buf[1024];
+    char buf[FMU_LOG_MESSAGE_MAX];
     va_list ap;
     int k;
     if (!inst || !inst->sink) return;

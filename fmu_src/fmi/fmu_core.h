@@ -49,6 +49,9 @@ struct Instance {
 #define FMU_N_LOG_CATEGORIES 3
 extern const char *const FMU_LOG_CATEGORIES[FMU_N_LOG_CATEGORIES];
 
+/* Longest log message in bytes, terminating NUL included (fmu_log truncates to it). */
+#define FMU_LOG_MESSAGE_MAX 1024
+
 /* fmi*SetDebugLogging: nCategories = 0 switches debug logging (all categories) on or off;
  * otherwise each named category is switched on or off; an unknown category is an error (and
  * nothing changes). Errors and warnings stay logged unless their category is switched off. */
