@@ -14,6 +14,7 @@ import shutil
 import struct
 import subprocess
 import zipfile
+import zlib
 
 import pytest
 from fmi_helpers import FMICallException, LowLevelFmu, unpack
@@ -530,3 +531,114 @@ def test_fmi2_messages_reach_a_formatting_logger_as_text(paths, tmp_path):
         assert f"unknown log category '{category}'" in unknown, unknown
         assert f"is not a state of this instance ({name} of FMU" in foreign, foreign
         assert "0x1234 is not a state" in foreign  # the FMU's own %p: formatted once, in the FMU
+
+
+# ---- issue 19: a crafted blob per refusal reason of the clock fields, the CRC's coverage ---------
+# payload offsets: mode u32 (0), time f64 (4), start time f64 (12), tick i64 (20), pending u8 (28)
+REASONS = {
+    # (event_mode, {offset: (fmt, value)}, the reason the message must give)
+    "pending in Step mode": (True, {0: ("<I", 3)}, "(a tick is pending in Step mode)"),
+    "committed after now (event)": (
+        True,
+        {20: ("<q", 5), 28: ("<B", 0)},
+        "(a tick after the current time is committed)",
+    ),
+    "committed after now (internal)": (
+        False,
+        {20: ("<q", 5)},
+        "(a tick after the current time is committed)",
+    ),
+    "pending off now": (False, {20: ("<q", 4)}, "(the pending tick is not at the current time)"),
+    "pending off now (event)": (
+        True,
+        {20: ("<q", 2)},
+        "(the pending tick is not at the current time)",
+    ),
+    "tick now not pending": (
+        False,
+        {28: ("<B", 0)},
+        "(internal sampling leaves the tick at the current time pending)",
+    ),
+    "tick before initialization": (
+        False,
+        {0: ("<I", 1), 4: ("<d", 0.0)},
+        "(before initialization there is no tick)",
+    ),
+    "pending before initialization": (
+        False,
+        {0: ("<I", 1), 4: ("<d", 0.0), 20: ("<q", 0)},
+        "(before initialization there is no tick)",
+    ),
+    "Event mode without event mode": (
+        False,
+        {0: ("<I", 2)},
+        "Event mode in an instance with eventModeUsed = false",
+    ),
+    "Initialization mode off the start": (
+        False,
+        {0: ("<I", 1)},
+        "time = 0.029999999999999999 differs from the start time 0 in Initialization mode",
+    ),
+    "Instantiated mode at t > 0": (
+        False,
+        {0: ("<I", 0)},
+        "time = 0.029999999999999999, start time = 0 in Instantiated mode",
+    ),
+}
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("reason", list(REASONS))
+def test_each_clock_refusal_reason_has_its_blob(paths, version, reason):
+    """The controller's state at t = 0.03 (tick 3 pending, in Event mode with event mode) with
+    the clock fields changed and the CRC recomputed: each inconsistency is refused for its
+    own reason. Without the Step-mode check the blob is accepted and the next doStep steps on
+    from a tick never committed; without the committed-tick check it fails later, at
+    fmi3SetClock, with a message that blames the importer ("already ticked")."""
+    event_mode, patch, why = REASONS[reason]
+    if event_mode and version == 2:
+        pytest.skip("FMI 2 has no event mode")
+    f = prepared("controller", paths["controller"][version], event_mode=event_mode)
+    try:
+        blob = bytearray(_blob(f))
+        p0 = blob_layout(bytes(blob))["payload_offset"]
+        assert struct.unpack_from("<IddqB", blob, p0) == (2 if event_mode else 3, 0.03, 0, 3, 1)
+        for off, (fmt, value) in patch.items():
+            struct.pack_into(fmt, blob, p0 + off, value)
+        msg = _refused(f, fix_crc(blob))
+        assert "serialized state refused: " in msg and why in msg, msg
+    finally:
+        f.free()
+
+
+def test_plant_has_no_tick(paths):
+    f = prepared("plant", paths["plant"][3])
+    try:
+        blob = _blob(f)
+        p0 = blob_layout(blob)["payload_offset"]
+        msg = _refused(f, _patched(blob, p0 + 20, "<q", 1))
+        assert "tick = 1, sample_pending = 0 in an FMU without a sample clock" in msg
+    finally:
+        f.free()
+
+
+@pytest.mark.parametrize(("kind", "version", "event_mode"), TARGETS, ids=TARGET_IDS)
+def test_crc_covers_the_whole_payload(paths, kind, version, event_mode):
+    """The stored CRC is zlib's CRC-32 of exactly the payload (computed here independently),
+    and a flip of the payload's first or last byte is refused by the checksum, not by a field
+    check that happens to catch it."""
+    blob = _valid_blob(paths[kind][version], kind, event_mode)
+    lay = blob_layout(blob)
+    payload = blob[lay["payload_offset"] :]
+    assert len(payload) == lay["payload_size"]
+    assert struct.unpack_from("<I", blob, lay["crc_offset"])[0] == zlib.crc32(payload)
+    f = prepared(kind, paths[kind][version], event_mode=event_mode)
+    try:
+        for i in (lay["payload_offset"], len(blob) - 1):
+            for mask in (0x01, 0x80):
+                bad = bytearray(blob)
+                bad[i] ^= mask
+                assert "checksum (CRC-32)" in _refused(f, bytes(bad)), (i, mask)
+        _restored(f, blob)  # the valid blob is still accepted
+    finally:
+        f.free()

@@ -338,7 +338,7 @@ static Status check_header(Instance *inst, const char *fn, const unsigned char *
                            size_t size) {
     Reader r;
     size_t id_len = strlen(MODEL_IDENTIFIER_STR), tok_len = strlen(INSTANTIATION_TOKEN);
-    uint32_t layout, fmi, flags, n;
+    uint32_t layout, fmi, flags, n, stored_crc;
     uint64_t psize;
     if (size < STATE_MAGIC_LEN + 16u || memcmp(buf, STATE_MAGIC, STATE_MAGIC_LEN) != 0)
         REFUSE("the %lu bytes are not a serialized robotfmu FMU state", (unsigned long)size);
@@ -376,7 +376,9 @@ static Status check_header(Instance *inst, const char *fn, const unsigned char *
         REFUSE("the state has %lu bytes with a payload of %llu, expected %lu with %lu",
                (unsigned long)size, (unsigned long long)psize, (unsigned long)serial_size(),
                (unsigned long)payload_size());
-    if (get_u32(&r) != crc32_bytes(r.p, payload_size()))
+    stored_crc = get_u32(&r); /* first: r.p is then the payload (the operands of != are
+                               * evaluated in no specified order) */
+    if (stored_crc != crc32_bytes(r.p, payload_size()))
         REFUSE("checksum (CRC-32) of the %lu-byte payload does not match: the state is "
                "corrupted",
                (unsigned long)payload_size());
