@@ -249,6 +249,7 @@ def fmi2_printf_logger(path: str, token: str, instance: str, category: str) -> d
     message as the importer's logger received it (after its formatting)."""
     from ctypes import byref, c_void_p
 
+    from fmi_helpers import unpack
     from fmpy import calloc, free
     from fmpy.fmi2 import (
         FMU2Slave,
@@ -258,7 +259,6 @@ def fmi2_printf_logger(path: str, token: str, instance: str, category: str) -> d
         fmi2CallbackLoggerTYPE,
     )
     from fmpy.logging import addLoggerProxy
-    from fmi_helpers import unpack
 
     messages: list[str] = []
 

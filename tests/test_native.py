@@ -302,3 +302,136 @@ def test_kernel_checks_the_plan_before_calling_anything(built_fmus, native, monk
             s.run(strict=True, engine="native")
         monkeypatch.setattr(Session, "_plan", good)
         assert s.run(strict=True, engine="native").n_ticks == 6
+
+
+# ---- issue 19: the event iteration is bounded; no unchecked double -> int conversion ------------
+NEVER_SETTLES_CAP = 5000  # the shim gives in after this many calls (an unbounded loop would hang)
+
+
+def _never_settling(monkeypatch):
+    """Make every FMI 3 instance ask for another discrete-state update after each real
+    fmi3UpdateDiscreteStates, for both engines (fmpy's wrapper for the python engine, the
+    entry point handed to C for the native one). Returns the per-run call counter."""
+    from ctypes import CFUNCTYPE, POINTER, c_bool, c_double, c_int, c_void_p
+
+    from fmpy.fmi3 import FMU3Slave
+
+    calls = [0]
+    real_update = FMU3Slave.updateDiscreteStates
+
+    def update(self):
+        res = real_update(self)
+        calls[0] += 1
+        return (calls[0] < NEVER_SETTLES_CAP, *res[1:])
+
+    monkeypatch.setattr(FMU3Slave, "updateDiscreteStates", update)
+    proto = CFUNCTYPE(c_int, c_void_p, *[POINTER(c_bool)] * 5, POINTER(c_double))
+    real_run = engine_native.run_native
+
+    def run_native(plan, insts, caller, **kw):
+        for inst in insts:
+            if inst.spec.version != 3:
+                continue
+            real = proto(c_void_p.from_buffer(inst.fmu.dll.fmi3UpdateDiscreteStates).value)
+
+            def shim(instance, need, *rest, real=real):
+                st = real(instance, need, *rest)
+                calls[0] += 1
+                need[0] = calls[0] < NEVER_SETTLES_CAP
+                return st
+
+            cb = proto(shim)
+            inst.keepalive.append(cb)
+            monkeypatch.setattr(inst.fmu.dll, "fmi3UpdateDiscreteStates", cb)
+        return real_run(plan, insts, caller, **kw)
+
+    monkeypatch.setattr(engine_native, "run_native", run_native)
+    return calls
+
+
+def test_an_fmu_that_never_settles_stops_the_run(clocked_test_fmu_paths, native, monkeypatch):
+    """An FMU that asks for a discrete-state update after every fmi3UpdateDiscreteStates: both
+    engines call it exactly MAX_UPDATE_CALLS times in the first Event Mode and stop with the
+    same CoSimulationError (before: the native kernel looped with no way out, Ctrl-C included;
+    here the shim gives in after NEVER_SETTLES_CAP calls and the run 'succeeded')."""
+    calls = _never_settling(monkeypatch)
+    errors, counts = {}, {}
+    for e in ENGINES:
+        calls[0] = 0
+        sim = CoSimulation(step_size=0.01, stop_time=0.05)
+        sim.add_fmu("a", clocked_test_fmu_paths[3], start_values={"u": 1.0})
+        with pytest.raises(CoSimulationError) as exc:
+            sim.run(engine=e, strict=True)
+        errors[e], counts[e] = exc.value, calls[0]
+        assert sim.active_instances == []
+    from robotfmu.master.event_iteration import MAX_UPDATE_CALLS
+
+    a, b = errors["python"], errors["native"]
+    assert counts == {"python": MAX_UPDATE_CALLS, "native": MAX_UPDATE_CALLS}
+    assert (str(a), a.instance, a.function, a.time) == (str(b), b.instance, b.function, b.time)
+    assert (b.instance, b.function, b.time) == ("a", "fmi3UpdateDiscreteStates", 0.0)
+    assert f"discreteStatesNeedUpdate after {MAX_UPDATE_CALLS} calls" in str(b)
+
+
+def _fake_int_fmu(received: list):
+    """An FMI 3 'FMU' made of ctypes callbacks (for the kernel only): fmi3SetInt32 records
+    what it gets, fmi3DoStep succeeds, the other entry points are never called."""
+    from ctypes import CFUNCTYPE, POINTER, c_bool, c_double, c_int, c_int32, c_size_t, c_uint32
+    from ctypes import c_void_p as vp
+    from types import SimpleNamespace
+
+    from robotfmu.master.fmi_calls import Instance
+
+    def set_int32(instance, vr, n_vr, values, n):
+        received.extend(values[i] for i in range(n))
+        return 0
+
+    def do_step(instance, t, h, no_set, event, term, early, last):
+        event[0] = term[0] = early[0] = False
+        last[0] = t + h
+        return 0
+
+    unused = CFUNCTYPE(c_int)(lambda: 3)
+    fns = {name: unused for name in engine_native._FN3}
+    fns["fmi3SetInt32"] = CFUNCTYPE(
+        c_int, vp, POINTER(c_uint32), c_size_t, POINTER(c_int32), c_size_t
+    )(set_int32)
+    fns["fmi3DoStep"] = CFUNCTYPE(
+        c_int, vp, c_double, c_double, c_bool, *[POINTER(c_bool)] * 3, POINTER(c_double)
+    )(do_step)
+    spec = SimpleNamespace(name="fake", version=3, clocks={})
+    fmu = SimpleNamespace(component=vp(1), dll=SimpleNamespace(**fns))
+    return Instance(spec=spec, unzip_dir="", fmu=fmu)
+
+
+@pytest.mark.parametrize(
+    "value", [float("nan"), float("inf"), 2.0**31, -(2.0**31) - 1, 2.5, 1e300, -0.5]
+)
+def test_native_int32_set_refuses_a_value_it_cannot_convert(native, value):
+    """A slot set through fmi3SetInt32 holding no Int32 (the plan's start value here): the
+    kernel stops with an error naming the slot and the value and sets nothing (before: an
+    undefined double -> int conversion, on x86-64 INT32_MIN, passed to the FMU)."""
+    from robotfmu.master.fmi_calls import Caller
+    from robotfmu.master.modeldesc import NATIVE_INT
+    from robotfmu.master.schedule import Op, Plan
+
+    def plan(v):
+        op = Op("set", 0, vrs=[7], slots=[0], names=["n"], method="setInt32", conv=int)
+        op.native = NATIVE_INT
+        return Plan(
+            fmus=["fake"], ops=[op], extra=[], clocks=[], slot_names=["src.n"],
+            slot_native=[NATIVE_INT], slot_init=[v], rec_names=[], rec_slots=[], rec_dtypes=[],
+            t0=0.0, h=0.1, n_steps=2, record_every=1, exchange="same-step", clocked_fmus=[],
+        )  # fmt: skip
+
+    got: list = []
+    with pytest.raises(CoSimulationError) as exc:
+        engine_native.run_native(plan(value), [_fake_int_fmu(got)], Caller())
+    assert got == []
+    err = exc.value
+    assert (err.instance, err.function, err.time) == ("fake", "fmi3SetInt32", 0.0)
+    assert f"src.n = {value!r} is not an integer in the Int32 range" in str(err)
+    for ok in (-(2.0**31), 2.0**31 - 1, 7.0, -0.0):
+        got.clear()
+        engine_native.run_native(plan(ok), [_fake_int_fmu(got)], Caller())
+        assert got == [int(ok)] * 3, ok  # ticks 0, 1, 2

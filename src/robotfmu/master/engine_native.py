@@ -53,6 +53,7 @@ from fmpy.fmi1 import FMICallException
 
 from . import cachedir
 from .engine_python import early_return_error
+from .event_iteration import MAX_UPDATE_CALLS, unsettled_error
 from .fmi_calls import Caller, Instance
 from .modeldesc import NATIVE_BOOL, NATIVE_INT, NATIVE_REAL
 from .schedule import Outcome, Plan
@@ -72,13 +73,13 @@ CFLAGS = (
     "-Werror",
 )
 CHUNK_SECONDS = 0.05
-_ABI_VERSION = 2
+_ABI_VERSION = 3
 _HEADERS = ("fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "fmi3FunctionTypes.h")
 _HEADERS += ("fmi3PlatformTypes.h",)
 
 # kernel enums (native_kernel.c)
 _OP = {"get": 0, "set": 1, "tick": 2}
-_RUNNING, _ERROR, _EARLY, _BAD_PLAN = 1, 2, 3, 4
+_RUNNING, _ERROR, _EARLY, _BAD_PLAN, _UNSETTLED, _BAD_VALUE = 1, 2, 3, 4, 5, 6
 _FN3 = (
     "fmi3GetFloat64",
     "fmi3GetInt32",
@@ -172,9 +173,12 @@ class _Run(Structure):
         ("err_status", c_int32),
         ("term_fmu", c_int32),
         ("term_fn", c_int32),
-        ("pad_", c_int32),
+        ("max_updates", c_int32),
         ("err_k", c_int64),
         ("term_k", c_int64),
+        ("err_slot", c_int32),
+        ("pad_", c_int32),
+        ("err_value", c_double),
     ]
 
 
@@ -386,6 +390,7 @@ def run_native(
     run.n_clocks, run.n_rec, run.profile = len(plan.clocks), n_rec, 1 if profile else 0
     run.n_rows, run.n_slots, run.n_scratch = n_rec_rows, len(slots), len(scratch)
     run.term_fmu = run.err_fmu = -1
+    run.max_updates = MAX_UPDATE_CALLS
     keep += [fmus, ops, clocks]
 
     t_begin = time.perf_counter()
@@ -401,14 +406,26 @@ def run_native(
 
     if rc == _BAD_PLAN:
         raise RuntimeError("robotfmu internal error: the native kernel refused the run's plan")
-    if rc in (_ERROR, _EARLY):
+    if rc in (_ERROR, _EARLY, _UNSETTLED, _BAD_VALUE):
         inst = insts[run.err_fmu]
         caller.k = int(run.err_k)
         caller.t = plan.t0 + caller.k * plan.h
         if rc == _EARLY:
             raise early_return_error(inst, caller.t)
+        if rc == _UNSETTLED:
+            raise unsettled_error(caller, inst)
         names = _FN2 if inst.spec.version == 2 else _FN3
         function = names[run.err_fn]
+        if rc == _BAD_VALUE:
+            slot = int(run.err_slot)
+            raise caller.fail(
+                inst,
+                function,
+                ValueError(
+                    f"{plan.slot_names[slot]} = {run.err_value!r} is not an integer in the "
+                    "Int32 range: not set (the native engine converts only exact values)"
+                ),
+            )
         raise caller.fail(inst, function, FMICallException(function, int(run.err_status)))
 
     terminated_by = None

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from .event_iteration import MAX_UPDATE_CALLS, unsettled_error
 from .fmi_calls import Caller, Instance
 from .graph import CoSimulationError, tick_due
 from .schedule import Outcome, Plan
@@ -88,12 +89,14 @@ def run_python(
                 vals[s] = val
         for inst in clocked:
             if inst.in_event_mode:
-                while True:
+                for _ in range(MAX_UPDATE_CALLS):
                     upd = caller(inst, "fmi3UpdateDiscreteStates", inst.fmu.updateDiscreteStates)
                     if upd[1]:
                         terminated_by = f"{inst.name} (fmi3UpdateDiscreteStates at t = {t} s)"
                     if not upd[0] or upd[1]:
                         break
+                else:
+                    raise unsettled_error(caller, inst)
                 caller(inst, "fmi3EnterStepMode", inst.fmu.enterStepMode)
                 inst.in_event_mode = False
         n_done = k + 1

@@ -14,7 +14,8 @@
  *   2. the operations: OP_TICK (clock due at k: fmi3EnterEventMode unless in Event Mode,
  *      fmi3SetClock), OP_GET (a batch into slots), OP_SET (a batch from slots); a get/set
  *      guarded by a clock runs only when that clock ticked at k; then the extra reads;
- *   3. fmi3UpdateDiscreteStates until no update is needed, fmi3EnterStepMode;
+ *   3. fmi3UpdateDiscreteStates until no update is needed (at most r->max_updates calls:
+ *      an FMU that never settles stops the run with RK_UNSETTLED), fmi3EnterStepMode;
  *   4. record (every record_every-th tick and the last), then doStep every FMU.
  *
  * The run is cut into chunks: rk_run returns RK_RUNNING after `budget` seconds of wall time
@@ -24,7 +25,9 @@
  * With r->profile, the wall time inside every FMU call is summed per FMU (doStep separately).
  *
  * Value slots are doubles: exact for Float64/Real, Int32/Integer and Boolean, the only types
- * the Python side lets through. Memory is owned by Python (numpy arrays); no allocation here.
+ * the Python side lets through. A slot set as an integer must hold a whole number in the Int32
+ * range (else RK_BAD_VALUE, r->err_slot and r->err_value: the conversion would be undefined).
+ * Memory is owned by Python (numpy arrays); no allocation here.
  * Before the first tick every index and count of the plan is checked against the length of
  * its array (RK_BAD_PLAN if one is out of range).
  */
@@ -38,7 +41,7 @@
 #include "fmi2FunctionTypes.h"
 #include "fmi3FunctionTypes.h"
 
-#define RK_ABI_VERSION 2
+#define RK_ABI_VERSION 3
 
 enum { RK_REAL = 0, RK_INT = 1, RK_BOOL = 2 };
 enum { OP_GET = 0, OP_SET = 1, OP_TICK = 2 };
@@ -56,7 +59,15 @@ enum {
     FN_ENTER_STEP_MODE,
     RK_N_FN
 };
-enum { RK_DONE = 0, RK_RUNNING = 1, RK_ERROR = 2, RK_EARLY_RETURN = 3, RK_BAD_PLAN = 4 };
+enum {
+    RK_DONE = 0,
+    RK_RUNNING = 1,
+    RK_ERROR = 2,
+    RK_EARLY_RETURN = 3,
+    RK_BAD_PLAN = 4,
+    RK_UNSETTLED = 5,
+    RK_BAD_VALUE = 6
+};
 
 typedef void (*RkFn)(void);
 
@@ -98,8 +109,11 @@ typedef struct {
     int32_t n_fmus, n_ops, n_extra, n_clocks, n_rec, profile;
     int32_t n_slots, n_scratch; /* lengths of slots and scratch (in 8-byte values) */
     /* outcome */
-    int32_t err_fmu, err_fn, err_status, term_fmu, term_fn, pad_;
+    int32_t err_fmu, err_fn, err_status, term_fmu, term_fn;
+    int32_t max_updates; /* fmi3UpdateDiscreteStates calls per Event Mode at most */
     int64_t err_k, term_k;
+    int32_t err_slot, pad_; /* RK_BAD_VALUE: the slot and its value */
+    double err_value;
 } RkRun;
 
 int rk_abi_version(void) { return RK_ABI_VERSION; }
@@ -110,6 +124,27 @@ static double now(void) {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* The kernel's own refusal (RK_UNSETTLED, RK_BAD_VALUE) of FMU fi at function fn. */
+static int refuse(RkRun *r, int fi, int fn, int rc) {
+    r->err_fmu = fi;
+    r->err_fn = fn;
+    r->err_status = 0;
+    r->err_k = r->k;
+    return rc;
+}
+
+/* The Int32 in slot `slot`, or false (r->err_slot, r->err_value) if it is not one. */
+static bool int32_slot(RkRun *r, int32_t slot, int32_t *out) {
+    const double x = r->slots[slot];
+    if (!(x >= -2147483648.0 && x <= 2147483647.0) || (double)(int32_t)x != x) {
+        r->err_slot = slot;
+        r->err_value = x;
+        return false;
+    }
+    *out = (int32_t)x;
+    return true;
 }
 
 /* status worse than Warning: remember who failed */
@@ -171,7 +206,7 @@ static int do_get(RkRun *r, const RkOp *op) {
         }
     }
     if (r->profile) r->call_seconds[op->fmu] += now() - t_call;
-    return failed(r, op->fmu, FN_GET_REAL + op->type, st);
+    return failed(r, op->fmu, FN_GET_REAL + op->type, st) ? RK_ERROR : 0;
 }
 
 static int do_set(RkRun *r, const RkOp *op) {
@@ -189,7 +224,12 @@ static int do_set(RkRun *r, const RkOp *op) {
             }
             case RK_INT: {
                 fmi2Integer *v = (fmi2Integer *)r->scratch;
-                for (i = 0; i < op->n; ++i) v[i] = (fmi2Integer)r->slots[op->slot[i]];
+                int32_t x;
+                for (i = 0; i < op->n; ++i) {
+                    if (!int32_slot(r, op->slot[i], &x))
+                        return refuse(r, op->fmu, FN_SET_INT, RK_BAD_VALUE);
+                    v[i] = (fmi2Integer)x;
+                }
                 st = ((fmi2SetIntegerTYPE *)f->fn[FN_SET_INT])(f->component, op->vr, n, v);
                 break;
             }
@@ -211,7 +251,12 @@ static int do_set(RkRun *r, const RkOp *op) {
             }
             case RK_INT: {
                 fmi3Int32 *v = (fmi3Int32 *)r->scratch;
-                for (i = 0; i < op->n; ++i) v[i] = (fmi3Int32)r->slots[op->slot[i]];
+                int32_t x;
+                for (i = 0; i < op->n; ++i) {
+                    if (!int32_slot(r, op->slot[i], &x))
+                        return refuse(r, op->fmu, FN_SET_INT, RK_BAD_VALUE);
+                    v[i] = (fmi3Int32)x;
+                }
                 st = ((fmi3SetInt32TYPE *)f->fn[FN_SET_INT])(f->component, op->vr, n, v, n);
                 break;
             }
@@ -224,7 +269,7 @@ static int do_set(RkRun *r, const RkOp *op) {
         }
     }
     if (r->profile) r->call_seconds[op->fmu] += now() - t_call;
-    return failed(r, op->fmu, FN_SET_REAL + op->type, st);
+    return failed(r, op->fmu, FN_SET_REAL + op->type, st) ? RK_ERROR : 0;
 }
 
 static int enter_event_mode(RkRun *r, int fi) {
@@ -237,6 +282,7 @@ static int enter_event_mode(RkRun *r, int fi) {
     return 0;
 }
 
+/* 0, or RK_ERROR */
 static int do_tick(RkRun *r, const RkOp *op, int64_t k) {
     const RkClock *c = &r->clocks[op->clock];
     const RkFmu *f = &r->fmus[c->fmu];
@@ -244,16 +290,17 @@ static int do_tick(RkRun *r, const RkOp *op, int64_t k) {
     double t_call;
     int st;
     if (k < c->offset || (k - c->offset) % c->every != 0) return 0;
-    if (!r->in_event_mode[c->fmu] && enter_event_mode(r, c->fmu)) return 1;
+    if (!r->in_event_mode[c->fmu] && enter_event_mode(r, c->fmu)) return RK_ERROR;
     t_call = r->profile ? now() : 0.0;
     st = ((fmi3SetClockTYPE *)f->fn[FN_SET_CLOCK])(f->component, &c->vr, 1, &active);
     if (r->profile) r->call_seconds[c->fmu] += now() - t_call;
-    if (failed(r, c->fmu, FN_SET_CLOCK, st)) return 1;
+    if (failed(r, c->fmu, FN_SET_CLOCK, st)) return RK_ERROR;
     r->fired[op->clock] = 1;
     r->clock_ticks[op->clock] += 1;
     return 0;
 }
 
+/* 0, or how the run stops: RK_ERROR, RK_BAD_VALUE */
 static int run_op(RkRun *r, const RkOp *op, int64_t k) {
     switch (op->kind) {
         case OP_GET:
@@ -268,17 +315,18 @@ static int run_op(RkRun *r, const RkOp *op, int64_t k) {
     }
 }
 
-/* fmi3UpdateDiscreteStates until no update is needed (or termination), fmi3EnterStepMode */
+/* fmi3UpdateDiscreteStates until no update is needed (or termination; at most max_updates
+ * calls), fmi3EnterStepMode. 0, or RK_ERROR, RK_UNSETTLED. */
 static int leave_event_mode(RkRun *r, int fi, int *terminated) {
     const RkFmu *f = &r->fmus[fi];
-    fmi3Boolean need, term, nominals, values, next_defined;
+    fmi3Boolean need = true, term = false, nominals, values, next_defined;
     fmi3Float64 next;
-    int st;
+    int st, n;
     double t_call = r->profile ? now() : 0.0;
-    for (;;) {
+    for (n = 0; n < r->max_updates; ++n) {
         st = ((fmi3UpdateDiscreteStatesTYPE *)f->fn[FN_UPDATE_DISCRETE_STATES])(
             f->component, &need, &term, &nominals, &values, &next_defined, &next);
-        if (failed(r, fi, FN_UPDATE_DISCRETE_STATES, st)) return 1;
+        if (failed(r, fi, FN_UPDATE_DISCRETE_STATES, st)) return RK_ERROR;
         if (term) {
             *terminated = 1;
             r->term_fmu = fi;
@@ -287,9 +335,13 @@ static int leave_event_mode(RkRun *r, int fi, int *terminated) {
         }
         if (!need || term) break;
     }
+    if (need && !term) {
+        if (r->profile) r->call_seconds[fi] += now() - t_call;
+        return refuse(r, fi, FN_UPDATE_DISCRETE_STATES, RK_UNSETTLED);
+    }
     st = ((fmi3EnterStepModeTYPE *)f->fn[FN_ENTER_STEP_MODE])(f->component);
     if (r->profile) r->call_seconds[fi] += now() - t_call;
-    if (failed(r, fi, FN_ENTER_STEP_MODE, st)) return 1;
+    if (failed(r, fi, FN_ENTER_STEP_MODE, st)) return RK_ERROR;
     r->in_event_mode[fi] = 0;
     return 0;
 }
@@ -334,7 +386,8 @@ static int step_all(RkRun *r, double t, int *terminated) {
 static int plan_ok(const RkRun *r) {
     int i, j;
     if (r->n_fmus < 1 || r->n_ops < 0 || r->n_extra < 0 || r->n_clocks < 0 || r->n_rec < 0 ||
-        r->n_slots < 1 || r->n_scratch < 1 || r->n_steps < 0 || r->record_every < 1)
+        r->n_slots < 1 || r->n_scratch < 1 || r->n_steps < 0 || r->record_every < 1 ||
+        r->max_updates < 1)
         return 0;
     if (r->n_rows < r->n_steps / r->record_every + 1 + (r->n_steps % r->record_every ? 1 : 0))
         return 0;
@@ -372,8 +425,9 @@ static int plan_ok(const RkRun *r) {
 }
 
 /* Run ticks r->k .. n_steps (or until `budget` seconds passed): RK_DONE (also when an FMU
- * asked to terminate: r->term_*), RK_RUNNING (call again), RK_ERROR / RK_EARLY_RETURN
- * (r->err_*), RK_BAD_PLAN (an index or count out of range: nothing was called). */
+ * asked to terminate: r->term_*), RK_RUNNING (call again), RK_ERROR / RK_EARLY_RETURN /
+ * RK_UNSETTLED / RK_BAD_VALUE (r->err_*), RK_BAD_PLAN (an index or count out of range:
+ * nothing was called). */
 int rk_run(RkRun *r, double budget) {
     const double t_begin = now();
     if (r->k == 0 && r->i_rec == 0 && !plan_ok(r)) return RK_BAD_PLAN;
@@ -389,10 +443,11 @@ int rk_run(RkRun *r, double budget) {
             r->pending_event[i] = 0;
         }
         for (i = 0; i < r->n_ops + r->n_extra; ++i)
-            if (run_op(r, &r->ops[i], k)) return RK_ERROR;
+            if ((rc = run_op(r, &r->ops[i], k)) != 0) return rc;
         for (i = 0; i < r->n_fmus; ++i)
-            if (r->fmus[i].clocked && r->in_event_mode[i] && leave_event_mode(r, i, &terminated))
-                return RK_ERROR;
+            if (r->fmus[i].clocked && r->in_event_mode[i] &&
+                (rc = leave_event_mode(r, i, &terminated)) != 0)
+                return rc;
         r->n_done = k + 1;
         if (k % r->record_every == 0 || k == r->n_steps) {
             double *row = r->rec + r->i_rec * (int64_t)r->n_rec;
