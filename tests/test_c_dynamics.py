@@ -291,3 +291,59 @@ def test_robot_simulation_matches_scipy(clib):
                     t_eval=np.linspace(0, 2.0, 21))  # fmt: skip
     np.testing.assert_allclose(out, ref.y.T, atol=2e-8)
     assert stats[0] > 10
+
+
+# -- issue 19: full inertia tensors, general placements and axes, against numpy ----------------
+def _random_link_inertias(rng, n: int) -> np.ndarray:
+    """n physical inertia tensors about the COM with nonzero products of inertia: each the
+    tensor of 4 random point masses around the COM, sum m (|p|^2 1 - p p^T), rotated at random
+    (so the principal axes are nowhere near the link frame's)."""
+    from robotfmu.joint_model import inertia_vector
+
+    out = []
+    for _ in range(n):
+        J = np.zeros((3, 3))
+        for _ in range(4):
+            m, p = rng.uniform(0.1, 2.0), rng.normal(scale=0.2, size=3)
+            J += m * (p @ p * np.eye(3) - np.outer(p, p))
+        Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        out.append(inertia_vector(Q @ J @ Q.T))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name", ["puma560", "planar2"])
+def test_full_inertia_tensors_against_numpy_reference(clib, name):
+    """Random full inertia tensors (every product of inertia nonzero), centres of mass,
+    placements and unit axes: C and numpy (robotfmu.dynamics) agree to 1e-12 relative in the
+    mass matrix, bias, Newton-Euler torques and forward dynamics. The products of inertia do
+    matter: the same tensors with Iyz and Ixz swapped give another mass matrix."""
+    from robotfmu import dynamics as dyn
+
+    base = load_robot(name)
+    n = base.n
+    rng = np.random.default_rng(19)
+
+    def close(actual, desired):
+        np.testing.assert_allclose(actual, desired, rtol=1e-12, atol=1e-12 * np.abs(desired).max())
+
+    for trial in range(5):
+        axes = rng.normal(size=(n, 3))
+        r = base.replace(
+            inertia=_random_link_inertias(rng, n),
+            com=rng.uniform(-0.3, 0.3, (n, 3)),
+            joint_rpy=rng.uniform(-np.pi, np.pi, (n, 3)),
+            joint_axis=axes / np.linalg.norm(axes, axis=1, keepdims=True),
+        )
+        assert np.abs(r.inertia[:, 3:]).min() > 1e-6  # off-diagonal terms present
+        p = params_from_description(r)
+        assert clib.prepare(p) == 0
+        swapped = params_from_description(r.replace(inertia=r.inertia[:, [0, 1, 2, 3, 5, 4]]))
+        for q, qd, qdd in random_states(n, 10, seed=50 + trial):
+            D = clib.mass_matrix(p, q)
+            close(D, dyn.mass_matrix(r, q))
+            close(clib.bias(p, q, qd), dyn.bias(r, q, qd))
+            close(clib.rne(p, q, qd, qdd), dyn.rne(r, q, qd, qdd))
+            V = rng.uniform(-20, 20, n)
+            close(clib.forward_dynamics(p, q, qd, r.input_gain * V),
+                  dyn.forward_dynamics(r, q, qd, V, saturate=False))  # fmt: skip
+            assert np.abs(clib.mass_matrix(swapped, q) - D).max() > 1e-6 * np.abs(D).max()

@@ -571,3 +571,39 @@ def test_dynamics_reuse_changes_no_bit(built_fmus, tmp_path, version):
     friction = results["reuse"][2]
     assert np.ptp(friction["plant.tau2"]) > 1.0 and np.ptp(friction["plant.q2"]) > 0.5
     assert not np.array_equal(friction["plant.tau2"], results["reuse"][0]["plant.tau2"])
+
+
+# -- issue 19: a non-unit joint axis given to the FMU --------------------------------------------
+@pytest.mark.parametrize("version", [3, 2])
+def test_non_unit_axis_parameters_are_normalized(fmus, version):
+    """The FMU's axis parameters ax/ay/az of every joint set to random directions: the run
+    matches the numpy reference of the robot with those unit axes (1 s, 1e-7), and the same
+    directions given with lengths 0.01 .. 40 give the same run (the FMU normalizes; used as
+    given, the lengths would scale every joint's kinematics)."""
+    robot = load_robot("puma560")
+    rng = np.random.default_rng(190)
+    axes = rng.normal(size=(6, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    lengths = [0.01, 2.5, 40.0, 0.3, 7.0, 1.0 + 2**-20]
+    V = np.array(V_TEST["puma560"])
+    q0 = robot.pose("qn")
+
+    def run(scale):
+        extra = {
+            f"a{c}{j + 1}": float(scale[j] * axes[j][k])
+            for j in range(6)
+            for k, c in enumerate("xyz")
+        }
+        start = start_values(robot, V, q0, rtol=1e-10, atol=1e-12, **extra)
+        return simulate(fmus[("puma560", version)], 6, start, 1.0)
+
+    t, unit = run([1.0] * 6)
+    _, scaled = run(lengths)
+    ref_robot = robot.replace(joint_axis=axes)
+    x0 = np.concatenate([q0, np.zeros(6)])
+    _, x_ref = dyn.simulate(ref_robot, (0, 1.0), x0, V, rtol=1e-10, atol=1e-10, t_eval=t)
+    np.testing.assert_allclose(unit["q"], x_ref[:, :6], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(unit["qd"], x_ref[:, 6:], rtol=0, atol=1e-7)
+    for fam in ("q", "qd"):
+        np.testing.assert_allclose(scaled[fam], unit[fam], rtol=0, atol=1e-9)
+    assert np.all(np.ptp(unit["q"], axis=0) > 1e-3)  # every joint moved
