@@ -587,17 +587,17 @@ REASONS = {
 }
 
 
-@pytest.mark.parametrize("version", VERSIONS)
-@pytest.mark.parametrize("reason", list(REASONS))
+@pytest.mark.parametrize(
+    ("version", "reason"),
+    [(v, r) for r, (event, _, _) in REASONS.items() for v in VERSIONS if v == 3 or not event],
+)
 def test_each_clock_refusal_reason_has_its_blob(paths, version, reason):
     """The controller's state at t = 0.03 (tick 3 pending, in Event mode with event mode) with
     the clock fields changed and the CRC recomputed: each inconsistency is refused for its
     own reason. Without the Step-mode check the blob is accepted and the next doStep steps on
     from a tick never committed; without the committed-tick check it fails later, at
     fmi3SetClock, with a message that blames the importer ("already ticked")."""
-    event_mode, patch, why = REASONS[reason]
-    if event_mode and version == 2:
-        pytest.skip("FMI 2 has no event mode")
+    event_mode, patch, why = REASONS[reason]  # (FMI 2 has no event mode)
     f = prepared("controller", paths["controller"][version], event_mode=event_mode)
     try:
         blob = bytearray(_blob(f))
