@@ -412,8 +412,8 @@ def test_native_int32_set_refuses_a_value_it_cannot_convert(native, value):
     kernel stops with an error naming the slot and the value and sets nothing (before: an
     undefined double -> int conversion, on x86-64 INT32_MIN, passed to the FMU)."""
     from robotfmu.master.fmi_calls import Caller
-    from robotfmu.master.modeldesc import NATIVE_INT
     from robotfmu.master.schedule import Op, Plan
+    from robotfmu.master.var_info import NATIVE_INT
 
     def plan(v):
         op = Op("set", 0, vrs=[7], slots=[0], names=["n"], method="setInt32", conv=int)
