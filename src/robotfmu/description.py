@@ -21,9 +21,10 @@ Top level: ``name``, ``title``, ``gravity`` (base frame), optional ``start_pose`
 pose in ``[poses]``: where the paper's scenario starts; default ``qz``, or all zeros), optional
 ``source_file`` (what the description was converted from). ``[limits]``: ``q_min_deg``,
 ``q_max_deg`` (``-inf``/``inf`` allowed for continuous joints), optional ``qd_max`` [rad/s] and
-``tau_max`` [N.m]. ``[links]``: every inertia positive semi-definite and, for a link with mass,
-its principal moments within the triangle inequality (:func:`robotfmu.joint_model.inertia_problem`)
-unless the link is listed in ``triangle_inequality_exempt`` (1-based; published numbers kept).
+``tau_max`` [N.m]. ``[links]``: every inertia positive semi-definite and, on loading, for a link
+with mass, its principal moments within the triangle inequality
+(:func:`robotfmu.joint_model.inertia_problem`) unless the link is listed in
+``triangle_inequality_exempt`` (1-based; published numbers kept).
 
 The same object feeds the numpy reference model (:mod:`robotfmu.dynamics`), the design toolkit
 and the FMU builder (generated C header and modelDescription start values).
@@ -382,7 +383,7 @@ def from_dict(table: dict, origin: str = "<dict>") -> RobotDescription:
     if not isinstance(exempt, list) or not all(isinstance(k, int) for k in exempt):
         raise RobotDescriptionError(f"{origin}: [links] triangle_inequality_exempt = {exempt!r}: "
                                     "expected a list of link numbers (1-based)")  # fmt: skip
-    return RobotDescription(
+    robot = RobotDescription(
         name=str(table["name"]),
         title=str(table.get("title", table["name"])),
         convention=convention,
@@ -400,6 +401,8 @@ def from_dict(table: dict, origin: str = "<dict>") -> RobotDescription:
         origin=origin,
         **values,
     )
+    _check_bodies(robot)
+    return robot
 
 
 def _length(raw, origin: str, where: str) -> int:
@@ -436,6 +439,28 @@ def _finite(arr: np.ndarray, origin: str, where: str) -> None:
 
 
 # -- validation -----------------------------------------------------------------------------------
+def _check_bodies(r: RobotDescription) -> None:
+    """A file's links with mass must be rigid bodies: principal moments within the triangle
+    inequality (checked on loading; a description changed by ``replace`` is checked only for a
+    positive semi-definite inertia), unless listed in ``triangle_inequality_exempt``."""
+    bad = [k for k in r.triangle_exempt if not 1 <= k <= r.n]
+    if bad:
+        raise RobotDescriptionError(
+            f"{r.origin}: [links] triangle_inequality_exempt = {list(r.triangle_exempt)}: link "
+            f"numbers are 1..{r.n} (1-based, as in the messages)"
+        )
+    for j in range(r.n):
+        if j + 1 in r.triangle_exempt:
+            continue
+        problem = inertia_problem(r.inertia_matrix(j), r.mass[j])
+        if problem:
+            raise RobotDescriptionError(
+                f"{r.origin}: [links] inertia[{j}] = {r.inertia[j].tolist()} (link {j + 1}) "
+                f"{problem}; if these are the published numbers, keep them by listing the link "
+                f"in [links] triangle_inequality_exempt = [{j + 1}]"
+            )
+
+
 def _validate(r: RobotDescription) -> None:
     o = r.origin
     if r.convention not in CONVENTIONS:
@@ -512,23 +537,11 @@ def _validate(r: RobotDescription) -> None:
                 f"{o}: [limits] joint {j + 1}: q_min = {math.degrees(r.q_min[j])} deg must be "
                 f"below q_max = {math.degrees(r.q_max[j])} deg"
             )
-    bad_exempt = [k for k in r.triangle_exempt if not 1 <= k <= n]
-    if bad_exempt:
-        raise RobotDescriptionError(
-            f"{o}: [links] triangle_inequality_exempt = {list(r.triangle_exempt)}: link numbers "
-            f"are 1..{n} (1-based, as in the messages)"
-        )
     for j in range(n):
-        exempt = j + 1 in r.triangle_exempt
-        problem = inertia_problem(r.inertia_matrix(j), 0.0 if exempt else r.mass[j])
+        problem = inertia_problem(r.inertia_matrix(j), 0.0)  # positive semi-definite
         if problem:
-            hint = "" if "semi-definite" in problem else (
-                "; if these are the published numbers, keep them by listing the link in [links] "
-                f"triangle_inequality_exempt = [{j + 1}]"
-            )  # fmt: skip
             raise RobotDescriptionError(
                 f"{o}: [links] inertia[{j}] = {r.inertia[j].tolist()} (link {j + 1}) {problem}"
-                f"{hint}"
             )
     for pname, q in r.poses.items():
         if np.shape(q) != (n,) or not np.all(np.isfinite(q)):
