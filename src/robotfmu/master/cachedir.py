@@ -2,8 +2,10 @@
 a size bound, the switch that turns the FMU caches off, and the in-process memos' helpers.
 
 The directory: ``$ROBOTFMU_CACHE_DIR``, else ``$XDG_CACHE_HOME/robotfmu``, else
-``~/.cache/robotfmu``; if that cannot be written, ``<tmp>/robotfmu-<uid>`` (used only if it is
-this user's own and writable by nobody else: what is loaded from it runs as this user). Three
+``~/.cache/robotfmu``; if that cannot be used, ``<tmp>/robotfmu-<uid>``. What is loaded from a
+cache runs as this user (a pickle, a kernel library, an FMU's binaries), so every cache folder
+and entry must be private (:func:`not_private`: this user's own, writable by nobody else, no
+symbolic link); a folder that is not is refused with a warning naming it and why. Three
 caches live there: the compiled native kernel (:mod:`.engine_native`), what the master derives
 from a modelDescription.xml (``md/``, :mod:`.mdcache`) and the unzipped binaries of FMUs
 (``fmus/``, :mod:`.unzip`).
@@ -21,6 +23,7 @@ import os
 import stat
 import tempfile
 import threading
+import warnings
 from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -29,14 +32,18 @@ from typing import Any
 __all__ = [
     "DEFAULT_MAX_MB",
     "cache_dir",
+    "check_private",
     "fallback_dir",
     "fmu_cache_enabled",
     "fmu_cache_max_bytes",
     "memo_get",
     "memo_put",
+    "not_private",
     "private_enough",
     "private_fallback",
     "prune",
+    "read_private",
+    "refusal",
     "usable_dir",
     "write_atomic",
 ]
@@ -74,18 +81,57 @@ def fmu_cache_max_bytes() -> int:
     return max(0, int(mb * 1e6))
 
 
-def private_enough(path: Path) -> bool:
-    """``path`` is a directory of this user that nobody else can write (POSIX; elsewhere:
-    it is a directory)."""
+def _why(st: os.stat_result, directory: bool) -> str | None:
+    if stat.S_ISLNK(st.st_mode):
+        return "is a symbolic link"
+    if directory and not stat.S_ISDIR(st.st_mode):
+        return "is not a folder"
+    if not directory and not stat.S_ISREG(st.st_mode):
+        return "is not a regular file"
+    if hasattr(os, "getuid"):
+        if st.st_uid != os.getuid():
+            return f"belongs to user id {st.st_uid}, not to this user ({os.getuid()})"
+        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+            return f"can be written by others (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+def not_private(path: Path, directory: bool = True) -> str | None:
+    """Why ``path`` breaks the private-folder rule (a folder, or with ``directory`` False a
+    regular file, of this user, writable by nobody else, not a symbolic link), e.g. "is a
+    symbolic link"; None if it keeps it (POSIX; elsewhere only the kind is checked)."""
     try:
         st = os.lstat(path)
+    except OSError as e:
+        return f"cannot be read ({e.strerror})"
+    return _why(st, directory)
+
+
+def private_enough(path: Path) -> bool:
+    """``path`` is a directory of this user that nobody else can write, not a symbolic link."""
+    return not_private(path) is None
+
+
+def read_private(path: Path) -> bytes | None:
+    """The bytes of the cache entry ``path`` if it is a private regular file (not followed if
+    a symbolic link), else None (missing, or someone else's: never loaded)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
     except OSError:
-        return False
-    if not stat.S_ISDIR(st.st_mode):
-        return False
-    if hasattr(os, "getuid"):
-        return st.st_uid == os.getuid() and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
-    return True
+        return None
+    with os.fdopen(fd, "rb") as f:
+        if _why(os.fstat(fd), directory=False) is not None:
+            return None
+        return f.read()
+
+
+def refusal(folder: Path, why: str) -> str:
+    """The message for a cache folder that breaks the private-folder rule."""
+    return (
+        f"robotfmu does not use the cache folder {folder}: it {why}; what is loaded from a "
+        "cache runs as this user, so it must be this user's own, writable by nobody else and "
+        "no symbolic link (fix its owner or mode, or set ROBOTFMU_CACHE_DIR)"
+    )
 
 
 def private_fallback() -> Path | None:
@@ -121,12 +167,29 @@ def _find_usable(sub: str) -> Path | None:
         try:
             if base == fallback and private_fallback() is None:
                 continue
-            folder.mkdir(parents=True, exist_ok=True)
+            if base != fallback:
+                base.mkdir(mode=0o700, parents=True, exist_ok=True)
+            why = not_private(base)
+            if why is None:
+                folder.mkdir(mode=0o700, exist_ok=True)
+                why = not_private(folder)
+            if why is not None:
+                warnings.warn(refusal(base if not_private(base) else folder, why), stacklevel=4)
+                continue
             if os.access(folder, os.R_OK | os.W_OK | os.X_OK):
                 return folder
         except OSError:
             continue
     return None
+
+
+def check_private(folder: Path) -> None:
+    """Create ``folder`` (mode 0700) if missing; :class:`PermissionError` with
+    :func:`refusal`'s message if it breaks the private-folder rule."""
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    why = not_private(folder)
+    if why is not None:
+        raise PermissionError(refusal(folder, why))
 
 
 _MEMO_LOCK = threading.Lock()  # the in-process memos may be used from several threads

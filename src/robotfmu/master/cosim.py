@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from . import engine_native
+from .bounds import check_record_size, check_step_count
 from .graph import (
     Action,
     AlgebraicLoopError,
@@ -54,7 +55,7 @@ from .modeldesc import (
     named_start_values,
 )
 from .result import LogRecord, Result
-from .schedule import schedule_of
+from .schedule import record_rows, schedule_of
 from .session import CallLoggerArg, RunSetup, Session, check_engine_args
 
 __all__ = [
@@ -87,6 +88,7 @@ def _n_steps(step_size: float, start_time: float, stop_time: float) -> int:
         raise ConfigurationError(f"stop_time {stop_time} s is before start_time {start_time} s")
     if stop_time == start_time:
         return 0
+    check_step_count(stop_time - start_time, step_size)
     return ticks_per_interval(stop_time - start_time, step_size, "simulated time span")
 
 
@@ -516,6 +518,7 @@ class CoSimulation:
             if strict:
                 raise ConfigurationError(msg)
             warnings.warn(msg, CoSimulationWarning, stacklevel=3)
+        check_record_size(record_rows(n_steps, int(record_every)), len(rec_vars))
         return RunSetup(
             h=h,
             t0=t0,

@@ -255,8 +255,12 @@ def kernel_library(cc: str | None = None, directory: str | os.PathLike | None = 
             problems.append(_FAILED[path])
             continue
         try:
+            cachedir.check_private(folder)  # a library loaded from it runs here
             if not target.is_file():
                 _build_locked(cc, target)
+            why = cachedir.not_private(target, directory=False)
+            if why is not None:
+                raise PermissionError(f"{target} {why}: it is not loaded")
             lib = ctypes.CDLL(path)
             lib.rk_abi_version.restype = c_int
             lib.rk_sizeof_run.restype = c_size_t

@@ -12,8 +12,10 @@ miss calls ``fmpy.read_model_description`` on the very bytes the key was compute
 
 Entries: ``<cache>/md/<key>.pickle`` (see :mod:`.cachedir` for the folder, the size bound and
 ``ROBOTFMU_FMU_CACHE=0``), written atomically (concurrent processes, e.g. Dask workers, each
-write a complete file; the last rename wins, all are equal). An entry that cannot be read,
-unpickled or is not the expected object for its key is ignored and written anew. The cache is
+write a complete file; the last rename wins, all are equal). An entry holds the SHA-256 of its
+pickle, checked before unpickling: an entry whose bytes changed (a flipped bit, a cut file),
+that cannot be unpickled or is not the expected object for its key is ignored and written
+anew. The cache is
 per user and loading it runs pickle, so it is trusted as the native kernel's library next to it
 is (:func:`.cachedir.usable_dir` takes a fallback folder only if it is the user's own).
 """
@@ -33,7 +35,8 @@ from . import cachedir
 
 __all__ = ["cache_key", "load", "store"]
 
-_MAGIC = b"robotfmu-md-1\n"
+_MAGIC = b"robotfmu-md-2\n"  # then the SHA-256 of the pickle, then the pickle
+_DIGEST = hashlib.sha256().digest_size
 RECENT_SIZE = 16
 #: the entries this process loaded or wrote last, by (file, key): a repeated ``add_fmu`` of the
 #: same FMU does not unpickle it again (a file that changed is another key)
@@ -77,15 +80,15 @@ def load(key: str, expected: type) -> Any | None:
     recent = cachedir.memo_get(RECENT, (str(path), key))
     if isinstance(recent, expected):
         return recent
-    try:
-        with open(path, "rb") as f:
-            data = f.read()
-    except OSError:
+    data = cachedir.read_private(path)  # never someone else's file, never a symlink
+    if data is None:
         return None
-    if not data.startswith(_MAGIC):
-        return None
+    payload = memoryview(data)[len(_MAGIC) + _DIGEST :]
+    digest = data[len(_MAGIC) : len(_MAGIC) + _DIGEST]
+    if not data.startswith(_MAGIC) or hashlib.sha256(payload).digest() != digest:
+        return None  # not an entry of this version, or its bytes changed: written anew
     try:
-        stored_key, obj = pickle.loads(memoryview(data)[len(_MAGIC) :])
+        stored_key, obj = pickle.loads(payload)
     except Exception:  # truncated, garbage, classes that changed: ignore it
         return None
     if stored_key != key or not isinstance(obj, expected):
@@ -105,8 +108,8 @@ def store(key: str, obj: Any) -> None:
         return
     path = folder / f"{key}.pickle"
     try:
-        data = _MAGIC + pickle.dumps((key, obj), protocol=pickle.HIGHEST_PROTOCOL)
-        cachedir.write_atomic(path, data)
+        payload = pickle.dumps((key, obj), protocol=pickle.HIGHEST_PROTOCOL)
+        cachedir.write_atomic(path, _MAGIC + hashlib.sha256(payload).digest() + payload)
     except Exception:
         return
     _prune(folder, keep=path)

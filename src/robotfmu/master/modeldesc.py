@@ -27,6 +27,7 @@ from fmpy import read_model_description
 from lxml import etree
 
 from . import cachedir, mdcache
+from .bounds import check_md_size, check_variable_count, md_error_text
 from .graph import ConfigurationError, FMUInterface, unknown_name_message
 from .startvalues import (
     check_start_value,
@@ -311,7 +312,7 @@ def _read_md(name: str, path: str, xml: bytes, build: bytes | None) -> Any:
         return read_model_description(buf, validate=False)
     except Exception as e:
         raise ConfigurationError(
-            f"FMU {name!r}: cannot read the model description of {path}: {e}"
+            f"FMU {name!r}: cannot read the model description of {path}: {md_error_text(e)}"
         ) from e
 
 
@@ -434,7 +435,9 @@ def describe(
     naming the FMU and the variable)."""
     if not (os.path.isfile(path) or os.path.isdir(path)):
         raise ConfigurationError(f"FMU {name!r}: no such file or directory: {path}")
+    check_md_size(name, path)
     xml, build = read_sources(name, path)
+    check_variable_count(name, path, xml)
     use_cache = cache and cachedir.fmu_cache_enabled()
     key = mdcache.cache_key(xml, build) if use_cache else ""
     derived = mdcache.load(key, Derived) if use_cache else None

@@ -16,8 +16,14 @@ bound and ``ROBOTFMU_FMU_CACHE=0``):
   workers), the first rename wins and the others use it.
 - a session holds a shared ``flock`` on each entry it loaded from until it closes; the size
   bound removes only entries nobody holds (POSIX; elsewhere only entries unused for a day).
-- FMUs with a ``resources/`` folder are not cached (an FMU might write there): they, and every
-  FMU with ``cache=False``, get a temporary folder as before.
+- FMUs with a ``resources/`` folder are not cached (an FMU might write there), nor binaries
+  larger than the cache's size bound: they, and every FMU with ``cache=False``, get a
+  temporary folder as before. Files are hashed and checked in pieces, never read whole.
+- what the CRC-32 check protects against: an entry damaged by accident (a cut or corrupted
+  file, a disk error). It does not stop a deliberate swap (a file of the same size and CRC is
+  easy to make); that is kept out by the private-folder rule (:func:`.cachedir.not_private`):
+  only this user can write the cache, and an entry that is not this user's own or is a
+  symbolic link is never loaded from.
 
 Loaded libraries: every instance of the same binaries in this process -- two instances in
 one session, two open sessions, two paths with the same binaries -- loads the same library
@@ -81,15 +87,34 @@ def _check_names(names: list[str], path: str) -> None:
             raise ConfigurationError(f"{path}: illegal path {n!r} in the FMU")
 
 
-def _raw(fp: IO[bytes], info: zipfile.ZipInfo) -> bytes:
-    """The compressed bytes of ``info`` (after its local file header, APPNOTE 4.3.7)."""
+_CHUNK = 1 << 20  # files are hashed and checked in pieces of 1 MiB, never read whole
+
+
+def _raw_sha256(fp: IO[bytes], info: zipfile.ZipInfo) -> bytes:
+    """The SHA-256 of the compressed bytes of ``info`` (after its local file header, APPNOTE
+    4.3.7), read in pieces."""
     fp.seek(info.header_offset)
     head = fp.read(30)
-    sig, n_name, n_extra = head[:4], *struct.unpack("<HH", head[26:30])
-    if sig != b"PK\x03\x04":
+    if len(head) < 30 or head[:4] != b"PK\x03\x04":
         raise zipfile.BadZipFile(f"bad local header of {info.filename}")
+    n_name, n_extra = struct.unpack("<HH", head[26:30])
     fp.seek(info.header_offset + 30 + n_name + n_extra)
-    return fp.read(info.compress_size)
+    h, left = hashlib.sha256(), info.compress_size
+    while left > 0:
+        piece = fp.read(min(left, _CHUNK))
+        if not piece:
+            raise zipfile.BadZipFile(f"{info.filename} is cut short")
+        h.update(piece)
+        left -= len(piece)
+    return h.digest()
+
+
+def _crc32(path: Path) -> int:
+    crc = 0
+    with open(path, "rb") as f:
+        while piece := f.read(_CHUNK):
+            crc = zlib.crc32(piece, crc)
+    return crc
 
 
 def entry_key(z: zipfile.ZipFile, members: list[zipfile.ZipInfo]) -> str:
@@ -101,7 +126,7 @@ def entry_key(z: zipfile.ZipFile, members: list[zipfile.ZipInfo]) -> str:
         name = info.filename.encode()
         h.update(struct.pack("<QQQI", len(name), info.file_size, info.compress_size, info.CRC))
         h.update(name)
-        h.update(hashlib.sha256(_raw(fp, info)).digest())
+        h.update(_raw_sha256(fp, info))
     return h.hexdigest()[:40]
 
 
@@ -112,7 +137,7 @@ def _intact(entry: Path, members: list[zipfile.ZipInfo]) -> bool:
         try:
             if f.stat().st_size != info.file_size:
                 return False
-            if zlib.crc32(f.read_bytes()) != info.CRC:
+            if _crc32(f) != info.CRC:
                 return False
         except OSError:
             return False
@@ -219,6 +244,8 @@ def _from_cache(z: zipfile.ZipFile, members: list[zipfile.ZipInfo], private: boo
     if private and _IN_USE[key] > 0:
         return None
     entry = root / key
+    if os.path.lexists(entry) and cachedir.not_private(entry) is not None:
+        return None  # not made by this user (or a symlink): never loaded from
     for attempt in range(2):
         fd = _lock_shared(entry)
         if fd is not False:
@@ -306,7 +333,8 @@ class Unzipped:
             binaries = [i for i in infos if _binaries(i.filename)]
             resources = any(n.startswith("resources/") for n in names)
             held = None
-            if cache and not resources and binaries and cachedir.fmu_cache_enabled():
+            fits = sum(i.file_size for i in binaries) <= cachedir.fmu_cache_max_bytes()
+            if cache and not resources and binaries and fits and cachedir.fmu_cache_enabled():
                 held = _from_cache(z, binaries, once_per_process)
             if held is not None:
                 self._held.append(held)

@@ -281,6 +281,10 @@ class Distribution:
         return out
 
 
+#: the most values of one grid axis (a range's num, or the values its step gives)
+MAX_AXIS = 100_001
+
+
 def parse_values(raw: Any, fdef: FactorDef | None, where: str) -> Levels | Distribution:
     """A factor's values from the spec: a list, a table ``{values = [...]}``, a range table
     ``{start, stop, num}`` / ``{start, stop, step}`` (``log = true``: geometric) or a
@@ -353,6 +357,8 @@ def _range(raw: dict, check, where: str) -> Levels:
         num = raw["num"]
         if isinstance(num, bool) or not isinstance(num, int) or num < 1:
             raise ValueError(f"{where}.num = {num!r}: must be a whole number >= 1")
+        if num > MAX_AXIS:
+            raise ValueError(f"{where}.num = {num}: a grid axis has at most {MAX_AXIS} values")
         if log:
             if start <= 0 or stop <= 0:
                 raise ValueError(f"{where}: a log range needs start, stop > 0, not {start}, {stop}")
@@ -368,8 +374,8 @@ def _range(raw: dict, check, where: str) -> Levels:
                 f"{where}: step = {step} must be > 0 and stop = {stop} >= start = {start}"
             )
         m = math.floor((stop - start) / step + 1e-9)
-        if m > 100_000:
-            raise ValueError(f"{where}: {m + 1} values; a grid axis has at most 100001")
+        if m + 1 > MAX_AXIS:
+            raise ValueError(f"{where}: {m + 1} values; a grid axis has at most {MAX_AXIS}")
         xs = start + step * np.arange(m + 1)
     values = [round(float(x), 12) if abs(x) > 1e-300 else 0.0 for x in xs]
     return _levels(values, check, where)

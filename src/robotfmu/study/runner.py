@@ -19,14 +19,26 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .runs import run_point
+from .runs import check_draws, run_point
 from .scenario import scenario
 from .spec import StudyError, StudySpec
 from .table import StudyTable
 
-__all__ = ["StudyProgress", "StudyResult", "check_against_fmus", "run_study", "batches"]
+__all__ = [
+    "MAX_RESUBMITS",
+    "StudyIncomplete",
+    "StudyProgress",
+    "StudyResult",
+    "batches",
+    "check_against_fmus",
+    "run_study",
+]
 
 MAX_BATCH = 100
+#: how often a task the cluster cancelled or lost is submitted again before the study stops
+MAX_RESUBMITS = 3
+#: seconds to wait for our own client and LocalCluster to close
+CLOSE_TIMEOUT_S = 10
 
 
 @dataclass
@@ -213,8 +225,7 @@ def run_study(
     fmi = spec.base["fmi_version"]
     plant_fmu, ctrl_fmu = ensure_fmus(spec.robot, fmu_dir, fmi)
     check_against_fmus(spec, plant_fmu, ctrl_fmu)
-    for i in range(total):  # every drawn value checked before anything is written or run
-        run_point(spec, i)
+    check_draws(spec, total)  # every drawn value, before anything is written or run
     table = StudyTable(out, spec)
     todo = [i for i in range(total) if i not in table.done]
     prog = StudyProgress(total=total, done=total - len(todo))
@@ -255,9 +266,7 @@ def run_study(
             except Exception:  # a worker gone away has nothing left to free
                 pass
         if own and client is not None:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            _close_quietly(client, cluster)
     result = StudyResult(
         out=Path(out),
         table=table.path,
@@ -281,15 +290,18 @@ def _execute(client, spec, todo, name, n_workers, batch_size, table, prog, show,
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
-    def submit(batch: list[int], attempt: int = 0):
-        f = client.submit(task, spec, batch, name, pure=False)
-        pending[f.key] = (batch, attempt)
-        submitted.append(f)
-        return f
-
-    pending: dict[str, tuple[list[int], int]] = {}
+    # key -> (runs, attempt (1: a KilledWorker run's second chance), times resubmitted as lost)
+    pending: dict[str, tuple[list[int], int, int]] = {}
     retry: list[list[int]] = []  # single runs waiting for their second chance
     retrying: list = []  # the second chance running (at most one at a time)
+    submitted: list = []
+    lost_runs: list[int] = []  # given up: not written, so a rerun redoes them
+
+    def submit(batch: list[int], attempt: int = 0, lost: int = 0):
+        f = client.submit(task, spec, batch, name, pure=False)
+        pending[f.key] = (batch, attempt, lost)
+        submitted.append(f)
+        return f
 
     def next_retry() -> None:
         if retry:
@@ -297,16 +309,32 @@ def _execute(client, spec, todo, name, n_workers, batch_size, table, prog, show,
             retrying.append(f)
             ac.add(f)
 
-    submitted: list = []
     futures = [submit(b) for b in batches(todo, n_workers, batch_size)]
     ac = as_completed(futures)
     try:
         for fut in ac:
-            batch, attempt = pending.pop(fut.key)
+            batch, attempt, lost = pending.pop(fut.key)
+            exc = fut.exception() if fut.status == "error" else None
             if fut.status == "finished":
                 rows = fut.result()
+            elif exc is None or _is_lost(exc):
+                # cancelled or lost by the cluster: not a result of the runs, never a row
+                fut.release()
+                if attempt == 1:
+                    retrying.clear()
+                if lost < MAX_RESUBMITS and client.status == "running":
+                    f = submit(batch, attempt, lost + 1)
+                    if attempt == 1:
+                        retrying.append(f)
+                    ac.add(f)
+                    continue
+                lost_runs.extend(batch)
+                if client.status != "running":
+                    break  # the cluster went away: what is still queued is lost too
+                if attempt == 1:
+                    next_retry()
+                continue
             else:
-                exc = fut.exception()
                 if isinstance(exc, KilledWorker) and len(batch) > 1:
                     for i in batch:  # find the run that kills workers: one run per task
                         ac.add(submit([i]))
@@ -331,8 +359,63 @@ def _execute(client, spec, todo, name, n_workers, batch_size, table, prog, show,
                 on_batch(rows)
             show(prog)
     except BaseException:
-        client.cancel(submitted)
+        _cancel_quietly(client, submitted)
         raise
+    if lost_runs or prog.done < prog.total:
+        _cancel_quietly(client, submitted)
+        missing = prog.total - prog.done
+        raise StudyIncomplete(
+            f"the Dask cluster lost {len(lost_runs) or missing} run(s) "
+            f"(cancelled or lost tasks, resubmitted up to {MAX_RESUBMITS} times"
+            + ("; the client lost its scheduler" if client.status != "running" else "")
+            + f"): {missing} of {prog.total} runs are missing from {table.path}, which holds "
+            "every run finished so far; run the same command again to resume them",
+            missing=missing,
+        )
+
+
+class StudyIncomplete(RuntimeError):
+    """The cluster lost runs (cancelled or lost tasks, not failed runs): they are not in the
+    table, so a rerun into the same folder does them. ``missing``: how many."""
+
+    def __init__(self, message: str, missing: int) -> None:
+        super().__init__(message)
+        self.missing = missing
+
+
+def _is_lost(exc: BaseException) -> bool:
+    """``exc`` says the task was cancelled or its connection lost, not that a run failed."""
+    import asyncio
+    import concurrent.futures
+
+    from distributed.comm.core import CommClosedError
+
+    return isinstance(
+        exc, asyncio.CancelledError | concurrent.futures.CancelledError | CommClosedError
+    )
+
+
+def _cancel_quietly(client, futures) -> None:
+    """Cancel ``futures`` if the scheduler is still there (a gone one would make the client
+    wait its 30 s connect timeout: Ctrl-C must end promptly)."""
+    if client.status != "running":
+        return
+    try:
+        client.cancel(futures)
+    except Exception:
+        pass
+
+
+def _close_quietly(client, cluster) -> None:
+    """Close our own client and cluster within seconds, even if the scheduler is gone (its
+    default would be a TimeoutError after 60 s)."""
+    for thing in (client, cluster):
+        if thing is None:
+            continue
+        try:
+            thing.close(timeout=CLOSE_TIMEOUT_S)
+        except Exception:  # gone already: nothing left to close
+            pass
 
 
 def _failed_row(spec: StudySpec, index: int, exc: BaseException) -> dict[str, Any]:

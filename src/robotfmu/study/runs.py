@@ -21,7 +21,7 @@ import numpy as np
 from .factors import Distribution, Levels, factor_def, is_raw
 from .spec import StudyError, StudySpec
 
-__all__ = ["RunPoint", "run_point", "run_points"]
+__all__ = ["RunPoint", "check_draws", "run_point", "run_points"]
 
 
 @dataclass(frozen=True)
@@ -87,3 +87,15 @@ def run_point(spec: StudySpec, index: int) -> RunPoint:
 
 def run_points(spec: StudySpec, indices: Iterable[int]) -> list[RunPoint]:
     return [run_point(spec, i) for i in indices]
+
+
+def check_draws(spec: StudySpec, total: int) -> None:
+    """Check every drawn value of runs 0..total-1 before anything runs (:func:`run_point`
+    raises for a bad one). Only draws of checked (not FMU-parameter) distribution factors can
+    fail, and with ``paired`` runs draw the same values at every grid point and variant, so
+    then the first ``samples`` runs hold every draw there is."""
+    checked = [n for n, f in spec.factors.items() if isinstance(f, Distribution) and not is_raw(n)]
+    if not checked:
+        return
+    for i in range(min(total, spec.samples) if spec.paired else total):
+        run_point(spec, i)

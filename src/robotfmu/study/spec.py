@@ -282,6 +282,7 @@ def _parse(data: dict[str, Any], origin: str, root: str | Path | None = None) ->
         factors[key] = parse_values(raw, fdef, where)
 
     variants = _parse_variants(data.get("variants"), factors, n)
+    _check_fmu_parameters_in_base(base, variants)
     if samples > 1 and not any(isinstance(v, Distribution) for v in factors.values()):
         raise ValueError(
             f"samples = {samples}: no factor is a distribution, so every sample of a grid point "
@@ -392,6 +393,19 @@ def _parse_variants(raw: Any, factors: dict, n: int) -> tuple[Variant, ...]:
                 values.append((key, _fdef(key, n, w).check(val, w)))
         out.append(Variant(vname, tuple(values)))
     return tuple(out)
+
+
+def _check_fmu_parameters_in_base(base: dict[str, Any], variants: tuple[Variant, ...]) -> None:
+    """An FMU parameter (``plant.*`` / ``controller.*``) a variant sets needs a value in
+    ``[base]`` too: the other variants' runs have no default for its table column."""
+    for v in variants:
+        for key, _ in v.values:
+            if is_raw(key) and key not in base:
+                others = [w.name for w in variants if key not in dict(w.values)]
+                raise ValueError(
+                    f"variant {v.name!r} sets the FMU parameter {key!r}, which [base] does not: "
+                    f"give its value for the other variants ({others}) as [base] {key} = ..."
+                )
 
 
 def _parse_figures(

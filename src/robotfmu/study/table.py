@@ -1,12 +1,15 @@
 """The study's output folder: ``runs.csv`` (one row per run), ``spec.toml`` (the spec copied),
 ``study.json`` (what identifies the study, for resuming).
 
-Only the client writes. Rows are appended as whole lines (one ``write`` per batch, flushed and
-synced), so an interrupted study (Ctrl-C, a killed client) leaves at most a partial last line,
-which the next run drops; a run index is never written twice. A rerun into the same folder
-reads the indices already there and skips them; at the end the table is rewritten sorted by
-run index (atomically), so it is the same for any number of workers and any completion order
-(except the wall-time column).
+Only the client writes, and only one: the folder is locked (``flock``) while a study writes it,
+and a second client is refused with a message. Rows are appended as whole lines (one ``write``
+per batch, flushed and synced), so an interrupted study (Ctrl-C, a killed client) leaves at
+most a partial last line, which the next run drops; on reopening, every line that is not a
+complete row of this study (cut, garbage, a run index out of range or seen before) is dropped
+with a warning naming its line, so its run is done again and a run index is never there twice.
+A rerun into the same folder reads the indices already there and skips them; at the end the
+table is rewritten sorted by run index (atomically), so it is the same for any number of
+workers and any completion order (except the wall-time column).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import io
 import json
 import math
 import os
+import warnings
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -94,6 +98,14 @@ class StudyTable:
         self.done: set[int] = set()
         self.failed = 0
         self.out.mkdir(parents=True, exist_ok=True)
+        self._lock = _lock_folder(self.out)
+        try:
+            self._setup(spec)
+        except BaseException:
+            os.close(self._lock)
+            raise
+
+    def _setup(self, spec: StudySpec) -> None:
         ident = {"name": spec.name, "n_runs": spec.n_runs, "columns": self.columns,
                  "spec": json.loads(spec.canonical())}  # fmt: skip
         ident_path = self.out / STUDY_JSON
@@ -120,35 +132,60 @@ class StudyTable:
         self._open()
 
     def _open(self) -> None:
+        new = True
         if self.path.exists():
-            self._repair()
-            with self.path.open(newline="", encoding="utf-8") as fh:
-                reader = csv.reader(fh)
-                header = next(reader, None)
-                if header is not None and header != self.columns:
-                    raise StudyError(
-                        f"{self.path}: its columns are not this study's; give another --out"
-                    )
-                status = self.columns.index("status")
-                for rec in reader:
-                    if len(rec) != len(self.columns):
-                        continue  # cannot happen with whole-line writes; never counted as done
-                    self.done.add(int(rec[0]))
-                    self.failed += rec[status] != "ok"
-            new = header is None
-        else:
-            new = True
+            new = self._repair()
         self._fh = self.path.open("a", newline="", encoding="utf-8")
         if new:
             self._write([self.columns])
 
-    def _repair(self) -> None:
-        """Drop a partial last line (a write cut short)."""
-        data = self.path.read_bytes()
-        if data and not data.endswith(b"\n"):
-            keep = data.rfind(b"\n") + 1
-            with self.path.open("r+b") as fh:
-                fh.truncate(keep)
+    def _repair(self) -> bool:
+        """Read the rows there (into :attr:`done`, :attr:`failed`) and drop every line that is
+        not a complete row of this study: a partial last line (a write cut short) silently, any
+        other with a warning naming it; rewritten atomically if anything was dropped. True if
+        the file has no header yet."""
+        text = self.path.read_bytes().decode("utf-8", errors="replace")
+        lines = text.splitlines(keepends=True)
+        if lines and not lines[-1].endswith("\n"):
+            lines.pop()  # a write cut short
+        if not lines:
+            if text:
+                self.path.write_text("", encoding="utf-8")
+            return True
+        header = next(csv.reader([lines[0]]), None)
+        if header != self.columns:
+            raise StudyError(f"{self.path}: its columns are not this study's; give another --out")
+        status = self.columns.index("status")
+        keep, dropped = [lines[0]], []
+        for no, line in enumerate(lines[1:], start=2):
+            why = None
+            rec = next(csv.reader([line]), [])
+            if len(rec) != len(self.columns):
+                why = f"{len(rec)} fields, not {len(self.columns)}"
+            elif not (rec[0].isascii() and rec[0].isdigit()) or int(rec[0]) >= self.spec.n_runs:
+                why = f"run {rec[0][:20]!r} is not a run index 0..{self.spec.n_runs - 1}"
+            elif int(rec[0]) in self.done:
+                why = f"run {rec[0]} is there already"
+            if why is not None:
+                dropped.append(f"line {no} ({why})")
+                continue
+            self.done.add(int(rec[0]))
+            self.failed += rec[status] != "ok"
+            keep.append(line)
+        if dropped:
+            shown = "; ".join(dropped[:5]) + (
+                f"; and {len(dropped) - 5} more" if len(dropped) > 5 else ""
+            )
+            warnings.warn(
+                f"{self.path}: dropped {len(dropped)} line(s) that are not a complete row of "
+                f"this study, their runs are done again: {shown}",
+                stacklevel=4,
+            )
+        if len(keep) != len(lines) or "".join(lines) != text:
+            tmp = self.path.with_suffix(".csv.tmp")
+            tmp.write_text("".join(keep), encoding="utf-8")
+            os.replace(tmp, self.path)
+        return False
 
     def _write(self, records: Iterable[list[str]]) -> None:
         buf = io.StringIO()
@@ -172,12 +209,18 @@ class StudyTable:
         return len(records)
 
     def close(self, sort: bool = True) -> None:
-        """Close the file; ``sort``: rewrite it sorted by run index (atomic replace)."""
+        """Close the file and unlock the folder; ``sort``: rewrite it sorted by run index
+        (atomic replace)."""
         if self._fh.closed:
             return
-        self._fh.close()
-        if not sort:
-            return
+        try:
+            self._fh.close()
+            if sort:
+                self._sort()
+        finally:
+            os.close(self._lock)
+
+    def _sort(self) -> None:
         text = self.path.read_text(encoding="utf-8")
         lines = text.splitlines(keepends=True)
         body = sorted(lines[1:], key=lambda s: int(s.split(",", 1)[0]))
@@ -186,3 +229,20 @@ class StudyTable:
         tmp = self.path.with_suffix(".csv.tmp")
         tmp.write_text(lines[0] + "".join(body), encoding="utf-8")
         os.replace(tmp, self.path)
+
+
+def _lock_folder(out: Path) -> int:
+    """An exclusive ``flock`` on the folder ``out`` itself (no lock file is left behind; the
+    lock goes with the process), or a :class:`StudyError` if another client holds it."""
+    import fcntl
+
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise StudyError(
+            f"{out} is in use by another robotfmu study writing into it (its folder is "
+            "locked): wait for it to finish, or give another --out"
+        ) from None
+    return fd
