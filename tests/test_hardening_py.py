@@ -18,7 +18,6 @@ from cosim_helpers import quiet_run
 from robotfmu.master import (
     ConfigurationError,
     CoSimulation,
-    bounds,
     cachedir,
     engine_native,
     mdcache,
@@ -213,7 +212,7 @@ def test_huge_model_descriptions_are_refused_before_parsing(tmp_path, monkeypatc
         raise AssertionError("fmpy was asked to parse it")
 
     monkeypatch.setattr(modeldesc, "read_model_description", no_fmpy)
-    big = _fmu_with_xml(tmp_path / "big.fmu", b"<a>" + b" " * bounds.MAX_MD_BYTES + b"</a>")
+    big = _fmu_with_xml(tmp_path / "big.fmu", b"<a>" + b" " * (64 * 2**20) + b"</a>")
     with pytest.raises(ConfigurationError, match=r"has 67108871 bytes; robotfmu reads at most"):
         describe("big", str(big), {}, {}, cache=False)
     many = b"".join(b'<V name="v%d" valueReference="%d"/>' % (i, i) for i in range(100_001))

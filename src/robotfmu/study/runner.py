@@ -260,7 +260,7 @@ def run_study(
         raise
     finally:
         table.close()
-        if plugin_name is not None and cluster is None:
+        if plugin_name is not None and cluster is None and client.status == "running":
             try:  # free the workers' FMU sessions and unzipped files (an existing cluster)
                 client.unregister_worker_plugin(plugin_name)
             except Exception:  # a worker gone away has nothing left to free
