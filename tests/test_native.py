@@ -15,7 +15,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -173,24 +172,38 @@ def test_fmu_error_mid_run_native_equals_python(clocked_test_fmu_paths, native, 
     np.testing.assert_array_equal(ok["dst.y"][:3], [1.0, 3.0, 6.0])
 
 
-def test_ctrl_c_stops_a_native_run_cleanly(built_fmus, native):
-    """SIGINT during a long native run: KeyboardInterrupt within a chunk (50 ms), FMUs
-    terminated, the session usable afterwards, everything freed at the end."""
+def test_ctrl_c_stops_a_native_run_cleanly(built_fmus, native, monkeypatch):
+    """SIGINT during a long native run: KeyboardInterrupt at the end of the chunk it came in
+    (the kernel returns every CHUNK_SECONDS), FMUs terminated, the session usable afterwards,
+    everything freed at the end. Deterministic: the signal is sent from within the second
+    chunk's call (a wrapper around the kernel's entry), and the number of chunks counted, not
+    the wall time, shows that the run stopped there and not at t = 3000 s."""
     plant = built_fmus.kind("puma560", "plant")[3]
-    sim = CoSimulation(step_size=0.01, stop_time=3000.0)  # ~3e5 steps: tens of seconds
+    sim = CoSimulation(step_size=0.01, stop_time=3000.0)  # ~3e5 steps: many chunks
     sim.add_fmu("plant", plant, start_values={f"V{j}": 0.0 for j in range(1, 7)})
+    real = engine_native.kernel_library()
+    chunks = []
+    sender = threading.Thread(target=os.kill, args=(os.getpid(), signal.SIGINT))
+
+    class Kernel:  # the real kernel, with SIGINT sent while the second chunk is being called
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def rk_run(self, run, seconds):
+            chunks.append(seconds)
+            if len(chunks) == 2:  # sent while the kernel runs (ctypes releases the GIL) ...
+                sender.start()
+            elif len(chunks) == 3:  # ... and by the third call surely (the join sees it)
+                sender.join()
+            return real.rk_run(run, seconds)
+
     with sim.session() as s:
         s.run(stop_time=0.1, strict=True)  # warm: load, compile, page in
-        timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
-        t0 = time.perf_counter()
-        timer.start()
-        try:
-            with pytest.raises(KeyboardInterrupt):
-                s.run(strict=True, record=["plant.q2"], engine="native")
-        finally:
-            timer.cancel()
-        elapsed = time.perf_counter() - t0
-        assert elapsed < 2.0, elapsed  # stopped at the signal, not at t = 3000 s
+        monkeypatch.setattr(engine_native, "kernel_library", lambda *a, **k: Kernel())
+        with pytest.raises(KeyboardInterrupt):
+            s.run(strict=True, record=["plant.q2"], engine="native")
+        assert len(chunks) in (2, 3)  # stopped at the signal, not after 3000 s of chunks
+        monkeypatch.undo()
         r = s.run(stop_time=0.1, strict=True, engine="native")
         assert r.n_ticks == 11
     assert sim.active_instances == []

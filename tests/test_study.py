@@ -169,28 +169,34 @@ def test_same_table_for_other_task_sizes(spec, study, client, fmu_dir, tmp_path)
 
 
 def test_a_killed_worker_still_gives_every_row_once(spec, study, client, fmu_dir, tmp_path):
+    """The worker running run 3 dies there, the first time only (a marker file: the same on
+    any machine load, no race with a busy worker): Dask runs the lost task again on another
+    worker, and every row is there once, with the numbers of the undisturbed study."""
     from robotfmu.study.runner import run_study
+    from robotfmu.study.worker import run_batch
 
-    pids = client.run(os.getpid)
-    killed = []
+    marker = tmp_path / "killed"
 
-    def kill_a_busy_worker(rows):
-        if killed:
-            return
-        busy = [w for w, keys in client.processing().items() if keys and w in pids]
-        if busy:
-            os.kill(pids[busy[0]], signal.SIGKILL)
-            killed.append(busy[0])
+    def dies_once_at_run_3(spec, indices, name):
+        if 3 in indices:
+            try:
+                os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+            except FileExistsError:
+                pass  # the second time: runs
+            else:
+                os.kill(os.getpid(), signal.SIGKILL)  # the worker process dies here
+        return run_batch(spec, indices, name)
 
-    res = run_study(spec, tmp_path, client=client, fmu_dir=fmu_dir, batch_size=1, figures=False,
-                    progress=lambda *a, **k: None, on_batch=kill_a_busy_worker)  # fmt: skip
-    assert killed, "no worker was busy to kill"
+    quiet = {"figures": False, "progress": lambda *a, **k: None}
+    res = run_study(spec, tmp_path / "out", client=client, fmu_dir=fmu_dir, batch_size=1,
+                    task=dies_once_at_run_3, **quiet)  # fmt: skip
+    assert marker.exists()  # a worker died at run 3
     rows = read_rows(res.table)
     assert [r["run"] for r in rows] == list(range(12))  # every row, once, in order
+    assert all(r["status"] == "ok" for r in rows) and res.failed == 0
     assert _numbers(rows) == _numbers(study[1])
     text = res.table.read_text().splitlines()
     assert len(text) == 13 and len(set(text[1:])) == 12
-    client.wait_for_workers(2, timeout=60)  # the nanny restarted it
 
 
 def test_a_run_that_kills_its_worker_is_an_error_row(spec, study, fmu_dir, tmp_path):
