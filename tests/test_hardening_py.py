@@ -256,3 +256,27 @@ def test_start_values_as_strings_and_with_units_reach_the_fmu(built_fmus):
     np.testing.assert_array_equal(off["plant.q1"], default["plant.q1"])
     assert np.max(np.abs(on["plant.q1"] - off["plant.q1"])) > 1e-6
     np.testing.assert_array_equal(run(coulomb_friction=True)["plant.q1"], on["plant.q1"])
+
+
+def test_a_symlink_member_of_an_fmu_is_refused_with_its_name(cache, tmp_path):
+    """A zip member that is a symbolic link (``binaries/linux64`` -> elsewhere) with the
+    binary below it: a ConfigurationError naming the member, not a NotADirectoryError from
+    unzipping (cached or not)."""
+    path = tmp_path / "link.fmu"
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("modelDescription.xml", "<x/>")
+        link = zipfile.ZipInfo("binaries/linux64")
+        link.external_attr = (0o120777 << 16) | 0x20  # S_IFLNK | rwx
+        z.writestr(link, "/tmp")
+        z.writestr("binaries/linux64/m.so", b"\0" * 100)
+    for cached in (True, False):
+        u = unzip.Unzipped()
+        with pytest.raises(ConfigurationError, match="member 'binaries/linux64' is a symbolic"):
+            u.folder(str(path), "m", cache=cached)
+        u.cleanup()
+    plain = tmp_path / "clash.fmu"
+    with zipfile.ZipFile(plain, "w") as z:
+        z.writestr("binaries/linux64", "a file")
+        z.writestr("binaries/linux64/m.so", b"\0" * 100)
+    with pytest.raises(ConfigurationError, match="'binaries/linux64' is a file, and also the"):
+        unzip.Unzipped().folder(str(plain), "m", cache=False)

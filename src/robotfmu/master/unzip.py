@@ -39,6 +39,7 @@ import contextlib
 import hashlib
 import os
 import shutil
+import stat
 import struct
 import tempfile
 import threading
@@ -78,6 +79,27 @@ def _needed_at_run_time(member: str) -> bool:
 
 def _binaries(member: str) -> bool:
     return member.startswith("binaries/")
+
+
+def _check_members(infos: list[zipfile.ZipInfo], path: str) -> None:
+    """An FMU's archive holds files and folders only: a member that is a symbolic link, or a
+    name that is a file and also the folder of another member, is refused up front (unzipping
+    would write the link as a file and then fail with NotADirectoryError)."""
+    names = {i.filename for i in infos}
+    for info in infos:
+        if stat.S_ISLNK(info.external_attr >> 16):
+            raise ConfigurationError(
+                f"{path}: the archive member {info.filename!r} is a symbolic link; an FMU "
+                "holds files and folders only"
+            )
+        parts = info.filename.split("/")
+        for k in range(1, len(parts)):
+            folder = "/".join(parts[:k])
+            if folder in names:
+                raise ConfigurationError(
+                    f"{path}: the archive member {folder!r} is a file, and also the folder of "
+                    f"{info.filename!r}; the FMU is damaged"
+                )
 
 
 def _check_names(names: list[str], path: str) -> None:
@@ -326,6 +348,7 @@ class Unzipped:
             infos = [i for i in z.infolist() if not i.is_dir()]
             names = [i.filename for i in infos]
             _check_names(names, src)
+            _check_members(infos, src)
             if xml_crc is not None:
                 md = next((i for i in infos if i.filename == "modelDescription.xml"), None)
                 if md is None or (md.CRC, md.file_size) != xml_crc:
