@@ -6,7 +6,6 @@ shown to reach the FMU (not only accepted)."""
 from __future__ import annotations
 
 import os
-import pickle
 import re
 import zipfile
 from pathlib import Path
@@ -102,8 +101,8 @@ def test_a_planted_md_entry_is_never_unpickled(built_fmus, cache, tmp_path):
         def __reduce__(self):
             return (Path.touch, (marker,))
 
-    payload = pickle.dumps((entry.stem, Evil()))
-    planted = mdcache._MAGIC + __import__("hashlib").sha256(payload).digest() + payload
+    mdcache.store(entry.stem, Evil())  # a valid entry (header, checksum) that runs code
+    planted = entry.read_bytes()
     elsewhere = tmp_path / "elsewhere.pickle"
     elsewhere.write_bytes(planted)
     for make in ("writable", "symlink"):

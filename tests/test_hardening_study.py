@@ -91,15 +91,16 @@ def test_a_cancelled_task_is_resubmitted_not_written_as_an_error(client, fmu_dir
 def test_runs_the_cluster_keeps_losing_stay_missing_and_a_rerun_does_them(
     client, fmu_dir, tmp_path
 ):
-    from robotfmu.study.runner import MAX_RESUBMITS, StudyIncomplete, run_study
+    from robotfmu.study import runner
+    from robotfmu.study.runner import run_study
 
     spec = study_from_dict(SIX)
-    with pytest.raises(StudyIncomplete) as info:
+    with pytest.raises(RuntimeError) as info:
         run_study(spec, tmp_path, client=client, fmu_dir=fmu_dir, batch_size=2,
                   task=_cancelling_task(None), **QUIET)  # fmt: skip
     msg = str(info.value)
-    assert info.value.missing == 2
-    assert f"resubmitted up to {MAX_RESUBMITS} times" in msg
+    assert isinstance(info.value, runner.StudyIncomplete) and info.value.missing == 2
+    assert f"resubmitted up to {runner.MAX_RESUBMITS} times" in msg
     assert "2 of 6 runs are missing from" in msg and "run the same command again" in msg
     rows = read_rows(tmp_path / "runs.csv")
     assert [r["run"] for r in rows] == [0, 1, 4, 5]  # no error row for the lost ones
@@ -110,10 +111,22 @@ def test_runs_the_cluster_keeps_losing_stay_missing_and_a_rerun_does_them(
     assert sorted(seen) == [2, 3] and again.done == 6 and again.failed == 0
 
 
-def test_ctrl_c_with_the_scheduler_gone_ends_with_keyboardinterrupt(fmu_dir, tmp_path):
-    """The scheduler goes away, then Ctrl-C: KeyboardInterrupt, not a TimeoutError from
-    cancelling or closing on a dead connection; the table keeps what was written."""
-    from distributed import LocalCluster
+def test_ctrl_c_with_the_scheduler_gone_ends_with_keyboardinterrupt(fmu_dir, tmp_path, monkeypatch):
+    """The scheduler goes away, then Ctrl-C: KeyboardInterrupt, and nothing asked of the dead
+    scheduler (cancelling the tasks, unregistering the plugin: each would wait for the
+    connect timeout, and the client's close then ended in a TimeoutError); the table keeps
+    what was written."""
+    from distributed import Client, LocalCluster
+
+    asked = []
+    for method in ("cancel", "unregister_worker_plugin"):
+        real = getattr(Client, method)
+
+        def spy(self, *a, _real=real, _name=method, **k):
+            asked.append((_name, self.status))
+            return _real(self, *a, **k)
+
+        monkeypatch.setattr(Client, method, spy)
 
     from robotfmu.study.runner import run_study
 
@@ -134,6 +147,7 @@ def test_ctrl_c_with_the_scheduler_gone_ends_with_keyboardinterrupt(fmu_dir, tmp
             run_study(spec, tmp_path, scheduler=cluster.scheduler_address, fmu_dir=fmu_dir,
                       batch_size=1, on_batch=scheduler_gone_then_ctrl_c, **QUIET)  # fmt: skip
     assert len(read_rows(tmp_path / "runs.csv")) == 1
+    assert all(status == "running" for _, status in asked), asked
 
 
 def test_a_second_client_on_the_same_out_is_refused(client, fmu_dir, tmp_path):
