@@ -12,6 +12,7 @@ engines).
 
 from __future__ import annotations
 
+import hashlib
 import os
 import pickle
 import stat
@@ -124,12 +125,16 @@ def test_corrupt_md_entry_is_ignored_and_rewritten(built_fmus, cache):
     (entry,) = (cache / "md").glob("*.pickle")
     whole = entry.read_bytes()
     key = entry.stem
-    other = mdcache._MAGIC + pickle.dumps(("0" * 40, good._derived))
+
+    def sealed(payload: bytes) -> bytes:  # an entry whose checksum is right
+        return mdcache._MAGIC + hashlib.sha256(payload).digest() + payload
+
+    other = sealed(pickle.dumps(("0" * 40, good._derived)))
     for bad in (
         whole[: len(whole) // 2],
         b"garbage",
-        mdcache._MAGIC + b"\x80\x05junk",
-        mdcache._MAGIC + pickle.dumps((key, {"not": "Derived"})),
+        sealed(b"\x80\x05junk"),
+        sealed(pickle.dumps((key, {"not": "Derived"}))),
         other,
         b"",
     ):
