@@ -7,6 +7,13 @@ A worker that dies takes its batch with it; Dask re-runs the lost task elsewhere
 are written when it finishes, once (the table skips a run index already written). A batch that
 keeps killing workers (Dask's ``KilledWorker``) is split into single runs, each given one more
 chance alone, so only a run that kills its worker itself becomes an error row.
+
+A row is ``error`` only when the run itself failed (its message). A task the cluster cancelled
+or lost (the scheduler dropping the client, a lost connection) is no result: it is submitted
+again, at most :data:`MAX_RESUBMITS` times, then the study stops with
+:class:`StudyIncomplete`, saying how many runs are missing; they are not in the table, so a
+rerun does them. Ctrl-C and a gone scheduler end at once: nothing is asked of a scheduler that
+is not there, and our own client and cluster are closed within :data:`CLOSE_TIMEOUT_S`.
 """
 
 from __future__ import annotations
