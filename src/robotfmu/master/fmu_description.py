@@ -28,6 +28,7 @@ from fmpy import read_model_description
 from lxml import etree
 
 from . import cachedir, mdcache
+from .bounds import check_md_size, check_variable_count, md_error_text
 from .graph import ConfigurationError, FMUInterface, unknown_name_message
 from .startvalues import check_start_values, finite_float, named_start_values
 from .value_names import ITEMS_ANNOTATION, value_names_from_xml
@@ -180,7 +181,7 @@ def read_sources(name: str, path: str) -> tuple[bytes, bytes | None]:
             return xml, build
     except (OSError, KeyError, zipfile.BadZipFile) as e:
         raise ConfigurationError(
-            f"FMU {name!r}: cannot read the model description of {path}: {e}"
+            f"FMU {name!r}: cannot read the model description of {path}: {md_error_text(e)}"
         ) from e
 
 
@@ -307,7 +308,9 @@ def _load(name: str, path: str, cache: bool) -> tuple[ModelInfo, bytes, str, Any
     a cache hit) of the FMU at ``path``."""
     if not (os.path.isfile(path) or os.path.isdir(path)):
         raise ConfigurationError(f"FMU {name!r}: no such file or directory: {path}")
+    check_md_size(name, path)
     xml, build = read_sources(name, path)
+    check_variable_count(name, path, xml)
     use_cache = cache and cachedir.fmu_cache_enabled()
     key = mdcache.cache_key(xml, build) if use_cache else ""
     derived = mdcache.load(key, ModelInfo) if use_cache else None

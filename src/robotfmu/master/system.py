@@ -12,6 +12,7 @@ from collections import OrderedDict
 from collections.abc import Mapping
 from typing import Any
 
+from .bounds import check_record_size, check_step_count
 from .fmu_description import FmuDescription
 from .graph import (
     Action,
@@ -22,7 +23,7 @@ from .graph import (
     unknown_name_message,
 )
 from .options import CallLoggerArg, RunOptions, RunSetup
-from .schedule import schedule_of
+from .schedule import record_rows, schedule_of
 from .startvalues import check_start_values, finite_float, named_start_values
 from .var_info import VarInfo
 
@@ -50,6 +51,7 @@ def n_steps_of(step_size: float, start_time: float, stop_time: float) -> int:
         raise ConfigurationError(f"stop_time {stop_time} s is before start_time {start_time} s")
     if stop_time == start_time:
         return 0
+    check_step_count(stop_time - start_time, step_size)
     return ticks_per_interval(stop_time - start_time, step_size, "simulated time span")
 
 
@@ -213,6 +215,7 @@ class System:
             if options.strict:
                 raise ConfigurationError(msg)
             warnings.warn(msg, CoSimulationWarning, stacklevel=3)
+        check_record_size(record_rows(n_steps, int(options.record_every)), len(rec_vars))
         return RunSetup(
             options=options,
             h=h,
