@@ -13,17 +13,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cosim_helpers import quiet_run
-from robotfmu.master.modeldesc import describe
 
 from robotfmu.master import (
     ConfigurationError,
     CoSimulation,
     cachedir,
     engine_native,
+    fmu_description,
     mdcache,
-    modeldesc,
     unzip,
 )
+from robotfmu.master.fmu_description import describe
 
 
 @pytest.fixture
@@ -60,7 +60,7 @@ def test_every_flipped_bit_of_an_md_entry_is_caught_and_rewritten(built_fmus, ca
         bad[pos] ^= 1 << (k % 8)
         entry.write_bytes(bytes(bad))
         mdcache.RECENT.clear()  # as in a new process: only the file
-        assert mdcache.load(key, modeldesc.Derived) is None, f"bit {k % 8} of byte {pos}"
+        assert mdcache.load(key, fmu_description.ModelInfo) is None, f"bit {k % 8} of byte {pos}"
         again = describe("p", plant, {}, {})
         assert again._md is not None and _fields(again) == _fields(good)
         assert entry.read_bytes() == whole  # rewritten whole
@@ -113,12 +113,12 @@ def test_a_planted_md_entry_is_never_unpickled(built_fmus, cache, tmp_path):
         else:
             entry.symlink_to(elsewhere)
         mdcache.RECENT.clear()
-        assert mdcache.load(entry.stem, modeldesc.Derived) is None
+        assert mdcache.load(entry.stem, fmu_description.ModelInfo) is None
         assert not marker.exists()
     entry.unlink()
     entry.write_bytes(planted)  # the user's own file: loaded (what the rule protects is the folder)
     entry.chmod(0o600)
-    mdcache.load(entry.stem, modeldesc.Derived)
+    mdcache.load(entry.stem, fmu_description.ModelInfo)
     assert marker.exists()
 
 
@@ -191,7 +191,7 @@ def test_step_count_and_recording_are_bounded_up_front(built_fmus):
         CoSimulation(step_size=5e-324, stop_time=1e300)
     sim = CoSimulation(step_size=0.001, stop_time=1e5)  # 1e8 steps: allowed
     sim.add_fmu("plant", plant, start_values={f"V{j}": 0.0 for j in range(1, 7)})
-    n_out = len(sim._specs["plant"].interface.outputs)  # ... but not recording each of them
+    n_out = len(sim.system.specs["plant"].interface.outputs)  # ... but not recording each of them
     with pytest.raises(ConfigurationError, match=rf"records 100000001 rows of {n_out} variable"):
         sim.run()
     with sim.session() as s:
@@ -210,7 +210,7 @@ def test_huge_model_descriptions_are_refused_before_parsing(tmp_path, monkeypatc
     def no_fmpy(*a, **k):
         raise AssertionError("fmpy was asked to parse it")
 
-    monkeypatch.setattr(modeldesc, "read_model_description", no_fmpy)
+    monkeypatch.setattr(fmu_description, "read_model_description", no_fmpy)
     big = _fmu_with_xml(tmp_path / "big.fmu", b"<a>" + b" " * (64 * 2**20) + b"</a>")
     with pytest.raises(ConfigurationError, match=r"has 67108871 bytes; robotfmu reads at most"):
         describe("big", str(big), {}, {}, cache=False)

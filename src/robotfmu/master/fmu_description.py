@@ -181,7 +181,7 @@ def read_sources(name: str, path: str) -> tuple[bytes, bytes | None]:
             return xml, build
     except (OSError, KeyError, zipfile.BadZipFile) as e:
         raise ConfigurationError(
-            f"FMU {name!r}: cannot read the model description of {path}: {md_error_text(e)}"
+            f"FMU {name!r}: cannot read the model description of {path}: {e}"
         ) from e
 
 
@@ -197,7 +197,7 @@ def _read_md(name: str, path: str, xml: bytes, build: bytes | None) -> Any:
         return read_model_description(buf, validate=False)
     except Exception as e:
         raise ConfigurationError(
-            f"FMU {name!r}: cannot read the model description of {path}: {e}"
+            f"FMU {name!r}: cannot read the model description of {path}: {md_error_text(e)}"
         ) from e
 
 
