@@ -107,9 +107,7 @@ def master_run(
             initial_exchange=initial_exchange,
         )
     cols = {"q": "plant.q", "q_ref": "controller.q_ref", "V": "controller.V", "e": "controller.e"}
-    return {
-        k: np.array([r[f"{p}{j}"] for j in range(1, N_JOINTS + 1)]).T for k, p in cols.items()
-    }
+    return {k: np.array([r[f"{p}{j}"] for j in range(1, N_JOINTS + 1)]).T for k, p in cols.items()}
 
 
 def gauss_seidel(plant: str, controller: str, *, steps: int = N_STEPS, **controller_params):

@@ -76,7 +76,7 @@ def _dev(a: np.ndarray, b: np.ndarray) -> float:
 def test_container_is_the_jacobi_exchange(fmus, reference, pair, tmp_path):
     """The container's default (parallel) mode, FMI 2 pair and FMI 3 plant with the clock-free
     controller: the master's Jacobi exchange with the initial exchange (delay 0), and its
-    same-step run with delay 1 -- to 1e-12 (measured: bit for bit)."""
+    same-step run with delay 1 -- to 1e-12 and 1e-13 (measured: bit for bit)."""
     require("fmu_manipulation_toolbox", TOOLBOX)
     p, c = fmus[pair[0]], fmus[pair[1]]
     q = {}
@@ -84,7 +84,7 @@ def test_container_is_the_jacobi_exchange(fmus, reference, pair, tmp_path):
         path = build_container(tmp_path / f"d{delay}", p, c, controller_params={"delay": delay})
         q[delay] = run_container(path)
         assert q[delay].shape == (N_STEPS + 1, N_JOINTS)
-        assert _dev(q[delay], reference[key]["q"]) < 1e-12
+        assert _dev(q[delay], reference[key]["q"]) < (1e-12 if delay == 0 else 1e-13)
     assert _dev(q[0], reference[("same-step", True, 0)]["q"]) > 0.01  # not the same-step run
 
 
@@ -105,7 +105,9 @@ def test_container_sequential_is_gauss_seidel(fmus, reference, tmp_path):
         track[delay] = _dev(q, ref["q_ref"])
         assert _dev(q, ref["q"]) > 1e-3 and _dev(q, reference[("jacobi", True, delay)]["q"]) > 1e-3
     check_digits(
-        DOCS, "Gauss-Seidel (max tracking error {} rad with delay 0, {} rad with delay 1", *track.values()
+        DOCS,
+        "Gauss-Seidel (max tracking error {} rad with delay 0, {} rad with delay 1",
+        *track.values(),
     )
 
 
@@ -116,7 +118,10 @@ def test_container_drops_the_clocked_links(fmus, tmp_path, caplog):
     require("fmu_manipulation_toolbox", TOOLBOX)
     with caplog.at_level("WARNING"):
         path = build_container(tmp_path, fmus["plant3"], fmus["controller3"])
-    assert "Cannot expose clocked output" in caplog.text and "puma560_controller_fmi3.fmu/V1" in caplog.text
+    assert (
+        "Cannot expose clocked output" in caplog.text
+        and "puma560_controller_fmi3.fmu/V1" in caplog.text
+    )
     steps = 300  # 3 s, the main job's run
     q = run_container(path, steps=steps)
     from robotfmu.master import cosimulate
@@ -153,8 +158,8 @@ def test_libcosim_fmi2_is_the_jacobi_exchange_with_initial_exchange(fmus, refere
         assert proc.returncode == 0 and data, proc.stderr[-2000:]
         q = np.array(data["q"])  # rows after each step: q(t_1) .. q(t_N)
         assert q.shape == (N_STEPS, N_JOINTS)
-        assert _dev(q, reference[key]["q"][1:]) < 1e-12
-    assert _dev(q, reference[("jacobi", False, 1)]["q"][1:]) < 1e-12
+        assert _dev(q, reference[key]["q"][1:]) < (1e-12 if delay == 0 else 1e-13)
+    assert _dev(q, reference[("jacobi", False, 1)]["q"][1:]) < 1e-13
 
 
 @pytest.mark.parametrize("fmu", ["plant3", "noclock3"])
@@ -215,14 +220,14 @@ def _cofmupy(tmp_path, plant, controller, params):
 
 def test_cofmupy_fmi3_without_clock(fmus, reference, tmp_path):
     """cofmupy with the FMI 3 plant and the clock-free controller: Integer parameters are set
-    (delay = 1: the master's run to 1e-12); its scheme is Jacobi without the initial exchange
+    (delay = 1: the master's run to 1e-13); its scheme is Jacobi without the initial exchange
     (delay 0)."""
     for delay, key in ((1, ("same-step", True, 1)), (0, ("jacobi", False, 0))):
         proc, data = _cofmupy(tmp_path, fmus["plant3"], fmus["noclock3"], {"delay": delay})
         assert proc.returncode == 0 and data, proc.stderr[-2000:]
         q = np.array(data["q"]).T  # rows after each step: q(t_1) .. q(t_N)
         assert q.shape == (N_STEPS, N_JOINTS)
-        assert _dev(q, reference[key]["q"][1:]) < 1e-12
+        assert _dev(q, reference[key]["q"][1:]) < (1e-13 if delay == 1 else 1e-12)
 
 
 def test_cofmupy_cannot_set_integers_on_fmi2_nor_load_a_clock(fmus, tmp_path):

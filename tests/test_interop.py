@@ -566,8 +566,12 @@ def test_docs_jacobi_table(master_runs, jacobi_runs):
     assert [r[:2] for r in rows] == [
         ["robotfmu master", "0"],
         ["robotfmu master", "1"],
-        ["fmpy.ssp (FMI 2), ecos (own API and SSP; FMI 2 and 3)", "1"],
-        ["fmpy.ssp, ecos", "0"],
+        [
+            "fmpy.ssp (FMI 2), ecos (own API and SSP; FMI 2 and 3), libcosim (FMI 2), container, "
+            "cofmupy (FMI 3)",
+            "1",
+        ],
+        ["fmpy.ssp, ecos, libcosim, container, cofmupy", "0"],
     ]
     bad = []
     for (_, delay, vs, err), ref in zip(rows, (same[0], same[1], None, None), strict=True):
