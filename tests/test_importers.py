@@ -37,6 +37,7 @@ from importer_tools import (
 )
 
 from robotfmu import ssp
+from robotfmu.master import cosimulate
 
 TOOLBOX = "pip install fmu-manipulation-toolbox (in the test extra)"
 LIBCOSIM = "pip install libcosimpy (in the test extra)"
@@ -112,9 +113,9 @@ def test_container_sequential_is_gauss_seidel(fmus, reference, tmp_path):
 
 
 def test_container_drops_the_clocked_links(fmus, tmp_path, caplog):
-    """With the clocked FMI 3 controller the container builds and runs, but it cannot expose
-    clocked variables: the V and q links are dropped (a warning each) and the plant runs open
-    loop -- exactly the plant alone at V = 0."""
+    """With the clocked FMI 3 controller the container builds and runs without an error, but it
+    cannot expose clocked variables: the V and q links are dropped (a warning each) and the
+    plant runs open loop -- exactly the plant alone at V = 0."""
     require("fmu_manipulation_toolbox", TOOLBOX)
     with caplog.at_level("WARNING"):
         path = build_container(tmp_path, fmus["plant3"], fmus["controller3"])
@@ -124,9 +125,14 @@ def test_container_drops_the_clocked_links(fmus, tmp_path, caplog):
     )
     steps = 300  # 3 s, the main job's run
     q = run_container(path, steps=steps)
-    from robotfmu.master import cosimulate
-
-    r = cosimulate({"plant": fmus["plant3"]}, [], step_size=TS, stop_time=steps * TS)
+    zero = {f"V{j}": 0.0 for j in range(1, N_JOINTS + 1)}
+    r = cosimulate(
+        {"plant": fmus["plant3"]},
+        [],
+        step_size=TS,
+        stop_time=steps * TS,
+        start_values={"plant": zero},
+    )
     open_loop = np.array([r[f"plant.q{j}"] for j in range(1, N_JOINTS + 1)]).T
     np.testing.assert_allclose(q, open_loop, rtol=0, atol=1e-12)
     q_ref = master_run(fmus["plant3"], fmus["noclock3"], steps=steps)["q_ref"]
