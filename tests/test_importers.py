@@ -260,7 +260,8 @@ def test_fmpy_records_the_provisional_command(fmus, reference, version):
     records the outputs after doStep, before it sets the next inputs, so with delay 0 the V it
     records at t_{k+1} is evaluated with q(t_k) (the e it records is q_ref(t_{k+1}) - q(t_k)).
     The half-step input trick (each change of q moved to t_k + T_s/2) and delay 1 record the
-    master's V exactly."""
+    master's V exactly (delay 1 records at t_{k+1} the command committed at t_k: what fmpy runs
+    with is right)."""
     import fmpy
 
     c = fmus["controller2" if version == 2 else "controller3"]
