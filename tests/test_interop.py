@@ -567,8 +567,8 @@ def test_docs_jacobi_table(master_runs, jacobi_runs):
         ["robotfmu master", "0"],
         ["robotfmu master", "1"],
         [
-            "fmpy.ssp (FMI 2), ecos (own API and SSP; FMI 2 and 3), libcosim (FMI 2), container, "
-            "cofmupy (FMI 3)",
+            "fmpy.ssp (FMI 2), libcosim (FMI 2), container, cofmupy (FMI 3), "
+            "ecos (own API and SSP; FMI 2 and 3)",
             "1",
         ],
         ["fmpy.ssp, ecos, libcosim, container, cofmupy", "0"],
