@@ -4,6 +4,7 @@ clock) from fmu_src/ into dist/.
 
     python build_fmu.py [--robot puma560] [--fmi-version {2,3,both}] [--out dist]
                         [--which {plant,controller,controller_noclock,all}] [--quiet]
+                        [--platforms {host,all,x86_64-linux,x86_64-windows,aarch64-linux,...}]
 
 A thin entry over :mod:`robotfmu.builder` (the same as ``robotfmu build``).
 """

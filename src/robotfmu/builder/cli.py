@@ -40,6 +40,14 @@ def configure(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "(FMI 3.0 without the clock: samples itself every T_s) or all (default)",
     )
     p.add_argument(
+        "--platforms",
+        default="host",
+        metavar="NAMES",
+        help="the binaries each FMU carries: comma-separated x86_64-linux, x86_64-windows, "
+        "aarch64-linux, or all, or host (default); FMI 2.0 FMUs carry no aarch64-linux binary "
+        "(FMI 2.0 has no platform name for it)",
+    )
+    p.add_argument(
         "--quiet",
         action="store_true",
         help="no progress line (shown on stderr only when it is a terminal)",
@@ -68,8 +76,10 @@ def run(args: argparse.Namespace) -> int:
     from robotfmu.progress import Progress
 
     from .compile import build_fmus, known_specs
+    from .platforms import FMI2_NOTE, parse_platforms
 
     which = _WHICH[args.which]
+    platforms = parse_platforms(getattr(args, "platforms", "host"))
     missing = [k for k in which if k not in known_specs()]
     with Progress("build", enabled=False if args.quiet else None, interval=0.0) as report:
         paths = build_fmus(
@@ -79,9 +89,12 @@ def run(args: argparse.Namespace) -> int:
             out_dir=args.out,
             progress=lambda k, n, name: report(k / n, f"{k + 1}/{n} {name}"),
             sanitize=getattr(args, "sanitize", False),
+            platforms=platforms,
         )
     for p in paths:
         print(p)
+    if "aarch64-linux" in platforms and "2.0" in _VERSIONS[args.fmi_version]:
+        print(f"note: {FMI2_NOTE}")
     for k in missing:
         print(f"skipped {k}: its sources are not in this installation")
     if not paths:

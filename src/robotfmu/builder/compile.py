@@ -8,7 +8,10 @@ against the FMI headers of the installed fmpy and zips::
 
     modelDescription.xml
     binaries/x86_64-linux/<id>.so   (FMI 3)  or  binaries/linux64/<id>.so   (FMI 2)
+    [binaries/x86_64-windows/<id>.dll, binaries/aarch64-linux/<id>.so: ``platforms=``]
     sources/*.c *.h [buildDescription.xml (FMI 3)]
+
+The platforms, their toolchains and flags, and the reproducible zip: :mod:`.platforms`.
 """
 
 from __future__ import annotations
@@ -21,9 +24,7 @@ import json
 import os
 import re
 import shutil
-import subprocess
 import tempfile
-import zipfile
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,8 +32,10 @@ from pathlib import Path
 import robotfmu
 from robotfmu.description import RobotDescription, load_robot
 
+from . import platforms as _platforms
 from .cgen import fmu_vars_c, fmu_vars_h
 from .modeldesc import ModelInfo, build_description_xml, model_description_xml
+from .platforms import BuildError
 from .variables import Variable, check_table
 
 __all__ = [
@@ -50,16 +53,8 @@ __all__ = [
     "SANITIZE_CFLAGS",
 ]
 
-CFLAGS = (
-    "-std=c99",
-    "-O2",
-    "-fPIC",
-    "-fvisibility=hidden",
-    "-Wall",
-    "-Wextra",
-    "-Werror",
-)
-LDFLAGS = ("-shared", "-static-libgcc")
+#: the host's flags (:data:`.platforms.COMMON_CFLAGS` and -fPIC)
+CFLAGS = (*_platforms.COMMON_CFLAGS, "-fPIC")
 #: ``build_fmu(..., sanitize=True)``: AddressSanitizer and UndefinedBehaviorSanitizer (with
 #: float-cast-overflow, which gcc's ``undefined`` leaves out), every undefined-behaviour report
 #: fatal. The binary needs gcc's libasan loaded first in the process
@@ -73,10 +68,6 @@ SANITIZE_CFLAGS = (
 )
 FMI_VERSIONS = ("2.0", "3.0")
 _SHARED_DIRS = ("fmi", "robot", "solver")
-
-
-class BuildError(RuntimeError):
-    """The FMU could not be built (missing sources, compiler error); the message says why."""
 
 
 @dataclass(frozen=True)
@@ -240,39 +231,30 @@ def _collect_sources(src_root: Path, spec: FmuSpec, fmi_version: str) -> dict[st
     return files
 
 
-def _platform_dir(fmi_version: str) -> str:
-    return "x86_64-linux" if fmi_version == "3.0" else "linux64"
+def _platform_dir(fmi_version: str, platform: str | None = None) -> str | None:
+    """``binaries/`` folder of ``platform`` (default: the host's) in an FMI ``fmi_version``
+    FMU (None: FMI 2.0 has no name for it)."""
+    return _platforms.platform_dir(platform or _platforms.host_platform(), fmi_version)
 
 
 def compile_sources(
-    sources_dir: Path, out_so: Path, cc: str = "gcc", extra_cflags: Sequence[str] = ()
+    sources_dir: Path,
+    out_so: Path,
+    cc: str | None = None,
+    extra_cflags: Sequence[str] = (),
+    platform: str | None = None,
 ) -> None:
-    """gcc every .c of ``sources_dir`` into the shared library ``out_so`` (``extra_cflags``
-    after the project's :data:`CFLAGS`, e.g. :data:`SANITIZE_CFLAGS`)."""
-    c_files = sorted(str(p) for p in sources_dir.glob("*.c"))
-    cmd = [
-        cc,
-        *CFLAGS,
-        *extra_cflags,
-        f"-I{sources_dir}",
-        f"-I{fmi_include_dir()}",
-        *c_files,
-        *LDFLAGS,
-        *extra_cflags,
-        "-o",
-        str(out_so),
-        "-lm",
-    ]
-    # the compiler never runs under the caller's LD_PRELOAD (e.g. a sanitizer runtime)
-    env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
-    except FileNotFoundError:
-        raise BuildError(f"C compiler {cc!r} not found (install gcc)") from None
-    if proc.returncode != 0:
-        raise BuildError(
-            f"compiling {out_so.name} failed:\n  {' '.join(cmd)}\n{proc.stderr.strip()}"
-        )
+    """Compile every .c of ``sources_dir`` into the shared library ``out_so`` for ``platform``
+    (default: the host's; :func:`.platforms.compile_binary`), ``extra_cflags`` after the common
+    flags (e.g. :data:`SANITIZE_CFLAGS`); ``cc`` overrides the platform's compiler."""
+    _platforms.compile_binary(
+        Path(sources_dir),
+        Path(out_so),
+        platform or _platforms.host_platform(),
+        extra_cflags,
+        cc=cc,
+        include_dirs=(fmi_include_dir(),),
+    )
 
 
 def build_fmu(
@@ -283,12 +265,15 @@ def build_fmu(
     fmu_src: str | Path | None = None,
     sanitize: bool = False,
     extra_cflags: Sequence[str] = (),
+    platforms: str | Iterable[str] | None = None,
 ) -> Path:
     """Build one FMU; returns the path of the .fmu file.
 
-    ``sanitize=True`` compiles with :data:`SANITIZE_CFLAGS` (AddressSanitizer and
-    UndefinedBehaviorSanitizer, for the CI's hardening run, not for shipping); ``extra_cflags``
-    are added to gcc's command line (compile and link)."""
+    ``platforms``: the binaries it carries (:func:`.platforms.parse_platforms`: ``"host"``, the
+    default, ``"all"`` or names; FMI 2.0 FMUs leave out aarch64-linux, which FMI 2.0 has no
+    name for). ``sanitize=True`` compiles with :data:`SANITIZE_CFLAGS` (AddressSanitizer and
+    UndefinedBehaviorSanitizer, for the CI's hardening run, not for shipping; host only);
+    ``extra_cflags`` are added to the compiler's command line (compile and link)."""
     if fmi_version not in FMI_VERSIONS:
         raise ValueError(f"fmi_version = {fmi_version!r}: expected one of {FMI_VERSIONS}")
     if fmi_version not in spec.fmi_versions:
@@ -296,6 +281,10 @@ def build_fmu(
             f"the {spec.kind} FMU is built for FMI {', '.join(spec.fmi_versions)} only, not "
             f"{fmi_version}"
         )
+    targets = _platforms.parse_platforms(platforms)
+    if sanitize and targets != (_platforms.host_platform(),):
+        raise ValueError("sanitize=True builds the host's binary only, not " + ", ".join(targets))
+    _platforms.check_toolchains(targets)
     src_root = Path(fmu_src) if fmu_src is not None else fmu_src_dir()
     table = check_table(spec.table(robot))
     ident = model_identifier(robot.name, spec.kind)
@@ -332,17 +321,21 @@ def build_fmu(
             model_description_xml(table, info, fmi_version, clock=spec.clock)
         )
         if fmi_version == "3.0":
-            (sources / "buildDescription.xml").write_text(build_description_xml(ident, c_files))
-        bindir = root / "binaries" / _platform_dir(fmi_version)
-        bindir.mkdir(parents=True)
+            (sources / "buildDescription.xml").write_text(
+                build_description_xml(
+                    ident, c_files, compiler_options=" ".join(_platforms.SOURCE_CFLAGS)
+                )
+            )
         flags = (*(SANITIZE_CFLAGS if sanitize else ()), *extra_cflags)
-        compile_sources(sources, bindir / f"{ident}.so", extra_cflags=flags)
-        tmp_fmu = out_dir / (target.name + ".part")
-        with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
-            for path in sorted(root.rglob("*")):
-                if path.is_file():
-                    zf.write(path, path.relative_to(root).as_posix())
-        os.replace(tmp_fmu, target)
+        for name in targets:
+            folder = _platform_dir(fmi_version, name)
+            if folder is None:
+                continue
+            bindir = root / "binaries" / folder
+            bindir.mkdir(parents=True)
+            lib = bindir / f"{ident}{_platforms.PLATFORMS[name].suffix}"
+            compile_sources(sources, lib, extra_cflags=flags, platform=name)
+        _platforms.write_zip(root, target)
     return target
 
 
@@ -354,16 +347,20 @@ def build_fmus(
     fmu_src: str | Path | None = None,
     progress: Callable[[int, int, str], None] | None = None,
     sanitize: bool = False,
+    platforms: str | Iterable[str] | None = None,
 ) -> list[Path]:
     """Build the FMUs of ``robot`` (a name, a TOML path or a description) for every FMI version
     in ``fmi_versions`` (``"2.0"``, ``"3.0"``) that a kind in ``which`` (:data:`KINDS`) is built
     for; a kind whose sources are not there is skipped. ``progress(k, total, file name)`` is
-    called before each build; ``sanitize``: see :func:`build_fmu`. Returns the .fmu paths."""
+    called before each build; ``sanitize``, ``platforms``: see :func:`build_fmu` (every
+    toolchain is checked before the first build). Returns the .fmu paths."""
     # a single "plant" / "3.0" means that one (not the characters of the string)
     which = (which,) if isinstance(which, str) else tuple(which)
     fmi_versions = (fmi_versions,) if isinstance(fmi_versions, str | int) else fmi_versions
     if Path(out_dir).exists() and not Path(out_dir).is_dir():
         raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(out_dir))
+    targets = _platforms.parse_platforms(platforms)
+    _platforms.check_toolchains(targets)
     desc = robot if isinstance(robot, RobotDescription) else load_robot(robot)
     specs = known_specs()
     versions = [_norm_version(v) for v in fmi_versions]
@@ -386,7 +383,17 @@ def build_fmus(
     for k, (spec, v) in enumerate(jobs):
         if progress is not None:
             progress(k, len(jobs), fmu_filename(desc.name, spec.kind, v))
-        out.append(build_fmu(spec, desc, v, out_dir=out_dir, fmu_src=fmu_src, sanitize=sanitize))
+        out.append(
+            build_fmu(
+                spec,
+                desc,
+                v,
+                out_dir=out_dir,
+                fmu_src=fmu_src,
+                sanitize=sanitize,
+                platforms=targets,
+            )
+        )
     return out
 
 

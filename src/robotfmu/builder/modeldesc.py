@@ -327,11 +327,17 @@ def _fmi2(table: Sequence[Variable], info: ModelInfo) -> str:
 
 
 # ---- FMI 3 buildDescription.xml ---------------------------------------------------------------
-def build_description_xml(model_identifier: str, source_files: Sequence[str]) -> str:
-    """sources/buildDescription.xml: the C files (flat under sources/) and the include dir."""
+def build_description_xml(
+    model_identifier: str, source_files: Sequence[str], compiler_options: str = ""
+) -> str:
+    """sources/buildDescription.xml: the C files (flat under sources/), the include dir and the
+    ``compilerOptions`` the sources need (if any)."""
     root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
     bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=model_identifier)
-    sfs = ET.SubElement(bc, "SourceFileSet", language="C99")
+    attrs = {"language": "C99"}
+    if compiler_options:
+        attrs["compilerOptions"] = compiler_options
+    sfs = ET.SubElement(bc, "SourceFileSet", attrs)
     for f in source_files:
         ET.SubElement(sfs, "SourceFile", name=f)
     ET.SubElement(sfs, "IncludeDirectory", name=".")
