@@ -57,7 +57,7 @@ def runner(name: str) -> Runner:
 def objdump(name: str) -> str:
     """binutils' objdump for platform ``name`` (the cross one beside the cross gcc)."""
     cc = pf.compiler(name)
-    return "objdump" if cc == "gcc" else cc[: -len("gcc")] + "objdump"
+    return "objdump" if cc == "gcc" else cc.split("-gcc")[0] + "-objdump"
 
 
 def missing_tools(name: str) -> str | None:

@@ -390,8 +390,9 @@ def test_missing_toolchain_message(monkeypatch):
     with pytest.raises(pf.BuildError) as e:
         pf.check_toolchains(["x86_64-windows", "aarch64-linux"])
     msg = str(e.value)
-    assert "apt-get install gcc-aarch64-linux-gnu gcc-mingw-w64-x86-64 libc6-dev-arm64-cross" in msg
-    assert "'x86_64-w64-mingw32-gcc' not found" in msg
+    pkgs = "gcc-aarch64-linux-gnu gcc-mingw-w64-x86-64-win32 libc6-dev-arm64-cross"
+    assert f"apt-get install {pkgs}" in msg
+    assert "x86_64-windows ('x86_64-w64-mingw32-gcc-win32' not found)" in msg
 
 
 def test_sanitize_is_for_the_host_binary_only():
@@ -425,3 +426,13 @@ def test_a_missing_tool_skips_here_and_fails_under_ci(monkeypatch):
     monkeypatch.setenv("CI", "true")
     with pytest.raises(pytest.fail.Exception, match="CI=true: this test must run, but wine"):
         skip_or_fail("wine not found")
+
+
+def test_fmi2_for_aarch64_alone_is_an_error(tmp_path):
+    """FMI 2.0 has no platform name for aarch64-linux: an FMI 2.0 build for it alone builds
+    nothing and says why."""
+    from robotfmu.builder import build_fmus
+
+    with pytest.raises(ValueError, match="FMI 2.0 has no platform name for aarch64-linux"):
+        build_fmus("puma560", ["2.0"], ["plant"], out_dir=tmp_path, platforms="aarch64-linux")
+    assert list(tmp_path.iterdir()) == []

@@ -284,6 +284,8 @@ def build_fmu(
     targets = _platforms.parse_platforms(platforms)
     if sanitize and targets != (_platforms.host_platform(),):
         raise ValueError("sanitize=True builds the host's binary only, not " + ", ".join(targets))
+    if all(_platform_dir(fmi_version, n) is None for n in targets):
+        raise ValueError(f"{_platforms.FMI2_NOTE}: nothing to build for {', '.join(targets)}")
     _platforms.check_toolchains(targets)
     src_root = Path(fmu_src) if fmu_src is not None else fmu_src_dir()
     table = check_table(spec.table(robot))
@@ -363,7 +365,14 @@ def build_fmus(
     _platforms.check_toolchains(targets)
     desc = robot if isinstance(robot, RobotDescription) else load_robot(robot)
     specs = known_specs()
-    versions = [_norm_version(v) for v in fmi_versions]
+    # FMI 2.0 has no name for aarch64-linux: no FMI 2.0 FMU if that is the only platform
+    versions = [
+        v
+        for v in map(_norm_version, fmi_versions)
+        if any(_platform_dir(v, n) is not None for n in targets)
+    ]
+    if not versions:
+        raise ValueError(f"{_platforms.FMI2_NOTE}: nothing to build for {', '.join(targets)}")
     for kind in which:
         if kind not in KINDS:
             raise ValueError(

@@ -9,12 +9,14 @@ name (FMI 2.0 has none for aarch64: its FMUs leave that binary out, :data:`FMI2_
 FMI 3              FMI 2       compiler                      Debian packages
 =================  ==========  ============================  =================================
 x86_64-linux       linux64     ``gcc``                       gcc
-x86_64-windows     win64       ``x86_64-w64-mingw32-gcc``    gcc-mingw-w64-x86-64
+x86_64-windows     win64       ``x86_64-w64-mingw32-gcc-     gcc-mingw-w64-x86-64-win32
+                               win32``
 aarch64-linux      (none)      ``aarch64-linux-gnu-gcc``     gcc-aarch64-linux-gnu,
                                                              libc6-dev-arm64-cross
 =================  ==========  ============================  =================================
 
-The host's own platform is compiled with ``gcc``; the others with the cross compiler. Windows
+The host's own platform is compiled with ``gcc``; the others with the cross compiler (for
+Windows the ``win32``-threads one by name: the ``posix`` one links libwinpthread). Windows
 DLLs import KERNEL32.dll and msvcrt.dll only, carry no link timestamp and a fixed image base
 (not one hashed from the output path), so the same sources give the same bytes.
 """
@@ -102,8 +104,8 @@ PLATFORMS: dict[str, Platform] = {
         Platform(
             "x86_64-windows",
             "win64",
-            "x86_64-w64-mingw32-gcc",
-            ("gcc-mingw-w64-x86-64",),
+            "x86_64-w64-mingw32-gcc-win32",
+            ("gcc-mingw-w64-x86-64-win32",),
             ".dll",
             (),
             ("-Wl,--no-insert-timestamp", "-Wl,--disable-auto-image-base"),
