@@ -288,6 +288,37 @@ def test_driver_on_each_platform_matches_the_master(runs, loop, name):
         np.testing.assert_array_equal(got, ref)
 
 
+def test_readme_and_docs_print_the_measured_differences(runs):
+    """README's platform table and docs/using-the-fmus.md print the largest differences these
+    runs measure (puma560, every loop a platform has): 0 on Linux, Windows' to its order."""
+    from doc_claims import DOCS, README, check_order, same_order, table
+
+    worst = {
+        n: {
+            sig: max(
+                _split(np.abs(runs.driver(lp, n) - runs.master(lp)))[sig].max()
+                for lp in LOOPS
+                if _has_binary(n, lp)
+            )
+            for sig in ("q", "qd", "V")
+        }
+        for n in ALL
+    }
+    rows = table(README, "| platform (FMI 3 / FMI 2 folder)")
+    assert rows["`x86_64-linux` / `linux64`"][-1] == "0" == rows["`aarch64-linux` / none"][-1]
+    assert all(v == 0 for n in ("x86_64-linux", "aarch64-linux") for v in worst[n].values())
+    win = rows["`x86_64-windows` / `win64`"][-1]
+    assert win.endswith(" rad") and same_order(worst["x86_64-windows"]["q"], win.split()[0])
+    w = worst["x86_64-windows"]
+    check_order(
+        DOCS,
+        "Windows DLLs within {} rad (q), {} rad/s (q̇) and {} V (V)",
+        w["q"],
+        w["qd"],
+        w["V"],
+    )
+
+
 # ---- FMU states across platforms ------------------------------------------------------------
 
 RING = [
