@@ -61,11 +61,19 @@ MSVCRT_MATH = {"plant": set(), "controller": {"tan"}, "controller_noclock": {"ta
 @pytest.fixture(scope="session")
 def multi_fmus(tmp_path_factory) -> dict[tuple[str, int], Path]:
     """The five puma560 FMUs with every platform's binary: {(kind, FMI version): path}."""
-    from robotfmu.builder import build_fmus
+    from concurrent.futures import ThreadPoolExecutor
+
+    from robotfmu.builder import build_fmu, known_specs
+    from robotfmu.description import load_robot
 
     require(*ALL)
     out = tmp_path_factory.mktemp("fmus_all_platforms")
-    paths = build_fmus("puma560", out_dir=out, platforms="all")
+    robot = load_robot("puma560")
+    jobs = [(spec, v) for spec in known_specs().values() for v in spec.fmi_versions]
+    with ThreadPoolExecutor(2) as pool:  # two compilers at a time: the machine's two cores
+        paths = list(
+            pool.map(lambda job: build_fmu(job[0], robot, job[1], out, platforms="all"), jobs)
+        )
     return {(p.stem.split("_", 1)[1].rsplit("_", 1)[0], int(p.stem[-1])): p for p in paths}
 
 
