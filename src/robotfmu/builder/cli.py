@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from .platforms import PLATFORM_NAMES
+
 __all__ = ["add_parser", "configure", "run", "DESCRIPTION"]
 
 _VERSIONS = {"2": ("2.0",), "3": ("3.0",), "both": ("2.0", "3.0")}
@@ -43,8 +45,9 @@ def configure(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--platforms",
         default="host",
         metavar="NAMES",
-        help="the binaries each FMU carries: comma-separated x86_64-linux, x86_64-windows, "
-        "aarch64-linux, or all, or host (default); FMI 2.0 FMUs carry no aarch64-linux binary "
+        help="the binaries each FMU carries: comma-separated "
+        + ", ".join(PLATFORM_NAMES)
+        + ", or all, or host (default); FMI 2.0 FMUs carry no aarch64-linux binary "
         "(FMI 2.0 has no platform name for it)",
     )
     p.add_argument(
