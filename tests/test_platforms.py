@@ -86,11 +86,12 @@ def extracted(multi_fmus, tmp_path_factory) -> dict[tuple[str, int], Path]:
 @pytest.fixture(scope="session")
 def wine_prefix(tmp_path_factory):
     """A private WINEPREFIX for the session (its first wine start creates it: ~20 s);
-    the wineserver it started is stopped at the end."""
+    at the end the wineserver it started is stopped and the prefix (~700 MB) removed."""
     prefix = tmp_path_factory.mktemp("wineprefix")
     yield prefix
     if shutil.which("wineserver"):
         subprocess.run(["wineserver", "-k"], env=wine_env(prefix), capture_output=True)
+    shutil.rmtree(prefix, ignore_errors=True)
 
 
 class _Drivers:
@@ -409,7 +410,7 @@ def test_unknown_platform_is_an_error_listing_the_valid_ones():
         assert name in str(e.value)
 
 
-def test_missing_toolchain_names_the_package_and_leaves_no_output(tmp_path, monkeypatch):
+def test_missing_toolchain_names_the_package_and_leaves_no_output(tmp_path, monkeypatch, capsys):
     """``robotfmu build --platforms all`` without the aarch64 cross compiler: exit 2, the
     message names the Debian packages, --out is not created."""
     from robotfmu import cli
@@ -421,6 +422,7 @@ def test_missing_toolchain_names_the_package_and_leaves_no_output(tmp_path, monk
     out = tmp_path / "dist"
     rc = cli.main(["build", "--platforms", "all", "--out", str(out), "--quiet"])
     assert rc == 2
+    assert "apt-get install gcc-aarch64-linux-gnu libc6-dev-arm64-cross" in capsys.readouterr().err
     assert not out.exists()
 
 
