@@ -314,6 +314,7 @@ def test_fmpy_compile_rebuild_gives_same_results(plant_fmu_paths, tmp_path, vers
 def test_cli_build(tmp_path, capsys, monkeypatch):
     """The CLI wiring (the real build is exercised by build_fmu.py below)."""
     from robotfmu.builder import compile as comp
+    from robotfmu.builder.platforms import parse_platforms
     from robotfmu.cli import main
 
     calls = []
@@ -347,6 +348,7 @@ def test_cli_build(tmp_path, capsys, monkeypatch):
             which=("plant",),
             out_dir=str(tmp_path),
             sanitize=False,
+            platforms=parse_platforms("host"),  # the default: the host's binary only
         )
     ]
     main(["build", "--out", str(tmp_path)])
@@ -387,7 +389,7 @@ def test_build_progress_on_a_terminal_only(tmp_path, monkeypatch, capsys):
     from robotfmu.builder import compile as comp
     from robotfmu.cli import main
 
-    def fake_build_fmu(spec, desc, v, out_dir, fmu_src=None, sanitize=False):
+    def fake_build_fmu(spec, desc, v, out_dir, fmu_src=None, sanitize=False, platforms=None):
         return Path(out_dir) / comp.fmu_filename(desc.name, spec.kind, v)
 
     class Tty(io.StringIO):

@@ -242,7 +242,7 @@ def compile_binary(
         ) from None
     if proc.returncode != 0:
         raise BuildError(
-            f"compiling {Path(out_lib).name} for {name} failed:\n  {' '.join(cmd)}\n"
+            f"compiling {Path(out_lib).name} failed ({name}):\n  {' '.join(cmd)}\n"
             f"{proc.stderr.strip()}"
         )
 
