@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from doc_claims import README, check_digits
+from doc_claims import RESULTS_MD, check_digits
 
 from robotfmu import dynamics, load_robot
 from robotfmu.analysis import (
@@ -181,15 +181,15 @@ def test_backward_difference_on_full_plant_tracks_without_saturation(claim_runs)
 
 def test_tustin_on_full_plant_grows_the_alternating_mode(claim_runs):
     """The z = -1 mode the design toolkit predicts outside the unit circle grows per tick: by
-    README's factor, measured with the one estimate every report states (z_minus_one_mode: the
-    whole run, saturated windows left out) on sampled.py's batched engine, which the FMU runs
+    docs/results.md's factor, measured with the one estimate every report states
+    (z_minus_one_mode: the whole run, saturated windows left out) on sampled.py's batched engine, which the FMU runs
     of test_paper_claims equal."""
     tustin, backward = claim_runs[0], claim_runs[2]
     a = np.max(np.abs(alternating_component(tustin.V)), axis=1)
     early, late = a[5:15].max(), a[40:51].max()  # [0.05, 0.15] s and [0.4, 0.5] s
     assert late > 4.0 * early, (early, late)  # measured: 0.0021 -> 0.0104 V
     mode = z_minus_one_mode(tustin.V, TS, v_max=tustin.voltage_limit)
-    check_digits(README, "grows by a factor {} per tick and the voltages saturate", mode.growth)
+    check_digits(RESULTS_MD, "grows by a factor {} per tick and the voltages saturate", mode.growth)
     # backward difference: no mode to measure -- the alternating component stays below the
     # estimate's floor in all but one window (the jerk step at the end of the move)
     assert np.abs(alternating_component(backward.V))[:51].max() < ALTERNATING_FLOOR_V
