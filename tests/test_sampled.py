@@ -182,8 +182,8 @@ def test_backward_difference_on_full_plant_tracks_without_saturation(claim_runs)
 def test_tustin_on_full_plant_grows_the_alternating_mode(claim_runs):
     """The z = -1 mode the design toolkit predicts outside the unit circle grows per tick: by
     docs/results.md's factor, measured with the one estimate every report states
-    (z_minus_one_mode: the whole run, saturated windows left out) on sampled.py's batched engine, which the FMU runs
-    of test_paper_claims equal."""
+    (z_minus_one_mode: the whole run, saturated windows left out) on sampled.py's batched
+    engine, which the FMU runs of test_paper_claims equal."""
     tustin, backward = claim_runs[0], claim_runs[2]
     a = np.max(np.abs(alternating_component(tustin.V)), axis=1)
     early, late = a[5:15].max(), a[40:51].max()  # [0.05, 0.15] s and [0.4, 0.5] s
