@@ -59,6 +59,7 @@ __all__ = [
     "list_robots",
     "load_robot",
     "from_dict",
+    "require_robot",
 ]
 
 
@@ -262,6 +263,17 @@ class RobotDescription:
 
 
 # -- loading ------------------------------------------------------------------------------------
+def require_robot(robot) -> RobotDescription:
+    """``robot`` itself if it is a :class:`RobotDescription`, else a TypeError saying what to
+    pass."""
+    if not isinstance(robot, RobotDescription):
+        raise TypeError(
+            "robot must be a RobotDescription (use robotfmu.load_robot), "
+            f"got {type(robot).__name__}"
+        )
+    return robot
+
+
 def list_robots() -> list[str]:
     """Names of the descriptions shipped with the package."""
     folder = resources.files("robotfmu") / "robots"

@@ -41,7 +41,7 @@ import numpy as np
 import scipy.integrate
 import scipy.linalg
 
-from robotfmu.description import RobotDescription
+from robotfmu.description import RobotDescription, require_robot
 from robotfmu.joint_model import axis_rotation, rpy_to_matrix
 
 __all__ = [
@@ -74,13 +74,6 @@ VoltageInput = np.ndarray | Callable[[float, np.ndarray], np.ndarray]
 
 
 # -- input checking -------------------------------------------------------------------------------
-def _check_robot(robot) -> RobotDescription:
-    if not isinstance(robot, RobotDescription):
-        raise TypeError(
-            "robot must be a RobotDescription (use robotfmu.load_robot), "
-            f"got {type(robot).__name__}"
-        )
-    return robot
 
 
 def _joint_array(robot: RobotDescription, name: str, value, batch: bool = True) -> np.ndarray:
@@ -141,7 +134,7 @@ def link_transforms(robot: RobotDescription, q) -> np.ndarray:
 
     q: joint angles [rad], shape (n,) or (..., n).
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     q = _joint_array(robot, "q", q)
     R, p = _link_frames(robot, q)
     T = np.zeros((*R.shape[:-2], 4, 4))
@@ -234,7 +227,7 @@ def rne(robot: RobotDescription, q, qd, qdd, gravity: bool | np.ndarray = True) 
     q [rad], qd [rad/s], qdd [rad/s^2]: shape (n,) or broadcastable (..., n).
     gravity: True (``robot.gravity``), False (none) or a 3-vector [m/s^2] in the base frame.
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     q = _joint_array(robot, "q", q)
     qd = _joint_array(robot, "qd", qd)
     qdd = _joint_array(robot, "qdd", qdd)
@@ -280,13 +273,13 @@ def inertia_matrix(robot: RobotDescription, q) -> np.ndarray:
 
     By the composite-rigid-body algorithm (:func:`_crba`).
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     return _inertia(robot, _joint_array(robot, "q", q))
 
 
 def mass_matrix(robot: RobotDescription, q) -> np.ndarray:
     """D(q) = A(q) + diag(G^2 Jm) of eq. (15) (paper: A + r^-1 Jm r^-1) [kg.m^2], (..., n, n)."""
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     return _inertia(robot, _joint_array(robot, "q", q)) + np.diag(robot.reflected_motor_inertia)
 
 
@@ -296,7 +289,7 @@ def mass_matrix_derivatives(robot: RobotDescription, q) -> np.ndarray:
     Computed by the complex-step method, D(q + i h e_i) with h = 1e-30: exact to rounding (no
     truncation error, no subtractive cancellation), since the Newton-Euler code is analytic in q.
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     q = _joint_array(robot, "q", q)
     h = 1e-30
     qc = q[..., None, :] + 1j * h * np.eye(robot.n)  # (..., i, n)
@@ -311,7 +304,7 @@ def coriolis_matrix(robot: RobotDescription, q, qd) -> np.ndarray:
     C qd equals :func:`coriolis` (the term B(q)[qd qd] + C(q)[qd^2] of eq. (2)) and
     dD/dt - 2C is skew-symmetric.
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     qd = _joint_array(robot, "qd", qd)
     dD = mass_matrix_derivatives(robot, q)
     t1 = np.einsum("...ikj,...i->...kj", dD, qd)
@@ -325,14 +318,14 @@ def coriolis(robot: RobotDescription, q, qd) -> np.ndarray:
 
     RNE with qdd = 0 and gravity off.
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     qd = _joint_array(robot, "qd", qd)
     return rne(robot, q, qd, np.zeros(robot.n), gravity=False)
 
 
 def gravity_torque(robot: RobotDescription, q) -> np.ndarray:
     """Gravity torques g(q) of eq. (2) (G(q) in eq. (13)) [N.m]: RNE with qd = qdd = 0."""
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     z = np.zeros(robot.n)
     return rne(robot, q, z, z, gravity=True)
 
@@ -343,7 +336,7 @@ def coulomb_torque(robot: RobotDescription, qd) -> np.ndarray:
     Tc(w_m) is the motor-shaft friction: Tc+ for w_m > 0, Tc- (<= 0) for w_m < 0, 0 at w_m = 0,
     with w_m = G qd the motor velocity; it always opposes the motion.
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     qd = _joint_array(robot, "qd", qd)
     wm = robot.gear_ratio * qd
     tc = np.where(
@@ -358,7 +351,7 @@ def bias(robot: RobotDescription, q, qd, coulomb: bool = False) -> np.ndarray:
     plus the link-side Coulomb friction :func:`coulomb_torque` if ``coulomb`` (default off, so
     the default is exactly eq. (13)).
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     qd = _joint_array(robot, "qd", qd)
     h = rne(robot, q, qd, np.zeros(robot.n), gravity=True) + robot.electrical_damping * qd
     if coulomb:
@@ -369,7 +362,7 @@ def bias(robot: RobotDescription, q, qd, coulomb: bool = False) -> np.ndarray:
 # -- the motor (eq. 1, 13-15) ---------------------------------------------------------------------
 def applied_voltage(robot: RobotDescription, V, saturate: bool = True) -> np.ndarray:
     """Motor voltages [V] after the amplifier: clipped to +/-V_max if ``saturate``."""
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     V = _joint_array(robot, "V", V)
     return np.clip(V, -robot.voltage_limit, robot.voltage_limit) if saturate else V
 
@@ -388,7 +381,7 @@ def forward_dynamics(
     Single state only: q, qd, V of shape (n,).  Raises ValueError if D(q) is not positive
     definite (impossible for a valid description).
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     q = _joint_array(robot, "q", q, batch=False)
     qd = _joint_array(robot, "qd", qd, batch=False)
     u = input_torque(robot, _joint_array(robot, "V", V, batch=False), saturate)
@@ -420,7 +413,7 @@ def inverse_dynamics_voltage(
 
     Not saturated: compare with ``robot.voltage_limit`` yourself.
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     qd = _joint_array(robot, "qd", qd)
     qdd = _joint_array(robot, "qdd", qdd)
     tau = (
@@ -435,7 +428,7 @@ def inverse_dynamics_voltage(
 
 def motor_current(robot: RobotDescription, qd, V, saturate: bool = True) -> np.ndarray:
     """Armature current i = (V - Kb G qd) / R [A] (inductance neglected, as in the paper)."""
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     qd = _joint_array(robot, "qd", qd)
     V = applied_voltage(robot, V, saturate)
     return (V - robot.back_emf_constant * robot.gear_ratio * qd) / robot.resistance
@@ -449,7 +442,7 @@ def load_torque(
     This is eq. (1) solved for tau_l and referred to the link (r = 1/G): the torque the gear
     delivers to the arm; along a solution it equals :func:`rne` (the rigid-arm torque of eq. (2)).
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     qd = _joint_array(robot, "qd", qd)
     qdd = _joint_array(robot, "qdd", qdd)
     G = robot.gear_ratio
@@ -468,7 +461,7 @@ def kinetic_energy(robot: RobotDescription, q, qd) -> np.ndarray:
     Computed from the link velocities (independently of the mass matrix); equals qd^T D qd / 2.
     Rotor spin is taken about the joint axis only (the model of eq. (13)).
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     q = _joint_array(robot, "q", q)
     qd = _joint_array(robot, "qd", qd)
     kin = _kinematics(robot, q)
@@ -490,7 +483,7 @@ def kinetic_energy(robot: RobotDescription, q, qd) -> np.ndarray:
 
 def potential_energy(robot: RobotDescription, q) -> np.ndarray:
     """Gravitational potential energy [J]: -sum_j m_j gravity . c_j (zero at the base origin)."""
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     c = _kinematics(robot, _joint_array(robot, "q", q))["c"]
     return -np.einsum("j,...ji,i->...", robot.mass, c, robot.gravity)
 
@@ -508,7 +501,7 @@ def rhs(
 
     V: voltages [V], an array (n,) (held constant) or a callable ``V(t, x) -> (n,)``.
     """
-    n = _check_robot(robot).n
+    n = require_robot(robot).n
     x = np.asarray(x, dtype=float)
     if x.shape != (2 * n,):
         raise ValueError(f"x has shape {x.shape}, expected ({2 * n},) = [q, qd]")
@@ -523,7 +516,7 @@ def state_derivative(
     robot: RobotDescription, V: VoltageInput, coulomb: bool = False, saturate: bool = True
 ) -> Callable[[float, np.ndarray], np.ndarray]:
     """``f(t, x)`` = :func:`rhs` with the robot and voltages bound (for scipy's solve_ivp)."""
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     if not callable(V):
         V = _joint_array(robot, "V", V, batch=False)
 
@@ -562,7 +555,7 @@ def simulate(
     (N,) and x of shape (N, 2n) (time along the first axis).  Raises RuntimeError if the
     integrator fails.
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     x0 = _x0(robot, x0)
     f = state_derivative(robot, V, coulomb, saturate)
     sol = scipy.integrate.solve_ivp(
@@ -589,7 +582,7 @@ def simulate_zoh(
     The integrator restarts at every communication point (like a co-simulation master stepping
     the plant FMU).  Returns ``(t_points, x)`` with x of shape (K, 2n): the state at each point.
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     t_points = np.asarray(t_points, dtype=float)
     if t_points.ndim != 1 or t_points.size < 2 or np.any(np.diff(t_points) <= 0):
         raise ValueError("t_points must be an increasing 1-D array with at least 2 entries")

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from robotfmu.description import DHTable, RobotDescription
+from robotfmu.description import DHTable, RobotDescription, require_robot
 from robotfmu.importers.chain import Chain, ChainError, Joint, Limits, Link
 from robotfmu.joint_model import dh_to_general, inertia_tensor
 
@@ -116,7 +116,7 @@ def standard_to_modified(robot: RobotDescription) -> RobotDescription:
     converted through these very modified rows; only the named link frames change (standard
     frame j = modified frame j * Tx(a_j) Rx(alpha_j)).
     """
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     if robot.dh is None or robot.dh.convention != "standard":
         raise ValueError(
             f"robot {robot.name!r} is not a standard-DH description "
@@ -144,16 +144,7 @@ def standard_to_modified(robot: RobotDescription) -> RobotDescription:
 
 def standard_to_modified_tool(robot: RobotDescription) -> np.ndarray:
     """Fixed 4x4 transform Tx(a_n) Rx(alpha_n): standard frame n = modified frame n * tool."""
-    robot = _check_robot(robot)
+    robot = require_robot(robot)
     if robot.dh is None or robot.dh.convention != "standard":
         raise ValueError(f"robot {robot.name!r} is not a standard-DH description")
     return robot.frame_offsets[-1].copy()
-
-
-def _check_robot(robot) -> RobotDescription:
-    if not isinstance(robot, RobotDescription):
-        raise TypeError(
-            "robot must be a RobotDescription (use robotfmu.load_robot), "
-            f"got {type(robot).__name__}"
-        )
-    return robot
