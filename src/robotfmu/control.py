@@ -9,7 +9,8 @@
   factors and the CLIs;
 - :class:`QuinticTrajectory`: the reference, a rest-to-rest quintic per joint (Fig. 3);
 - :class:`ControllerConfig`: the parameters of the discrete controller (names follow the
-  controller FMU's parameters) and :func:`compensator_coefficients`, its C(z).
+  controller FMU's parameters); its C(z) is the design toolkit's
+  (:func:`robotfmu.design.discretize.pd_coefficients`).
 """
 
 from __future__ import annotations
@@ -31,7 +32,6 @@ __all__ = [
     "DEFAULTS",
     "QuinticTrajectory",
     "ControllerConfig",
-    "compensator_coefficients",
 ]
 
 #: discretizations of C(s) (eq. 25), in the order of the controller FMU's ``method`` values
@@ -213,25 +213,3 @@ class ControllerConfig:
         if self.method == "prewarp":
             return f"prewarp (omega = {self.prewarp_omega:g} rad/s)"
         return self.method
-
-
-def compensator_coefficients(config: ControllerConfig, ts: float) -> tuple[float, float, float]:
-    """(b0, b1, a1) of C(z) = (b0 + b1 z^-1) / (1 + a1 z^-1) from the design toolkit (one
-    definition shared with the controller FMU)."""
-    try:
-        from robotfmu.design import pd_coefficients
-    except ImportError:  # the toolkit's package namespace may not re-export it
-        from robotfmu.design.discretize import pd_coefficients
-
-    omega = config.prewarp_omega if config.method == "prewarp" else None
-    coeffs = pd_coefficients(config.kp, config.kd, ts, config.method, omega)
-    b0, b1, a1 = (float(c) for c in _as_b0_b1_a1(coeffs))
-    return b0, b1, a1
-
-
-def _as_b0_b1_a1(coeffs) -> tuple[float, float, float]:
-    """Accept the design toolkit's result as a (b0, b1, a1) tuple or an object with attributes."""
-    if all(hasattr(coeffs, k) for k in ("b0", "b1", "a1")):
-        return coeffs.b0, coeffs.b1, coeffs.a1
-    b0, b1, a1 = coeffs
-    return b0, b1, a1

@@ -33,7 +33,7 @@ from scipy.integrate import solve_ivp
 
 from robotfmu import dynamics
 from robotfmu.analysis import tracking_metrics
-from robotfmu.control import DEFAULTS, ControllerConfig, QuinticTrajectory, compensator_coefficients
+from robotfmu.control import DEFAULTS, ControllerConfig, QuinticTrajectory
 from robotfmu.description import RobotDescription
 from robotfmu.joint_limits import warn_outside_limits
 from robotfmu.validators import require_real, tick_count
@@ -68,7 +68,12 @@ class DiscreteController:
                 f"trajectory has {self.trajectory.n} joints, the robot {nominal.name!r} {nominal.n}"
             )
         if config.law == "fl":
-            self.b0, self.b1, self.a1 = compensator_coefficients(config, ts)
+            from robotfmu.design.discretize import pd_coefficients  # C(z), eq. 25-26
+
+            omega = config.prewarp_omega if config.method == "prewarp" else None
+            self.b0, self.b1, self.a1 = pd_coefficients(
+                config.kp, config.kd, ts, config.method, omega
+            )
         else:
             self.b0 = self.b1 = self.a1 = 0.0
         self.volt_per_torque = 1.0 / nominal.input_gain  # R / (G Km), eq. (15)
