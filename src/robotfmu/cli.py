@@ -19,7 +19,7 @@ _SUBCOMMANDS = (
     ("robotfmu.design.cli", "add_parser"),
     ("robotfmu.builder.cli", "add_parser"),
     ("robotfmu.experiments.cli", "add_parser"),
-    ("robotfmu.ssp", "add_parser"),
+    ("robotfmu.ssp.cli", "add_parser"),
     ("robotfmu.animation", "add_parser"),
     ("robotfmu.importers.urdf", "add_parser"),
     ("robotfmu.study.cli", "add_parser"),

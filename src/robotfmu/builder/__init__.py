@@ -2,18 +2,15 @@
 header -> gcc -> .fmu files in ``dist/``. Entry points: :func:`build_fmus`, ``robotfmu build``,
 ``build_fmu.py``."""
 
-from .compile import BuildError, build_fmu, build_fmus, fmu_filename, known_specs
-from .kinds import KINDS, FmuKind
-from .variables import Variable, joint_family
+from robotfmu._lazy import lazy_exports
 
-__all__ = [
-    "BuildError",
-    "FmuKind",
-    "KINDS",
-    "Variable",
-    "build_fmu",
-    "build_fmus",
-    "fmu_filename",
-    "joint_family",
-    "known_specs",
-]
+#: public name -> the module that defines it (imported on first use)
+_EXPORTS = {
+    **dict.fromkeys(
+        ("BuildError", "build_fmu", "build_fmus", "fmu_filename", "known_specs"), ".compile"
+    ),
+    **dict.fromkeys(("KINDS", "FmuKind"), ".kinds"),
+    **dict.fromkeys(("Variable", "joint_family"), ".variables"),
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)

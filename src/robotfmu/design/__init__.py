@@ -8,58 +8,38 @@
 - :mod:`~robotfmu.design.discrete_loops`: idealized (eq. 28-32) and implemented sampled-data loops;
 - :mod:`~robotfmu.design.report`, :mod:`~robotfmu.design.plots`, :mod:`~robotfmu.design.cli`:
   the ``robotfmu design`` report and figures.
+
+The names below are imported on first use: importing one submodule (the FMU builder uses
+:mod:`~robotfmu.design.discretize`) does not import python-control for all of them.
 """
 
-from robotfmu.design.bandwidth import closed_loop_bandwidth, pd_closed_loop
-from robotfmu.design.discrete_loops import (
-    CancellationWarning,
-    idealized_loop,
-    implemented_loop_matrix,
-    implemented_loop_poles,
-    implemented_loop_system,
-    joint_inertia_samples,
-    sampled_data_check,
-    zoh_damped_plant,
-    zoh_double_integrator,
-)
-from robotfmu.design.discretize import (
-    METHODS,
-    DiscretePD,
-    discretize_pd,
-    pd_coefficients,
-    pd_difference_equation,
-)
-from robotfmu.design.jury import JuryResult, jury_test, verdict_from_poles
-from robotfmu.design.lqr import lqr_double_integrator, lqr_gain, paper_weights_check
-from robotfmu.design.report import DesignReport, design_report, format_report
-from robotfmu.design.sampling_rule import sampling_period_range, sampling_ratio
+from robotfmu._lazy import lazy_exports
 
-__all__ = [
-    "METHODS",
-    "CancellationWarning",
-    "DesignReport",
-    "DiscretePD",
-    "JuryResult",
-    "closed_loop_bandwidth",
-    "design_report",
-    "discretize_pd",
-    "format_report",
-    "idealized_loop",
-    "implemented_loop_matrix",
-    "implemented_loop_poles",
-    "implemented_loop_system",
-    "joint_inertia_samples",
-    "jury_test",
-    "lqr_double_integrator",
-    "lqr_gain",
-    "paper_weights_check",
-    "pd_closed_loop",
-    "pd_coefficients",
-    "pd_difference_equation",
-    "sampled_data_check",
-    "sampling_period_range",
-    "sampling_ratio",
-    "verdict_from_poles",
-    "zoh_damped_plant",
-    "zoh_double_integrator",
-]
+#: public name -> the submodule that defines it
+_EXPORTS = {
+    **dict.fromkeys(("closed_loop_bandwidth", "pd_closed_loop"), ".bandwidth"),
+    **dict.fromkeys(
+        (
+            "CancellationWarning",
+            "idealized_loop",
+            "implemented_loop_matrix",
+            "implemented_loop_poles",
+            "implemented_loop_system",
+            "joint_inertia_samples",
+            "sampled_data_check",
+            "zoh_damped_plant",
+            "zoh_double_integrator",
+        ),
+        ".discrete_loops",
+    ),
+    **dict.fromkeys(
+        ("METHODS", "DiscretePD", "discretize_pd", "pd_coefficients", "pd_difference_equation"),
+        ".discretize",
+    ),
+    **dict.fromkeys(("JuryResult", "jury_test", "verdict_from_poles"), ".jury"),
+    **dict.fromkeys(("lqr_double_integrator", "lqr_gain", "paper_weights_check"), ".lqr"),
+    **dict.fromkeys(("DesignReport", "design_report", "format_report"), ".report"),
+    **dict.fromkeys(("sampling_period_range", "sampling_ratio"), ".sampling_rule"),
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)

@@ -29,12 +29,15 @@ from __future__ import annotations
 import ast
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from robotfmu.control import METHODS
 from robotfmu.validators import finite, positive
+
+if TYPE_CHECKING:  # python-control is imported where C(z) becomes a transfer function
+    import control
 
 __all__ = [
     "METHODS",
@@ -254,6 +257,8 @@ def discretize_pd(
     if method == "prewarp" and prewarp_omega is None:
         prewarp_omega = 20.0  # paper, Fig. 11
     w = prewarp_omega if method == "prewarp" else None
+    import control  # here, not at the top: the FMU builder imports this module for PD_FORMULAS
+
     b0, b1, a1 = pd_coefficients(kp, kd, ts, method, w)
     tf = control.tf([b0, b1], [1.0, a1], ts)
     return DiscretePD(method=method, ts=float(ts), b0=b0, b1=b1, a1=a1, prewarp_omega=w, tf=tf)

@@ -9,7 +9,14 @@
 - :mod:`~robotfmu.experiments.runner`: ``robotfmu run``; :mod:`~robotfmu.experiments.cli`.
 """
 
-from robotfmu.experiments.results import ExperimentOutput, ResultRow, write_results_table
-from robotfmu.experiments.runner import run_all
+from robotfmu._lazy import lazy_exports
 
-__all__ = ["ExperimentOutput", "ResultRow", "run_all", "write_results_table"]
+#: public name -> the module that defines it (imported on first use)
+_EXPORTS = {
+    **dict.fromkeys(
+        ("ExperimentOutput", "ResultRow", "write_results_table"), "robotfmu.experiments.results"
+    ),
+    "run_all": "robotfmu.experiments.runner",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)

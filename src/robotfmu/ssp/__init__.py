@@ -29,24 +29,17 @@ Entry points: :func:`write_ssp` (generic), :func:`export_ssp` (plant + controlle
 ``robotfmu export-ssp`` (:func:`add_parser`).
 """
 
-from robotfmu.closed_loop import robot_connections  # documented here (docs/using-the-fmus.md)
+from robotfmu._lazy import lazy_exports
 
-from .archive import NS, PARAMETER_SET_NAME, Component, Experiment, write_ssp
-from .cli import add_parser, run
-from .export import export_ssp
-from .read import fmpy_parameter_set, read_experiment, validate_ssp
-
-__all__ = [
-    "Component",
-    "Experiment",
-    "PARAMETER_SET_NAME",
-    "robot_connections",
-    "write_ssp",
-    "export_ssp",
-    "read_experiment",
-    "fmpy_parameter_set",
-    "validate_ssp",
-    "add_parser",
-    "run",
-    "NS",
-]
+#: public name -> the module that defines it (imported on first use)
+_EXPORTS = {
+    "robot_connections": "robotfmu.closed_loop",
+    **dict.fromkeys(
+        ("NS", "PARAMETER_SET_NAME", "Component", "Experiment", "write_ssp"), ".archive"
+    ),
+    **dict.fromkeys(("add_parser", "run"), ".cli"),
+    "export_ssp": ".export",
+    **dict.fromkeys(("fmpy_parameter_set", "read_experiment", "validate_ssp"), ".read"),
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)

@@ -6,9 +6,6 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from .export import export_ssp
-from .read import validate_ssp
-
 
 def _parse_assignment(text: str) -> tuple[str, str, str]:
     lhs, eq, value = text.partition("=")
@@ -88,6 +85,9 @@ def _robot_of(plant_fmu, robot_name: str):
 
 
 def run(args: argparse.Namespace) -> int:
+    from .export import export_ssp
+    from .read import validate_ssp
+
     sets: dict[str, dict[str, str]] = {"plant": {}, "controller": {}}
     for text in args.set:
         comp, var, value = _parse_assignment(text)
