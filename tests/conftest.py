@@ -14,25 +14,69 @@
 
 With ``ROBOTFMU_TEST_SANITIZE=1`` (set by tests/test_sanitizers.py for its child run) every FMU
 is built with ``sanitize=True`` (AddressSanitizer + UBSan).
+
+Under pytest-xdist (pyproject's addopts) the expensive session fixtures (the FMU builds, the
+paper's runs, the design report) are computed once per test run, not once per worker:
+:func:`_once_per_run` serializes the workers on an ``flock`` in the run's shared temporary
+folder; the first computes, the others read its pickle. The user cache (``~/.cache/robotfmu``)
+is shared by the workers as by any processes: its entries are written by atomic renames and
+held by ``flock`` (robotfmu.master.unzip, cachedir). The sanitizer test is collected first, so
+that its child pytest runs beside the rest rather than after it.
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
+import pickle
+import shutil
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import pytest
 
 TESTS = Path(__file__).resolve().parent
 #: set by tests/test_sanitizers.py for its child pytest: build every FMU with the sanitizers
 SANITIZE = os.environ.get("ROBOTFMU_TEST_SANITIZE") == "1"
+#: test files whose tests are collected first (their child process runs beside the others)
+FIRST = ("test_sanitizers.py",)
+
+T = TypeVar("T")
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """The tests of :data:`FIRST` to the front (a stable sort: the rest keep their order)."""
+    items.sort(key=lambda item: item.path.name not in FIRST)
+
+
+def _once_per_run(config, tmp_path_factory, name: str, make: Callable[[Path], T]) -> T:
+    """``make(folder)`` in a fresh folder, once per test run: under pytest-xdist the workers
+    share its (pickled) result through the run's common temporary folder, one at a time under
+    an ``flock``; a worker that failed leaves no result, and the next one computes it again."""
+    if not hasattr(config, "workerinput"):  # no xdist worker: this process is the whole run
+        return make(tmp_path_factory.mktemp(name))
+    root = tmp_path_factory.getbasetemp().parent / "once_per_run"
+    root.mkdir(exist_ok=True)
+    done = root / f"{name}.pickle"
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        if done.exists():
+            return pickle.loads(done.read_bytes())
+        folder = root / name
+        shutil.rmtree(folder, ignore_errors=True)  # what a failed worker left behind
+        folder.mkdir()
+        value = make(folder)
+        done.write_bytes(pickle.dumps(value))
+        return value
 
 
 class _FmuCache:
     """Builds FMUs on first request, once per (robot, kind) for the whole session."""
 
-    def __init__(self, tmp_path_factory):
+    def __init__(self, config, tmp_path_factory):
+        self._config = config
         self._tmp = tmp_path_factory
         self._paths: dict[tuple[str, str], dict[int, str]] = {}
 
@@ -46,11 +90,15 @@ class _FmuCache:
             if kind not in specs:
                 raise KeyError(kind)
             desc = load_robot(robot)
-            out = self._tmp.mktemp(f"fmus_{desc.name}_{kind}")
-            self._paths[key] = {
-                int(v[0]): str(build_fmu(specs[kind], desc, v, out, sanitize=SANITIZE))
-                for v in specs[kind].fmi_versions
-            }
+            self._paths[key] = _once_per_run(
+                self._config,
+                self._tmp,
+                f"fmus_{desc.name}_{kind}",
+                lambda out: {
+                    int(v[0]): str(build_fmu(specs[kind], desc, v, out, sanitize=SANITIZE))
+                    for v in specs[kind].fmi_versions
+                },
+            )
         return self._paths[key]
 
     def __call__(self, robot: str = "puma560") -> dict[tuple[str, int], str]:
@@ -64,10 +112,10 @@ class _FmuCache:
 
 
 @pytest.fixture(scope="session")
-def built_fmus(tmp_path_factory):
+def built_fmus(pytestconfig, tmp_path_factory):
     """``built_fmus(robot="puma560") -> {(kind, fmi_version): path}`` (all known kinds);
     ``built_fmus.kind(robot, kind) -> {2: path, 3: path}`` builds one kind only."""
-    return _FmuCache(tmp_path_factory)
+    return _FmuCache(pytestconfig, tmp_path_factory)
 
 
 @pytest.fixture(scope="session")
@@ -84,7 +132,7 @@ def controller_fmu_paths(built_fmus) -> dict[int, str]:
 
 
 @pytest.fixture(scope="session")
-def clocked_test_fmu_paths(tmp_path_factory) -> dict[int, str]:
+def clocked_test_fmu_paths(pytestconfig, tmp_path_factory) -> dict[int, str]:
     from robotfmu.builder.compile import build_fmu
     from robotfmu.description import load_robot
 
@@ -93,15 +141,20 @@ def clocked_test_fmu_paths(tmp_path_factory) -> dict[int, str]:
         from table import SPEC  # tests/fmu_models/clocked/table.py
     finally:
         sys.path.pop(0)
-    out = tmp_path_factory.mktemp("fmus_clocked")
     robot = load_robot("planar2")
-    return {
-        int(v[0]): str(build_fmu(SPEC, robot, v, out, sanitize=SANITIZE)) for v in ("2.0", "3.0")
-    }
+    return _once_per_run(
+        pytestconfig,
+        tmp_path_factory,
+        "fmus_clocked",
+        lambda out: {
+            int(v[0]): str(build_fmu(SPEC, robot, v, out, sanitize=SANITIZE))
+            for v in ("2.0", "3.0")
+        },
+    )
 
 
 @pytest.fixture(scope="session")
-def pd_fmu_paths(tmp_path_factory) -> dict[int, str]:
+def pd_fmu_paths(pytestconfig, tmp_path_factory) -> dict[int, str]:
     """The independent-joint PD test controller (tests/fmu_models/pd_joint), built by the
     project's builder: a separate model file and variable table, not a parameter of ours."""
     import importlib.util
@@ -113,12 +166,16 @@ def pd_fmu_paths(tmp_path_factory) -> dict[int, str]:
     spec = importlib.util.spec_from_file_location("pd_joint_table", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    out = tmp_path_factory.mktemp("fmus_pd_joint")
     robot = load_robot("puma560")
-    return {
-        int(v[0]): str(build_fmu(mod.SPEC, robot, v, out, sanitize=SANITIZE))
-        for v in ("2.0", "3.0")
-    }
+    return _once_per_run(
+        pytestconfig,
+        tmp_path_factory,
+        "fmus_pd_joint",
+        lambda out: {
+            int(v[0]): str(build_fmu(mod.SPEC, robot, v, out, sanitize=SANITIZE))
+            for v in ("2.0", "3.0")
+        },
+    )
 
 
 # -- the runs README's numbers come from (shared by test_paper_claims and test_readme_claims) --
@@ -170,7 +227,7 @@ def _every(res, k: int, ts: float):
 
 
 @pytest.fixture(scope="session")
-def paper_monolithic() -> dict:
+def paper_monolithic(pytestconfig, tmp_path_factory) -> dict:
     """robotfmu.sampled's monolithic runs (numpy model, scipy DOP853 at rtol 1e-10, same ZOH,
     same controller) of the default ("default") and the Tustin ("tustin") scenario over
     [0, PAPER_CHECK]: the references the co-simulations of ``paper_runs`` are checked against."""
@@ -180,20 +237,27 @@ def paper_monolithic() -> dict:
 
     puma = load_robot("puma560")
     cfgs = {"default": ControllerConfig(), "tustin": ControllerConfig(method="tustin")}
-    return {n: simulate_sampled(puma, c, PAPER_TS, PAPER_CHECK) for n, c in cfgs.items()}
+    return _once_per_run(
+        pytestconfig,
+        tmp_path_factory,
+        "paper_monolithic",
+        lambda _: {n: simulate_sampled(puma, c, PAPER_TS, PAPER_CHECK) for n, c in cfgs.items()},
+    )
 
 
 @pytest.fixture(scope="session")
-def puma_design():
+def puma_design(pytestconfig, tmp_path_factory):
     """``robotfmu.design.design_report("puma560")`` with its defaults (what `robotfmu design`
     prints and README quotes: 203 poses, 23 swept T_s)."""
     from robotfmu.design import design_report
 
-    return design_report("puma560")
+    return _once_per_run(
+        pytestconfig, tmp_path_factory, "puma_design", lambda _: design_report("puma560")
+    )
 
 
 @pytest.fixture(scope="session")
-def arm_runs(tmp_path_factory) -> dict:
+def arm_runs(pytestconfig, tmp_path_factory) -> dict:
     """The URDF arms of README's "Other arms", per robot ("ur5", "panda"): "fmu_dir" (its FMI 3.0
     plant and controller, what `robotfmu run --robot NAME` builds), the co-simulated 3 s
     scenario with "backward" (the default) and "tustin", and "monolithic": robotfmu.sampled's run
@@ -204,15 +268,19 @@ def arm_runs(tmp_path_factory) -> dict:
     from robotfmu.experiments.engine import simulate_fmu
     from robotfmu.sampled import simulate_sampled
 
-    out = {}
-    for name in ("ur5", "panda"):
+    def runs_of(name: str, d: Path) -> dict:
         robot = load_robot(name)
-        d = tmp_path_factory.mktemp(f"fmus_{name}")
         ensure_fmus(robot, d, "3.0")
         runs: dict = {"fmu_dir": d}
         for m in ("backward", "tustin"):
             cfg = ControllerConfig(method=m)
             runs[m] = simulate_fmu(robot, cfg, PAPER_TS, PAPER_T_END, fmu_dir=d)
         runs["monolithic"] = simulate_sampled(robot, ControllerConfig(), PAPER_TS, 1.0)
-        out[name] = runs
-    return out
+        return runs
+
+    return {
+        name: _once_per_run(
+            pytestconfig, tmp_path_factory, f"fmus_{name}", lambda d, n=name: runs_of(n, d)
+        )
+        for name in ("ur5", "panda")
+    }

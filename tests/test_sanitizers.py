@@ -119,6 +119,8 @@ def test_fmu_tests_under_address_and_undefined_behaviour_sanitizers(tmp_path):
         "no:cacheprovider",
         "-p",
         "no:faulthandler",
+        "-n",
+        "0",  # one process (pyproject's addopts start pytest-xdist workers)
         "-s",
         "-k",
         SKIP_IN_CHILD,
