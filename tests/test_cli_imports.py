@@ -12,6 +12,7 @@ import sys
 import pytest
 
 from robotfmu.cli import build_parser
+from robotfmu.commands import COMMANDS
 
 #: what a command's --help, the build and the master's import must not import
 HEAVY = ("control", "scipy.signal", "matplotlib", "dask", "distributed")
@@ -23,10 +24,10 @@ _REPORT = (
 )
 
 
-def _subcommands() -> list[str]:
-    parser = build_parser()
+def _subcommands(parser=None) -> list[str]:
+    parser = parser or build_parser()
     (sub,) = (a for a in parser._actions if a.dest == "command")  # the subparsers action
-    return sorted(sub.choices)
+    return list(sub.choices)
 
 
 def _heavy_after(code: str) -> list[str]:
@@ -55,6 +56,24 @@ def _help(argv: list[str]) -> str:
 
 def test_every_subcommand_is_checked():
     assert {"build", "design", "run", "experiment", "study", "export-ssp"} <= set(_subcommands())
+    assert _subcommands() == list(COMMANDS)  # each module registers the commands listed for it
+
+
+def test_only_the_given_command_is_built_in_full():
+    (sub,) = (a for a in build_parser("study")._actions if a.dest == "command")
+    assert sub.choices["study"].get_default("func") is not None
+    assert sub.choices["design"].get_default("func") is None  # a name and a help line
+    assert _subcommands(build_parser(None)) == list(COMMANDS)
+
+
+def test_top_level_help_imports_no_command():
+    code = _help(["--help"]) + "import sys\nprint(sorted(m for m in sys.modules if m in {mods!r}))"
+    mods = sorted({c.module for c in COMMANDS.values()} | {"numpy", "robotfmu.description"})
+    proc = subprocess.run(
+        [sys.executable, "-c", code.format(mods=mods)], capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "[]"
 
 
 @pytest.mark.parametrize("command", ["", *_subcommands()])

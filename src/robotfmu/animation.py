@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from robotfmu.commands import COMMANDS
 from robotfmu.description import RobotDescription, load_robot
 
 __all__ = [
@@ -259,7 +260,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``animate`` on the ``robotfmu`` command's subparsers."""
     p = subparsers.add_parser(
         "animate",
-        help="animate a result: the arm as a 3-D stick figure, actual and reference (GIF)",
+        help=COMMANDS["animate"].help,
         description="Read a result CSV (robotfmu run's trajectory_*.csv, robotfmu.master's "
         "Result.to_csv, fmpy's write_csv) and write an animated GIF of the arm following it: "
         "the frames' origins from the forward kinematics, the reference as a dashed ghost.",

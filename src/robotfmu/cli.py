@@ -1,7 +1,8 @@
 """The ``robotfmu`` command: ``robotfmu <subcommand> --help`` for each.
 
 Subcommands are registered by the modules that implement them (one ``add_parser`` function
-each), so this file only wires them together.
+each, :data:`robotfmu.commands.COMMANDS`), so this file only wires them together; it imports
+only the module of the command given, the others are listed by name and help line.
 """
 
 from __future__ import annotations
@@ -14,19 +15,12 @@ import sys
 import warnings
 from pathlib import Path
 
-# (module, function that adds the subcommand's parser to the subparsers object)
-_SUBCOMMANDS = (
-    ("robotfmu.design.cli", "add_parser"),
-    ("robotfmu.builder.cli", "add_parser"),
-    ("robotfmu.experiments.cli", "add_parser"),
-    ("robotfmu.ssp.cli", "add_parser"),
-    ("robotfmu.animation", "add_parser"),
-    ("robotfmu.importers.urdf", "add_parser"),
-    ("robotfmu.study.cli", "add_parser"),
-)
+from robotfmu.commands import COMMANDS
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = "") -> argparse.ArgumentParser:
+    """The parser with every subcommand in full (``command=""``), or with only ``command`` in
+    full and the others as their name and help line (``command`` None or unknown: none)."""
     parser = argparse.ArgumentParser(
         prog="robotfmu",
         description="Discrete feedback-linearization control of an electrically driven robot arm "
@@ -34,14 +28,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for module_name, func in _SUBCOMMANDS:
+    wanted = COMMANDS[command].module if command in COMMANDS else None
+    for name, (module_name, help_line) in COMMANDS.items():
+        if name in sub.choices:
+            continue  # registered by the module of an earlier command
+        if command != "" and module_name != wanted:
+            sub.add_parser(name, help=help_line, add_help=False)
+            continue
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
             if exc.name and module_name.startswith(exc.name):
                 continue  # that part of the package is not there (yet)
             raise
-        getattr(module, func)(sub)
+        module.add_parser(sub)
     return parser
 
 
@@ -115,8 +115,9 @@ def _remove_if_empty(dirs: list[Path]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
+    # the top-level parser has no option with a value: the first other word is the command
+    parser = build_parser(next((a for a in argv if not a.startswith("-")), None))
     args = parser.parse_args(argv)
     args.command_line = " ".join(["robotfmu", *(shlex.quote(a) for a in argv)])
     prefix = f"robotfmu {args.command}"

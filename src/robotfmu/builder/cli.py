@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from robotfmu.commands import COMMANDS
+
 from .kinds import KINDS, REGISTRY
 
 __all__ = ["add_parser", "configure", "run", "DESCRIPTION"]
@@ -56,7 +58,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``build`` on the ``robotfmu`` command's subparsers."""
     p = subparsers.add_parser(
         "build",
-        help="build the FMUs (FMI 2.0 / 3.0 Co-Simulation) into an output directory",
+        help=COMMANDS["build"].help,
         description=DESCRIPTION,
     )
     return configure(p)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from robotfmu.commands import COMMANDS
 from robotfmu.control import DEFAULTS, METHODS
 
 __all__ = ["add_parser", "run"]
@@ -14,7 +15,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register the ``design`` subcommand on an argparse subparsers object."""
     p = subparsers.add_parser(
         "design",
-        help="derive the controller: LQR gains, bandwidth, T_s, C(z), stability checks",
+        help=COMMANDS["design"].help,
         description="The paper's design chain (eq. 20-32) plus the sampled-data check of the "
         "loop as implemented. Prints a report; saves bode.png (Fig. 6) and zplane.png (Fig. 13).",
     )

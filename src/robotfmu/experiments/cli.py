@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from robotfmu.commands import COMMANDS
 from robotfmu.control import DEFAULTS, METHODS
 
 __all__ = ["add_parser"]
@@ -160,7 +161,7 @@ def add_parser(subparsers) -> None:
     """Register ``run`` and ``experiment`` on the ``robotfmu`` command's subparsers."""
     run = subparsers.add_parser(
         "run",
-        help="run the paper's experiments: figures + results table (the main job)",
+        help=COMMANDS["run"].help,
         description="Build the FMUs if missing, run the paper's scenario on them (or on "
         "sampled.py if they cannot be built), the design figures and the sweeps; write PNG "
         "figures and results.md / results.csv into --out.",
@@ -179,7 +180,7 @@ def add_parser(subparsers) -> None:
 
     exp = subparsers.add_parser(
         "experiment",
-        help="run one experiment",
+        help=COMMANDS["experiment"].help,
         description="Run one experiment: " + "; ".join(f"{k}: {v}" for k, v in EXPERIMENTS.items()),
     )
     exp.add_argument("experiment", choices=sorted(EXPERIMENTS), help="which experiment")

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from robotfmu.commands import COMMANDS
 from robotfmu.importers.chain import Chain, write_description
 from robotfmu.importers.chain import load_motor_table as _load_motor_table
 from robotfmu.importers.urdf_tree import UrdfError, chain, parse_urdf
@@ -257,7 +258,7 @@ def add_parser(subparsers) -> None:
     """Register ``import-urdf`` on the ``robotfmu`` command's subparsers."""
     p = subparsers.add_parser(
         "import-urdf",
-        help="convert a URDF serial chain + a motor table into a robot description TOML",
+        help=COMMANDS["import-urdf"].help,
         description="Convert the chain BASE -> TIP of a URDF into a robot description (general "
         "joint form): fixed joints merged, limits carried over, the drive and electrical data "
         "from MOTORS.toml ([drive], [electrical]; see robotfmu.importers.chain).",

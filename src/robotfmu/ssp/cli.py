@@ -6,6 +6,8 @@ import argparse
 import tempfile
 from pathlib import Path
 
+from robotfmu.commands import COMMANDS
+
 
 def _parse_assignment(text: str) -> tuple[str, str, str]:
     lhs, eq, value = text.partition("=")
@@ -21,7 +23,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``export-ssp`` on the ``robotfmu`` command's subparsers."""
     p = subparsers.add_parser(
         "export-ssp",
-        help="write the plant + controller system as an SSP 1.0 archive (.ssp)",
+        help=COMMANDS["export-ssp"].help,
         description="Write SystemStructure.ssd (plant and controller connected by name, the "
         "communication step), the FMUs under resources/ and the parameter values as .ssv files. "
         "Without --plant/--controller the FMUs of --robot are built first.",

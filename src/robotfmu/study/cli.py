@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import sys
 
+from robotfmu.commands import COMMANDS
+
 __all__ = ["add_parser"]
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
         "study",
-        help="robustness study on the FMUs (grid / Monte-Carlo), run on Dask",
+        help=COMMANDS["study"].help,
         description="Run a study: the plant and controller FMUs co-simulated over a grid or a "
         "Monte-Carlo sample of what is uncertain (payload, model mismatch, friction, T_s, "
         "delay, encoder, ...), on a Dask LocalCluster or an existing cluster. Writes runs.csv "
