@@ -36,11 +36,11 @@ COMMANDS: dict[str, Command] = {
         "robotfmu.ssp.cli", "write the plant + controller system as an SSP 1.0 archive (.ssp)"
     ),
     "animate": Command(
-        "robotfmu.animation",
+        "robotfmu.animation_cli",
         "animate a result: the arm as a 3-D stick figure, actual and reference (GIF)",
     ),
     "import-urdf": Command(
-        "robotfmu.importers.urdf",
+        "robotfmu.importers.cli",
         "convert a URDF serial chain + a motor table into a robot description TOML",
     ),
     "study": Command(

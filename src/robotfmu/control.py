@@ -18,10 +18,12 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from robotfmu.description import RobotDescription
+if TYPE_CHECKING:  # annotations only: the command line reads DEFAULTS without the description
+    from robotfmu.description import RobotDescription
 
 __all__ = [
     "METHODS",

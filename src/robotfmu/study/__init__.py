@@ -14,13 +14,14 @@ on Dask distributed. ``robotfmu study NAME | PATH.toml``.
 - :mod:`~robotfmu.study.cli`: ``robotfmu study``.
 """
 
-from .spec import StudyError, StudySpec, list_studies, load_study, study_from_dict
+from robotfmu._lazy import lazy_exports
 
-__all__ = ["StudyError", "StudySpec", "list_studies", "load_study", "study_from_dict", "run_study"]
-
-
-def run_study(*args, **kwargs):
-    """:func:`robotfmu.study.runner.run_study` (imported on first use: it needs Dask)."""
-    from .runner import run_study as _run
-
-    return _run(*args, **kwargs)
+#: public name -> the module that defines it (imported on first use: the runner needs Dask)
+_EXPORTS = {
+    **dict.fromkeys(
+        ("StudyError", "StudySpec", "list_studies", "load_study", "study_from_dict"), ".spec"
+    ),
+    "run_study": ".runner",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)
