@@ -47,8 +47,13 @@ T = TypeVar("T")
 
 
 def pytest_collection_modifyitems(config, items) -> None:
-    """The tests of :data:`FIRST` to the front (a stable sort: the rest keep their order)."""
-    items.sort(key=lambda item: item.path.name not in FIRST)
+    """The tests of :data:`FIRST` to the front, then the files with the most tests (what
+    pytest-xdist's own reordering does, which pyproject's ``--no-loadscope-reorder`` turns off
+    because it would put :data:`FIRST` last); a stable sort: a file's tests keep their order."""
+    count: dict[str, int] = {}
+    for item in items:
+        count[item.path.name] = count.get(item.path.name, 0) + 1
+    items.sort(key=lambda item: (item.path.name not in FIRST, -count[item.path.name]))
 
 
 def _once_per_run(config, tmp_path_factory, name: str, make: Callable[[Path], T]) -> T:
