@@ -6,8 +6,7 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from .export import export_ssp
-from .read import validate_ssp
+from robotfmu.commands import COMMANDS
 
 
 def _parse_assignment(text: str) -> tuple[str, str, str]:
@@ -24,7 +23,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``export-ssp`` on the ``robotfmu`` command's subparsers."""
     p = subparsers.add_parser(
         "export-ssp",
-        help="write the plant + controller system as an SSP 1.0 archive (.ssp)",
+        help=COMMANDS["export-ssp"].help,
         description="Write SystemStructure.ssd (plant and controller connected by name, the "
         "communication step), the FMUs under resources/ and the parameter values as .ssv files. "
         "Without --plant/--controller the FMUs of --robot are built first.",
@@ -88,6 +87,9 @@ def _robot_of(plant_fmu, robot_name: str):
 
 
 def run(args: argparse.Namespace) -> int:
+    from .export import export_ssp
+    from .read import validate_ssp
+
     sets: dict[str, dict[str, str]] = {"plant": {}, "controller": {}}
     for text in args.set:
         comp, var, value = _parse_assignment(text)
