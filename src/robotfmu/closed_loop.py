@@ -90,21 +90,30 @@ def ensure_fmus(
     progress=None,
 ) -> tuple[Path, Path]:
     """Paths of the plant and controller FMUs of ``robot`` in ``fmu_dir``; builds the missing
-    ones (``robotfmu.builder.build_fmus``; ``progress(fraction, detail)`` before each)."""
+    ones (``robotfmu.builder.build_fmus``, side by side in threads: the compilers run as child
+    processes; ``progress(fraction, detail)`` before the build)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     from robotfmu.builder.compile import build_fmus, fmu_filename
 
     fmu_dir = Path(fmu_dir)
-    paths = []
-    for i, kind in enumerate(FMU_KINDS):
-        path = fmu_dir / fmu_filename(robot.name, kind, fmi_version)
-        if not path.is_file():
-            if progress is not None:
-                progress(i / len(FMU_KINDS), f"building {path.name}")
-            built = build_fmus(robot, fmi_versions=[fmi_version], which=[kind], out_dir=fmu_dir)
-            if not built:
-                raise RuntimeError(f"cannot build the {kind} FMU: its sources are missing")
-            path = built[0]
-        paths.append(path)
+    paths = [fmu_dir / fmu_filename(robot.name, kind, fmi_version) for kind in FMU_KINDS]
+    missing = [i for i, path in enumerate(paths) if not path.is_file()]
+    if not missing:
+        return paths[0], paths[1]
+    if progress is not None:
+        progress(0.0, "building " + ", ".join(paths[i].name for i in missing))
+
+    def build(i: int) -> Path:
+        kind = FMU_KINDS[i]
+        built = build_fmus(robot, fmi_versions=[fmi_version], which=[kind], out_dir=fmu_dir)
+        if not built:
+            raise RuntimeError(f"cannot build the {kind} FMU: its sources are missing")
+        return built[0]
+
+    with ThreadPoolExecutor(max_workers=len(missing)) as pool:
+        for i, path in zip(missing, pool.map(build, missing), strict=True):
+            paths[i] = path
     return paths[0], paths[1]
 
 

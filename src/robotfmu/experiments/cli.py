@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 from pathlib import Path
 
 from robotfmu.control import DEFAULTS, METHODS
@@ -33,27 +35,45 @@ def _engine(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fmu-dir", default="dist", help="where the FMUs are (built if missing)")
 
 
+def _shown(path: str | Path) -> str:
+    """``path`` relative to the working folder when it lies inside it."""
+    rel = os.path.relpath(Path(path).resolve())
+    return str(path) if rel.startswith("..") else rel
+
+
 def _cmd_run(args) -> int:
     from robotfmu.experiments.runner import run_all
 
-    md, csv_path, total = run_all(
-        args.out,
-        args.robot,
-        t_end=args.t_end,
-        ts=args.ts,
-        engine=args.engine,
-        fmu_dir=args.fmu_dir,
-        sweeps=not args.no_sweeps,
-        quick=args.quick,
-        check_horizon=args.check_horizon,
-        progress=False if args.quiet else None,
-        command=getattr(args, "command_line", None),
-    )
-    for note in total.notes:
+    verbose = args.verbose
+    try:
+        md, csv_path, total = run_all(
+            args.out,
+            args.robot,
+            t_end=args.t_end,
+            ts=args.ts,
+            engine=args.engine,
+            fmu_dir=args.fmu_dir,
+            sweeps=not args.no_sweeps,
+            quick=args.quick,
+            check_horizon=args.check_horizon,
+            jobs=args.jobs,
+            log=print if verbose else (lambda line: None),
+            progress=False if args.quiet else None,
+            command=getattr(args, "command_line", None),
+        )
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: nothing written to {_shown(args.out)}", file=sys.stderr)
+        return 130
+    failed = [n for n in total.notes if "NOT <" in n or "NOT cross-checked" in n]
+    for note in total.notes if verbose else failed:
         print(f"  {note}")
-    print(f"results table: {md} and {csv_path}")
-    print(f"figures ({len(total.figures)}): {Path(args.out).resolve()}")
-    return 0
+    checks = [n for n in total.notes if n.startswith("co-simulation vs sampled.py")]
+    if not verbose and checks and not failed:
+        print(f"cross-check vs sampled.py: {len(checks)} runs within 1e-6 rad")
+    print(f"results: {_shown(md)}, {_shown(csv_path)} ({len(total.rows)} rows)")
+    more = "" if verbose else f"; {len(total.notes)} notes in results.md (--verbose prints them)"
+    print(f"figures: {len(total.figures)} in {_shown(args.out)}{more}")
+    return 1 if failed and any("NOT <" in n for n in failed) else 0
 
 
 def _load(args):
@@ -168,12 +188,29 @@ def add_parser(subparsers) -> None:
     _common(run)
     _engine(run)
     run.add_argument("--no-sweeps", action="store_true", help="skip the three sweeps")
-    run.add_argument("--quick", action="store_true", help="fewer sweep points (faster)")
+    run.add_argument(
+        "--quick",
+        action="store_true",
+        help="a quick look: the five digital runs on the FMUs, their table rows and the default "
+        "run's Figs. 7-10; leaves out the analog run (Figs. 3-5, its row), the other runs' "
+        "figures, the GIF, the cross-check, the design figures and the sweeps",
+    )
     run.add_argument(
         "--check-horizon",
         type=float,
         default=1.0,
-        help="seconds of each co-simulated run checked against sampled.py at rtol 1e-10 (1.0)",
+        help="seconds of each co-simulated run checked against sampled.py at rtol 1e-10 "
+        "(1.0; 0: skipped)",
+    )
+    run.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="worker processes for the independent stages (default: one per core; 1: one "
+        "after another)",
+    )
+    run.add_argument(
+        "--verbose", action="store_true", help="print each stage's time and every note"
     )
     run.set_defaults(func=_cmd_run)
 

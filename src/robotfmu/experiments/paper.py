@@ -32,12 +32,19 @@ __all__ = [
     "paper_scenario",
     "digital_figures",
     "loop_verdict",
+    "animate_default_run",
+    "cross_check_notes",
+    "CROSS_CHECK_TOL",
+    "animation_stage",
+    "cross_check_stage",
 ]
 
 #: the project's default discretization (stable on the full back-EMF plant: see the design
 #: toolkit's sampled-data check and the back-EMF sweep)
 DEFAULT_METHOD = DEFAULTS["method"]
 ASSUMED = "electrical constants: assumed values"
+#: the co-simulation vs sampled.py check's bound [rad]
+CROSS_CHECK_TOL = 1e-6
 
 
 def _note(res: SampledResult) -> str:
@@ -284,18 +291,23 @@ def digital(
     title: str | None = None,
     fmu_dir: str | Path = "dist",
     verdict: str | None = None,
+    figures: bool = True,
 ) -> tuple[ExperimentOutput, SampledResult]:
-    """One digital run with its Figs. 7-10 (and 11 for prewarping); ``verdict``: the design
-    toolkit's on the loop (default: :func:`loop_verdict`)."""
+    """One digital run with (``figures``) its Figs. 7-10 (and 11 for prewarping); ``verdict``:
+    the design toolkit's on the loop (default: :func:`loop_verdict`)."""
     res = simulate(robot, config, ts, t_end, engine=engine, fmu_dir=fmu_dir)
     tag = tag or config.method
     name = name or config.label()
     title = title or f"{name}, T_s = {ts:g} s"
-    if verdict is None:
+    if verdict is None and figures:
         v = loop_verdict(robot, config, ts)
         verdict = v[0] if v else None
-    figs = digital_figures(
-        Path(out), res, tag, title, fig11=config.method == "prewarp", verdict=verdict
+    figs = (
+        digital_figures(
+            Path(out), res, tag, title, fig11=config.method == "prewarp", verdict=verdict
+        )
+        if figures
+        else []
     )
     row = row_from_result(name, res, res.info.get("engine", ""))
     traj = write_trajectory(Path(out) / f"trajectory_{tag}.csv", res)
@@ -314,12 +326,14 @@ def paper_scenario(
     cross_check_horizon: float = 1.0,
     animate: bool = True,
     progress=None,
+    quick: bool = False,
 ) -> ExperimentOutput:
     """The analog reference and the digital runs of :func:`_scenarios` with their figures,
     table rows and time series (``trajectory_<tag>.csv``), and (``animate``) the GIF of the arm
     in the default run (``arm_backward.gif``); notes: the co-simulation vs sampled.py difference
     (if the FMUs ran), the growth factor of the alternating (z = -1) voltage component, analog
-    vs default digital. ``progress(fraction, detail)``: called before each run."""
+    vs default digital. ``progress(fraction, detail)``: called before each run. ``quick``: no
+    analog run (no Figs. 3-5, no analog row) and the figures of the default run only."""
     check_times(ts, t_end)
     report = progress or (lambda fraction, detail="": None)
     if not (math.isfinite(cross_check_horizon) and cross_check_horizon >= 0):
@@ -327,7 +341,10 @@ def paper_scenario(
             f"cross_check_horizon = {cross_check_horizon!r} s: must be a finite number >= 0"
         )
     out = Path(out)
-    result, ana = analog(out, robot, t_end=t_end)
+    if quick:
+        result, ana = ExperimentOutput("paper", [], [], []), None
+    else:
+        result, ana = analog(out, robot, t_end=t_end)
     runs: dict[str, SampledResult] = {}
     scen = _scenarios(robot, ts)
     from robotfmu.design import joint_inertia_samples
@@ -361,6 +378,7 @@ def paper_scenario(
                 title=title,
                 fmu_dir=fmu_dir,
                 verdict=verdicts[tag][0] if verdicts[tag] else None,
+                figures=not quick or tag == DEFAULT_METHOD,
             )
         else:
             res = batch[i]
@@ -382,42 +400,16 @@ def paper_scenario(
     files = [write_trajectory(out / f"trajectory_{s.tag}.csv", runs[s.tag]) for s in scen]
     result.files = (result.files or []) + files
     if animate:
-        from robotfmu.animation import animate_arm
-
         report(0.95, "animation")
-        dflt_run = runs[DEFAULT_METHOD]
-        dflt_title = next(s.title for s in scen if s.tag == DEFAULT_METHOD).replace("T_s", "$T_s$")
-        gif = animate_arm(
-            robot,
-            dflt_run.t,
-            dflt_run.q,
-            out / f"arm_{DEFAULT_METHOD}.gif",
-            q_ref=dflt_run.q_ref,
-            title=f"{robot.name}: {dflt_title}",
-        )
-        result.figures.append(gif)
-        result.notes.append(
-            f"animation of the arm (default run, actual and reference): {gif.name}; any run: "
-            "`robotfmu animate trajectory_<run>.csv`"
-        )
+        result.extend(animate_default_run(out, robot, runs[DEFAULT_METHOD], ts))
     for line in QuinticTrajectory.for_robot(robot).limit_violations(robot):
         result.notes.append(
             f"joint limits are not enforced by the model (the paper ignores them): {line}"
         )
     if cross_check and batch is None:
-        # the monolithic reference with scipy DOP853 at rtol 1e-10 (the 1e-6 rad check), over
-        # the first cross_check_horizon seconds to keep `run` fast
-        t_chk = min(t_end, cross_check_horizon)
-        t_chk = round(t_chk / ts) * ts
-        for i, (name, tag, _, plant, cfg) in enumerate(scen):
-            report(0.8 + 0.15 * i / len(scen), f"cross-check {name}")
-            ref = simulate_sampled(plant, cfg, ts, t_chk)
-            d = max_difference(runs[tag], ref)
-            result.notes.append(
-                f"co-simulation vs sampled.py (DOP853, rtol 1e-10; same controller, plant, ZOH) "
-                f"over [0, {t_chk:g}] s, {name}: max |dq| = {d:.2e} rad "
-                f"({'<' if d < 1e-6 else 'NOT <'} 1e-6 rad)"
-            )
+        result.notes += cross_check_notes(
+            robot, runs, ts, t_end, cross_check_horizon, progress=report
+        )
     for sc in scen:
         name, tag = sc.name, sc.tag
         alt = z_minus_one_mode(runs[tag].V, ts, v_max=runs[tag].voltage_limit)
@@ -444,8 +436,8 @@ def paper_scenario(
         )
     # analog vs the default digital run on the common grid
     dflt = runs[DEFAULT_METHOD]
-    m = min(len(ana.t), len(dflt.t))
-    if np.allclose(ana.t[:m], dflt.t[:m]):
+    m = min(len(ana.t), len(dflt.t)) if ana is not None else 0
+    if ana is not None and np.allclose(ana.t[:m], dflt.t[:m]):
         diff = float(np.max(np.abs(ana.q[:m] - dflt.q[:m])))
         err_d = float(np.max(np.abs(dflt.e)))
         err_a = float(np.max(np.abs(ana.e)))
@@ -456,3 +448,85 @@ def paper_scenario(
             "error itself (<= digital + analog error) and well below the paper's 0.008 rad"
         )
     return result
+
+
+def animate_default_run(
+    out: Path, robot: RobotDescription, run: SampledResult, ts: float
+) -> ExperimentOutput:
+    """The GIF of the arm in the default run (``arm_<default>.gif``), actual and reference."""
+    from robotfmu.animation import animate_arm
+
+    title = next(s.title for s in _scenarios(robot, ts) if s.tag == DEFAULT_METHOD)
+    gif = animate_arm(
+        robot,
+        run.t,
+        run.q,
+        Path(out) / f"arm_{DEFAULT_METHOD}.gif",
+        q_ref=run.q_ref,
+        title=f"{robot.name}: {title.replace('T_s', '$T_s$')}",
+    )
+    note = (
+        f"animation of the arm (default run, actual and reference): {gif.name}; any run: "
+        "`robotfmu animate trajectory_<run>.csv`"
+    )
+    return ExperimentOutput("animation", [], [gif], [note])
+
+
+def cross_check_notes(
+    robot: RobotDescription,
+    runs: dict[str, SampledResult] | None,
+    ts: float,
+    t_end: float,
+    horizon: float,
+    *,
+    fmu_dir: str | Path = "dist",
+    progress=None,
+) -> list[str]:
+    """Each digital run of :func:`_scenarios` against the monolithic reference (scipy DOP853 at
+    rtol 1e-10, the 1e-6 rad check) over its first ``horizon`` seconds (rounded to ticks):
+    ``runs`` by tag (the co-simulated runs), or None to co-simulate each over the horizon alone
+    (FMUs from ``fmu_dir``; the same ticks: each step of the plant starts from the last). A
+    horizon of 0 says the check was skipped."""
+    from robotfmu.experiments.engine import simulate_fmu
+
+    report = progress or (lambda fraction, detail="": None)
+    t_chk = round(min(t_end, horizon) / ts) * ts
+    scen = _scenarios(robot, ts)
+    if t_chk <= 0:
+        return [
+            f"co-simulation vs sampled.py: skipped (check horizon {horizon:g} s is below one "
+            f"tick, T_s = {ts:g} s): the {len(scen)} digital runs were NOT cross-checked"
+        ]
+    notes = []
+    for i, (name, tag, _, plant, cfg) in enumerate(scen):
+        report(i / len(scen), f"cross-check {name}")
+        run = (
+            runs[tag] if runs is not None else simulate_fmu(plant, cfg, ts, t_chk, fmu_dir=fmu_dir)
+        )
+        ref = simulate_sampled(plant, cfg, ts, t_chk)
+        d = max_difference(run, ref)
+        notes.append(
+            f"co-simulation vs sampled.py (DOP853, rtol 1e-10; same controller, plant, ZOH) "
+            f"over [0, {t_chk:g}] s, {name}: max |dq| = {d:.2e} rad "
+            f"({'<' if d < CROSS_CHECK_TOL else 'NOT <'} {CROSS_CHECK_TOL:g} rad)"
+        )
+    return notes
+
+
+def animation_stage(
+    out: Path, robot: RobotDescription, *, ts: float, t_end: float, engine: str, fmu_dir
+) -> ExperimentOutput:
+    """The default run on ``engine`` and its GIF (:func:`animate_default_run`): a stage of
+    ``robotfmu run`` of its own."""
+    scen = next(s for s in _scenarios(robot, ts) if s.tag == DEFAULT_METHOD)
+    res = simulate(scen.plant, scen.config, ts, t_end, engine=engine, fmu_dir=fmu_dir)
+    return animate_default_run(out, robot, res, ts)
+
+
+def cross_check_stage(
+    robot: RobotDescription, *, ts: float, t_end: float, horizon: float, fmu_dir
+) -> ExperimentOutput:
+    """:func:`cross_check_notes` on runs co-simulated over the horizon alone: a stage of
+    ``robotfmu run`` of its own."""
+    notes = cross_check_notes(robot, None, ts, t_end, horizon, fmu_dir=fmu_dir)
+    return ExperimentOutput("cross_check", [], [], notes)

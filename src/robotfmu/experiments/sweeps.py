@@ -13,8 +13,8 @@ numbers, printed from the batch, are held to those runs in tests/test_readme_cla
   same trajectory at rising speeds (durations 4, 2, 1, 0.5 s): the paper's claim that PID
   degrades as speed increases.
 
-By default the sweeps use sampled.py (as `robotfmu run` does); the paper's scenario
-cross-checks sampled.py against the co-simulation.
+By default the functions use sampled.py; `robotfmu run` runs them on the FMUs (what the project
+ships), and the paper's scenario cross-checks sampled.py against the co-simulation.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ SWEEP_BACKENDS = ("sampled", "fmu")
 
 
 def _runs(
-    robot: RobotDescription,
+    robot: RobotDescription | Sequence[RobotDescription],
     cfgs: Sequence[ControllerConfig],
     tss: float | Sequence[float],
     t_end: float,
@@ -58,7 +58,9 @@ def _runs(
     progress=None,
 ):
     """The sweep's runs on ``engine``: "sampled" (one batched RK4 run, step <= ``max_step`` [s])
-    or "fmu" (each run through robotfmu.master, FMUs from ``fmu_dir``, built if missing)."""
+    or "fmu" (each run through robotfmu.master, FMUs from ``fmu_dir``, built if missing).
+    ``robot``: one plant for every run, or one per run (the FMUs are those of the first: the
+    plants differ only in parameters the FMUs take as start values, e.g. Kb)."""
     if engine not in SWEEP_BACKENDS:
         raise ValueError(f"engine = {engine!r}: choose one of {SWEEP_BACKENDS}")
     if engine == "sampled":
@@ -67,11 +69,12 @@ def _runs(
     from robotfmu.experiments.engine import simulate_fmu
 
     tss = [float(tss)] * len(cfgs) if np.isscalar(tss) else list(tss)
+    plants = [robot] * len(cfgs) if isinstance(robot, RobotDescription) else list(robot)
     out = []
-    for i, (cfg, ts) in enumerate(zip(cfgs, tss, strict=True)):
+    for i, (plant, cfg, ts) in enumerate(zip(plants, cfgs, tss, strict=True)):
         if progress is not None:
             progress(i / len(cfgs))
-        out.append(simulate_fmu(robot, cfg, ts, t_end, fmu_dir=fmu_dir))
+        out.append(simulate_fmu(plant, cfg, ts, t_end, fmu_dir=fmu_dir))
     return out, ENGINE_NOTE_FMU
 
 
@@ -97,10 +100,13 @@ def backemf_sweep(
     ts: float = 0.01,
     t_end: float = 3.0,
     progress=None,
+    engine: str = "sampled",
+    fmu_dir: str | Path = "dist",
 ) -> ExperimentOutput:
     """Max |e| (over joints) and peak |V| per method with Kb -> scale * Kb (plant and nominal
     model alike: the controller knows the motor). Figure ``backemf_sweep.png``, data
-    ``backemf_sweep.csv``. ``progress(fraction)``: see :func:`robotfmu.sampled.simulate_batch`."""
+    ``backemf_sweep.csv``. ``progress(fraction)``: see :func:`robotfmu.sampled.simulate_batch`.
+    ``engine``: "sampled" (one batched run) or "fmu" (:func:`_runs`)."""
     check_times(ts, t_end)
     out = Path(out)
     plants, cfgs, keys = [], [], []
@@ -110,7 +116,16 @@ def backemf_sweep(
             plants.append(p)
             cfgs.append(_config(m))
             keys.append((float(s), m))
-    results = simulate_batch(plants, cfgs, ts, t_end, max_step=min(ts, 0.005), progress=progress)
+    results, engine_note = _runs(
+        plants,
+        cfgs,
+        ts,
+        t_end,
+        engine=engine,
+        fmu_dir=fmu_dir,
+        max_step=min(ts, 0.005),
+        progress=progress,
+    )
     data = {}
     rows = []
     for (s, m), res in zip(keys, results, strict=True):
@@ -142,9 +157,9 @@ def backemf_sweep(
     ax2.set_xlabel("$K_b$ / $K_b$(PUMA 560)  (0 = torque-source drive)")
     for ax in (ax1, ax2):
         ax.legend(fontsize=7)
-    footnote(fig, ENGINE_NOTE + "; electrical constants assumed")
+    footnote(fig, engine_note + "; electrical constants assumed")
     fig_path = save_figure(fig, out / "backemf_sweep.png")
-    notes = [f"back-EMF sweep: {ENGINE_NOTE}"]
+    notes = [f"back-EMF sweep: {engine_note}"]
     for m in methods:
         ok = [s for s in scales if data[(s, m)][0] < 0.008 and data[(s, m)][2] == 0]
         notes.append(
