@@ -162,7 +162,9 @@ def _cmd_experiment(args) -> int:
             exp = design_figures(out, robot, ts=args.ts)
         else:  # argparse restricts the choices
             raise ValueError(f"unknown experiment {name!r}")
-    return _report(exp, out, f"results_{name}", robot, args, reference)
+    delayed = name == "digital" and args.delay  # its own table: never over an undelayed one
+    stem = f"results_{name}" + (f"_delay{args.delay}" if delayed else "")
+    return _report(exp, out, stem, robot, args, reference)
 
 
 EXPERIMENTS = {

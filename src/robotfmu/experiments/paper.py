@@ -294,10 +294,14 @@ def digital(
     figures: bool = True,
 ) -> tuple[ExperimentOutput, SampledResult]:
     """One digital run with (``figures``) its Figs. 7-10 (and 11 for prewarping); ``verdict``:
-    the design toolkit's on the loop (default: :func:`loop_verdict`)."""
+    the design toolkit's on the loop (default: :func:`loop_verdict`). A computation delay is
+    appended to ``tag`` (``_delay1``: the file names), ``name`` and the title."""
     res = simulate(robot, config, ts, t_end, engine=engine, fmu_dir=fmu_dir)
     tag = tag or config.method
     name = name or config.label()
+    if config.delay:  # a delayed run is named so: its files never overwrite an undelayed one's
+        tag += f"_delay{config.delay}"
+        name += f", {config.delay}-sample delay"
     title = title or f"{name}, T_s = {ts:g} s"
     if verdict is None and figures:
         v = loop_verdict(robot, config, ts)
@@ -382,13 +386,17 @@ def paper_scenario(
             )
         else:
             res = batch[i]
-            figs = digital_figures(
-                out,
-                res,
-                tag,
-                title,
-                fig11=cfg.method == "prewarp",
-                verdict=verdicts[tag][0] if verdicts[tag] else None,
+            figs = (
+                digital_figures(
+                    out,
+                    res,
+                    tag,
+                    title,
+                    fig11=cfg.method == "prewarp",
+                    verdict=verdicts[tag][0] if verdicts[tag] else None,
+                )
+                if not quick or tag == DEFAULT_METHOD
+                else []
             )
             exp = ExperimentOutput(
                 f"digital_{tag}", [row_from_result(name, res, res.info["engine"])], figs, []
