@@ -120,7 +120,7 @@ def test_run_command_on_sampled_engine(tmp_path, capsys):
     rc = main(["run", "--out", str(out), "--engine", "sampled", "--no-sweeps", "--t-end", "0.3"])
     assert rc == 0
     printed = capsys.readouterr().out
-    assert "results table" in printed and str(out) in printed
+    assert "results: " in printed and str(out) in printed
     text = (out / "results.md").read_text()
     for name in (
         "analog (continuous FL)",

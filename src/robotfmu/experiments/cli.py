@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from robotfmu.control import DEFAULTS, METHODS
+from robotfmu.experiments.runner import CHECK_HORIZON_S
 
 __all__ = ["add_parser"]
 
@@ -200,9 +201,9 @@ def add_parser(subparsers) -> None:
     run.add_argument(
         "--check-horizon",
         type=float,
-        default=1.0,
+        default=CHECK_HORIZON_S,
         help="seconds of each co-simulated run checked against sampled.py at rtol 1e-10 "
-        "(1.0; 0: skipped)",
+        f"({CHECK_HORIZON_S:g}; 0: skipped)",
     )
     run.add_argument(
         "--jobs",

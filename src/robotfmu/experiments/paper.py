@@ -43,8 +43,9 @@ __all__ = [
 #: toolkit's sampled-data check and the back-EMF sweep)
 DEFAULT_METHOD = DEFAULTS["method"]
 ASSUMED = "electrical constants: assumed values"
-#: the co-simulation vs sampled.py check's bound [rad]
+#: the co-simulation vs sampled.py check's bound [rad] and how the notes write it
 CROSS_CHECK_TOL = 1e-6
+CROSS_CHECK_TOL_TEXT = "1e-6"
 
 
 def _note(res: SampledResult) -> str:
@@ -516,7 +517,7 @@ def cross_check_notes(
         notes.append(
             f"co-simulation vs sampled.py (DOP853, rtol 1e-10; same controller, plant, ZOH) "
             f"over [0, {t_chk:g}] s, {name}: max |dq| = {d:.2e} rad "
-            f"({'<' if d < CROSS_CHECK_TOL else 'NOT <'} {CROSS_CHECK_TOL:g} rad)"
+            f"({'<' if d < CROSS_CHECK_TOL else 'NOT <'} {CROSS_CHECK_TOL_TEXT} rad)"
         )
     return notes
 

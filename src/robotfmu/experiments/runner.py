@@ -23,6 +23,9 @@ from robotfmu.validators import check_times
 
 __all__ = ["run_all", "plan_stages"]
 
+#: seconds of each co-simulated run `robotfmu run` checks against sampled.py's DOP853 (its
+#: cost grows with the horizon: 1 s of the five runs is as much work as the sweeps)
+CHECK_HORIZON_S = 0.25
 #: the back-EMF sweep's Kb scales in `robotfmu run`
 BACKEMF_SCALES = (0.0, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0)
 
@@ -127,7 +130,7 @@ def run_all(
     sweeps: bool = True,
     quick: bool = False,
     design: bool = True,
-    check_horizon: float = 1.0,
+    check_horizon: float = CHECK_HORIZON_S,
     jobs: int | None = None,
     log=print,
     progress: bool | None = None,
