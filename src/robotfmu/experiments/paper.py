@@ -36,6 +36,8 @@ __all__ = [
     "cross_check_notes",
     "CROSS_CHECK_TOL",
     "animation_stage",
+    "analog_stage",
+    "analog_vs_digital_note",
     "cross_check_stage",
 ]
 
@@ -332,13 +334,15 @@ def paper_scenario(
     animate: bool = True,
     progress=None,
     quick: bool = False,
+    analog_run: bool = True,
 ) -> ExperimentOutput:
     """The analog reference and the digital runs of :func:`_scenarios` with their figures,
     table rows and time series (``trajectory_<tag>.csv``), and (``animate``) the GIF of the arm
     in the default run (``arm_backward.gif``); notes: the co-simulation vs sampled.py difference
     (if the FMUs ran), the growth factor of the alternating (z = -1) voltage component, analog
     vs default digital. ``progress(fraction, detail)``: called before each run. ``quick``: no
-    analog run (no Figs. 3-5, no analog row) and the figures of the default run only."""
+    analog run and the figures of the default run only. ``analog_run``: False leaves the analog
+    run (Figs. 3-5, its row, the analog vs digital note) to :func:`analog_stage`."""
     check_times(ts, t_end)
     report = progress or (lambda fraction, detail="": None)
     if not (math.isfinite(cross_check_horizon) and cross_check_horizon >= 0):
@@ -346,7 +350,7 @@ def paper_scenario(
             f"cross_check_horizon = {cross_check_horizon!r} s: must be a finite number >= 0"
         )
     out = Path(out)
-    if quick:
+    if quick or not analog_run:
         result, ana = ExperimentOutput("paper", [], [], []), None
     else:
         result, ana = analog(out, robot, t_end=t_end)
@@ -443,19 +447,9 @@ def paper_scenario(
             f"alternating (z = -1) voltage component, {name}: {said}{measured}; envelope "
             f"{alt.end_amplitude:.2g} V at the end"
         )
-    # analog vs the default digital run on the common grid
-    dflt = runs[DEFAULT_METHOD]
-    m = min(len(ana.t), len(dflt.t)) if ana is not None else 0
-    if ana is not None and np.allclose(ana.t[:m], dflt.t[:m]):
-        diff = float(np.max(np.abs(ana.q[:m] - dflt.q[:m])))
-        err_d = float(np.max(np.abs(dflt.e)))
-        err_a = float(np.max(np.abs(ana.e)))
-        result.notes.append(
-            f"analog vs default digital ({DEFAULT_METHOD}): max |q_analog - q_digital| = "
-            f"{diff:.3g} rad; max |e|: digital {err_d:.3g} rad, analog {err_a:.2g} rad. The "
-            "analog loop with a perfect model tracks exactly, so the difference is the digital "
-            "error itself (<= digital + analog error) and well below the paper's 0.008 rad"
-        )
+    if ana is not None:
+        note = analog_vs_digital_note(ana, runs[DEFAULT_METHOD])
+        result.notes += [note] if note else []
     return result
 
 
@@ -539,3 +533,32 @@ def cross_check_stage(
     ``robotfmu run`` of its own."""
     notes = cross_check_notes(robot, None, ts, t_end, horizon, fmu_dir=fmu_dir)
     return ExperimentOutput("cross_check", [], [], notes)
+
+
+def analog_vs_digital_note(ana: SampledResult, dflt: SampledResult) -> str:
+    """The analog run against the default digital run on their common grid ("" if none)."""
+    m = min(len(ana.t), len(dflt.t))
+    if not np.allclose(ana.t[:m], dflt.t[:m]):
+        return ""
+    diff = float(np.max(np.abs(ana.q[:m] - dflt.q[:m])))
+    err_d = float(np.max(np.abs(dflt.e)))
+    err_a = float(np.max(np.abs(ana.e)))
+    return (
+        f"analog vs default digital ({DEFAULT_METHOD}): max |q_analog - q_digital| = "
+        f"{diff:.3g} rad; max |e|: digital {err_d:.3g} rad, analog {err_a:.2g} rad. The "
+        "analog loop with a perfect model tracks exactly, so the difference is the digital "
+        "error itself (<= digital + analog error) and well below the paper's 0.008 rad"
+    )
+
+
+def analog_stage(
+    out: Path, robot: RobotDescription, *, ts: float, t_end: float, engine: str, fmu_dir
+) -> ExperimentOutput:
+    """The analog run (Figs. 3-5, its row) and its note against the default digital run (run
+    again on ``engine``: a fraction of the analog run's cost): a stage of ``robotfmu run``."""
+    exp, ana = analog(out, robot, t_end=t_end)
+    scen = next(s for s in _scenarios(robot, ts) if s.tag == DEFAULT_METHOD)
+    dflt = simulate(scen.plant, scen.config, ts, t_end, engine=engine, fmu_dir=fmu_dir)
+    note = analog_vs_digital_note(ana, dflt)
+    exp.notes += [note] if note else []
+    return exp

@@ -55,12 +55,22 @@ def plan_stages(
         Stage(
             f"paper scenario (Figs. {'7-10' if quick else '3-5, 7-11'}; engine {engine})",
             paper.paper_scenario,
-            {**scenario, "out": out, "cross_check": False, "animate": False, "quick": quick},
-            weight=4.0,
+            {
+                **scenario,
+                "out": out,
+                "cross_check": False,
+                "animate": False,
+                "quick": quick,
+                "analog_run": False,
+            },  # fmt: skip
+            weight=3.0,
         )
     ]
     if quick:
         return stages
+    stages.insert(
+        0, Stage("analog run (Figs. 3-5)", paper.analog_stage, {**scenario, "out": out}, 3.0)
+    )
     stages.append(Stage("animation", paper.animation_stage, {**scenario, "out": out}, weight=2.0))
     if engine == "fmu":
         stages.append(
@@ -95,17 +105,22 @@ def plan_stages(
     return stages
 
 
-PAPER = ("analog", "paper")  # the names paper_scenario's output takes (quick: no analog run)
+PAPER = ("paper",)  # the name of paper_scenario's output without the analog run
 
 
 def _merged(outputs: list[ExperimentOutput], notes: list[str]) -> ExperimentOutput:
-    """The stages' outputs as one, the paper's notes in the order of a serial run: the animation
-    after the engine line, the cross-checks before the z = -1 notes."""
+    """The stages' outputs as one, in the order of a serial run: the analog row and figures
+    before the digital ones and its note last, the animation after the engine line, the
+    cross-checks before the z = -1 notes."""
     by_name = {o.name: o for o in outputs}
     total = ExperimentOutput("all", [], [], notes)
+    analog = by_name.get("analog")
     for o in outputs:
-        if o.name in ("animation", "cross_check"):
+        if o.name in ("animation", "cross_check", "analog"):
             continue
+        if o.name == "paper" and analog is not None:  # its row and figures first, note last
+            o.rows[0:0], o.figures[0:0] = analog.rows, analog.figures
+            o.notes += analog.notes
         if o.name in PAPER and "animation" in by_name:  # the paper scenario's output
             o.notes[1:1] = by_name["animation"].notes
             o.figures += by_name["animation"].figures
