@@ -132,17 +132,19 @@ def animate_arm(
     title: str = "",
     max_frames: int = 60,
     fps: float | None = None,
-    dpi: int = 72,
+    dpi: int = 96,
 ) -> Path:
     """Write a GIF of the arm following ``q`` (m, n) [rad] at times ``t`` (m,) [s] -- solid,
     with the reference ``q_ref`` as a dashed ghost and both end-point traces -- and return its
     path. ``max_frames``: frames kept (evenly in time); ``fps``: default so that the GIF plays
-    in real time (between 2 and 30 frames per second)."""
+    in real time (between 2 and 30 frames per second); ``dpi``: 96 gives 576 x 576 px. The
+    axes, the reference's end-point trace and the labels are drawn once; each frame redraws only
+    the moving lines and the time label over that background (blitting) and goes to Pillow."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from PIL import Image
 
     t = np.asarray(t, dtype=float)
     q = np.atleast_2d(np.asarray(q, dtype=float))
@@ -173,29 +175,29 @@ def animate_arm(
     centre = 0.5 * (allp.min(axis=0) + allp.max(axis=0))
     half = max(0.5 * float(np.max(allp.max(axis=0) - allp.min(axis=0))), 0.05) * 1.1
 
-    fig = plt.figure(figsize=(5.0, 5.0), dpi=dpi)
+    fig = plt.figure(figsize=(6.0, 6.0), dpi=dpi)
     ax = fig.add_subplot(projection="3d")
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_zlim(centre[2] - half, centre[2] + half)
     ax.set_box_aspect((1, 1, 1))
-    ax.set_xlabel("x [m]", fontsize=8)
-    ax.set_ylabel("y [m]", fontsize=8)
-    ax.set_zlabel("z [m]", fontsize=8)
-    ax.tick_params(labelsize=6)
+    ax.set_xlabel("x [m]", fontsize=10)
+    ax.set_ylabel("y [m]", fontsize=10)
+    ax.set_zlabel("z [m]", fontsize=10)
+    ax.tick_params(labelsize=8)
     (arm,) = ax.plot([], [], [], "-o", color="C0", lw=3, ms=4, label="actual")
     (trace,) = ax.plot([], [], [], "-", color="C0", lw=0.8, alpha=0.7)
     if ref is not None:
         (ghost,) = ax.plot([], [], [], "--", color="C3", lw=1.5, alpha=0.8, label="reference")
         ax.plot(*ref[:, -1, :].T, ":", color="C3", lw=0.8, alpha=0.7)
-    ax.legend(loc="upper right", fontsize=7)
-    label = fig.text(0.02, 0.88, "", fontsize=8)
-    fig.suptitle(textwrap.fill(title or robot.name, 60), fontsize=9)
+    ax.legend(loc="upper right", fontsize=9)
+    label = fig.text(0.02, 0.88, "", fontsize=10)
+    fig.suptitle(textwrap.fill(title or robot.name, 60), fontsize=11)
     fig.text(
         0.02,
         0.01,
         "stick figure: origins of the frames 0..n (forward kinematics)",
-        fontsize=6,
+        fontsize=8,
         color="0.4",
     )
 
@@ -210,13 +212,36 @@ def animate_arm(
             e = float(np.max(np.abs(q[idx[k]] - q_ref[idx[k]])))
             text += f"   max |q_ref - q| = {e:.2g} rad"
         label.set_text(text)
-        return (arm,)
+        return (arm, trace, label) + ((ghost,) if ref is not None else ())
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
     try:
-        anim.save(str(path), writer=PillowWriter(fps=fps), dpi=dpi)
+        canvas = fig.canvas
+        moving = draw(0)
+        for artist in moving:
+            artist.set_animated(True)
+        canvas.draw()  # the background: everything but the moving artists (and ax.M)
+        background = canvas.copy_from_bbox(fig.bbox)
+        frames, palette = [], None
+        for k in range(len(idx)):
+            draw(k)
+            canvas.restore_region(background)
+            for artist in moving:
+                (fig if artist is label else ax).draw_artist(artist)
+            rgb = Image.frombuffer("RGBA", canvas.get_width_height(), canvas.buffer_rgba())
+            rgb = rgb.convert("RGB")
+            if palette is None:  # one palette for all frames, from the first (same colours)
+                palette = rgb.quantize(colors=64, method=Image.Quantize.FASTOCTREE)
+            frames.append(rgb.quantize(palette=palette, dither=Image.Dither.NONE))
+        frames[0].save(
+            path,
+            save_all=True,
+            append_images=frames[1:],
+            duration=int(round(1000.0 / fps)),
+            loop=0,
+            optimize=False,
+        )
     finally:
         plt.close(fig)
     return path
