@@ -202,3 +202,15 @@ def test_run_prints_a_short_summary(puma, tmp_path, monkeypatch, capsys):
 def _fake_stage(out, notes):
     np.savetxt(out / "fig01.png", [0.0])
     return ExperimentOutput("fake", [], [out / "fig01.png"], list(notes))
+
+
+def test_joints_on_top_of_each_other_are_one_line(tmp_path):
+    """Fig. 7's six joints (within 1 % of the plot's range) are one legend entry, Fig. 8's
+    joints 4-6 too; curves apart by more stay apart."""
+    from robotfmu.experiments.results import overlapping_joints
+
+    t = np.linspace(0.0, 1.0, 50)
+    base = np.sin(t)
+    y = np.column_stack([base, 2 * base, base + 1e-4, base + 0.2, base - 1e-4])
+    assert overlapping_joints(y) == [[0, 2, 4], [1], [3]]
+    assert overlapping_joints(np.zeros((5, 3))) == [[0], [1], [2]]  # no range: no grouping

@@ -220,6 +220,33 @@ def write_results_table(
     return md_path, csv_path
 
 
+def overlapping_joints(y: np.ndarray, rel: float = 0.01) -> list[list[int]]:
+    """Joints (0-based columns of ``y``) in groups whose curves lie within ``rel`` of the
+    plot's range of each other everywhere (on a figure they are one line), in joint order."""
+    y = np.asarray(y, dtype=float)
+    finite = y[np.isfinite(y)]
+    span = float(finite.max() - finite.min()) if finite.size else 0.0
+    groups: list[list[int]] = []
+    for j in range(y.shape[1]):
+        for g in groups:
+            d = np.abs(y[:, j] - y[:, g[0]])
+            if span > 0 and np.all(np.isfinite(d)) and float(d.max()) <= rel * span:
+                g.append(j)
+                break
+        else:
+            groups.append([j])
+    return groups
+
+
+def _joints_label(group: list[int]) -> str:
+    if len(group) == 1:
+        return f"joint {group[0] + 1}"
+    names = [j + 1 for j in group]
+    run = names == list(range(names[0], names[-1] + 1))
+    said = f"{names[0]}-{names[-1]}" if run else ", ".join(map(str, names))
+    return f"joints {said} (on top of each other)"
+
+
 def plot_joints(
     t: np.ndarray,
     y: np.ndarray,
@@ -232,13 +259,15 @@ def plot_joints(
     note: str = "",
     remark: str = "",
 ) -> Path:
-    """One line per joint (the paper's figures overlay the six joints); optional dashed
+    """One line per joint (the paper's figures overlay the six joints; joints whose curves lie
+    on top of each other are one line, named so: :func:`overlapping_joints`); optional dashed
     reference and +-limit lines; ``note`` is printed below the axes (engine, assumptions),
     ``remark`` in a box at the top (what the curves show, e.g. only round-off)."""
     fig, ax = new_figure(title, ylabel)
     y = np.asarray(y)
-    for j in range(y.shape[1]):
-        ax.plot(t, y[:, j], lw=1.2, label=f"joint {j + 1}")
+    for group in overlapping_joints(y):
+        j = group[0]
+        ax.plot(t, y[:, j], lw=1.2, color=f"C{j}", label=_joints_label(group))
     if ref is not None:  # one dashed line per distinct reference (one when all joints share it)
         ref = np.asarray(ref)
         distinct = [j for j in range(ref.shape[1]) if not any(
