@@ -214,3 +214,14 @@ def test_joints_on_top_of_each_other_are_one_line(tmp_path):
     y = np.column_stack([base, 2 * base, base + 1e-4, base + 0.2, base - 1e-4])
     assert overlapping_joints(y) == [[0, 2, 4], [1], [3]]
     assert overlapping_joints(np.zeros((5, 3))) == [[0], [1], [2]]  # no range: no grouping
+
+
+def test_zplane_zoom_box_holds_the_pile_up():
+    """Fig. 13's inset: the upper-half poles right of 0.3 (here 0.75 + 0.2j and 0.86 + 0.18j),
+    not the real ones nor the conjugates; none with fewer than two such poles."""
+    from robotfmu.design.plots import zoom_box
+
+    poles = np.array([0.75 + 0.2j, 0.75 - 0.2j, 0.86 + 0.18j, 0.86 - 0.18j, 0.1, -1.0])
+    x0, x1, y0, y1 = zoom_box(poles)
+    assert x0 < 0.75 < 0.86 < x1 and y0 < 0.18 < 0.2 < y1 and y0 > 0.0 and x0 > 0.3
+    assert zoom_box(np.array([0.75 + 0.2j, 0.1])) is None
