@@ -13,7 +13,7 @@ from robotfmu import load_robot
 from robotfmu.cli import main
 from robotfmu.control import ControllerConfig
 from robotfmu.experiments import paper, runner, sweeps
-from robotfmu.experiments.results import ExperimentOutput
+from robotfmu.experiments.results import ExperimentOutput, ResultRow
 from robotfmu.experiments.stages import Stage, run_stages
 from robotfmu.sampled import simulate_sampled
 
@@ -201,7 +201,9 @@ def test_run_prints_a_short_summary(puma, tmp_path, monkeypatch, capsys):
 
 def _fake_stage(out, notes):
     np.savetxt(out / "fig01.png", [0.0])
-    return ExperimentOutput("fake", [], [out / "fig01.png"], list(notes))
+    one = np.array([1e-3])
+    row = ResultRow("fake", "none", one, one, one, np.zeros(1))
+    return ExperimentOutput("fake", [row], [out / "fig01.png"], list(notes))
 
 
 def test_joints_on_top_of_each_other_are_one_line(tmp_path):
