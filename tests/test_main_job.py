@@ -227,3 +227,10 @@ def test_zplane_zoom_box_holds_the_pile_up():
     x0, x1, y0, y1 = zoom_box(poles)
     assert x0 < 0.75 < 0.86 < x1 and y0 < 0.18 < 0.2 < y1 and y0 > 0.0 and x0 > 0.3
     assert zoom_box(np.array([0.75 + 0.2j, 0.1])) is None
+
+
+def test_run_jobs_below_one_is_an_error(capsys, tmp_path):
+    rc = main(["run", "--jobs", "0", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "robotfmu run: error: --jobs 0: must be an integer >= 1" in err, err
+    assert not (tmp_path / "o").exists()

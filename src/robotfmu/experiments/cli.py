@@ -46,6 +46,8 @@ def _cmd_run(args) -> int:
     from robotfmu.experiments.runner import run_all
 
     verbose = args.verbose
+    if args.jobs is not None and args.jobs < 1:
+        raise ValueError(f"--jobs {args.jobs}: must be an integer >= 1")
     try:
         md, csv_path, total = run_all(
             args.out,
