@@ -172,7 +172,7 @@ def run_all(
     robot = load_robot(robot) if isinstance(robot, str) else robot
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"--out {out}: exists and is not a folder")
+        raise NotADirectoryError(f"--out {out}: is a file, not a directory")
     notes: list[str] = []
     if engine in ("auto", "fmu"):
         ok, why = fmu_status()
