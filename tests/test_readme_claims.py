@@ -406,7 +406,7 @@ def test_other_arms(arms):
 #: (page, first heading, heading after the section or None for the page's end)
 SECTIONS = (
     (RESULTS_MD, "## What comes out", None),
-    (README, "## What it finds", "## Where to go next"),
+    (README, "## What it finds", "## Platforms"),
 )
 
 #: numbers in those sections that are not results of a run: (the page's text with ``{}`` for the
