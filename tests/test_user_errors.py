@@ -135,13 +135,13 @@ def test_cli_export_ssp_unreadable_fmu(capsys, request, tmp_path, controller_fmu
     """A corrupt zip / a zip without modelDescription.xml: was a BadZipFile/KeyError traceback."""
     bad = request.getfixturevalue(which)
     argv = ["export-ssp", "--plant", str(bad), "--controller", controller_fmu_paths[2]]
-    err = _cli_error(capsys, [*argv, "--out", str(tmp_path / "x.ssp")])
+    err = _cli_error(capsys, [*argv, "--output-file", str(tmp_path / "x.ssp")])
     assert f"{bad}: not a readable FMU" in err
 
 
 def test_cli_export_ssp_out_is_a_directory(capsys, tmp_path, fmu2):
     """--out naming a directory: was an IsADirectoryError traceback (and a stray .part)."""
-    err = _cli_error(capsys, ["export-ssp", *fmu2, "--out", str(tmp_path)])
+    err = _cli_error(capsys, ["export-ssp", *fmu2, "--output-file", str(tmp_path)])
     assert f"the output {tmp_path} is a directory" in err
     assert not Path(f"{tmp_path}.part").exists()
 
@@ -156,7 +156,7 @@ def test_cli_export_ssp_out_is_a_directory(capsys, tmp_path, fmu2):
 )
 def test_cli_export_ssp_bad_set_value_names_the_variable(capsys, tmp_path, fmu2, setting, message):
     """Was 'could not convert string to float: 'abc'' without the variable."""
-    argv = ["export-ssp", *fmu2, "--set", setting, "--out", str(tmp_path / "x.ssp")]
+    argv = ["export-ssp", *fmu2, "--set", setting, "--output-file", str(tmp_path / "x.ssp")]
     assert message in _cli_error(capsys, argv)
 
 
@@ -170,13 +170,13 @@ def test_cli_export_ssp_bad_set_value_names_the_variable(capsys, tmp_path, fmu2,
 )
 def test_cli_export_ssp_inconsistent_steps(capsys, tmp_path, fmu2, extra, message):
     """Was exported without complaint (the controller then samples stale measurements)."""
-    argv = ["export-ssp", *fmu2, *extra, "--out", str(tmp_path / "x.ssp")]
+    argv = ["export-ssp", *fmu2, *extra, "--output-file", str(tmp_path / "x.ssp")]
     assert message in _cli_error(capsys, argv)
 
 
 def test_cli_export_ssp_dividing_step_still_works(capsys, tmp_path, fmu2):
     out = tmp_path / "x.ssp"
-    assert main(["export-ssp", *fmu2, "--step-size", "0.005", "--out", str(out)]) == 0
+    assert main(["export-ssp", *fmu2, "--step-size", "0.005", "--output-file", str(out)]) == 0
     assert out.is_file()
 
 
@@ -433,7 +433,7 @@ def test_switches_by_name_in_export_ssp(capsys, tmp_path, fmu2):
     from robotfmu.ssp import fmpy_parameter_set
 
     out = tmp_path / "x.ssp"
-    argv = ["export-ssp", *fmu2, "--set", "controller.method=matched", "--out", str(out)]
+    argv = ["export-ssp", *fmu2, "--set", "controller.method=matched", "--output-file", str(out)]
     assert main(argv) == 0
     pset = {p.name: p.value for p in fmpy_parameter_set(out).parameters}
     assert pset["controller.method"] == 3
@@ -517,7 +517,7 @@ def test_export_ssp_warns_or_refuses(capsys, tmp_path, plant_fmu_paths, controll
     T_s longer than the run (an error: the arm would never move)."""
     out = tmp_path / "x.ssp"
     argv = ["export-ssp", "--plant", plant_fmu_paths[3], "--controller", controller_fmu_paths[2]]
-    assert main([*argv, "--set", "plant.q_start2=5", "--out", str(out)]) == 0
+    assert main([*argv, "--set", "plant.q_start2=5", "--output-file", str(out)]) == 0
     err = capsys.readouterr().err
     assert "robotfmu export-ssp: warning: the plant is FMI 3.0 and the controller FMI 2.0" in err
     assert (
@@ -526,9 +526,9 @@ def test_export_ssp_warns_or_refuses(capsys, tmp_path, plant_fmu_paths, controll
     )
     assert out.is_file()
     argv[2] = plant_fmu_paths[2]
-    err = _cli_error(capsys, [*argv, "--set", "controller.Ts=1e6", "--out", str(out)])
+    err = _cli_error(capsys, [*argv, "--set", "controller.Ts=1e6", "--output-file", str(out)])
     assert "controller.Ts = 1000000.0 s is longer than the run (stop_time = 3.0 s)" in err
-    assert main([*argv, "--out", str(out)]) == 0 and capsys.readouterr().err == ""
+    assert main([*argv, "--output-file", str(out)]) == 0 and capsys.readouterr().err == ""
 
 
 def test_start_outside_joint_limits_and_a_clock_that_never_ticks(
@@ -614,3 +614,51 @@ def test_progress_line_only_on_a_terminal(tmp_path):
         assert ("\rT_s sweep:  50% 20 ms" in stream.getvalue()) == shown
         assert ("\rT_s sweep: 100%" in stream.getvalue()) == shown
     assert Tty().isatty() and not Progress("x", io.StringIO()).enabled
+
+
+# --------------------------------------------------------------------------------------------
+# issue 22: silent wrong results and traps, the CLI's conventions
+# --------------------------------------------------------------------------------------------
+def test_version(capsys):
+    import robotfmu
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out == f"robotfmu {robotfmu.__version__}\n"
+
+
+def test_export_ssp_never_overwrites_a_foreign_file(capsys, tmp_path, fmu2):
+    """`export-ssp --out FILE` overwrote any file without a word."""
+    notes = tmp_path / "notes.ssp"
+    notes.write_text("my notes")
+    err = _cli_error(capsys, ["export-ssp", *fmu2, "--output-file", str(notes)])
+    assert f"{notes} exists and is not an SSP archive: not overwritten" in err
+    assert notes.read_text() == "my notes"
+    out = tmp_path / "x.ssp"
+    assert main(["export-ssp", *fmu2, "--output-file", str(out)]) == 0
+    assert capsys.readouterr().out == f"{out}\n"
+    assert main(["export-ssp", *fmu2, "--output-file", str(out)]) == 0  # an SSP: replaced
+    assert capsys.readouterr().out == f"{out} (replaced the earlier archive)\n"
+
+
+def test_out_is_a_folder_and_the_old_file_spelling_is_noted(capsys, tmp_path, fmu2):
+    """--out was a folder for some commands and a file for others; now always a folder."""
+    assert main(["export-ssp", *fmu2, "--out", str(tmp_path / "d")]) == 0
+    assert (tmp_path / "d" / "puma560_fmi2.ssp").is_file()
+    old = tmp_path / "old.ssp"
+    assert main(["export-ssp", *fmu2, "--out", str(old)]) == 0
+    err = capsys.readouterr().err
+    assert err == (
+        f"robotfmu export-ssp: note: --out {old} is deprecated for a file (--out is a folder "
+        f"in every command), use --output-file {old}\n"
+    )
+    assert old.is_file()
+
+
+def test_design_bad_out_fails_before_the_report(capsys, a_file):
+    """`design --out FILE` printed its 87-line report, then failed."""
+    assert main(["design", "--out", str(a_file)]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""  # no report
+    assert f"robotfmu design: error: {a_file}: File exists" in err

@@ -32,6 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Discrete feedback-linearization control of an electrically driven robot arm "
         "as FMI components: design, build the FMUs, co-simulate the paper's experiments.",
     )
+    from robotfmu import __version__
+
+    parser.add_argument("--version", action="version", version=f"robotfmu {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for module_name, func in _SUBCOMMANDS:
@@ -93,7 +96,7 @@ def check_options(args: argparse.Namespace) -> None:
 def _new_dirs(args: argparse.Namespace) -> list[Path]:
     """The output folders a command may create that do not exist yet (deepest first)."""
     made: list[Path] = []
-    for attr in ("out", "fmu_dir"):
+    for attr in ("out", "output_file", "fmu_dir"):
         value = getattr(args, attr, None)
         if not value:
             continue

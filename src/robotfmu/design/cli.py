@@ -56,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
     lqr_given = (args.q_pos, args.q_vel, args.r) != (1e4, 0.0, 0.01)
     if args.kp is not None and lqr_given:
         raise ValueError("give either --kp/--kd or the LQR weights --q-pos/--q-vel/--r, not both")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)  # a bad --out fails before the report, not after
     rep = design_report(
         robot=args.robot,
         kp=args.kp,
@@ -70,8 +72,6 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     print(format_report(rep))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     bode = plot_bode(rep.kp, rep.kd, out / "bode.png")
     zplane = plot_zplane(rep, out / "zplane.png")
     print(f"\nwrote {bode} and {zplane}")

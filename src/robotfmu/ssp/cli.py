@@ -6,8 +6,20 @@ import argparse
 import tempfile
 from pathlib import Path
 
+from robotfmu.cli_options import add_deprecated, add_output_file, output_file, refuse_foreign_file
+
 from .export import export_ssp
 from .read import validate_ssp
+
+
+def _is_ssp(path: Path) -> bool:
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return "SystemStructure.ssd" in zf.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
 
 
 def _parse_assignment(text: str) -> tuple[str, str, str]:
@@ -38,8 +50,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--plant", help="plant .fmu to use instead of building one")
     p.add_argument("--controller", help="controller .fmu to use instead of building one")
-    p.add_argument("--out", help="output .ssp (default dist/<robot>_fmi<version>.ssp)")
+    add_output_file(p, "FILE.ssp", "dist/<robot>_fmi<version>.ssp; an existing file that is "
+                    "not an SSP archive is never overwritten")  # fmt: skip
     p.add_argument("--stop-time", type=float, default=3.0, help="DefaultExperiment stop [s]")
+    add_deprecated(p, "--t-end", "--stop-time", "stop_time", type=float)
+    add_deprecated(p, "--ts", "--step-size", "step_size", type=float)
     p.add_argument(
         "--delay",
         type=int,
@@ -92,9 +107,11 @@ def run(args: argparse.Namespace) -> int:
     for text in args.set:
         comp, var, value = _parse_assignment(text)
         sets[comp][var] = value
+    robot_name = Path(args.robot).stem
+    out = output_file(args, ".ssp", Path(f"dist/{robot_name}_fmi{args.fmi_version}.ssp"))
+    replaced = refuse_foreign_file(out, _is_ssp, "an SSP archive")  # before the build
     with tempfile.TemporaryDirectory(prefix="robotfmu_ssp_") as tmp:
         plant, controller = args.plant, args.controller
-        robot_name = Path(args.robot).stem
         if plant is None or controller is None:
             from robotfmu.builder import build_fmus
 
@@ -107,7 +124,6 @@ def run(args: argparse.Namespace) -> int:
             controller = controller or by_kind.get("controller")
             if plant is None or controller is None:
                 raise RuntimeError("the controller FMU could not be built in this installation")
-        out = args.out or f"dist/{robot_name}_fmi{args.fmi_version}.ssp"
         path = export_ssp(
             out,
             plant,
@@ -124,5 +140,5 @@ def run(args: argparse.Namespace) -> int:
     problems = validate_ssp(path)
     if problems:
         raise RuntimeError(f"{path} does not validate:\n  " + "\n  ".join(problems))
-    print(path)
+    print(f"{path} (replaced the earlier archive)" if replaced else path)
     return 0
