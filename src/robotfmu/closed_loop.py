@@ -83,6 +83,10 @@ def fmu_status() -> tuple[bool, str]:
     return True, ""
 
 
+#: ensure_fmus' verdicts on the FMU files it checked (None: reusable)
+_CHECKED: dict[tuple, str | None] = {}
+
+
 def ensure_fmus(
     robot: RobotDescription,
     fmu_dir: str | Path = "dist",
@@ -90,14 +94,29 @@ def ensure_fmus(
     progress=None,
 ) -> tuple[Path, Path]:
     """Paths of the plant and controller FMUs of ``robot`` in ``fmu_dir``; builds the missing
-    ones (``robotfmu.builder.build_fmus``; ``progress(fraction, detail)`` before each)."""
-    from robotfmu.builder.compile import build_fmus, fmu_filename
+    ones and rebuilds (with a warning) a stale one: an FMU is reused only if it was built from
+    the same description and sources (its content key, :mod:`robotfmu.builder.build_info`).
+    ``progress(fraction, detail)`` before each build."""
+    import warnings
+
+    from robotfmu.builder.build_info import stale_reason
+    from robotfmu.builder.compile import build_fmus, expected_key, fmu_filename, known_specs
 
     fmu_dir = Path(fmu_dir)
     paths = []
     for i, kind in enumerate(FMU_KINDS):
         path = fmu_dir / fmu_filename(robot.name, kind, fmi_version)
-        if not path.is_file():
+        stale = None
+        if path.is_file() and kind in known_specs():
+            st = path.stat()
+            memo = (str(path.resolve()), st.st_mtime_ns, st.st_size, kind, fmi_version, repr(robot))
+            if memo not in _CHECKED:  # once per process and file version (sweeps: many runs)
+                key = expected_key(known_specs()[kind], robot, fmi_version)
+                _CHECKED[memo] = stale_reason(path, key)
+            stale = _CHECKED.pop(memo) if _CHECKED[memo] else None
+            if stale:
+                warnings.warn(f"{path} is stale: {stale}; rebuilt", UserWarning, stacklevel=2)
+        if stale or not path.is_file():
             if progress is not None:
                 progress(i / len(FMU_KINDS), f"building {path.name}")
             built = build_fmus(robot, fmi_versions=[fmi_version], which=[kind], out_dir=fmu_dir)

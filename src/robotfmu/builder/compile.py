@@ -19,7 +19,6 @@ import hashlib
 import json
 import os
 import re
-import shutil
 import subprocess
 import tempfile
 import zipfile
@@ -29,6 +28,7 @@ from pathlib import Path
 import robotfmu
 from robotfmu.description import RobotDescription, load_robot
 
+from .build_info import BUILD_INFO, build_record, content_key
 from .cgen import fmu_vars_c, fmu_vars_h
 from .kinds import KINDS, FmuKind, available_kinds
 from .modeldesc import ModelInfo, build_description_xml, model_description_xml
@@ -44,6 +44,7 @@ __all__ = [
     "KINDS",
     "build_fmu",
     "build_fmus",
+    "expected_key",
     "fmu_filename",
     "model_identifier",
     "CFLAGS",
@@ -173,6 +174,56 @@ def compile_sources(
         )
 
 
+def _stage(
+    spec: FmuKind, robot: RobotDescription, fmi_version: str, src_root: Path
+) -> tuple[str, dict[str, bytes]]:
+    """The model identifier and every file of the FMU before compiling, by its path in the
+    zip: modelDescription.xml and sources/ (copied and generated)."""
+    table = check_table(spec.table(robot))
+    ident = model_identifier(robot.name, spec.kind)
+    token = _token(table, ident)
+    files = _collect_sources(src_root, spec, fmi_version)
+    src = {name: path.read_bytes() for name, path in files.items()}
+    src["fmu_vars.h"] = fmu_vars_h(table, ident, token, robot.n, clock_exposed=spec.clock).encode()
+    src["fmu_vars.c"] = fmu_vars_c(table).encode()
+    for name, text in (spec.generated_sources() if spec.generated_sources else {}).items():
+        if name in files or name.startswith("fmu_vars."):
+            raise BuildError(f"{spec.kind}: generated source {name!r} clashes with a file")
+        src[name] = text.encode()
+    c_files = sorted(n for n in src if n.endswith(".c"))
+    info = ModelInfo(
+        model_identifier=ident,
+        token=token,
+        description=f"{robot.title}: {spec.description}".strip(": "),
+        generation_tool=f"robotfmu {robotfmu.__version__}",
+        stop_time=spec.stop_time,
+        step_size=spec.step_size,
+        source_files=tuple(c_files),
+    )
+    staged = {
+        "modelDescription.xml": model_description_xml(
+            table, info, fmi_version, clock=spec.clock
+        ).encode()
+    }
+    if fmi_version == "3.0":
+        src["buildDescription.xml"] = build_description_xml(ident, c_files).encode()
+    staged.update({f"sources/{n}": b for n, b in src.items()})
+    return ident, staged
+
+
+def expected_key(
+    spec: FmuKind,
+    robot: RobotDescription,
+    fmi_version: str,
+    fmu_src: str | Path | None = None,
+    sanitize: bool = False,
+) -> str:
+    """The content key (:mod:`.build_info`) that :func:`build_fmu` would write now."""
+    src_root = Path(fmu_src) if fmu_src is not None else fmu_src_dir()
+    _, staged = _stage(spec, robot, fmi_version, src_root)
+    return content_key(staged, (*CFLAGS, *(SANITIZE_CFLAGS if sanitize else ())))
+
+
 def build_fmu(
     spec: FmuKind,
     robot: RobotDescription,
@@ -195,45 +246,28 @@ def build_fmu(
             f"{fmi_version}"
         )
     src_root = Path(fmu_src) if fmu_src is not None else fmu_src_dir()
-    table = check_table(spec.table(robot))
-    ident = model_identifier(robot.name, spec.kind)
-    token = _token(table, ident)
-    files = _collect_sources(src_root, spec, fmi_version)
+    ident, staged = _stage(spec, robot, fmi_version, src_root)
+    flags = (*(SANITIZE_CFLAGS if sanitize else ()), *extra_cflags)
+    key = content_key(staged, (*CFLAGS, *flags))
+    staged[BUILD_INFO] = build_record(
+        key,
+        robot=robot.name,
+        kind=spec.kind,
+        fmi_version=fmi_version,
+        flags=(*CFLAGS, *flags),
+        version=robotfmu.__version__,
+    ).encode()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / fmu_filename(robot.name, spec.kind, fmi_version)
     with tempfile.TemporaryDirectory(prefix=f"{ident}_fmi{fmi_version[0]}_") as tmp:
         root = Path(tmp)
+        for name, data in staged.items():
+            (root / name).parent.mkdir(parents=True, exist_ok=True)
+            (root / name).write_bytes(data)
         sources = root / "sources"
-        sources.mkdir()
-        for name, path in files.items():
-            shutil.copyfile(path, sources / name)
-        (sources / "fmu_vars.h").write_text(
-            fmu_vars_h(table, ident, token, robot.n, clock_exposed=spec.clock)
-        )
-        (sources / "fmu_vars.c").write_text(fmu_vars_c(table))
-        for name, text in (spec.generated_sources() if spec.generated_sources else {}).items():
-            if name in files or name.startswith("fmu_vars."):
-                raise BuildError(f"{spec.kind}: generated source {name!r} clashes with a file")
-            (sources / name).write_text(text)
-        c_files = sorted(p.name for p in sources.glob("*.c"))
-        info = ModelInfo(
-            model_identifier=ident,
-            token=token,
-            description=f"{robot.title}: {spec.description}".strip(": "),
-            generation_tool=f"robotfmu {robotfmu.__version__}",
-            stop_time=spec.stop_time,
-            step_size=spec.step_size,
-            source_files=tuple(c_files),
-        )
-        (root / "modelDescription.xml").write_text(
-            model_description_xml(table, info, fmi_version, clock=spec.clock)
-        )
-        if fmi_version == "3.0":
-            (sources / "buildDescription.xml").write_text(build_description_xml(ident, c_files))
         bindir = root / "binaries" / _platform_dir(fmi_version)
         bindir.mkdir(parents=True)
-        flags = (*(SANITIZE_CFLAGS if sanitize else ()), *extra_cflags)
         compile_sources(sources, bindir / f"{ident}.so", extra_cflags=flags)
         tmp_fmu = out_dir / (target.name + ".part")
         with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
