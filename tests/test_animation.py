@@ -109,3 +109,51 @@ def _error(capsys, argv) -> str:
     err = capsys.readouterr().err
     assert "robotfmu animate: error: " in err and "Traceback" not in err
     return err
+
+
+def test_a_result_records_its_robot_and_animate_picks_it(tmp_path, capsys):
+    """Issue 22: a UR5 trajectory without --robot was drawn as a PUMA 560, exit 0, no warning.
+    Now the run's record (RESULT.meta.json) names robot, T_s, method and delay."""
+    import json
+
+    from robotfmu.experiments.engine import simulate
+
+    res = simulate(
+        load_robot("planar2"), ControllerConfig(method="matched", delay=1), 0.01, 0.1,
+        engine="sampled",
+    )  # fmt: skip
+    csv = write_trajectory(tmp_path / "trajectory_x.csv", res)
+    rec = json.loads((tmp_path / "trajectory_x.meta.json").read_text())
+    assert {k: rec[k] for k in ("robot", "ts", "method", "delay", "t_end")} == {
+        "robot": "planar2", "ts": 0.01, "method": "matched", "delay": 1, "t_end": 0.1,
+    }  # fmt: skip
+    assert main(["animate", str(csv), "--frames", "3"]) == 0  # planar2: 2 joints, no error
+    assert capsys.readouterr().err == ""
+    err = _error(capsys, ["animate", str(csv), "--robot", "puma560"])
+    assert "was computed with robot 'planar2' (trajectory_x.meta.json), not 'puma560'" in err
+    (tmp_path / "trajectory_x.meta.json").unlink()
+    _error(capsys, ["animate", str(csv)])  # 2 joints drawn as puma560: refused, and said why
+    assert main(["animate", str(csv), "--robot", "planar2", "--frames", "3"]) == 0
+
+
+def test_no_record_is_a_warning(tmp_path, capsys):
+    six = tmp_path / "six.csv"
+    six.write_text("time," + ",".join(f"q{j}" for j in range(1, 7)) + "\n0" + ",0" * 6
+                   + "\n0.1" + ",0.1" * 6 + "\n")  # fmt: skip
+    assert main(["animate", str(six), "--frames", "2"]) == 0
+    err = capsys.readouterr().err
+    assert err == (
+        f"robotfmu animate: warning: {six} has no run record (six.meta.json) naming its robot: "
+        "drawn as puma560; give --robot if it is another arm\n"
+    )
+
+
+def test_master_result_to_csv_writes_the_record(tmp_path):
+    from robotfmu.master.result import Result
+    from robotfmu.run_record import read_record, run_record
+
+    r = Result(time=np.array([0.0, 0.01]), values={"plant.q1": np.zeros(2)}, step_size=0.01,
+               start_time=0.0, stop_time=0.01, n_ticks=2)  # fmt: skip
+    r.to_csv(tmp_path / "r.csv", record=run_record("ur5", 0.01, "backward", 0, 0.01))
+    assert read_record(tmp_path / "r.csv")["robot"] == "ur5"
+    assert (tmp_path / "r.csv").read_text().splitlines()[0] == "time,plant.q1"

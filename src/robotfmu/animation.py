@@ -32,6 +32,7 @@ __all__ = [
     "arm_points",
     "animate_arm",
     "animate_result",
+    "result_robot",
     "add_parser",
 ]
 
@@ -222,17 +223,52 @@ def animate_arm(
     return path
 
 
+def result_robot(csv_path: str | Path, robot: RobotDescription | str | None) -> RobotDescription:
+    """The robot to draw a result with: the one its run record names (``RESULT.meta.json``,
+    :mod:`robotfmu.run_record`) unless ``robot`` is given; a given robot that is not the
+    recorded one is a ValueError; without either, the PUMA 560 with a warning."""
+    import warnings
+
+    from robotfmu.run_record import read_record, record_path
+
+    rec = read_record(csv_path)
+    recorded = rec.get("robot") if rec else None
+    if robot is None:
+        if recorded is None:
+            warnings.warn(
+                f"{csv_path} has no run record ({record_path(csv_path).name}) naming its robot: "
+                "drawn as puma560; give --robot if it is another arm",
+                UserWarning,
+                stacklevel=2,
+            )
+            return load_robot("puma560")
+        try:
+            return load_robot(recorded)
+        except Exception as exc:  # noqa: BLE001 -- any load failure: say what to give
+            raise ValueError(
+                f"{csv_path} was computed with robot {recorded!r} ({record_path(csv_path).name}), "
+                f"which cannot be loaded here ({exc}): give its TOML as --robot"
+            ) from None
+    desc = load_robot(robot) if isinstance(robot, str) else robot
+    if recorded is not None and recorded != desc.name:
+        raise ValueError(
+            f"{csv_path} was computed with robot {recorded!r} ({record_path(csv_path).name}), "
+            f"not {desc.name!r}: leave --robot out or give {recorded}"
+        )
+    return desc
+
+
 def animate_result(
     csv_path: str | Path,
-    robot: RobotDescription | str = "puma560",
+    robot: RobotDescription | str | None = None,
     out: str | Path | None = None,
     *,
     max_frames: int = 60,
     fps: float | None = None,
 ) -> Path:
     """The GIF of a result CSV (see :func:`read_trajectory`), next to it by default
-    (``RESULT.gif``)."""
-    robot = load_robot(robot) if isinstance(robot, str) else robot
+    (``RESULT.gif``); ``robot``: see :func:`result_robot`."""
+    robot = result_robot(csv_path, robot)
     traj = read_trajectory(csv_path)
     if traj.q.shape[1] != robot.n:
         raise ValueError(
@@ -257,6 +293,8 @@ def animate_result(
 # --------------------------------------------------------------------------------------------
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``animate`` on the ``robotfmu`` command's subparsers."""
+    from robotfmu.cli_options import add_output_file
+
     p = subparsers.add_parser(
         "animate",
         help="animate a result: the arm as a 3-D stick figure, actual and reference (GIF)",
@@ -265,8 +303,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "the frames' origins from the forward kinematics, the reference as a dashed ghost.",
     )
     p.add_argument("result", metavar="RESULT.csv", help="the result CSV")
-    p.add_argument("--robot", default="puma560", help="robot name or TOML path (default puma560)")
-    p.add_argument("--out", help="output GIF (default: RESULT.gif next to the CSV)")
+    p.add_argument(
+        "--robot",
+        help="robot name or TOML path (default: the one RESULT.meta.json names, else puma560 "
+        "with a warning)",
+    )
+    add_output_file(p, "FILE.gif", "RESULT.gif next to the CSV")
     p.add_argument(
         "--frames", type=int, default=60, help="frames kept, evenly in time (default 60)"
     )
@@ -276,6 +318,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> int:
-    path = animate_result(args.result, args.robot, args.out, max_frames=args.frames, fps=args.fps)
+    from robotfmu.cli_options import output_file
+
+    out = output_file(args, ".gif", Path(args.result).with_suffix(".gif"))
+    path = animate_result(args.result, args.robot, out, max_frames=args.frames, fps=args.fps)
     print(path)
     return 0

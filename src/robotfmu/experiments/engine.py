@@ -17,6 +17,7 @@ import numpy as np
 from robotfmu import closed_loop
 from robotfmu.control import ControllerConfig
 from robotfmu.description import RobotDescription
+from robotfmu.run_record import run_record
 from robotfmu.sampled import SampledResult, simulate_batch, simulate_sampled
 from robotfmu.validators import check_times
 
@@ -103,7 +104,8 @@ def simulate(
 ) -> SampledResult:
     """One run on ``engine``: "fmu", "sampled", or "auto" (the FMUs if they can be built, else
     sampled.py). The sampled engine is the batched RK4 (fast) unless ``accurate`` (scipy DOP853
-    at rtol 1e-10). ``result.info["engine"]`` says which one ran."""
+    at rtol 1e-10). ``result.info["engine"]`` says which one ran, ``result.info["record"]``
+    what the run was computed from (:func:`robotfmu.run_record.run_record`)."""
     if engine not in BACKENDS:
         raise ValueError(f"engine = {engine!r}: choose one of {BACKENDS}")
     check_times(ts, t_end)
@@ -111,13 +113,16 @@ def simulate(
         ok, _ = closed_loop.fmu_status()
         engine = "fmu" if ok else "sampled"
     if engine == "fmu":
-        return simulate_fmu(plant, controller, ts, t_end, fmu_dir=fmu_dir, fmi_version=fmi_version)
-    if accurate:
+        res = simulate_fmu(plant, controller, ts, t_end, fmu_dir=fmu_dir, fmi_version=fmi_version)
+    elif accurate:
         res = simulate_sampled(plant, controller, ts, t_end)
         res.info["engine"] = ENGINE_SAMPLED + ", DOP853 rtol 1e-10"
-        return res
-    (res,) = simulate_batch(plant, [controller], ts, t_end, max_step=min(ts, 0.0025))
-    res.info["engine"] = ENGINE_SAMPLED + ", RK4"
+    else:
+        (res,) = simulate_batch(plant, [controller], ts, t_end, max_step=min(ts, 0.0025))
+        res.info["engine"] = ENGINE_SAMPLED + ", RK4"
+    res.info["record"] = run_record(
+        plant.name, ts, controller.method, controller.delay, t_end, engine=res.info["engine"]
+    )
     return res
 
 

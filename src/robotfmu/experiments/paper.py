@@ -121,6 +121,10 @@ def write_trajectory(path: Path, res: SampledResult) -> Path:
     data = np.column_stack([res.t] + [a for _, a in cols])
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savetxt(path, data, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
+    if "record" in res.info:  # robot, T_s, method, delay beside it (robotfmu.run_record)
+        from robotfmu.run_record import write_record
+
+        write_record(path, res.info["record"])
     return path
 
 

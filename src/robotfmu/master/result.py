@@ -107,14 +107,22 @@ class Result:
             out[n] = self[n]
         return out
 
-    def to_csv(self, path: str | os.PathLike, names: Sequence[str] | None = None) -> None:
-        """Write a CSV file: header ``time,<names>``, full double precision (%.17g)."""
+    def to_csv(
+        self, path: str | os.PathLike, names: Sequence[str] | None = None, record=None
+    ) -> None:
+        """Write a CSV file: header ``time,<names>``, full double precision (%.17g);
+        ``record`` (:func:`robotfmu.run_record.run_record`: robot, T_s, method, delay): written
+        beside it as ``<path stem>.meta.json``, which ``robotfmu animate`` reads."""
         names = list(self.values) if names is None else list(names)
         cols = [self.time] + [np.asarray(self[n], dtype=np.float64) for n in names]
         data = np.column_stack(cols) if cols else np.empty((0, 0))
         np.savetxt(
             path, data, delimiter=",", header=",".join(["time", *names]), comments="", fmt="%.17g"
         )
+        if record is not None:
+            from robotfmu.run_record import write_record
+
+            write_record(path, dict(record))
 
     @classmethod
     def from_csv(cls, path: str | os.PathLike, step_size: float | None = None) -> Result:
