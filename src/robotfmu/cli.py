@@ -23,6 +23,7 @@ _SUBCOMMANDS = (
     ("robotfmu.animation", "add_parser"),
     ("robotfmu.importers.urdf", "add_parser"),
     ("robotfmu.study.cli", "add_parser"),
+    ("robotfmu.fmu_info", "add_parser"),
 )
 
 
