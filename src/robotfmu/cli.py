@@ -24,6 +24,7 @@ _SUBCOMMANDS = (
     ("robotfmu.importers.urdf", "add_parser"),
     ("robotfmu.study.cli", "add_parser"),
     ("robotfmu.fmu_info", "add_parser"),
+    ("robotfmu.simulate_cli", "add_parser"),
 )
 
 
