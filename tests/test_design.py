@@ -484,7 +484,7 @@ def test_cli_design_lqr_weights(tmp_path, capsys):
     from robotfmu.cli import main
 
     argv = ["design", "--out", str(tmp_path), "--poses", "0", "--q-pos", "1e4", "--q-vel", "1e4"]
-    assert main([*argv, "--r", "100", "--method", "backward", "--ts", "0.005"]) == 0
+    assert main([*argv, "--r", "100", "--method", "backward", "--step-size", "0.005"]) == 0
     text = capsys.readouterr().out
     assert f"K = [Kp, Kd] = [10.0000, {math.sqrt(120.0):.4f}]" in text
     assert "T_s = 0.005 s" in text
@@ -493,8 +493,8 @@ def test_cli_design_lqr_weights(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--ts", "0"], "--ts 0.0: must be a finite number > 0 [s]"),
-        (["--ts", "-0.01"], "--ts -0.01: must be a finite number > 0 [s]"),
+        (["--step-size", "0"], "--step-size 0.0: must be a finite number > 0 [s]"),
+        (["--step-size", "-0.01"], "--step-size -0.01: must be a finite number > 0 [s]"),
         (["--kp", "nan", "--kd", "44"], "--kp nan: must be a finite number > 0 [1/s^2]"),
         (["--r", "0"], "--r 0.0: must be a finite number > 0"),
         (["--kp", "1000", "--kd", "44", "--r", "1"], "not both"),

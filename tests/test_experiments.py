@@ -117,7 +117,9 @@ def test_sweep_engine_is_checked(tmp_path, puma):
 
 def test_run_command_on_sampled_engine(tmp_path, capsys):
     out = tmp_path / "out"
-    rc = main(["run", "--out", str(out), "--engine", "sampled", "--no-sweeps", "--t-end", "0.3"])
+    rc = main(
+        ["run", "--out", str(out), "--engine", "sampled", "--no-sweeps", "--stop-time", "0.3"]
+    )
     assert rc == 0
     printed = capsys.readouterr().out
     assert "results table" in printed and str(out) in printed

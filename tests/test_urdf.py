@@ -181,14 +181,14 @@ def test_cli_import_urdf(tmp_path, capsys):
     motors.write_text(dump_description(MOTORS))
     out = tmp_path / "twisty.toml"
     assert main(["import-urdf", str(path), "--motors", str(motors), "--tip", "tool",
-                 "--out", str(out)]) == 0  # fmt: skip
+                 "--output-file", str(out)]) == 0  # fmt: skip
     assert "wrote" in capsys.readouterr().out
     robot = load_robot(out)
     assert robot.n == 5 and robot.source_file.startswith("r.urdf")
     assert "robotfmu import-urdf r.urdf --motors m.toml --tip tool" in out.read_text()
     # an error is one line on stderr naming the element, exit code 2
     bad = _write(tmp_path, twisty_urdf(links={"l3": ""}), "bad.urdf")
-    assert main(["import-urdf", str(bad), "--motors", str(motors), "--out", str(out)]) == 2
+    assert main(["import-urdf", str(bad), "--motors", str(motors), "--output-file", str(out)]) == 2
     assert "link 'l3' (moved by joint 'j3') has no <inertial>" in capsys.readouterr().err
 
 

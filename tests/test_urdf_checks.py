@@ -36,7 +36,7 @@ def test_folded_friction_is_reported_and_can_be_left_out(tmp_path, capsys):
     motors = tmp_path / "m.toml"
     motors.write_text(dump_description(MOTORS))
     out = tmp_path / "r.toml"
-    assert main(["import-urdf", str(path), "--motors", str(motors), "--out", str(out),
+    assert main(["import-urdf", str(path), "--motors", str(motors), "--output-file", str(out),
                  "--no-urdf-friction"]) == 0  # fmt: skip
     assert "left out" in capsys.readouterr().out
     assert tomllib.loads(out.read_text())["drive"]["viscous_friction"] == [1e-4] * 5

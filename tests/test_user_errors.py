@@ -58,7 +58,7 @@ def empty_fmu(tmp_path) -> Path:
     "argv",
     [
         ["build", "--which", "plant", "--fmi-version", "2"],
-        ["experiment", "analog", "--t-end", "0.02"],
+        ["experiment", "analog", "--stop-time", "0.02"],
         ["run", "--no-sweeps"],
     ],
 )
@@ -70,7 +70,9 @@ def test_cli_output_dir_is_a_file(capsys, a_file, argv):
 
 
 def test_cli_output_dir_below_a_file(capsys, a_file):
-    err = _cli_error(capsys, ["experiment", "analog", "--t-end", "0.02", "--out", f"{a_file}/x"])
+    err = _cli_error(
+        capsys, ["experiment", "analog", "--stop-time", "0.02", "--out", f"{a_file}/x"]
+    )
     assert f"{a_file}/x: Not a directory" in err
 
 
@@ -82,38 +84,38 @@ def test_cli_robot_is_a_directory(capsys, tmp_path):
 
 @pytest.mark.parametrize("engine", ["fmu", "sampled"])
 def test_cli_zero_horizon_is_an_error(capsys, tmp_path, engine):
-    """--t-end 0 gave a results table of zeros and exit code 0."""
+    """--stop-time 0 gave a results table of zeros and exit code 0."""
     err = _cli_error(
         capsys,
-        ["experiment", "digital", "--t-end", "0", "--engine", engine, "--out", str(tmp_path)],
+        ["experiment", "digital", "--stop-time", "0", "--engine", engine, "--out", str(tmp_path)],
     )
-    assert "--t-end 0.0: must be a finite number > 0 [s]" in err
+    assert "--stop-time 0.0: must be a finite number > 0 [s]" in err
 
 
 @pytest.mark.parametrize("name", ["backemf", "ts-sweep"])
 def test_cli_zero_horizon_sweeps(capsys, tmp_path, name):
-    err = _cli_error(capsys, ["experiment", name, "--t-end", "0", "--out", str(tmp_path)])
-    assert "--t-end 0.0: must be a finite number > 0 [s]" in err
+    err = _cli_error(capsys, ["experiment", name, "--stop-time", "0", "--out", str(tmp_path)])
+    assert "--stop-time 0.0: must be a finite number > 0 [s]" in err
 
 
 @pytest.mark.parametrize("ts", ["0", "nan"])
 def test_cli_pid_speed_bad_ts(capsys, tmp_path, ts):
-    """--ts 0 was a ZeroDivisionError traceback, --ts nan 'cannot convert float NaN'."""
-    err = _cli_error(capsys, ["experiment", "pid-speed", "--ts", ts, "--out", str(tmp_path)])
-    assert f"--ts {float(ts)}: must be a finite number > 0 [s]" in err
+    """--step-size 0 was a ZeroDivisionError traceback, nan "cannot convert float NaN"."""
+    err = _cli_error(capsys, ["experiment", "pid-speed", "--step-size", ts, "--out", str(tmp_path)])
+    assert f"--step-size {float(ts)}: must be a finite number > 0 [s]" in err
 
 
 def test_cli_fmu_engine_names_ts(capsys, tmp_path):
-    """--ts 0 on the FMU engine named only the master's 'step size'."""
-    err = _cli_error(capsys, ["experiment", "digital", "--ts", "0", "--out", str(tmp_path)])
-    assert "--ts 0.0: must be a finite number > 0 [s]" in err
+    """--step-size 0 on the FMU engine named only the master's 'step size'."""
+    err = _cli_error(capsys, ["experiment", "digital", "--step-size", "0", "--out", str(tmp_path)])
+    assert "--step-size 0.0: must be a finite number > 0 [s]" in err
 
 
 def test_cli_run_non_multiple_ts_before_any_work(capsys, tmp_path):
     """A T_s that does not divide the horizon: reported up front, naming t_end and T_s (was
     the master's message after the design figures and the analog run)."""
-    err = _cli_error(capsys, ["run", "--ts", "0.0123", "--out", str(tmp_path)])
-    assert "--t-end 3.0 is not an integer multiple of --ts 0.0123" in err
+    err = _cli_error(capsys, ["run", "--step-size", "0.0123", "--out", str(tmp_path)])
+    assert "--stop-time 3.0 is not an integer multiple of --step-size 0.0123" in err
     assert not any(tmp_path.iterdir())  # nothing was computed or written
 
 
@@ -460,8 +462,8 @@ def test_switches_by_name_in_export_ssp(capsys, tmp_path, fmu2):
 def test_same_mistake_same_words_ts(capsys, tmp_path, argv):
     """T_s <= 0 was worded three ways ("T_s (sampling period) = 0.0: must be > 0 [s]",
     "T_s (sampling period, ts) = 0.0 s: ...", ...); now one, naming the option."""
-    err = _cli_error(capsys, [*argv, "--ts", "0", "--out", str(tmp_path / "o")])
-    assert err.endswith(": error: --ts 0.0: must be a finite number > 0 [s]\n"), err
+    err = _cli_error(capsys, [*argv, "--step-size", "0", "--out", str(tmp_path / "o")])
+    assert err.endswith(": error: --step-size 0.0: must be a finite number > 0 [s]\n"), err
 
 
 @pytest.mark.parametrize(
@@ -469,8 +471,8 @@ def test_same_mistake_same_words_ts(capsys, tmp_path, argv):
 )
 def test_same_mistake_same_words_t_end(capsys, tmp_path, argv):
     """t_end <= 0: analog said "t_end = 0.0 s: must be > 0", the others "t_end (horizon) ..."."""
-    err = _cli_error(capsys, [*argv, "--t-end", "-1", "--out", str(tmp_path / "o")])
-    assert err.endswith(": error: --t-end -1.0: must be a finite number > 0 [s]\n"), err
+    err = _cli_error(capsys, [*argv, "--stop-time", "-1", "--out", str(tmp_path / "o")])
+    assert err.endswith(": error: --stop-time -1.0: must be a finite number > 0 [s]\n"), err
 
 
 def test_errors_name_options_not_internal_names(capsys, tmp_path, a_file, fmu2):
@@ -498,7 +500,7 @@ def test_errors_name_options_not_internal_names(capsys, tmp_path, a_file, fmu2):
 @pytest.mark.parametrize(
     "argv",
     [
-        ["run", "--ts", "0.0123"],
+        ["run", "--step-size", "0.0123"],
         ["experiment", "digital", "--robot", "nosuch"],
         ["design", "--kp", "1", "--kd", "1", "--q-pos", "5"],
         ["build", "--robot", "nosuch"],
@@ -569,7 +571,7 @@ def test_experiment_table_says_robot_ts_reference_and_assumed(capsys, tmp_path):
         .replace("assumed = true", "assumed = false")
     )
     for robot, assumed in (("puma560", True), (str(measured), False)):
-        argv = ["experiment", "digital", "--engine", "sampled", "--t-end", "0.05", "--robot"]
+        argv = ["experiment", "digital", "--engine", "sampled", "--stop-time", "0.05", "--robot"]
         assert main([*argv, robot, "--out", str(tmp_path / "o")]) == 0
         text = (tmp_path / "o" / "results_digital.md").read_text()
         assert text.startswith("# robotfmu experiment digital\n")
@@ -577,7 +579,7 @@ def test_experiment_table_says_robot_ts_reference_and_assumed(capsys, tmp_path):
         assert head.startswith("Robot: ") and "T_s = 0.01 s." in head
         assert "Reference: every joint +1 rad in 2 s (quintic) from the start pose" in head
         assert "deg, horizon 0.05 s." in head
-        assert "Command: `robotfmu experiment digital --engine sampled --t-end 0.05" in head
+        assert "Command: `robotfmu experiment digital --engine sampled --stop-time 0.05" in head
         assert ("Electrical constants (Km, Kb, R, V_max) are ASSUMED values." in head) == assumed
     capsys.readouterr()
 
@@ -662,3 +664,20 @@ def test_design_bad_out_fails_before_the_report(capsys, a_file):
     out, err = capsys.readouterr()
     assert out == ""  # no report
     assert f"robotfmu design: error: {a_file}: File exists" in err
+
+
+@pytest.mark.parametrize(
+    "argv, old, new",
+    [
+        (["run"], "--ts", "--step-size"),
+        (["experiment", "digital"], "--t-end", "--stop-time"),
+        (["design"], "--ts", "--step-size"),
+        (["export-ssp"], "--t-end", "--stop-time"),
+    ],
+)
+def test_old_spellings_still_work_with_a_note(capsys, tmp_path, argv, old, new):
+    """One vocabulary (fmpy's): --stop-time and --step-size in every command; the old
+    spellings still parse, into the same option, with a one-line note."""
+    err = _cli_error(capsys, [*argv, old, "0", "--out", str(tmp_path / "o")])
+    assert err.startswith(f"robotfmu {argv[0]}: note: {old} is deprecated, use {new}\n"), err
+    assert f": error: {new} 0.0: must be a finite number > 0 [s]" in err, err

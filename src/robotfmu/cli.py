@@ -53,8 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
 #: numeric options and their rule, checked before any command runs: the same mistake is
 #: worded the same way in every command, naming the option (attribute: option, rule, unit)
 _OPTION_RULES: dict[str, tuple[str, str, str]] = {
-    "ts": ("--ts", "> 0", "s"),
-    "t_end": ("--t-end", "> 0", "s"),
+    "ts": ("--step-size", "> 0", "s"),  # the experiments' T_s (old spelling --ts)
+    "t_end": ("--stop-time", "> 0", "s"),  # the experiments' horizon (old spelling --t-end)
     "step_size": ("--step-size", "> 0", "s"),
     "stop_time": ("--stop-time", "> 0", "s"),
     "check_horizon": ("--check-horizon", ">= 0", "s"),
@@ -90,8 +90,9 @@ def check_options(args: argparse.Namespace) -> None:
         m = round(t_end / ts)
         if m < 1 or abs(m * ts - t_end) > 1e-9 * max(1.0, t_end):
             raise ValueError(
-                f"--t-end {t_end!r} is not an integer multiple of --ts {ts!r} (t_end / T_s = "
-                f"{t_end / ts:.6g}): the runs tick at t_k = k T_s; give --t-end = m * --ts"
+                f"--stop-time {t_end!r} is not an integer multiple of --step-size {ts!r} "
+                f"(t_end / T_s = {t_end / ts:.6g}): the runs tick at t_k = k T_s; give "
+                "--stop-time = m * --step-size"
             )
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from robotfmu.cli_options import add_deprecated
 from robotfmu.control import DEFAULTS, METHODS
 
 __all__ = ["add_parser", "run"]
@@ -24,9 +25,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--q-pos", type=float, default=1e4, help="LQR weight on position [1e4]")
     p.add_argument("--q-vel", type=float, default=0.0, help="LQR weight on velocity [0]")
     p.add_argument("--r", type=float, default=0.01, help="LQR weight R on v [0.01]")
-    p.add_argument(
-        "--ts", type=float, default=DEFAULTS["ts"], help="sampling period T_s [s] [0.01]"
-    )
+    p.add_argument("--step-size", dest="ts", type=float, default=DEFAULTS["ts"],
+                   help="sampling period T_s (the communication step) [s] [0.01]")  # fmt: skip
+    add_deprecated(p, "--ts", "--step-size", "ts", type=float)
     p.add_argument(
         "--method",
         choices=METHODS,

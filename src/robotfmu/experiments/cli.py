@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from robotfmu.cli_options import add_deprecated
 from robotfmu.control import DEFAULTS, METHODS
 
 __all__ = ["add_parser"]
@@ -13,8 +14,12 @@ __all__ = ["add_parser"]
 def _common(p: argparse.ArgumentParser, t_end: float = 3.0) -> None:
     p.add_argument("--out", default="out", help="output folder (default: out)")
     p.add_argument("--robot", default="puma560", help="robot description name or TOML path")
-    p.add_argument("--ts", type=float, default=0.01, help="sampling period T_s [s] (0.01)")
-    p.add_argument("--t-end", type=float, default=t_end, help=f"horizon [s] ({t_end:g})")
+    p.add_argument("--step-size", dest="ts", type=float, default=0.01,
+                   help="sampling period T_s = the communication step [s] (0.01)")  # fmt: skip
+    p.add_argument("--stop-time", dest="t_end", type=float, default=t_end,
+                   help=f"horizon [s] ({t_end:g})")  # fmt: skip
+    add_deprecated(p, "--ts", "--step-size", "ts", type=float)
+    add_deprecated(p, "--t-end", "--stop-time", "t_end", type=float)
     p.add_argument(
         "--quiet",
         action="store_true",

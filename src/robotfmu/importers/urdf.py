@@ -228,7 +228,9 @@ def _cmd_import(args) -> int:
         args.urdf, args.motors, base=args.base, tip=args.tip, fix=_parse_fix(args.fix),
         name=args.name, gravity=tuple(args.gravity), fold_friction=not args.no_urdf_friction,
     )  # fmt: skip
-    out = Path(args.out)
+    from robotfmu.cli_options import output_file
+
+    out = output_file(args, ".toml", Path(f"{table['name']}.toml"))
     try:  # the result must load as an ordinary description
         robot = from_dict(table, origin=str(out))
     except RobotDescriptionError as exc:
@@ -264,7 +266,9 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("urdf", metavar="FILE.urdf", help="the URDF file")
     p.add_argument("--motors", required=True, metavar="MOTORS.toml", help="the motor table")
-    p.add_argument("--out", required=True, metavar="ROBOT.toml", help="the description to write")
+    from robotfmu.cli_options import add_output_file
+
+    add_output_file(p, "ROBOT.toml", "<robot name>.toml")
     p.add_argument("--base", help="first link of the chain (default: the URDF's root link)")
     p.add_argument("--tip", help="last link of the chain (default: follow the moving branch)")
     p.add_argument(
