@@ -88,3 +88,11 @@ def test_simulate_bad_start_values(capsys, tmp_path, plant_fmu_paths):
                      "--output-file", str(tmp_path / "x.csv"), *extra]) == 2  # fmt: skip
         err = capsys.readouterr().err
         assert "robotfmu simulate: error: " in err and message in err, err
+
+
+def test_info_of_an_extracted_fmu(capsys, tmp_path, plant_fmu_paths):
+    with zipfile.ZipFile(plant_fmu_paths[3]) as zf:
+        zf.extractall(tmp_path / "x")
+    out = _info(capsys, tmp_path / "x")
+    assert "    x86_64-linux: puma560_plant.so\n" in out
+    assert "  build: robot puma560, kind plant, by robotfmu " in out

@@ -54,7 +54,7 @@ def fmu_info(path: str | Path) -> str:
         )
     lines.append("  platforms (binaries/):")
     lines += [f"    {p}" for p in _platforms(path)] or ["    none (sources only)"]
-    rec = read_build_record(path) if path.is_file() else None
+    rec = read_build_record(path)
     if rec is None:
         lines.append(f"  build: no robotfmu build record ({BUILD_INFO})")
     else:

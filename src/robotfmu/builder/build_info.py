@@ -49,10 +49,14 @@ def build_record(key: str, *, robot: str, kind: str, fmi_version: str, flags, ve
 
 
 def read_build_record(fmu: str | Path) -> dict | None:
-    """The record of an FMU file, or None (not built by robotfmu, or before the records)."""
+    """The record of an FMU (file or extracted folder), or None (not built by robotfmu, or
+    before the records)."""
     try:
-        with zipfile.ZipFile(fmu) as zf:
-            data = zf.read(BUILD_INFO)
+        if Path(fmu).is_dir():
+            data = (Path(fmu) / BUILD_INFO).read_bytes()
+        else:
+            with zipfile.ZipFile(fmu) as zf:
+                data = zf.read(BUILD_INFO)
         rec = json.loads(data)
     except (OSError, KeyError, zipfile.BadZipFile, ValueError):
         return None
