@@ -186,6 +186,10 @@ def test_cli_import_urdf(tmp_path, capsys):
     robot = load_robot(out)
     assert robot.n == 5 and robot.source_file.startswith("r.urdf")
     assert "robotfmu import-urdf r.urdf --motors m.toml --tip tool" in out.read_text()
+    # --out is a folder, as in every command: the description goes in under its robot's name
+    argv = ["import-urdf", str(path), "--motors", str(motors), "--tip", "tool"]
+    assert main([*argv, "--out", str(tmp_path / "d")]) == 0
+    assert load_robot(tmp_path / "d" / f"{robot.name}.toml").n == 5
     # an error is one line on stderr naming the element, exit code 2
     bad = _write(tmp_path, twisty_urdf(links={"l3": ""}), "bad.urdf")
     assert main(["import-urdf", str(bad), "--motors", str(motors), "--output-file", str(out)]) == 2

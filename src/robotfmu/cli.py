@@ -104,7 +104,7 @@ def _new_dirs(args: argparse.Namespace) -> list[Path]:
         if not value:
             continue
         p = Path(value)
-        if p.suffix in (".ssp", ".gif", ".fmu"):  # a file: its folder
+        if attr == "output_file" or p.suffix in (".ssp", ".gif", ".fmu", ".toml"):  # a file
             p = p.parent
         while not p.exists() and p != p.parent:
             made.append(p)
