@@ -30,18 +30,31 @@ def test_the_record_names_robot_kind_version_and_key(planar2_dir):
         assert b"content_key" not in zf.read("modelDescription.xml")
 
 
-def test_same_description_reused_other_one_rebuilt(planar2_dir, recwarn):
+def test_same_interface_reused_other_sources_rebuilt(planar2_dir, recwarn):
+    """Values (a heavier arm: a study's payload variant) are set at run time: reused. A record
+    whose reuse key is not a build's now (other C sources or variables): rebuilt."""
     robot = load_robot("planar2")
     plant = planar2_dir / "planar2_plant_fmi3.fmu"
     before = plant.stat().st_mtime_ns
     ensure_fmus(robot, planar2_dir, "3.0")
+    ensure_fmus(robot.replace(mass=2.0 * robot.mass), planar2_dir, "3.0")
     assert plant.stat().st_mtime_ns == before and not recwarn.list
-    key = read_build_record(plant)["content_key"]
-    heavier = robot.replace(mass=2.0 * robot.mass)
-    with pytest.warns(UserWarning, match=r"planar2_plant_fmi3.fmu is stale: it was built from "
-                      r"another description or other sources .*; rebuilt"):  # fmt: skip
-        ensure_fmus(heavier, planar2_dir, "3.0")
-    assert read_build_record(plant)["content_key"] != key
+    rec = read_build_record(plant)
+    other = planar2_dir / "other"
+    other.mkdir()
+    with zipfile.ZipFile(plant) as src, zipfile.ZipFile(other / plant.name, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == BUILD_INFO:
+                data = json.dumps({**rec, "reuse_key": "0" * 64}).encode()
+            dst.writestr(item, data)
+    (other / "planar2_controller_fmi3.fmu").write_bytes(
+        (planar2_dir / "planar2_controller_fmi3.fmu").read_bytes()
+    )
+    with pytest.warns(UserWarning, match=r"planar2_plant_fmi3.fmu is stale: its variables or C "
+                      r"sources are not those of a build now .*; rebuilt"):  # fmt: skip
+        ensure_fmus(robot, other, "3.0")
+    assert read_build_record(other / plant.name)["reuse_key"] == rec["reuse_key"]
 
 
 def test_an_fmu_without_a_record_is_rebuilt(tmp_path, planar2_dir):

@@ -63,6 +63,7 @@ def fmu_info(path: str | Path) -> str:
             f"{rec.get('generator')}; flags {' '.join(rec.get('cflags', []))}"
         )
         lines.append(f"  content key: {rec.get('content_key')}")
+        lines.append(f"  reuse key: {rec.get('reuse_key')}")
     clocks = [v for v in md.modelVariables if v.type == "Clock"]
     if clocks:
         lines.append("  clocks:")

@@ -28,7 +28,7 @@ from pathlib import Path
 import robotfmu
 from robotfmu.description import RobotDescription, load_robot
 
-from .build_info import BUILD_INFO, build_record, content_key
+from .build_info import BUILD_INFO, build_record, content_key, reuse_key
 from .cgen import fmu_vars_c, fmu_vars_h
 from .kinds import KINDS, FmuKind, available_kinds
 from .modeldesc import ModelInfo, build_description_xml, model_description_xml
@@ -176,9 +176,9 @@ def compile_sources(
 
 def _stage(
     spec: FmuKind, robot: RobotDescription, fmi_version: str, src_root: Path
-) -> tuple[str, dict[str, bytes]]:
-    """The model identifier and every file of the FMU before compiling, by its path in the
-    zip: modelDescription.xml and sources/ (copied and generated)."""
+) -> tuple[str, dict[str, bytes], list[Variable]]:
+    """The model identifier, every file of the FMU before compiling by its path in the zip
+    (modelDescription.xml and sources/, copied and generated) and the variable table."""
     table = check_table(spec.table(robot))
     ident = model_identifier(robot.name, spec.kind)
     token = _token(table, ident)
@@ -208,7 +208,7 @@ def _stage(
     if fmi_version == "3.0":
         src["buildDescription.xml"] = build_description_xml(ident, c_files).encode()
     staged.update({f"sources/{n}": b for n, b in src.items()})
-    return ident, staged
+    return ident, staged, table
 
 
 def expected_key(
@@ -218,10 +218,11 @@ def expected_key(
     fmu_src: str | Path | None = None,
     sanitize: bool = False,
 ) -> str:
-    """The content key (:mod:`.build_info`) that :func:`build_fmu` would write now."""
+    """The reuse key (:func:`.build_info.reuse_key`) that :func:`build_fmu` would write now."""
     src_root = Path(fmu_src) if fmu_src is not None else fmu_src_dir()
-    _, staged = _stage(spec, robot, fmi_version, src_root)
-    return content_key(staged, (*CFLAGS, *(SANITIZE_CFLAGS if sanitize else ())))
+    _, staged, table = _stage(spec, robot, fmi_version, src_root)
+    flags = (*CFLAGS, *(SANITIZE_CFLAGS if sanitize else ()))
+    return reuse_key(staged, table, (spec.kind, fmi_version, spec.clock), flags)
 
 
 def build_fmu(
@@ -246,11 +247,12 @@ def build_fmu(
             f"{fmi_version}"
         )
     src_root = Path(fmu_src) if fmu_src is not None else fmu_src_dir()
-    ident, staged = _stage(spec, robot, fmi_version, src_root)
+    ident, staged, table = _stage(spec, robot, fmi_version, src_root)
     flags = (*(SANITIZE_CFLAGS if sanitize else ()), *extra_cflags)
     key = content_key(staged, (*CFLAGS, *flags))
     staged[BUILD_INFO] = build_record(
         key,
+        reuse_key(staged, table, (spec.kind, fmi_version, spec.clock), (*CFLAGS, *flags)),
         robot=robot.name,
         kind=spec.kind,
         fmi_version=fmi_version,
