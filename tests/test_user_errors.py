@@ -58,7 +58,7 @@ def empty_fmu(tmp_path) -> Path:
     "argv",
     [
         ["build", "--which", "plant", "--fmi-version", "2"],
-        ["experiment", "analog", "--t-end", "0.02"],
+        ["experiment", "analog", "--stop-time", "0.02"],
         ["run", "--no-sweeps"],
     ],
 )
@@ -70,7 +70,9 @@ def test_cli_output_dir_is_a_file(capsys, a_file, argv):
 
 
 def test_cli_output_dir_below_a_file(capsys, a_file):
-    err = _cli_error(capsys, ["experiment", "analog", "--t-end", "0.02", "--out", f"{a_file}/x"])
+    err = _cli_error(
+        capsys, ["experiment", "analog", "--stop-time", "0.02", "--out", f"{a_file}/x"]
+    )
     assert f"{a_file}/x: Not a directory" in err
 
 
@@ -82,38 +84,38 @@ def test_cli_robot_is_a_directory(capsys, tmp_path):
 
 @pytest.mark.parametrize("engine", ["fmu", "sampled"])
 def test_cli_zero_horizon_is_an_error(capsys, tmp_path, engine):
-    """--t-end 0 gave a results table of zeros and exit code 0."""
+    """--stop-time 0 gave a results table of zeros and exit code 0."""
     err = _cli_error(
         capsys,
-        ["experiment", "digital", "--t-end", "0", "--engine", engine, "--out", str(tmp_path)],
+        ["experiment", "digital", "--stop-time", "0", "--engine", engine, "--out", str(tmp_path)],
     )
-    assert "--t-end 0.0: must be a finite number > 0 [s]" in err
+    assert "--stop-time 0.0: must be a finite number > 0 [s]" in err
 
 
 @pytest.mark.parametrize("name", ["backemf", "ts-sweep"])
 def test_cli_zero_horizon_sweeps(capsys, tmp_path, name):
-    err = _cli_error(capsys, ["experiment", name, "--t-end", "0", "--out", str(tmp_path)])
-    assert "--t-end 0.0: must be a finite number > 0 [s]" in err
+    err = _cli_error(capsys, ["experiment", name, "--stop-time", "0", "--out", str(tmp_path)])
+    assert "--stop-time 0.0: must be a finite number > 0 [s]" in err
 
 
 @pytest.mark.parametrize("ts", ["0", "nan"])
 def test_cli_pid_speed_bad_ts(capsys, tmp_path, ts):
-    """--ts 0 was a ZeroDivisionError traceback, --ts nan 'cannot convert float NaN'."""
-    err = _cli_error(capsys, ["experiment", "pid-speed", "--ts", ts, "--out", str(tmp_path)])
-    assert f"--ts {float(ts)}: must be a finite number > 0 [s]" in err
+    """--step-size 0 was a ZeroDivisionError traceback, nan "cannot convert float NaN"."""
+    err = _cli_error(capsys, ["experiment", "pid-speed", "--step-size", ts, "--out", str(tmp_path)])
+    assert f"--step-size {float(ts)}: must be a finite number > 0 [s]" in err
 
 
 def test_cli_fmu_engine_names_ts(capsys, tmp_path):
-    """--ts 0 on the FMU engine named only the master's 'step size'."""
-    err = _cli_error(capsys, ["experiment", "digital", "--ts", "0", "--out", str(tmp_path)])
-    assert "--ts 0.0: must be a finite number > 0 [s]" in err
+    """--step-size 0 on the FMU engine named only the master's 'step size'."""
+    err = _cli_error(capsys, ["experiment", "digital", "--step-size", "0", "--out", str(tmp_path)])
+    assert "--step-size 0.0: must be a finite number > 0 [s]" in err
 
 
 def test_cli_run_non_multiple_ts_before_any_work(capsys, tmp_path):
     """A T_s that does not divide the horizon: reported up front, naming t_end and T_s (was
     the master's message after the design figures and the analog run)."""
-    err = _cli_error(capsys, ["run", "--ts", "0.0123", "--out", str(tmp_path)])
-    assert "--t-end 3.0 is not an integer multiple of --ts 0.0123" in err
+    err = _cli_error(capsys, ["run", "--step-size", "0.0123", "--out", str(tmp_path)])
+    assert "--stop-time 3.0 is not an integer multiple of --step-size 0.0123" in err
     assert not any(tmp_path.iterdir())  # nothing was computed or written
 
 
@@ -135,13 +137,13 @@ def test_cli_export_ssp_unreadable_fmu(capsys, request, tmp_path, controller_fmu
     """A corrupt zip / a zip without modelDescription.xml: was a BadZipFile/KeyError traceback."""
     bad = request.getfixturevalue(which)
     argv = ["export-ssp", "--plant", str(bad), "--controller", controller_fmu_paths[2]]
-    err = _cli_error(capsys, [*argv, "--out", str(tmp_path / "x.ssp")])
+    err = _cli_error(capsys, [*argv, "--output-file", str(tmp_path / "x.ssp")])
     assert f"{bad}: not a readable FMU" in err
 
 
 def test_cli_export_ssp_out_is_a_directory(capsys, tmp_path, fmu2):
     """--out naming a directory: was an IsADirectoryError traceback (and a stray .part)."""
-    err = _cli_error(capsys, ["export-ssp", *fmu2, "--out", str(tmp_path)])
+    err = _cli_error(capsys, ["export-ssp", *fmu2, "--output-file", str(tmp_path)])
     assert f"the output {tmp_path} is a directory" in err
     assert not Path(f"{tmp_path}.part").exists()
 
@@ -156,7 +158,7 @@ def test_cli_export_ssp_out_is_a_directory(capsys, tmp_path, fmu2):
 )
 def test_cli_export_ssp_bad_set_value_names_the_variable(capsys, tmp_path, fmu2, setting, message):
     """Was 'could not convert string to float: 'abc'' without the variable."""
-    argv = ["export-ssp", *fmu2, "--set", setting, "--out", str(tmp_path / "x.ssp")]
+    argv = ["export-ssp", *fmu2, "--set", setting, "--output-file", str(tmp_path / "x.ssp")]
     assert message in _cli_error(capsys, argv)
 
 
@@ -170,13 +172,13 @@ def test_cli_export_ssp_bad_set_value_names_the_variable(capsys, tmp_path, fmu2,
 )
 def test_cli_export_ssp_inconsistent_steps(capsys, tmp_path, fmu2, extra, message):
     """Was exported without complaint (the controller then samples stale measurements)."""
-    argv = ["export-ssp", *fmu2, *extra, "--out", str(tmp_path / "x.ssp")]
+    argv = ["export-ssp", *fmu2, *extra, "--output-file", str(tmp_path / "x.ssp")]
     assert message in _cli_error(capsys, argv)
 
 
 def test_cli_export_ssp_dividing_step_still_works(capsys, tmp_path, fmu2):
     out = tmp_path / "x.ssp"
-    assert main(["export-ssp", *fmu2, "--step-size", "0.005", "--out", str(out)]) == 0
+    assert main(["export-ssp", *fmu2, "--step-size", "0.005", "--output-file", str(out)]) == 0
     assert out.is_file()
 
 
@@ -433,7 +435,7 @@ def test_switches_by_name_in_export_ssp(capsys, tmp_path, fmu2):
     from robotfmu.ssp import fmpy_parameter_set
 
     out = tmp_path / "x.ssp"
-    argv = ["export-ssp", *fmu2, "--set", "controller.method=matched", "--out", str(out)]
+    argv = ["export-ssp", *fmu2, "--set", "controller.method=matched", "--output-file", str(out)]
     assert main(argv) == 0
     pset = {p.name: p.value for p in fmpy_parameter_set(out).parameters}
     assert pset["controller.method"] == 3
@@ -460,8 +462,8 @@ def test_switches_by_name_in_export_ssp(capsys, tmp_path, fmu2):
 def test_same_mistake_same_words_ts(capsys, tmp_path, argv):
     """T_s <= 0 was worded three ways ("T_s (sampling period) = 0.0: must be > 0 [s]",
     "T_s (sampling period, ts) = 0.0 s: ...", ...); now one, naming the option."""
-    err = _cli_error(capsys, [*argv, "--ts", "0", "--out", str(tmp_path / "o")])
-    assert err.endswith(": error: --ts 0.0: must be a finite number > 0 [s]\n"), err
+    err = _cli_error(capsys, [*argv, "--step-size", "0", "--out", str(tmp_path / "o")])
+    assert err.endswith(": error: --step-size 0.0: must be a finite number > 0 [s]\n"), err
 
 
 @pytest.mark.parametrize(
@@ -469,8 +471,8 @@ def test_same_mistake_same_words_ts(capsys, tmp_path, argv):
 )
 def test_same_mistake_same_words_t_end(capsys, tmp_path, argv):
     """t_end <= 0: analog said "t_end = 0.0 s: must be > 0", the others "t_end (horizon) ..."."""
-    err = _cli_error(capsys, [*argv, "--t-end", "-1", "--out", str(tmp_path / "o")])
-    assert err.endswith(": error: --t-end -1.0: must be a finite number > 0 [s]\n"), err
+    err = _cli_error(capsys, [*argv, "--stop-time", "-1", "--out", str(tmp_path / "o")])
+    assert err.endswith(": error: --stop-time -1.0: must be a finite number > 0 [s]\n"), err
 
 
 def test_errors_name_options_not_internal_names(capsys, tmp_path, a_file, fmu2):
@@ -498,7 +500,7 @@ def test_errors_name_options_not_internal_names(capsys, tmp_path, a_file, fmu2):
 @pytest.mark.parametrize(
     "argv",
     [
-        ["run", "--ts", "0.0123"],
+        ["run", "--step-size", "0.0123"],
         ["experiment", "digital", "--robot", "nosuch"],
         ["design", "--kp", "1", "--kd", "1", "--q-pos", "5"],
         ["build", "--robot", "nosuch"],
@@ -517,7 +519,7 @@ def test_export_ssp_warns_or_refuses(capsys, tmp_path, plant_fmu_paths, controll
     T_s longer than the run (an error: the arm would never move)."""
     out = tmp_path / "x.ssp"
     argv = ["export-ssp", "--plant", plant_fmu_paths[3], "--controller", controller_fmu_paths[2]]
-    assert main([*argv, "--set", "plant.q_start2=5", "--out", str(out)]) == 0
+    assert main([*argv, "--set", "plant.q_start2=5", "--output-file", str(out)]) == 0
     err = capsys.readouterr().err
     assert "robotfmu export-ssp: warning: the plant is FMI 3.0 and the controller FMI 2.0" in err
     assert (
@@ -526,9 +528,9 @@ def test_export_ssp_warns_or_refuses(capsys, tmp_path, plant_fmu_paths, controll
     )
     assert out.is_file()
     argv[2] = plant_fmu_paths[2]
-    err = _cli_error(capsys, [*argv, "--set", "controller.Ts=1e6", "--out", str(out)])
+    err = _cli_error(capsys, [*argv, "--set", "controller.Ts=1e6", "--output-file", str(out)])
     assert "controller.Ts = 1000000.0 s is longer than the run (stop_time = 3.0 s)" in err
-    assert main([*argv, "--out", str(out)]) == 0 and capsys.readouterr().err == ""
+    assert main([*argv, "--output-file", str(out)]) == 0 and capsys.readouterr().err == ""
 
 
 def test_start_outside_joint_limits_and_a_clock_that_never_ticks(
@@ -569,7 +571,7 @@ def test_experiment_table_says_robot_ts_reference_and_assumed(capsys, tmp_path):
         .replace("assumed = true", "assumed = false")
     )
     for robot, assumed in (("puma560", True), (str(measured), False)):
-        argv = ["experiment", "digital", "--engine", "sampled", "--t-end", "0.05", "--robot"]
+        argv = ["experiment", "digital", "--engine", "sampled", "--stop-time", "0.05", "--robot"]
         assert main([*argv, robot, "--out", str(tmp_path / "o")]) == 0
         text = (tmp_path / "o" / "results_digital.md").read_text()
         assert text.startswith("# robotfmu experiment digital\n")
@@ -577,7 +579,7 @@ def test_experiment_table_says_robot_ts_reference_and_assumed(capsys, tmp_path):
         assert head.startswith("Robot: ") and "T_s = 0.01 s." in head
         assert "Reference: every joint +1 rad in 2 s (quintic) from the start pose" in head
         assert "deg, horizon 0.05 s." in head
-        assert "Command: `robotfmu experiment digital --engine sampled --t-end 0.05" in head
+        assert "Command: `robotfmu experiment digital --engine sampled --stop-time 0.05" in head
         assert ("Electrical constants (Km, Kb, R, V_max) are ASSUMED values." in head) == assumed
     capsys.readouterr()
 
@@ -614,3 +616,68 @@ def test_progress_line_only_on_a_terminal(tmp_path):
         assert ("\rT_s sweep:  50% 20 ms" in stream.getvalue()) == shown
         assert ("\rT_s sweep: 100%" in stream.getvalue()) == shown
     assert Tty().isatty() and not Progress("x", io.StringIO()).enabled
+
+
+# --------------------------------------------------------------------------------------------
+# issue 22: silent wrong results and traps, the CLI's conventions
+# --------------------------------------------------------------------------------------------
+def test_version(capsys):
+    import robotfmu
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out == f"robotfmu {robotfmu.__version__}\n"
+
+
+def test_export_ssp_never_overwrites_a_foreign_file(capsys, tmp_path, fmu2):
+    """`export-ssp --out FILE` overwrote any file without a word."""
+    notes = tmp_path / "notes.ssp"
+    notes.write_text("my notes")
+    err = _cli_error(capsys, ["export-ssp", *fmu2, "--output-file", str(notes)])
+    assert f"{notes} exists and is not an SSP archive: not overwritten" in err
+    assert notes.read_text() == "my notes"
+    out = tmp_path / "x.ssp"
+    assert main(["export-ssp", *fmu2, "--output-file", str(out)]) == 0
+    assert capsys.readouterr().out == f"{out}\n"
+    assert main(["export-ssp", *fmu2, "--output-file", str(out)]) == 0  # an SSP: replaced
+    assert capsys.readouterr().out == f"{out} (replaced the earlier archive)\n"
+
+
+def test_out_is_a_folder_and_the_old_file_spelling_is_noted(capsys, tmp_path, fmu2):
+    """--out was a folder for some commands and a file for others; now always a folder."""
+    assert main(["export-ssp", *fmu2, "--out", str(tmp_path / "d")]) == 0
+    assert (tmp_path / "d" / "puma560_fmi2.ssp").is_file()
+    old = tmp_path / "old.ssp"
+    assert main(["export-ssp", *fmu2, "--out", str(old)]) == 0
+    err = capsys.readouterr().err
+    assert err == (
+        f"robotfmu export-ssp: note: --out {old} is deprecated for a file (--out is a folder "
+        f"in every command), use --output-file {old}\n"
+    )
+    assert old.is_file()
+
+
+def test_design_bad_out_fails_before_the_report(capsys, a_file):
+    """`design --out FILE` printed its 87-line report, then failed."""
+    assert main(["design", "--out", str(a_file)]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""  # no report
+    assert f"robotfmu design: error: {a_file}: File exists" in err
+
+
+@pytest.mark.parametrize(
+    "argv, old, new",
+    [
+        (["run"], "--ts", "--step-size"),
+        (["experiment", "digital"], "--t-end", "--stop-time"),
+        (["design"], "--ts", "--step-size"),
+        (["export-ssp"], "--t-end", "--stop-time"),
+    ],
+)
+def test_old_spellings_still_work_with_a_note(capsys, tmp_path, argv, old, new):
+    """One vocabulary (fmpy's): --stop-time and --step-size in every command; the old
+    spellings still parse, into the same option, with a one-line note."""
+    err = _cli_error(capsys, [*argv, old, "0", "--out", str(tmp_path / "o")])
+    assert err.startswith(f"robotfmu {argv[0]}: note: {old} is deprecated, use {new}\n"), err
+    assert f": error: {new} 0.0: must be a finite number > 0 [s]" in err, err

@@ -32,6 +32,7 @@ __all__ = [
     "arm_points",
     "animate_arm",
     "animate_result",
+    "result_robot",
     "add_parser",
 ]
 
@@ -247,17 +248,52 @@ def animate_arm(
     return path
 
 
+def result_robot(csv_path: str | Path, robot: RobotDescription | str | None) -> RobotDescription:
+    """The robot to draw a result with: the one its run record names (``RESULT.meta.json``,
+    :mod:`robotfmu.run_record`) unless ``robot`` is given; a given robot that is not the
+    recorded one is a ValueError; without either, the PUMA 560 with a warning."""
+    import warnings
+
+    from robotfmu.run_record import read_record, record_path
+
+    rec = read_record(csv_path)
+    recorded = rec.get("robot") if rec else None
+    if robot is None:
+        if recorded is None:
+            warnings.warn(
+                f"{csv_path} has no run record ({record_path(csv_path).name}) naming its robot: "
+                "drawn as puma560; give --robot if it is another arm",
+                UserWarning,
+                stacklevel=2,
+            )
+            return load_robot("puma560")
+        try:
+            return load_robot(recorded)
+        except Exception as exc:  # noqa: BLE001 -- any load failure: say what to give
+            raise ValueError(
+                f"{csv_path} was computed with robot {recorded!r} ({record_path(csv_path).name}), "
+                f"which cannot be loaded here ({exc}): give its TOML as --robot"
+            ) from None
+    desc = load_robot(robot) if isinstance(robot, str) else robot
+    if recorded is not None and recorded != desc.name:
+        raise ValueError(
+            f"{csv_path} was computed with robot {recorded!r} ({record_path(csv_path).name}), "
+            f"not {desc.name!r}: leave --robot out or give {recorded}"
+        )
+    return desc
+
+
 def animate_result(
     csv_path: str | Path,
-    robot: RobotDescription | str = "puma560",
+    robot: RobotDescription | str | None = None,
     out: str | Path | None = None,
     *,
     max_frames: int = 60,
     fps: float | None = None,
 ) -> Path:
     """The GIF of a result CSV (see :func:`read_trajectory`), next to it by default
-    (``RESULT.gif``)."""
-    robot = load_robot(robot) if isinstance(robot, str) else robot
+    (``RESULT.gif``); ``robot``: see :func:`result_robot`."""
+    robot = result_robot(csv_path, robot)
     traj = read_trajectory(csv_path)
     if traj.q.shape[1] != robot.n:
         raise ValueError(

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from robotfmu.commands import COMMANDS
 
@@ -12,6 +13,8 @@ __all__ = ["add_parser"]
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``animate`` on the ``robotfmu`` command's subparsers."""
+    from robotfmu.cli_options import add_output_file
+
     p = subparsers.add_parser(
         "animate",
         help=COMMANDS["animate"].help,
@@ -20,8 +23,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "the frames' origins from the forward kinematics, the reference as a dashed ghost.",
     )
     p.add_argument("result", metavar="RESULT.csv", help="the result CSV")
-    p.add_argument("--robot", default="puma560", help="robot name or TOML path (default puma560)")
-    p.add_argument("--out", help="output GIF (default: RESULT.gif next to the CSV)")
+    p.add_argument(
+        "--robot",
+        help="robot name or TOML path (default: the one RESULT.meta.json names, else puma560 "
+        "with a warning)",
+    )
+    add_output_file(p, "FILE.gif", "RESULT.gif next to the CSV")
     p.add_argument(
         "--frames", type=int, default=60, help="frames kept, evenly in time (default 60)"
     )
@@ -32,7 +39,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def _run(args: argparse.Namespace) -> int:
     from robotfmu.animation import animate_result
+    from robotfmu.cli_options import output_file
 
-    path = animate_result(args.result, args.robot, args.out, max_frames=args.frames, fps=args.fps)
+    out = output_file(args, ".gif", Path(args.result).with_suffix(".gif"))
+    path = animate_result(args.result, args.robot, out, max_frames=args.frames, fps=args.fps)
     print(path)
     return 0

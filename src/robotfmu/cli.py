@@ -26,6 +26,9 @@ def build_parser(command: str | None = "") -> argparse.ArgumentParser:
         description="Discrete feedback-linearization control of an electrically driven robot arm "
         "as FMI components: design, build the FMUs, co-simulate the paper's experiments.",
     )
+    from robotfmu import __version__
+
+    parser.add_argument("--version", action="version", version=f"robotfmu {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     wanted = COMMANDS[command].module if command in COMMANDS else None
@@ -48,8 +51,8 @@ def build_parser(command: str | None = "") -> argparse.ArgumentParser:
 #: numeric options and their rule, checked before any command runs: the same mistake is
 #: worded the same way in every command, naming the option (attribute: option, rule, unit)
 _OPTION_RULES: dict[str, tuple[str, str, str]] = {
-    "ts": ("--ts", "> 0", "s"),
-    "t_end": ("--t-end", "> 0", "s"),
+    "ts": ("--step-size", "> 0", "s"),  # the experiments' T_s (old spelling --ts)
+    "t_end": ("--stop-time", "> 0", "s"),  # the experiments' horizon (old spelling --t-end)
     "step_size": ("--step-size", "> 0", "s"),
     "stop_time": ("--stop-time", "> 0", "s"),
     "check_horizon": ("--check-horizon", ">= 0", "s"),
@@ -85,20 +88,21 @@ def check_options(args: argparse.Namespace) -> None:
         m = round(t_end / ts)
         if m < 1 or abs(m * ts - t_end) > 1e-9 * max(1.0, t_end):
             raise ValueError(
-                f"--t-end {t_end!r} is not an integer multiple of --ts {ts!r} (t_end / T_s = "
-                f"{t_end / ts:.6g}): the runs tick at t_k = k T_s; give --t-end = m * --ts"
+                f"--stop-time {t_end!r} is not an integer multiple of --step-size {ts!r} "
+                f"(t_end / T_s = {t_end / ts:.6g}): the runs tick at t_k = k T_s; give "
+                "--stop-time = m * --step-size"
             )
 
 
 def _new_dirs(args: argparse.Namespace) -> list[Path]:
     """The output folders a command may create that do not exist yet (deepest first)."""
     made: list[Path] = []
-    for attr in ("out", "fmu_dir"):
+    for attr in ("out", "output_file", "fmu_dir"):
         value = getattr(args, attr, None)
         if not value:
             continue
         p = Path(value)
-        if p.suffix in (".ssp", ".gif", ".fmu"):  # a file: its folder
+        if attr == "output_file" or p.suffix in (".ssp", ".gif", ".fmu", ".toml"):  # a file
             p = p.parent
         while not p.exists() and p != p.parent:
             made.append(p)

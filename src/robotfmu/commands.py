@@ -43,6 +43,14 @@ COMMANDS: dict[str, Command] = {
         "robotfmu.importers.cli",
         "convert a URDF serial chain + a motor table into a robot description TOML",
     ),
+    "info": Command(
+        "robotfmu.fmu_info",
+        "what an FMU is: FMI version, platforms, the build's robot and options, clocks, variables",
+    ),
+    "simulate": Command(
+        "robotfmu.simulate_cli",
+        "simulate an SSP archive or one FMU on the master (fmpy's option names)",
+    ),
     "study": Command(
         "robotfmu.study.cli", "robustness study on the FMUs (grid / Monte-Carlo), run on Dask"
     ),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from robotfmu.cli_options import add_deprecated
 from robotfmu.commands import COMMANDS
 from robotfmu.control import DEFAULTS, METHODS
 
@@ -25,9 +26,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--q-pos", type=float, default=1e4, help="LQR weight on position [1e4]")
     p.add_argument("--q-vel", type=float, default=0.0, help="LQR weight on velocity [0]")
     p.add_argument("--r", type=float, default=0.01, help="LQR weight R on v [0.01]")
-    p.add_argument(
-        "--ts", type=float, default=DEFAULTS["ts"], help="sampling period T_s [s] [0.01]"
-    )
+    p.add_argument("--step-size", dest="ts", type=float, default=DEFAULTS["ts"],
+                   help="sampling period T_s (the communication step) [s] [0.01]")  # fmt: skip
+    add_deprecated(p, "--ts", "--step-size", "ts", type=float)
     p.add_argument(
         "--method",
         choices=METHODS,
@@ -57,6 +58,8 @@ def run(args: argparse.Namespace) -> int:
     lqr_given = (args.q_pos, args.q_vel, args.r) != (1e4, 0.0, 0.01)
     if args.kp is not None and lqr_given:
         raise ValueError("give either --kp/--kd or the LQR weights --q-pos/--q-vel/--r, not both")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)  # a bad --out fails before the report, not after
     rep = design_report(
         robot=args.robot,
         kp=args.kp,
@@ -71,8 +74,6 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     print(format_report(rep))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     bode = plot_bode(rep.kp, rep.kd, out / "bode.png")
     zplane = plot_zplane(rep, out / "zplane.png")
     print(f"\nwrote {bode} and {zplane}")
