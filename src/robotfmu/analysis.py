@@ -23,6 +23,8 @@ __all__ = [
     "GROWTH_TOL",
     "AlternatingSummary",
     "alternating_summary",
+    "MEASURED_VERDICTS",
+    "disagrees",
     "z_minus_one_mode",
 ]
 
@@ -156,8 +158,11 @@ class AlternatingSummary:
     pole magnitude (:func:`robotfmu.design.jury.verdict_from_poles` with tolerance
     :data:`GROWTH_TOL`: "stable", "marginal", "unstable"), or, for NaN, "saturated" (the
     amplifier limit capped the windows) or "below floor" (the component stays under
-    :data:`ALTERNATING_FLOOR_V`: no mode to measure). ``peak`` [V]: the largest 10-tick
-    envelope in the window; ``windows``: how many 10-tick windows the estimate used (at or
+    :data:`ALTERNATING_FLOOR_V`: no mode to measure). The floor holds at the end too: a mode
+    that does not decay (marginal, unstable) but ends below the floor was no mode -- its windows
+    were transients -- so growth is NaN and the verdict "below floor" (the one rule: the run
+    notes, the T_s sweep and a study's rows all take it from here). ``peak`` [V]: the largest
+    10-tick envelope in the window; ``windows``: how many 10-tick windows the estimate used (at or
     above the floor, unsaturated)."""
 
     growth: float
@@ -188,9 +193,12 @@ def alternating_summary(
     except ValueError:  # fewer than two 10-tick windows
         rho, peak, windows = math.nan, math.nan, 0
     end = float(a[-max(10, len(a) // 20) :].max()) if len(a) else math.nan
-    if math.isfinite(rho):
-        verdict = verdict_from_poles([rho], tol=GROWTH_TOL)
-    else:
+    verdict = verdict_from_poles([rho], tol=GROWTH_TOL) if math.isfinite(rho) else ""
+    if verdict in ("marginal", "unstable") and not end >= ALTERNATING_FLOOR_V:
+        # a mode that does not decay is still there at the end: below the floor there, the
+        # windows above it were transients (the reference's jerk steps), not a mode
+        rho, verdict = math.nan, ""
+    if not verdict:
         k0, k1 = round(t_from / ts), round(t_to / ts) + 1
         lim = None if v_max is None else np.asarray(v_max, dtype=float) * (1.0 - 1e-9)
         window = V.reshape(len(V), -1)[k0:k1]
@@ -199,6 +207,21 @@ def alternating_summary(
     return AlternatingSummary(
         growth=rho, end_amplitude=end, verdict=verdict, peak=peak, windows=windows
     )
+
+
+#: the verdicts that state a measured z = -1 growth (the others say nothing about the mode)
+MEASURED_VERDICTS = ("stable", "marginal", "unstable")
+
+
+def disagrees(measured: str, design: str) -> bool:
+    """Whether a run's measured z = -1 verdict (:class:`AlternatingSummary`) contradicts the
+    design check's eigenvalue verdict on the same loop
+    (:meth:`robotfmu.design.discrete_loops.SampledDataCheck.verdict`): the measurement said
+    something and exactly one of the two is "unstable" (marginal against stable is within the
+    estimate's resolution, :data:`GROWTH_TOL`)."""
+    if measured not in MEASURED_VERDICTS:
+        return False
+    return (measured == "unstable") != (design == "unstable")
 
 
 def z_minus_one_mode(

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robotfmu.analysis import ALTERNATING_FLOOR_V, z_minus_one_mode
+from robotfmu.analysis import ALTERNATING_FLOOR_V, disagrees, z_minus_one_mode
 from robotfmu.control import METHODS, ControllerConfig, QuinticTrajectory
 from robotfmu.description import RobotDescription
 from robotfmu.experiments.results import (
@@ -210,7 +210,7 @@ def ts_sweep(
     results, engine_note = _runs(
         robot, cfgs, tss, t_end, engine=engine, fmu_dir=fmu_dir, max_step=0.005, progress=progress
     )
-    data, rows, growth, peaks = {}, [], {}, {}
+    data, rows, growth, peaks, measured = {}, [], {}, {}, {}
     for (t_ms, m), res in zip(keys, results, strict=True):
         met = res.metrics()
         err = float(np.max(met["max_error"]))
@@ -221,6 +221,7 @@ def ts_sweep(
         verdict = design.verdict(m, t_ms * 1e-3)
         growth[(t_ms, m)] = (rho, end_amp, verdict, design.max_abs_z(m, t_ms * 1e-3))
         peaks[(t_ms, m)] = (alt.peak, alt.windows)
+        measured[(t_ms, m)] = alt.verdict
         rows.append(
             [
                 t_ms * 1e-3,
@@ -286,7 +287,7 @@ def ts_sweep(
         disagree += [
             f"{m} {t} ms"
             for t in said
-            if (growth[(t, m)][0] > 1.0) != (growth[(t, m)][2] == "unstable")
+            if disagrees(measured[(t, m)], growth[(t, m)][2])
         ]
         notes.append(
             f"T_s sweep, {m}: "

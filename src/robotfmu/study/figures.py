@@ -181,7 +181,9 @@ def stability_map(spec: StudySpec, ok: list[dict], failed: int, path: Path) -> P
     plt = pyplot()
     from matplotlib.colors import TwoSlopeNorm
 
-    variants = _variants(spec, ok)
+    variants = [(n, r) for n, r in _variants(spec, ok) if r]  # a variant not run: no panel
+    if not variants:
+        return None
     ncol = min(2, len(variants))
     nrow = math.ceil(len(variants) / ncol)
     fig, axes = plt.subplots(
@@ -234,7 +236,7 @@ def stability_map(spec: StudySpec, ok: list[dict], failed: int, path: Path) -> P
         ax.set_title(vname, fontsize=9)
     for ax in list(axes.flat)[len(cells) :]:
         ax.axis("off")
-    if mesh is not None:
+    if mesh is not None and growth:  # no colour bar where nothing was measured
         fig.colorbar(mesh, ax=axes, shrink=0.8, label="median z = -1 growth per tick")
     import textwrap
 

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from .design_check import disagreement_notes
 from .factors import Levels, is_raw
 from .figures import stability_pair
 from .metrics import VERDICTS
@@ -53,9 +54,11 @@ def _at_base(spec: StudySpec, rows: list[dict], *keep: str) -> list[dict]:
 def tolerance(spec: StudySpec, rows: list[dict], factor: str) -> dict[str, Any]:
     """For grid factor ``factor`` over ``rows`` (one variant, status ok): the contiguous levels
     around the base value at which every run stays within ``spec.error_limit``, as
-    {"lo", "hi", "below", "above", "worst"}: lo/hi the tolerated range (nan if even the level
-    nearest the base exceeds the limit), below/above the first exceeding levels (nan: none),
-    worst the largest max |e| inside the range."""
+    {"lo", "hi", "below", "above", "worst", "not_run"}: lo/hi the tolerated range (nan if even
+    the level nearest the base exceeds the limit or did not run), below/above the first
+    exceeding levels (nan: none, or the level did not run), worst the largest max |e| inside
+    the range, not_run whether the range stops at (or, lo nan, starts from) a level without
+    runs (a partial study: ``--limit``), so that it may reach further."""
     f = spec.factors[factor]
     assert isinstance(f, Levels)
     levels = sorted(f.values)
@@ -66,10 +69,15 @@ def tolerance(spec: StudySpec, rows: list[dict], factor: str) -> dict[str, Any]:
     if base is None or isinstance(base, str):
         base = levels[0]
     start = int(np.argmin([abs(v - base) for v in levels]))
-    ok = [not (worst[v] > spec.error_limit) and math.isfinite(worst[v]) for v in levels]
+    ran = [any(r[factor] == v for r in sel) for v in levels]
+    ok = [r and not (worst[v] > spec.error_limit) and math.isfinite(worst[v])
+          for r, v in zip(ran, levels, strict=True)]  # fmt: skip
     nan = math.nan
+    if not ran[start]:
+        return {"lo": nan, "hi": nan, "below": nan, "above": nan, "worst": nan, "not_run": True}
     if not ok[start]:
-        return {"lo": nan, "hi": nan, "below": nan, "above": levels[start], "worst": nan}
+        return {"lo": nan, "hi": nan, "below": nan, "above": levels[start], "worst": nan,
+                "not_run": False}  # fmt: skip
     i = j = start
     while i > 0 and ok[i - 1]:
         i -= 1
@@ -78,9 +86,12 @@ def tolerance(spec: StudySpec, rows: list[dict], factor: str) -> dict[str, Any]:
     return {
         "lo": levels[i],
         "hi": levels[j],
-        "below": levels[i - 1] if i > 0 else nan,
-        "above": levels[j + 1] if j < len(levels) - 1 else nan,
+        # the first level beyond that ran and exceeded; nan: none, or not run
+        "below": levels[i - 1] if i > 0 and ran[i - 1] else nan,
+        "above": levels[j + 1] if j < len(levels) - 1 and ran[j + 1] else nan,
         "worst": max(worst[v] for v in levels[i : j + 1]),
+        # the range stops at a level that did not run: it may reach further
+        "not_run": (i > 0 and not ran[i - 1]) or (j < len(levels) - 1 and not ran[j + 1]),
     }
 
 
@@ -114,6 +125,7 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
         vr = [r for r in rows if r["variant"] == v.name]
         vo = [r for r in vr if r["status"] == "ok"]
         if not vr:
+            lines.append(f"| {v.name} | 0 | - | - | - | - | - | not run |")
             continue
         e = np.asarray([r["max_error_rad"] for r in vo], dtype=float)
         c = Counter(r["verdict"] for r in vo)
@@ -126,6 +138,14 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
             f"| {_fmt(float(p_e), 2)} | {_fmt(float(p_s), 2)} "
             f"| {', '.join(f'{k} {c[k]}' for k in VERDICTS if c[k])} |"
         )
+    if ok:
+        notes = disagreement_notes(spec, ok)
+        lines += ["", "## z = -1 verdicts against the design check", ""]
+        lines += notes or [
+            "Where a run's z = -1 growth says something (stable, marginal, unstable), it agrees "
+            "with the design check's eigenvalue verdict for the same loop (`robotfmu design`; "
+            "unstable exactly where the design check finds the loop unstable)."
+        ]
     grid = [  # an FMU parameter's base is the FMU's own start value: no range around it
         k for k in spec.grid_factors if not is_raw(k) and spec.value_type(k) in (int, float)
     ]
@@ -149,10 +169,12 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
             for k in grid:
                 t = tolerance(spec, vo, k)
                 if math.isnan(t["lo"]):
-                    cells.append(f"none (exceeded at {_fmt(t['above'])})")
+                    cells.append("not run" if t["not_run"] else
+                                 f"none (exceeded at {_fmt(t['above'])})")  # fmt: skip
                     continue
                 cell = f"{_fmt(t['lo'])} .. {_fmt(t['hi'])}"
                 beyond = [_fmt(t[s]) for s in ("below", "above") if not math.isnan(t[s])]
+                beyond += ["beyond: not run"] if t["not_run"] else []
                 cells.append(cell + (f" ({', '.join(beyond)})" if beyond else ""))
             lines.append(f"| {v.name} | " + " | ".join(cells) + " |")
     pair = stability_pair(spec)
@@ -168,6 +190,9 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
         ]
         for v in spec.variants:
             vo = _at_base(spec, [r for r in ok if r["variant"] == v.name], fx, fy)
+            if not vo:
+                lines += ["", f"**{v.name}**: not run"]
+                continue
             lines += ["", f"**{v.name}**", "", f"| {fy} \\ {fx} | " + " | ".join(map(_fmt, xs))
                       + " |", "|---|" + "---|" * len(xs)]  # fmt: skip
             for y in ys:
@@ -175,7 +200,7 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
                 for x in xs:
                     e = [r["max_error_rad"] for r in vo if r[fx] == x and r[fy] == y]
                     w = max(e) if e else math.nan
-                    cell = _fmt(1e3 * w)
+                    cell = _fmt(1e3 * w) if e else "not run"
                     cells.append(f"**{cell}**" if w > lim else cell)
                 lines.append(f"| {_fmt(y)} | " + " | ".join(cells) + " |")
     failed = [r for r in rows if r["status"] != "ok"]
