@@ -288,7 +288,7 @@ def test_cli_on_an_existing_scheduler(client, fmu_dir, tmp_path, capsys):
     argv = ["study", str(spec), "--scheduler", client.scheduler.address, "--out", str(out),
             "--fmu-dir", str(fmu_dir), "--no-figures"]  # fmt: skip
     assert main(argv) == 0
-    assert f"table: {out / 'runs.csv'} (4 runs, 0 failed; 4 run now" in capsys.readouterr().out
+    assert f"table: {out / 'runs.csv'} (4 runs, 0 failed; 4 runs in " in capsys.readouterr().out
     rows = read_rows(out / "runs.csv")
     assert [(r["ts"], r["encoder_counts"]) for r in rows] == [
         (0.01, 0), (0.01, 4096), (0.005, 0), (0.005, 4096)
@@ -297,7 +297,9 @@ def test_cli_on_an_existing_scheduler(client, fmu_dir, tmp_path, capsys):
     assert rows[1]["max_error_rad"] != rows[0]["max_error_rad"]
     assert (out / "spec.toml").read_text() == spec.read_text()
     assert main(argv) == 0  # a rerun: nothing left to do
-    assert "(4 runs, 0 failed; 0 run now" in capsys.readouterr().out
+    assert "(4 runs, 0 failed; nothing left to run, every run was in the table)" in (
+        capsys.readouterr().out
+    )
 
 
 def _rows_one_by_one(spec, fmu_dir, runs: int) -> list[dict]:

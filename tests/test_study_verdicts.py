@@ -122,3 +122,28 @@ def test_the_summary_says_where_a_run_contradicts_the_design_check():
     (note,) = disagreement_notes(spec, rows)
     assert note.startswith("- base: 1 run(s) measured unstable where the design check finds "
                            "the loop stable (max |z| = 0.754")  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("address", "needle"),
+    [
+        ("foo:bar", "--scheduler 'foo:bar': not a scheduler address; give tcp://HOST:PORT"),
+        ("tcp://127.0.0.1:99999", "port 99999 is not in 1..65535"),
+        ("tcp://127.0.0.1:1", "--scheduler 'tcp://127.0.0.1:1': no Dask scheduler answers there"),
+    ],
+)
+def test_a_bad_scheduler_names_the_option_and_leaves_nothing(address, needle, tmp_path, capsys,
+                                                              monkeypatch):  # fmt: skip
+    """``robotfmu study ... --scheduler BAD``: one error naming --scheduler and the value, no
+    run banner, no --out folder."""
+    from robotfmu.cli import main
+    from robotfmu.study import scheduler
+
+    monkeypatch.setattr(scheduler, "CONNECT_TIMEOUT_S", 1.0)
+    spec = tmp_path / "tiny.toml"
+    spec.write_text('name = "tiny"\n[base]\nt_end = 0.2\n')
+    out = tmp_path / "out"
+    rc = main(["study", str(spec), "--scheduler", address, "--out", str(out), "--no-figures"])
+    err = capsys.readouterr().err
+    assert rc != 0 and needle in err, err
+    assert "study tiny:" not in err and not out.exists()

@@ -284,11 +284,7 @@ def ts_sweep(
         for t in xs:
             by_verdict.setdefault(growth[(t, m)][2], []).append(t)
         said = [t for t in xs if math.isfinite(growth[(t, m)][0])]
-        disagree += [
-            f"{m} {t} ms"
-            for t in said
-            if disagrees(measured[(t, m)], growth[(t, m)][2])
-        ]
+        disagree += [f"{m} {t} ms" for t in said if disagrees(measured[(t, m)], growth[(t, m)][2])]
         notes.append(
             f"T_s sweep, {m}: "
             + "; ".join(f"{v} at T_s [ms] = {ts_list}" for v, ts_list in by_verdict.items())

@@ -62,6 +62,11 @@ def _cmd_study(args) -> int:
     out = args.out or f"out/study_{spec.name}"
     from robotfmu.study.runner import run_study
 
+    client = None
+    if args.scheduler:  # a bad address stops here: nothing printed, nothing written
+        from robotfmu.study.scheduler import connect_scheduler
+
+        client = connect_scheduler(args.scheduler)
     n = spec.n_runs if args.limit is None else min(args.limit, spec.n_runs)
     print(f"study {spec.name}: {n} of {spec.n_runs} runs -> {out}", file=sys.stderr)
     try:
@@ -70,7 +75,7 @@ def _cmd_study(args) -> int:
             out,
             limit=args.limit,
             workers=args.workers,
-            scheduler=args.scheduler,
+            client=client,
             fmu_dir=args.fmu_dir,
             batch_size=args.batch,
             figures=not args.no_figures,
@@ -82,10 +87,12 @@ def _cmd_study(args) -> int:
             file=sys.stderr,
         )
         return 130
-    print(
-        f"table: {res.table} ({res.done} runs, {res.failed} failed; {res.new} run now in "
-        f"{res.elapsed_s:.1f} s on {res.workers} worker(s))"
-    )
+    finally:
+        if client is not None:
+            client.close()
+    from robotfmu.study.summary import session_line
+
+    print(f"table: {res.table} ({res.done} runs, {res.failed} failed; {session_line(res)})")
     if res.summary:
         print(f"summary: {res.summary}")
     for f in res.figures:

@@ -20,13 +20,14 @@ from typing import Any
 
 import numpy as np
 
+from robotfmu.analysis import ALTERNATING_FLOOR_V
 from robotfmu.plotting import pyplot, save_figure
 
-from .factors import Levels
+from .factors import Levels, factor_def, is_raw
 from .spec import StudySpec
 from .table import read_rows
 
-__all__ = ["FIGURE_METRICS", "study_figures"]
+__all__ = ["FIGURE_METRICS", "axis_label", "study_figures"]
 
 #: (column, axis label, log scale)
 FIGURE_METRICS: tuple[tuple[str, str, bool], ...] = (
@@ -34,7 +35,7 @@ FIGURE_METRICS: tuple[tuple[str, str, bool], ...] = (
     ("rms_error_rad", "max RMS e over joints [rad]", True),
     ("peak_voltage_V", "peak |V| [V]", False),
     ("saturation_time_s", "time in saturation [s]", False),
-    ("growth_per_tick", "z = -1 growth per tick", False),
+    ("growth_per_tick", "z = -1 growth per tick [1]", False),
     ("energy_J", "energy drawn [J]", False),
 )
 _BINS = 8
@@ -79,13 +80,26 @@ def _colors(k: int):
     return [cmap(i % 10) for i in range(k)]
 
 
-def _xaxis(ax, positions: Sequence, categorical: bool, factor: str) -> list[float]:
+def axis_label(spec: StudySpec, factor: str) -> str:
+    """``factor`` with its unit in brackets (:data:`~robotfmu.study.factors.FACTORS`; an FMU
+    parameter set by name: the FMU's own unit, not known here)."""
+    if is_raw(factor):
+        return f"{factor} (FMU parameter)"
+    unit = factor_def(factor, spec.robot.n).unit
+    return f"{factor} [{unit}]" if unit else factor
+
+
+def _xaxis(ax, positions: Sequence, categorical: bool, label: str) -> list[float]:
     if categorical:
         ax.set_xticks(range(len(positions)), [_label(p) for p in positions], fontsize=7)
-        ax.set_xlabel(factor)
+        ax.set_xlabel(label)
         return list(range(len(positions)))
-    ax.set_xlabel(factor)
-    return [float(p) for p in positions]
+    ax.set_xlabel(label)
+    xs = [float(p) for p in positions]
+    if len(set(xs)) == 1:  # one level ran: a span around it, not identical limits
+        d = 0.1 * abs(xs[0]) or 0.5
+        ax.set_xlim(xs[0] - d, xs[0] + d)
+    return xs
 
 
 def _footer_text(spec: StudySpec, rows: list[dict], failed: int) -> str:
@@ -109,7 +123,7 @@ def metric_figure(spec: StudySpec, ok: list[dict], failed: int, factor: str, pat
             pos, groups, cat = _groups(spec, vrows, factor)
             if not groups:
                 continue
-            xs = _xaxis(ax, pos, cat, factor)
+            xs = _xaxis(ax, pos, cat, axis_label(spec, factor))
             ys = [np.asarray([r[col] for r in g], dtype=float) for g in groups]
             med = [float(np.nanmedian(y)) if np.any(np.isfinite(y)) else math.nan for y in ys]
             lo = [float(np.nanmin(y)) if np.any(np.isfinite(y)) else math.nan for y in ys]
@@ -150,7 +164,7 @@ def probability_figure(
             (ax1, lambda r: r["max_error_rad"] > spec.error_limit),
             (ax2, lambda r: r["saturation_time_s"] > 0),
         ):
-            xs = _xaxis(ax, pos, cat, factor)
+            xs = _xaxis(ax, pos, cat, axis_label(spec, factor))
             ax.plot(xs, [np.mean([test(r) for r in g]) for g in groups], "-o", color=color,
                     ms=3, label=vname)  # fmt: skip
     ax1.set_ylabel(f"P(max |e| > {spec.error_limit:g} rad)")
@@ -180,6 +194,7 @@ def stability_map(spec: StudySpec, ok: list[dict], failed: int, path: Path) -> P
     fx, fy = pair
     plt = pyplot()
     from matplotlib.colors import TwoSlopeNorm
+    from matplotlib.patches import Rectangle
 
     variants = [(n, r) for n, r in _variants(spec, ok) if r]  # a variant not run: no panel
     if not variants:
@@ -218,7 +233,10 @@ def stability_map(spec: StudySpec, ok: list[dict], failed: int, path: Path) -> P
         for i, col in enumerate(grid):
             for j, y in enumerate(yl):
                 g = col.get(y, [])
-                if not g:
+                if not g:  # not run (a partial study): hatched, not grey
+                    ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, facecolor="w",
+                                           hatch="///", edgecolor="0.75", lw=0))  # fmt: skip
+                    ax.text(i, j, "not run", ha="center", va="center", fontsize=5, color="0.4")
                     continue
                 vals = [r["growth_per_tick"] for r in g]
                 if np.any(np.isfinite(vals)):  # the runs where the estimate says something
@@ -231,8 +249,8 @@ def stability_map(spec: StudySpec, ok: list[dict], failed: int, path: Path) -> P
         mesh = ax.imshow(z, origin="lower", cmap=cmap, norm=norm, aspect="auto")
         ax.set_xticks(range(len(xl)), xl, fontsize=7, rotation=45)
         ax.set_yticks(range(len(yl)), yl, fontsize=7)
-        ax.set_xlabel(fx)
-        ax.set_ylabel(fy)
+        ax.set_xlabel(axis_label(spec, fx))
+        ax.set_ylabel(axis_label(spec, fy))
         ax.set_title(vname, fontsize=9)
     for ax in list(axes.flat)[len(cells) :]:
         ax.axis("off")
@@ -242,11 +260,12 @@ def stability_map(spec: StudySpec, ok: list[dict], failed: int, path: Path) -> P
 
     head = (
         f"{spec.title}: stability map (red: the z = -1 mode grows; grey: no growth to measure, "
-        f"below the 1 mV floor or saturated; cell text: runs above {spec.error_limit:g} rad)"
+        f"below the {1e3 * ALTERNATING_FLOOR_V:g} mV floor or saturated; hatched: not run; "
+        f"cell text: runs above {spec.error_limit:g} rad)"
     )
-    fig.suptitle(
-        textwrap.fill(head, 25 * ncol + 40) + f"\n{_footer_text(spec, ok, failed)}", fontsize=9
-    )
+    width = 25 * ncol + 40
+    foot = textwrap.fill(_footer_text(spec, ok, failed), width)
+    fig.suptitle(textwrap.fill(head, width) + f"\n{foot}", fontsize=9)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)

@@ -160,18 +160,14 @@ def check_against_fmus(spec: StudySpec, plant_fmu: Path, controller_fmu: Path) -
 
 def _connect(workers: int | None, scheduler: str | None):
     """(client, cluster or None, number of worker threads)."""
-    from distributed import Client, LocalCluster
+    from .scheduler import connect_scheduler, local_cluster
 
     if scheduler:
-        client = Client(scheduler)
-        return client, None
+        return connect_scheduler(scheduler), None
     n = workers if workers is not None else (os.cpu_count() or 1)
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"workers = {workers!r}: must be a whole number >= 1")
-    cluster = LocalCluster(
-        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
-    )
-    return Client(cluster), cluster
+    return local_cluster(n)
 
 
 def run_study(
@@ -215,18 +211,25 @@ def run_study(
     check_against_fmus(spec, plant_fmu, ctrl_fmu)
     for i in range(total):  # every drawn value checked before anything is written or run
         run_point(spec, i)
-    table = StudyTable(out, spec)
+    own = client is None
+    if own and scheduler:  # a bad --scheduler stops before --out is made
+        client = _connect(workers, scheduler)[0]
+    try:
+        table = StudyTable(out, spec)
+    except BaseException:
+        if own and client is not None:
+            client.close()
+        raise
     todo = [i for i in range(total) if i not in table.done]
     prog = StudyProgress(total=total, done=total - len(todo))
     prog.failed = table.failed
     show = progress or _ProgressLine(f"study {spec.name}")
-    own = client is None
     cluster = None
     plugin_name = None
     n_workers = 0
     try:
         if todo:
-            if own:
+            if own and client is None:
                 client, cluster = _connect(workers, scheduler)
             n_workers = sum(client.nthreads().values()) or 1
             fmus = FmuPair.from_files(plant_fmu, ctrl_fmu, spec.robot.n, fmi)

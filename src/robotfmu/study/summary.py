@@ -25,7 +25,7 @@ from .metrics import VERDICTS
 from .spec import StudySpec
 from .table import read_rows
 
-__all__ = ["tolerance", "write_summary"]
+__all__ = ["session_line", "tolerance", "write_summary"]
 
 
 def _fmt(x: float, digits: int = 3) -> str:
@@ -95,12 +95,23 @@ def tolerance(spec: StudySpec, rows: list[dict], factor: str) -> dict[str, Any]:
     }
 
 
+def session_line(result) -> str:
+    """What this session ran (a :class:`~robotfmu.study.runner.StudyResult`), for the CLI and
+    ``summary.md``."""
+    if result.new == 0:
+        return "nothing left to run, every run was in the table"
+    runs = "1 run" if result.new == 1 else f"{result.new} runs"
+    workers = "1 worker" if result.workers == 1 else f"{result.workers} workers"
+    return f"{runs} in {result.elapsed_s:.1f} s on {workers}"
+
+
 def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=None) -> Path:
     """Write ``out/summary.md``; returns its path."""
     rows = read_rows(table)
     ok = [r for r in rows if r["status"] == "ok"]
     lim = spec.error_limit
-    lines = [f"# Study {spec.name}: {spec.title}", ""]
+    head = spec.name if spec.title == spec.name else f"{spec.name}: {spec.title}"
+    lines = [f"# Study {head}", ""]
     if spec.description:
         lines += [spec.description.strip(), ""]
     lines += [
@@ -110,11 +121,7 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
         f"{spec.samples} sample(s) per grid point. Error limit {lim:g} rad.",
     ]
     if result is not None:
-        lines += [
-            "",
-            f"This session: {result.new} runs in {result.elapsed_s:.1f} s on {result.workers} "
-            "worker(s).",
-        ]
+        lines += ["", f"This session: {session_line(result)}."]
     lines += [
         "",
         "| variant | runs | failed | median max abs(e) [mrad] | worst max abs(e) [mrad] "
