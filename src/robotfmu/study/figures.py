@@ -136,7 +136,8 @@ def metric_figure(spec: StudySpec, ok: list[dict], failed: int, factor: str, pat
             ax.axhline(spec.error_limit, color="r", ls=":", lw=1, label=f"{spec.error_limit:g} rad")
         if col == "growth_per_tick":
             ax.axhline(1.0, color="r", ls=":", lw=1)
-        if log:
+        values = np.asarray([r[col] for r in ok], dtype=float)
+        if log and np.any(np.isfinite(values) & (values > 0)):  # log of nothing positive: warns
             ax.set_yscale("log")
         ax.set_ylabel(label, fontsize=8)
         ax.grid(True, alpha=0.3)
