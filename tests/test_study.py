@@ -262,6 +262,37 @@ def test_a_failing_run_is_a_row_with_the_fmu_message(client, fmu_dir, tmp_path):
     assert "run 1 (base): FMU instance 'plant'" in (tmp_path / "summary.md").read_text()
 
 
+def test_failure_counts_after_a_resume(client, fmu_dir, tmp_path, capsys):
+    """A first pass with an error row (run 1), then a resume: the result, the progress line and
+    the CLI line count that row (runs.csv and summary.md hold it)."""
+    from robotfmu.cli import main
+    from robotfmu.study.runner import run_study
+
+    text = 'name = "err"\n[base]\nt_end = 0.2\n[factors]\n"plant.rtol" = [1e-10, 1e-15, 1e-9]\n'
+    path = tmp_path / "err.toml"
+    path.write_text(text)
+    spec = study_from_dict({"name": "err", "base": {"t_end": 0.2},
+                            "factors": {"plant.rtol": [1e-10, 1e-15, 1e-9]}})  # fmt: skip
+    out = tmp_path / "out"
+    first = run_study(spec, out, limit=2, client=client, fmu_dir=fmu_dir, figures=False,
+                      progress=lambda *a, **k: None)  # fmt: skip
+    assert (first.done, first.failed, first.new) == (2, 1, 2)
+    seen = []
+
+    def show(p, final=False):
+        seen.append((p.done, p.failed, p.line()))
+
+    again = run_study(spec, out, client=client, fmu_dir=fmu_dir, figures=False, progress=show)
+    assert (again.done, again.failed, again.new) == (3, 1, 1)
+    assert seen[-1][:2] == (3, 1) and "failed 1," in seen[-1][2]
+    assert all(f == 1 for _, f, _ in seen)  # never 0 on the way
+    argv = ["study", str(path), "--scheduler", client.scheduler.address, "--out", str(out),
+            "--fmu-dir", str(fmu_dir)]  # fmt: skip
+    assert main(argv) == 0
+    assert "(3 runs, 1 failed; nothing left to run" in capsys.readouterr().out
+    assert "3 of 3 runs in the table, 1 failed" in (out / "summary.md").read_text()
+
+
 def test_unknown_fmu_parameter_is_refused_before_any_run(client, fmu_dir, tmp_path):
     from robotfmu.study.runner import run_study
 
