@@ -77,3 +77,50 @@ def test_the_figures_leave_out_what_did_not_run(partial):
     assert "stability_map.png" in names and "metrics_vs_payload_mass.png" in names
     assert axis_label(spec, "payload_mass") == "payload_mass [kg]"
     assert axis_label(spec, "plant.rtol") == "plant.rtol (FMU parameter)"
+
+
+def test_fmu_parameters_as_toml_tables(tmp_path):
+    """``plant.rtol = [...]`` (dotted key), ``[factors.plant]`` and ``"plant.rtol"`` are one
+    factor; a plain ``plant = ...`` is refused with the accepted forms."""
+    from robotfmu.study import StudyError, load_study
+
+    forms = {
+        "dotted": "[factors]\nplant.rtol = [1e-8, 1e-10]\n",
+        "table": "[factors.plant]\nrtol = [1e-8, 1e-10]\n",
+        "quoted": '[factors]\n"plant.rtol" = [1e-8, 1e-10]\n',
+        "base table": '[base.controller]\nKp = 900.0\n[factors]\n"plant.rtol" = [1e-8, 1e-10]\n',
+    }
+    specs = {}
+    for name, body in forms.items():
+        path = tmp_path / f"{name.replace(' ', '_')}.toml"
+        path.write_text(f'name = "s"\n{body}')
+        specs[name] = load_study(path)
+    for name, spec in specs.items():
+        assert spec.varied == ["plant.rtol"] and spec.n_runs == 2, name
+        assert list(spec.factors["plant.rtol"].values) == [1e-8, 1e-10]
+    assert specs["base table"].base["controller.Kp"] == 900.0
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "s"\n[factors]\nplant = [1.0, 2.0]\n')
+    with pytest.raises(StudyError, match=r"\[factors\] plant = \[1.0, 2.0\]: an FMU parameter is "
+                       r"named plant.<variable>: write \"plant.rtol\" = "):  # fmt: skip
+        load_study(bad)
+    twice = tmp_path / "twice.toml"
+    twice.write_text('name = "s"\n[factors]\n"plant.rtol" = [1e-8]\nplant.rtol = [1e-9]\n')
+    with pytest.raises(StudyError, match="plant.rtol"):
+        load_study(twice)
+
+
+def test_the_docs_spec_example_parses_with_its_fmu_parameter_factors():
+    """docs/studies.md's spec example is a valid spec; its dotted key and its
+    [factors.controller] table are FMU parameter factors."""
+    import re
+    import tomllib
+    from pathlib import Path
+
+    from robotfmu.study import study_from_dict
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "studies.md").read_text()
+    block = re.search(r"```toml\n(.*?)```", text, re.S).group(1)
+    spec = study_from_dict(tomllib.loads(block))
+    assert {"plant.rtol", "controller.Kp"} <= set(spec.varied)
+    assert list(spec.factors["controller.Kp"].values) == [800.0, 1000.0]

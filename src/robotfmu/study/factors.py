@@ -48,6 +48,7 @@ from robotfmu.validators import require_real
 
 __all__ = [
     "BASE_ONLY",
+    "FMU_NAMES",
     "DISTRIBUTIONS",
     "Distribution",
     "FACTORS",
@@ -218,10 +219,14 @@ BASE_ONLY: dict[str, tuple[str, Any, str, str]] = {
 _PER_JOINT = re.compile(r"^(nominal_(?:mass|km|kb|r)_scale)_j(\d+)$")
 
 
+#: the FMUs whose parameters a spec sets by name, ``plant.<var>`` / ``controller.<var>``
+FMU_NAMES = ("plant", "controller")
+
+
 def is_raw(name: str) -> bool:
     """``plant.<var>`` / ``controller.<var>``: an FMU parameter set by name."""
     head, _, var = name.partition(".")
-    return head in ("plant", "controller") and bool(var)
+    return head in FMU_NAMES and bool(var)
 
 
 def factor_def(name: str, n_joints: int) -> FactorDef:
@@ -243,7 +248,8 @@ def factor_def(name: str, n_joints: int) -> FactorDef:
     hint = f"; did you mean {close}?" if close else ""
     raise ValueError(
         f"unknown factor {name!r}{hint} Factors: {sorted(FACTORS)}, <nominal_*_scale>_j<k> "
-        "for one joint, plant.<variable> / controller.<variable> for an FMU parameter"
+        "for one joint, plant.<variable> / controller.<variable> for an FMU parameter "
+        '(a quoted key "plant.rtol", a dotted key plant.rtol or a [factors.plant] table)'
     )
 
 

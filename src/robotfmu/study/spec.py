@@ -217,8 +217,10 @@ def study_from_dict(
 ) -> StudySpec:
     """Validate a spec given as a dict (the TOML layout); StudyError naming field and value.
     ``root``: the folder a relative ``[base] robot`` path is taken from (the spec file's)."""
+    from .fmu_tables import flatten_fmu_tables
+
     try:
-        return _parse(data, origin, root)
+        return _parse(flatten_fmu_tables(data), origin, root)
     except StudyError:
         raise
     except (ValueError, RobotDescriptionError) as exc:
