@@ -537,7 +537,8 @@ def test_readme_study_numbers(shipped, paper_runs):
             assert verdicts == {"unstable": n_runs}
             assert all(r["saturation_time_s"] > 0 for r in rows)
         else:
-            counts = [verdicts[v] for v in ("unstable", "marginal", "stable")]
+            # "below floor": a mode that did not decay but ended under the floor (the one rule)
+            counts = [verdicts[v] for v in ("unstable", "marginal", "stable", "below floor")]
             assert sum(counts) == n_runs
             same(f"{name} z = -1", _numbers_in(mode), counts)
     assert not bad, "\n".join(bad)
