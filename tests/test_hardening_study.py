@@ -265,7 +265,7 @@ def test_a_resume_after_an_error_row_keeps_counting_it(client, fmu_dir, tmp_path
     argv = ["study", str(spec_path), "--scheduler", client.scheduler.address, "--out", str(out),
             "--fmu-dir", str(fmu_dir), "--no-figures"]  # fmt: skip
     assert main([*argv, "--limit", "2"]) == 0
-    assert "(2 runs, 1 failed; 2 run now" in capsys.readouterr().out
+    assert "(2 runs, 1 failed; 2 runs in " in capsys.readouterr().out
     assert main(argv) == 0
     assert "(3 runs, 1 failed; 1 run now" in capsys.readouterr().out
     (out / "runs.csv").write_text("".join((out / "runs.csv").read_text().splitlines(True)[:3]))
