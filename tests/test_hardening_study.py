@@ -267,7 +267,7 @@ def test_a_resume_after_an_error_row_keeps_counting_it(client, fmu_dir, tmp_path
     assert main([*argv, "--limit", "2"]) == 0
     assert "(2 runs, 1 failed; 2 runs in " in capsys.readouterr().out
     assert main(argv) == 0
-    assert "(3 runs, 1 failed; 1 run now" in capsys.readouterr().out
+    assert "(3 runs, 1 failed; 1 run in " in capsys.readouterr().out
     (out / "runs.csv").write_text("".join((out / "runs.csv").read_text().splitlines(True)[:3]))
     lines = []
     spec = study_from_dict(__import__("tomllib").loads(spec_path.read_text()))
