@@ -21,9 +21,9 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:  # annotations only: the command line reads DEFAULTS without numpy
+    import numpy as np
 
-if TYPE_CHECKING:  # annotations only: the command line reads DEFAULTS without the description
     from robotfmu.description import RobotDescription
 
 __all__ = [
@@ -100,6 +100,8 @@ class QuinticTrajectory:
     def limit_violations(self, robot: RobotDescription) -> list[str]:
         """One line per joint whose rest-to-rest move leaves ``robot``'s position limits (the
         quintic stays between start and goal, so the end points decide)."""
+        import numpy as np  # where used: the command line reads this module
+
         out = []
         for j in range(min(self.n, robot.n)):
             lo, hi = sorted((float(self.start[j]), float(self.goal[j])))
@@ -114,6 +116,8 @@ class QuinticTrajectory:
     @classmethod
     def make(cls, n: int, *, start=0.0, goal=1.0, t_start=0.0, duration=2.0) -> QuinticTrajectory:
         """Broadcast scalars or per-joint sequences to ``n`` joints and validate."""
+        import numpy as np  # where used: the command line reads this module
+
         arrs = [
             np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy()
             for x in (start, goal, t_start, duration)
@@ -121,6 +125,8 @@ class QuinticTrajectory:
         return cls(*arrs)
 
     def __post_init__(self) -> None:
+        import numpy as np  # where used: the command line reads this module
+
         for name in ("start", "goal", "t_start", "duration"):
             arr = getattr(self, name)
             if not np.all(np.isfinite(arr)):
@@ -134,6 +140,8 @@ class QuinticTrajectory:
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q_ref, qd_ref, qdd_ref) at time ``t`` [s]."""
+        import numpy as np  # where used: the command line reads this module
+
         tau = np.clip((t - self.t_start) / self.duration, 0.0, 1.0)
         s = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
         ds = 30.0 * tau**2 * (1.0 - tau) ** 2
@@ -147,6 +155,8 @@ class QuinticTrajectory:
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """References on a time grid: three arrays of shape (len(t), n)."""
+        import numpy as np  # where used: the command line reads this module
+
         out = [self(float(tk)) for tk in np.asarray(t, dtype=float)]
         return tuple(np.array([o[i] for o in out]).reshape(len(out), self.n) for i in range(3))
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from robotfmu.cli_options import add_deprecated
 from robotfmu.commands import COMMANDS
 from robotfmu.control import DEFAULTS, METHODS
-from robotfmu.experiments.runner import CHECK_HORIZON_S
+from robotfmu.experiments.defaults import CHECK_HORIZON_S
 
 __all__ = ["add_parser"]
 

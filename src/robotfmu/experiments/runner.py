@@ -11,6 +11,7 @@ from pathlib import Path
 
 from robotfmu.closed_loop import ensure_fmus, fmu_status
 from robotfmu.description import RobotDescription, load_robot
+from robotfmu.experiments.defaults import CHECK_HORIZON_S
 from robotfmu.experiments.engine import BACKENDS
 from robotfmu.experiments.results import (
     ExperimentOutput,
@@ -23,9 +24,6 @@ from robotfmu.validators import check_times
 
 __all__ = ["run_all", "plan_stages"]
 
-#: seconds of each co-simulated run `robotfmu run` checks against sampled.py's DOP853 (its
-#: cost grows with the horizon: 1 s of the five runs is as much work as the sweeps)
-CHECK_HORIZON_S = 0.25
 #: the back-EMF sweep's Kb scales in `robotfmu run`
 BACKEMF_SCALES = (0.0, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0)
 
