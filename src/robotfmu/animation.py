@@ -14,7 +14,6 @@ time), so writing stays fast whatever the length of the result.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 import re
@@ -33,7 +32,6 @@ __all__ = [
     "animate_arm",
     "animate_result",
     "result_robot",
-    "add_parser",
 ]
 
 _TIME = ("time", "t")
@@ -311,10 +309,3 @@ def animate_result(
         max_frames=max_frames,
         fps=fps,
     )
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Register ``animate``: :func:`robotfmu.animation_cli.add_parser`."""
-    from robotfmu.animation_cli import add_parser as _add
-
-    return _add(subparsers)

@@ -1,6 +1,6 @@
 """The public home of the URDF importer (``robotfmu.urdf.import_urdf``); the code lives in
 :mod:`robotfmu.importers.urdf`."""
 
-from robotfmu.importers.urdf import UrdfError, add_parser, import_urdf, load_motor_table, write_urdf
+from robotfmu.importers.urdf import UrdfError, import_urdf, load_motor_table, write_urdf
 
-__all__ = ["UrdfError", "import_urdf", "load_motor_table", "write_urdf", "add_parser"]
+__all__ = ["UrdfError", "import_urdf", "load_motor_table", "write_urdf"]

@@ -43,14 +43,7 @@ from robotfmu.importers.chain import load_motor_table as _load_motor_table
 from robotfmu.importers.urdf_tree import UrdfError, chain, parse_urdf
 from robotfmu.joint_model import matrix_to_rpy
 
-__all__ = ["UrdfError", "import_urdf", "load_motor_table", "write_urdf", "add_parser"]
-
-
-def add_parser(subparsers) -> None:
-    """Register ``import-urdf``: :func:`robotfmu.importers.cli.add_parser`."""
-    from robotfmu.importers.cli import add_parser as _add
-
-    _add(subparsers)
+__all__ = ["UrdfError", "import_urdf", "load_motor_table", "write_urdf"]
 
 
 #: joint names that say "gripper" (Unitree Z1 jointGripper, SO-100/101 Jaw or gripper, fingers)
