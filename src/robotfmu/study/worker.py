@@ -36,7 +36,15 @@ from .runs import run_point
 from .scenario import Scenario, scenario
 from .spec import StudySpec
 
-__all__ = ["FmuPair", "FmuPlugin", "FmuRunner", "execute_run", "run_batch", "one_line"]
+__all__ = [
+    "FmuPair",
+    "FmuPlugin",
+    "FmuRunner",
+    "execute_run",
+    "simulate_values",
+    "run_batch",
+    "one_line",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,6 +175,29 @@ def _xml_starts(fmu_dir: str) -> dict[str, Any]:
     return out
 
 
+def simulate_values(runner: FmuRunner, spec: StudySpec, values: dict[str, Any]) -> dict[str, Any]:
+    """Co-simulate the scenario of factor ``values`` on ``runner``: the run's metrics, "engine",
+    and "status" "ok", or status "error" with the one-line message (metrics then absent)."""
+    out: dict[str, Any] = {}
+    try:
+        scen = scenario(spec.robot, values)
+        arrays, out["engine"] = runner.simulate(scen)
+        out.update(
+            run_metrics(
+                arrays,
+                ts=scen.ts,
+                voltage_limit=scen.voltage_limit,
+                amplifier_limit=scen.plant.voltage_limit,
+                resistance=scen.plant.resistance,
+            )
+        )
+        out["status"], out["error"] = "ok", ""
+    except Exception as exc:  # an FMU error or a value the models refuse: the run's row says so
+        out["status"], out["error"] = "error", one_line(exc)
+        out.setdefault("engine", "")
+    return out
+
+
 def execute_run(runner: FmuRunner, spec: StudySpec, index: int) -> dict[str, Any]:
     """Run ``index`` of ``spec`` on ``runner``: its table row (factor values, metrics, status
     "ok", or status "error" with the message and NaN metrics)."""
@@ -179,22 +210,7 @@ def execute_run(runner: FmuRunner, spec: StudySpec, index: int) -> dict[str, Any
         "seed": spec.seed,
         **point.varied(spec),
     }
-    try:
-        scen = scenario(spec.robot, point.values)
-        arrays, row["engine"] = runner.simulate(scen)
-        row.update(
-            run_metrics(
-                arrays,
-                ts=scen.ts,
-                voltage_limit=scen.voltage_limit,
-                amplifier_limit=scen.plant.voltage_limit,
-                resistance=scen.plant.resistance,
-            )
-        )
-        row["status"], row["error"] = "ok", ""
-    except Exception as exc:  # an FMU error or a value the models refuse: the run's row says so
-        row["status"], row["error"] = "error", one_line(exc)
-        row.setdefault("engine", "")
+    row.update(simulate_values(runner, spec, point.values))
     row["wall_time_s"] = time.perf_counter() - t0
     return row
 
