@@ -116,6 +116,7 @@ class StudyResult:
     workers: int
     figures: list[Path] = field(default_factory=list)
     summary: Path | None = None
+    margin: Any = None  # this session's margin search (margin_run.MarginRun), if it ran
 
 
 def batches(
@@ -203,6 +204,7 @@ def run_study(
     progress: Callable[..., None] | None = None,
     on_batch: Callable[[list[dict[str, Any]]], None] | None = None,
     task: Callable[..., list[dict[str, Any]]] | None = None,
+    margin: bool = True,
 ) -> StudyResult:
     """Run ``spec`` into ``out`` (``runs.csv``, ``spec.toml``, figures, ``summary.md``).
 
@@ -214,7 +216,8 @@ def run_study(
     after they are written. Runs already in ``out/runs.csv`` are skipped. Ctrl-C stops the
     study with a consistent table (rerun to go on). ``task(spec, indices, plugin_name) ->
     rows``: the Dask task (default :func:`~robotfmu.study.worker.run_batch`; the tests give
-    one that kills its worker)."""
+    one that kills its worker). ``margin``: run the spec's ``[margin]`` search after the grid
+    (:mod:`~robotfmu.study.margin_run`; not with ``limit``, which tries a spec's first runs)."""
     import robotfmu
     from robotfmu.closed_loop import ensure_fmus
 
@@ -245,8 +248,14 @@ def run_study(
     cluster = None
     plugin_name = None
     n_workers = 0
+    search = margin and limit is None and spec.margin is not None
+    if search:
+        from .margin_run import margin_complete, run_margin
+
+        search = not margin_complete(spec, out)
+    result_margin = None
     try:
-        if todo:
+        if todo or search:
             if own and client is None:
                 client, cluster = _connect(workers, scheduler)
             n_workers = sum(client.nthreads().values()) or 1
@@ -261,8 +270,12 @@ def run_study(
                     "dask worker"
                 ) from None
             plugin_name = plugin.name
-            _execute(client, spec, todo, plugin.name, n_workers, batch_size, table, prog,
-                     show, on_batch, task or run_batch)  # fmt: skip
+            if todo:
+                _execute(client, spec, todo, plugin.name, n_workers, batch_size, table, prog,
+                         show, on_batch, task or run_batch)  # fmt: skip
+            if search:
+                result_margin = run_margin(spec, out, client, plugin.name, n_workers,
+                                           batch_size=batch_size)  # fmt: skip
         show(prog, final=True)
     except KeyboardInterrupt:
         show(prog, final=True)
@@ -286,12 +299,17 @@ def run_study(
         new=prog.new,
         elapsed_s=prog.elapsed,
         workers=n_workers,
+        margin=result_margin,
     )
     if figures:
         from .figures import study_figures
         from .summary import write_summary
 
         result.figures = study_figures(spec, table.path, Path(out))
+        if spec.margin is not None:
+            from .margin_report import margin_figure
+
+            result.figures += [p for p in [margin_figure(spec, out)] if p is not None]
         result.summary = write_summary(spec, table.path, Path(out), result)
     return result
 

@@ -57,12 +57,13 @@ from .factors import (
     level_count,
     parse_values,
 )
+from .margin import MarginSpec, parse_margin
 
 __all__ = ["StudyError", "StudySpec", "Variant", "list_studies", "load_study", "study_from_dict"]
 
 MAX_RUNS = 10_000_000
 _TOP = ("name", "title", "description", "seed", "samples", "paired", "error_limit", "base",
-        "factors", "variants", "figures")  # fmt: skip
+        "factors", "variants", "figures", "margin")  # fmt: skip
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 
 
@@ -97,6 +98,7 @@ class StudySpec:
     stability_map: tuple[str, str] | None
     origin: str = "<dict>"
     source_text: str | None = None
+    margin: MarginSpec | None = None  # the [margin] search (margin.py), if any
 
     # -- sizes ---------------------------------------------------------------------------------
     @property
@@ -168,6 +170,8 @@ class StudySpec:
             data["variants"] = [{"name": v.name, **dict(v.values)} for v in self.variants]
         if self.stability_map:
             data["figures"] = {"stability_map": list(self.stability_map)}
+        if self.margin is not None:
+            data["margin"] = self.margin.to_data()
         return data
 
     def canonical(self) -> str:
@@ -176,6 +180,7 @@ class StudySpec:
         data = self.to_data()
         data.pop("title", None)
         data.pop("description", None)
+        data.pop("margin", None)  # not the grid's runs: margin.json identifies the search
         data["base"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.base.items()}
         data["robot_values"] = {
             k: np.asarray(v).tolist() for k, v in sorted(self.robot.joint_values().items())
@@ -298,6 +303,10 @@ def _parse(data: dict[str, Any], origin: str, root: str | Path | None = None) ->
             resolved[key] = 1.0
 
     stab = _parse_figures(data.get("figures"), factors, variants)
+    margin = None
+    if "margin" in data:
+        parts = {"factors": factors, "variants": variants, "n": n, "error_limit": limit}
+        margin = parse_margin(data["margin"], parts)
     spec = StudySpec(
         name=name,
         title=title,
@@ -312,6 +321,7 @@ def _parse(data: dict[str, Any], origin: str, root: str | Path | None = None) ->
         error_limit=float(limit),
         stability_map=stab,
         origin=origin,
+        margin=margin,
     )
     if spec.n_runs > MAX_RUNS:
         raise ValueError(f"{spec.n_runs} runs: a study has at most {MAX_RUNS}")
@@ -444,7 +454,8 @@ def _check_times(spec: StudySpec) -> None:
     from robotfmu.validators import tick_count
 
     t_end = spec.base["t_end"]
-    ts_values = _possible(spec, "ts")
+    fixed = dict(spec.margin.fixed) if spec.margin else {}
+    ts_values = _possible(spec, "ts") + ([fixed["ts"]] if "ts" in fixed else [])
     where = "[factors] ts" if "ts" in spec.factors else "ts"
     if isinstance(spec.factors.get("ts"), Distribution) and spec.factors["ts"].kind != "choice":
         raise ValueError(
@@ -457,6 +468,8 @@ def _check_times(spec: StudySpec) -> None:
             raise ValueError(f"{where} = {ts!r} s: {exc} (and at least 10 ticks)") from None
     methods = _possible(spec, "method")
     omegas = _possible(spec, "prewarp_omega")
+    if spec.margin and spec.margin.factor == "prewarp_omega":
+        omegas = omegas + [spec.margin.high]
     if "prewarp" in methods:
         bad = [(w, ts) for w in omegas for ts in ts_values if not w * ts < math.pi]
         if bad:

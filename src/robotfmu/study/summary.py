@@ -122,6 +122,8 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
     ]
     if result is not None:
         lines += ["", f"This session: {session_line(result)}."]
+        if getattr(result, "margin", None) is not None:
+            lines[-1] += f" Margin search: {result.margin.new} runs in {result.margin.rounds} rounds."
     lines += [
         "",
         "| variant | runs | failed | median max abs(e) [mrad] | worst max abs(e) [mrad] "
@@ -210,6 +212,10 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
                     cell = _fmt(1e3 * w) if e else "not run"
                     cells.append(f"**{cell}**" if w > lim else cell)
                 lines.append(f"| {_fmt(y)} | " + " | ".join(cells) + " |")
+    if spec.margin is not None:
+        from .margin_report import margin_lines
+
+        lines += margin_lines(spec, out)
     failed = [r for r in rows if r["status"] != "ok"]
     if failed:
         lines += ["", "## Failed runs (first 20)", ""]
