@@ -41,6 +41,12 @@ def add_parser(sub) -> None:
         "--batch", type=int, default=None, help="runs per Dask task (default: automatic)"
     )
     p.add_argument("--no-figures", action="store_true", help="write the table only")
+    p.add_argument(
+        "--no-margin",
+        action="store_true",
+        help="skip the spec's [margin] search (margin.csv); it runs after the grid unless "
+        "--limit is given, and resumes like the grid",
+    )
     p.set_defaults(func=_cmd_study)
 
 
@@ -70,7 +76,9 @@ def _cmd_study(args) -> int:
 
         client = connect_scheduler(args.scheduler)
     n = spec.n_runs if args.limit is None else min(args.limit, spec.n_runs)
-    print(f"study {spec.name}: {n} of {spec.n_runs} runs -> {out}", file=sys.stderr)
+    search = spec.margin is not None and not args.no_margin and args.limit is None
+    what = f" and a margin search of {spec.margin.factor}" if search else ""
+    print(f"study {spec.name}: {n} of {spec.n_runs} runs{what} -> {out}", file=sys.stderr)
     try:
         res = run_study(
             spec,
@@ -81,6 +89,7 @@ def _cmd_study(args) -> int:
             fmu_dir=args.fmu_dir,
             batch_size=args.batch,
             figures=not args.no_figures,
+            margin=not args.no_margin,
         )
     except KeyboardInterrupt:
         print(
@@ -95,6 +104,9 @@ def _cmd_study(args) -> int:
     from robotfmu.study.summary import session_line
 
     print(f"table: {res.table} ({res.done} runs, {res.failed} failed; {session_line(res)})")
+    if res.margin is not None:
+        print(f"margin: {res.margin.new} runs in {res.margin.rounds} rounds, "
+              f"{res.margin.failed} failed -> {res.out / 'margin.csv'}")  # fmt: skip
     if res.summary:
         print(f"summary: {res.summary}")
     for f in res.figures:

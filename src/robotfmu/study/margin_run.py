@@ -200,6 +200,7 @@ class _MarginFile:
 
     def __init__(self, spec: StudySpec, out: Path) -> None:
         self.spec, self.path = spec, out / MARGIN_CSV
+        out.mkdir(parents=True, exist_ok=True)
         ident_path, ident = out / MARGIN_JSON, _ident(spec)
         if ident_path.exists() and json.loads(ident_path.read_text(encoding="utf-8")) != ident:
             raise StudyError(

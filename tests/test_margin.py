@@ -1,0 +1,332 @@
+"""The margin search (robotfmu.study.margin, margin_run, margin_report):
+
+- every bad [margin] key or value is a StudyError naming it;
+- the order-statistic interval against a brute-force binomial enumeration, and its coverage by
+  simulation; the answer is the order statistic k + 1 of the thresholds;
+- bisection on a stub metric with known thresholds (no FMUs) brackets each within tolerance,
+  and a non-monotone metric is reported;
+- on Dask with a stub task: a resumed search gives the same answer and re-runs no row;
+- a real small FMU search: direct runs at the ends of the answer's bracket agree with it;
+- summary.md's section and the figure; an incomplete search gives no number.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tomllib
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robotfmu.study import StudyError, study_from_dict
+from robotfmu.study.margin import answer, bisection_steps, quantile_interval
+from robotfmu.study.margin_run import (
+    MARGIN_CSV,
+    _result,
+    margin_state,
+    margin_values,
+    read_margin_rows,
+)
+
+KM = {"distribution": "normal", "mean": 1.0, "std": 0.05, "low": 0.9, "high": 1.1}
+BASE_SPEC = {
+    "name": "margin",
+    "seed": 3,
+    "base": {"t_end": 1.0, "duration": 0.8, "goal": 0.4},  # the paper's speeds, short
+    "factors": {"nominal_km_scale": KM, "nominal_mass_scale": [1.0, 1.2]},
+    "margin": {"factor": "payload_mass", "range": [0.0, 4.0], "draws": 3, "tolerance": 0.25},
+}
+
+
+def _spec(**margin):
+    margin = {k: v for k, v in {**BASE_SPEC["margin"], **margin}.items() if v is not None}
+    return study_from_dict({**BASE_SPEC, "margin": margin})
+
+
+# -- the spec ------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"colour": 1}, r"unknown key\(s\) \['colour'\]"),
+        ({"factor": None}, r"factor = None: required"),
+        ({"factor": "payload"}, r"unknown factor 'payload'"),
+        ({"factor": "method"}, r"factor = 'method': not a continuous number"),
+        ({"factor": "delay"}, r"factor = 'delay': not a continuous number"),
+        ({"factor": "ts"}, r"T_s must divide t_end"),
+        ({"factor": "t_end"}, r"'t_end': a base-only field"),
+        ({"factor": "nominal_km_scale"}, r"draws it at random"),
+        ({"range": [1.0]}, r"range = \[1.0\]: required, \[low, high\] \[kg\]"),
+        ({"range": [2.0, 1.0]}, r"range = \[2.0, 1.0\]: needs low < high"),
+        ({"range": [-1.0, 1.0]}, r"range\[0\] = -1.0: must be >= 0"),
+        ({"range": [0.0, "a"]}, r"range\[1\] = 'a': must be a finite number"),
+        ({"metric": "max_err"}, r"metric = 'max_err': must be one of \['max_error'"),
+        ({"metric": "max_error_j7"}, r"metric = 'max_error_j7': the robot has joints 1..6"),
+        ({"metric": "peak_voltage"}, r"limit: required for metric = 'peak_voltage' \[V\]"),
+        ({"limit": -1.0}, r"limit = -1.0: must be >= 0 \[rad\]"),
+        ({"probability": 1.0}, r"probability = 1.0: must be in \(0, 1\)"),
+        ({"probability": True}, r"probability = True: must be a finite number"),
+        ({"confidence": 0.0}, r"confidence = 0.0: must be in \(0, 1\)"),
+        ({"draws": 0}, r"draws = 0: must be a whole number in 1..10000"),
+        ({"draws": 2.5}, r"draws = 2.5: must be a whole number"),
+        ({"tolerance": 0.0}, r"tolerance = 0.0: must be > 0 and below the range's width 4"),
+        ({"tolerance": 5.0}, r"tolerance = 5.0: must be > 0 and below"),
+        ({"check": "yes"}, r"check = 'yes': must be true or false"),
+        ({"fixed": 1}, r"\[margin.fixed\] must be a table"),
+        ({"fixed": {"kp": 1.0}}, r"\[margin.fixed\] kp: not a factor of \[factors\]"),
+        ({"fixed": {"nominal_mass_scale": -1.0}}, r"nominal_mass_scale = -1.0: must be >= 0"),
+        ({"fixed": {"nominal_km_scale": 1.0}}, r"draws = 3: no factor is drawn at random"),
+    ],
+)
+def test_bad_margin_keys_and_values(change, message):
+    margin = {**BASE_SPEC["margin"], **change}
+    margin = {k: v for k, v in margin.items() if v is not None}
+    with pytest.raises(StudyError, match=message):
+        study_from_dict({**BASE_SPEC, "margin": margin})
+
+
+def test_a_variant_that_sets_the_factor_and_a_table_that_is_not_one_are_refused():
+    data = {**BASE_SPEC, "variants": [{"name": "heavy", "payload_mass": 1.0}]}
+    with pytest.raises(StudyError, match="variant 'heavy' sets it"):
+        study_from_dict(data)
+    with pytest.raises(StudyError, match=r"\[margin\] must be a table"):
+        study_from_dict({**BASE_SPEC, "margin": [1]})
+
+
+def test_defaults_and_identity():
+    spec = _spec(tolerance=None, draws=None)
+    m = spec.margin
+    assert (m.metric, m.column, m.limit, m.probability, m.draws) == (
+        "max_error", "max_error_rad", spec.error_limit, 0.05, 40)  # fmt: skip
+    assert m.tolerance == 4.0 / 64 and bisection_steps(m) == 6
+    # the grid's identity does not depend on the margin section (editing it keeps runs.csv)
+    grid_only = study_from_dict({k: v for k, v in BASE_SPEC.items() if k != "margin"})
+    assert spec.canonical() == grid_only.canonical()
+    again = study_from_dict(tomllib.loads(spec.to_toml()))
+    assert again.margin == spec.margin
+
+
+# -- the statistics ------------------------------------------------------------------------------
+def _binom_cdf(j: int, n: int, p: float) -> float:
+    return sum(math.comb(n, i) * p**i * (1 - p) ** (n - i) for i in range(j + 1))
+
+
+@pytest.mark.parametrize(("n", "p", "conf"), [(20, 0.05, 0.9), (59, 0.05, 0.9), (100, 0.05, 0.9),
+                                              (40, 0.5, 0.95), (30, 0.2, 0.8), (5, 0.9, 0.9)])  # fmt: skip
+def test_quantile_interval_against_an_enumeration(n, p, conf):
+    lo, hi, cov = quantile_interval(n, p, conf)
+    a = 1 - conf
+    both = lo >= 1 and hi <= n
+    cut = a / 2 if both else a
+    if lo >= 1:  # the largest rank with B(l - 1) <= alpha/2 (alpha if one-sided)
+        assert _binom_cdf(lo - 1, n, p) <= cut + 1e-12
+        assert lo == n or _binom_cdf(lo, n, p) > cut
+    else:
+        assert (1 - p) ** n > a / 2
+    if hi <= n:
+        assert _binom_cdf(hi - 1, n, p) >= 1 - cut - 1e-12
+        assert hi == 1 or _binom_cdf(hi - 2, n, p) < 1 - cut
+    enum = sum(math.comb(n, j) * p**j * (1 - p) ** (n - j) for j in range(max(lo, 0), hi))
+    assert cov == pytest.approx(enum, abs=1e-12)
+    assert cov >= conf - 1e-12
+
+
+def test_the_interval_covers_the_quantile_as_often_as_it_says():
+    n, p, conf = 60, 0.1, 0.9
+    lo, hi, cov = quantile_interval(n, p, conf)
+    rng = np.random.default_rng(1)
+    x = np.sort(rng.exponential(size=(20_000, n)), axis=1)
+    q = -math.log(1 - p)  # the exponential's p-quantile
+    hit = (x[:, lo - 1] <= q) & (q <= x[:, hi - 1])
+    assert abs(hit.mean() - cov) < 4 * math.sqrt(cov * (1 - cov) / len(x))
+
+
+def test_the_answer_is_the_order_statistic_k_plus_1():
+    m = _spec(draws=20, probability=0.12).margin  # k = floor(2.4) = 2
+    x = np.linspace(0.5, 3.5, 20)[::-1]  # thresholds, unsorted
+    a = answer(x - 0.01, x + 0.01, m)
+    assert a.k == 2 and a.estimate == pytest.approx(np.sort(x)[2])
+    assert (a.censored, a.at_low, a.below, a.above) == (0, 0, False, False)
+    lower = np.full(20, -np.inf)  # every draw exceeds at low
+    assert answer(lower, np.zeros(20), m).below
+    b = answer(np.full(20, 4.0), np.full(20, np.inf), m)  # none exceeds up to high
+    assert b.above and b.censored == 20 and math.isnan(b.estimate)
+
+
+# -- bisection on a stub metric ------------------------------------------------------------------
+def _stub_rows(spec, metric):
+    """Run the plan to the end with metric(x, draw's km scale) -> the rows by key."""
+    rows = {}
+    for _ in range(50):
+        state = margin_state(spec, "/nonexistent", rows=rows)
+        if state.complete:
+            return rows, state
+        for key, kind, x in state.todo:
+            km = margin_values(spec, key[0], key[1], x)["nominal_km_scale"]
+            r = _result({"status": "ok", "error": "", "max_error_rad": metric(x, km)}, spec.margin)
+            rows[key] = {"x": x, "kind": kind, **r}
+    raise AssertionError("the plan did not end")
+
+
+def test_bisection_brackets_known_thresholds_within_tolerance():
+    spec = _spec(draws=8, tolerance=0.01, range=[0.0, 4.0])
+    m = spec.margin
+
+    def threshold(km):
+        return 20 * (km - 0.9)  # 0 .. 4 kg over the truncated km draws
+
+    rows, state = _stub_rows(spec, lambda x, km: 0.004 + 0.004 * x / max(threshold(km), 1e-9))
+    v = state.variants[0]
+    true = np.array([threshold(margin_values(spec, 0, d, 0.0)["nominal_km_scale"])
+                     for d in range(m.draws)])  # fmt: skip
+    inside = (v.lower < true) & (true <= v.upper)
+    assert inside.all(), (v.lower, true, v.upper)
+    assert np.all(v.upper - v.lower <= m.tolerance)
+    steps = bisection_steps(m)  # two ends, the steps, one or two checks per draw
+    assert m.draws * (3 + steps) <= len(rows) <= m.draws * (4 + steps)
+    a = v.answer
+    assert a.lo < np.sort(true)[a.k] <= a.hi and not v.violations
+
+
+def test_a_non_monotone_metric_is_reported():
+    spec = _spec(draws=2, tolerance=0.5)
+
+    def bump(x, km):  # exceeds only between 1.5 and 2.5 kg: never at the ends, at the check
+        return 0.01 if 1.5 < x < 2.5 else 0.001
+
+    _, state = _stub_rows(spec, bump)
+    v = state.variants[0]
+    assert v.complete and v.violations and all(np.isinf(v.upper))
+
+
+# -- on Dask: a stub task, resume ------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def client():
+    pytest.importorskip("distributed")
+    from distributed import Client, LocalCluster
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cluster = LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+    c = Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def _stub_task(spec, points, name):
+    out = []
+    for v, d, x in points:
+        km = margin_values(spec, v, d, x)["nominal_km_scale"]
+        e = 0.004 + 0.004 * x / (20 * (km - 0.9) + 0.1) + 0.001 * v
+        out.append(_result({"status": "ok", "error": "", "max_error_rad": e}, spec.margin))
+    return out
+
+
+def test_a_resumed_search_gives_the_same_answer_and_reruns_nothing(client, tmp_path):
+    from robotfmu.study.margin_run import run_margin
+
+    data = {**BASE_SPEC, "variants": [{"name": "a"}, {"name": "b", "method": "tustin"}]}
+    data["margin"] = {**BASE_SPEC["margin"], "draws": 6}
+    spec = study_from_dict(data)
+    full = run_margin(spec, tmp_path / "full", client, "none", 1, task=_stub_task)
+    whole = margin_state(spec, tmp_path / "full")
+    assert whole.complete and full.new == sum(v.runs for v in whole.variants)
+    # interrupted: the first 40 % of the rows, and a line cut short
+    part = tmp_path / "part"
+    shutil.copytree(tmp_path / "full", part)
+    lines = (part / MARGIN_CSV).read_text().splitlines(keepends=True)
+    kept = lines[: 1 + int(0.4 * (len(lines) - 1))]
+    (part / MARGIN_CSV).write_text("".join(kept) + lines[len(kept)][:15])
+    before = read_margin_rows(spec, part)
+    assert len(before) == len(kept) - 1
+    partial = margin_state(spec, part)
+    assert not partial.complete and any(v.answer is None for v in partial.variants)
+    again = run_margin(spec, part, client, "none", 1, task=_stub_task)
+    assert again.new == full.new - len(before)  # only what was missing ran
+    after = read_margin_rows(spec, part)
+    assert all(after[k] == r for k, r in before.items())  # kept, not re-run
+    assert set(after) == set(read_margin_rows(spec, tmp_path / "full"))
+    assert len((part / MARGIN_CSV).read_text().splitlines()) == 1 + len(after)  # no repeats
+    resumed = margin_state(spec, part)
+    for w, r in zip(whole.variants, resumed.variants, strict=True):
+        assert w.answer == r.answer and w.runs == r.runs
+    # other settings in the same folder are refused
+    other = study_from_dict({**data, "margin": {**data["margin"], "tolerance": 0.5}})
+    with pytest.raises(StudyError, match="margin search with other settings"):
+        run_margin(other, part, client, "none", 1, task=_stub_task)
+
+
+def test_summary_section_and_figure(client, tmp_path):
+    from robotfmu.study.margin_report import margin_figure, margin_lines
+    from robotfmu.study.margin_run import run_margin
+
+    spec = _spec(draws=6)
+    assert margin_lines(spec, tmp_path)[-1].startswith("| base | not run |")
+    run_margin(spec, tmp_path, client, "none", 1, task=_stub_task)
+    a = margin_state(spec, tmp_path).variants[0].answer
+    text = "\n".join(margin_lines(spec, tmp_path))
+    assert "P(max |e| > 0.008 rad) <= 0.05" in text and "0 .. 4 kg" in text
+    row = next(x for x in text.splitlines() if x.startswith("| base |"))
+    assert f"{a.estimate:.3g} kg ({a.lo:.3g} .. {a.hi:.3g})" in row
+    assert f"- .. {a.ci_hi:.3g} kg ({100 * a.coverage:.0f} %)" in row
+    assert "needs at least 59 draws" in text
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        png = margin_figure(spec, tmp_path)
+    assert png.stat().st_size > 10_000
+    lines = (tmp_path / MARGIN_CSV).read_text().splitlines(keepends=True)
+    (tmp_path / MARGIN_CSV).write_text("".join(lines[:-3]))
+    cut = "\n".join(margin_lines(spec, tmp_path))
+    row = next(x for x in cut.splitlines() if x.startswith("| base |"))
+    assert "incomplete" in row and f"{a.estimate:.3g}" not in row
+
+
+# -- a real search on the FMUs ----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory, built_fmus) -> Path:
+    d = tmp_path_factory.mktemp("margin_fmus")
+    for kind in ("plant", "controller"):
+        src = Path(built_fmus.kind("puma560", kind)[3])
+        shutil.copy(src, d / src.name)
+    return d
+
+
+def test_a_real_search_agrees_with_direct_runs(client, fmu_dir, tmp_path):
+    from robotfmu.study.runner import run_study
+    from robotfmu.study.table import read_rows
+    from robotfmu.study.worker import FmuPair, FmuRunner, simulate_values
+
+    data = {**BASE_SPEC, "factors": {"nominal_km_scale": KM}}
+    spec = study_from_dict(data)
+    quiet = {"client": client, "fmu_dir": fmu_dir, "progress": lambda *a, **k: None}
+    res = run_study(spec, tmp_path / "no", margin=False, figures=False, **quiet)
+    assert res.margin is None and not (tmp_path / "no" / MARGIN_CSV).exists()
+    res = run_study(spec, tmp_path / "s", **quiet)
+    state = margin_state(spec, tmp_path / "s")
+    v = state.variants[0]
+    assert res.margin.new == v.runs and res.margin.failed == 0
+    a = v.answer
+    assert v.complete and not v.violations and not (a.below or a.above)
+    assert a.hi - a.lo <= spec.margin.tolerance
+    assert "## Margin: tolerated payload_mass" in (tmp_path / "s" / "summary.md").read_text()
+    assert (tmp_path / "s" / "margin.png").exists() and len(read_rows(res.table)) == 1
+    # direct runs, in this process: at lo at most k draws exceed, at hi more than k
+    plant, ctrl = (next(fmu_dir.glob(f"*_{k}_fmi3.fmu")) for k in ("plant", "controller"))
+    pair = FmuPair.from_files(plant, ctrl, 6, "3.0")
+    runner = FmuRunner(*pair.extract(tmp_path / "fmus"), 6)
+    try:
+        def exceeding(x):
+            e = [simulate_values(runner, spec, margin_values(spec, 0, d, x))["max_error_rad"]
+                 for d in range(spec.margin.draws)]  # fmt: skip
+            return sum(x > spec.error_limit for x in e)
+
+        assert exceeding(a.lo) <= a.k < exceeding(a.hi)
+    finally:
+        runner.close()
+    again = run_study(spec, tmp_path / "s", **quiet)  # resumed: nothing left
+    assert again.new == 0 and again.margin is None
