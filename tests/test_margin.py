@@ -113,8 +113,11 @@ def _binom_cdf(j: int, n: int, p: float) -> float:
     return sum(math.comb(n, i) * p**i * (1 - p) ** (n - i) for i in range(j + 1))
 
 
-@pytest.mark.parametrize(("n", "p", "conf"), [(20, 0.05, 0.9), (59, 0.05, 0.9), (100, 0.05, 0.9),
-                                              (40, 0.5, 0.95), (30, 0.2, 0.8), (5, 0.9, 0.9)])  # fmt: skip
+CASES = [(20, 0.05, 0.9), (59, 0.05, 0.9), (100, 0.05, 0.9), (40, 0.5, 0.95), (30, 0.2, 0.8),
+         (5, 0.9, 0.9)]  # fmt: skip
+
+
+@pytest.mark.parametrize(("n", "p", "conf"), CASES)
 def test_quantile_interval_against_an_enumeration(n, p, conf):
     lo, hi, cov = quantile_interval(n, p, conf)
     a = 1 - conf
@@ -286,7 +289,7 @@ def test_summary_section_and_figure(client, tmp_path):
     assert "incomplete" in row and f"{a.estimate:.3g}" not in row
 
 
-# -- a real search on the FMUs ----------------------------------------------------------------------
+# -- a real search on the FMUs ------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def fmu_dir(tmp_path_factory, built_fmus) -> Path:
     d = tmp_path_factory.mktemp("margin_fmus")
@@ -320,6 +323,7 @@ def test_a_real_search_agrees_with_direct_runs(client, fmu_dir, tmp_path):
     pair = FmuPair.from_files(plant, ctrl, 6, "3.0")
     runner = FmuRunner(*pair.extract(tmp_path / "fmus"), 6)
     try:
+
         def exceeding(x):
             e = [simulate_values(runner, spec, margin_values(spec, 0, d, x))["max_error_rad"]
                  for d in range(spec.margin.draws)]  # fmt: skip

@@ -105,8 +105,9 @@ def _cmd_study(args) -> int:
 
     print(f"table: {res.table} ({res.done} runs, {res.failed} failed; {session_line(res)})")
     if res.margin is not None:
-        print(f"margin: {res.margin.new} runs in {res.margin.rounds} rounds, "
-              f"{res.margin.failed} failed -> {res.out / 'margin.csv'}")  # fmt: skip
+        mr = res.margin
+        print(f"margin: {mr.new} runs in {mr.rounds} rounds, {mr.failed} failed, "
+              f"{mr.elapsed_s:.1f} s -> {res.out / 'margin.csv'}")  # fmt: skip
     if res.summary:
         print(f"summary: {res.summary}")
     for f in res.figures:

@@ -107,8 +107,12 @@ def margin_lines(spec: StudySpec, out: str | Path, state: MarginState | None = N
                   f"least {need} draws."]  # fmt: skip
     bad = [(v.name, x) for v in state.variants for x in v.violations]
     if bad:
-        lines += ["", "Monotonicity violations (the metric not non-decreasing in the factor for "
-                  "that draw: its threshold is the first crossing bisection found):", ""]  # fmt: skip
+        lines += [
+            "",
+            "Monotonicity violations (the metric not non-decreasing in the factor for that "
+            "draw: its threshold is the first crossing bisection found):",
+            "",
+        ]
         lines += [f"- {name}: {x}" for name, x in bad[:20]]
     return lines
 

@@ -28,6 +28,7 @@ import io
 import json
 import math
 import os
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -231,9 +232,12 @@ class _MarginFile:
         recs = []
         for ((v, d, s), kind, x), r in zip(points, results, strict=True):
             metric = r.get("metric", math.nan)
-            recs.append([self.spec.variants[v].name, d, s, kind, repr(float(x)),
-                         "" if math.isnan(metric) else repr(float(metric)),
-                         "true" if r["exceeded"] else "false", r["status"], r["error"]])  # fmt: skip
+            value = "" if math.isnan(metric) else repr(float(metric))
+            exceeded = "true" if r["exceeded"] else "false"
+            name = self.spec.variants[v].name
+            recs.append(
+                [name, d, s, kind, repr(float(x)), value, exceeded, r["status"], r["error"]]
+            )
         self._write(recs)
 
     def close(self) -> None:
@@ -347,6 +351,7 @@ class MarginRun:
     new: int = 0
     failed: int = 0
     rounds: int = 0
+    elapsed_s: float = 0.0
 
 
 def run_margin(
@@ -362,62 +367,82 @@ def run_margin(
 ) -> MarginRun:
     """Run (or resume) the margin search of ``spec`` into ``out/margin.csv`` on ``client``
     (the FMU plugin ``plugin_name`` registered), one Dask round per step; the caller holds the
-    study folder's lock. ``progress(line)`` sees a line per round; ``task``: the Dask task
-    (default :func:`margin_batch`)."""
-    from distributed import as_completed
+    study folder's lock. ``progress(line)`` sees a line per round (default: the project's
+    progress line, on a terminal's stderr); ``task``: the Dask task (default
+    :func:`margin_batch`)."""
+    from robotfmu.progress import Progress
 
-    from .runner import MAX_RESUBMITS, _cancel_quietly, _is_lost, batches
-    from .worker import one_line
-
+    t0 = time.perf_counter()
     f = _MarginFile(spec, Path(out))
     done = MarginRun()
-    task = task or margin_batch
+    line = Progress(f"margin search {spec.name}")
+    rounds = bisection_steps(spec.margin) + 2  # the ends, the steps, the checks
     try:
         while True:
             state = margin_state(spec, out)
             if state.complete:
                 break
-            todo = state.todo
             done.rounds += 1
+            text = f"round {done.rounds}: {len(state.todo)} runs, {done.new} done"
             if progress:
-                progress(f"margin {spec.name}: round {done.rounds}, {len(todo)} runs")
-            pending: dict[str, tuple[list, int]] = {}
-            submitted = []
-
-            def submit(part, lost=0):
-                pts = [(k[0], k[1], x) for k, _, x in part]
-                fut = client.submit(task, spec, pts, plugin_name, pure=False)
-                pending[fut.key] = (part, lost)
-                submitted.append(fut)
-                return fut
-
-            idx = batches(list(range(len(todo))), n_workers, batch_size)
-            ac = as_completed([submit([todo[i] for i in b]) for b in idx])
-            try:
-                for fut in ac:
-                    part, lost = pending.pop(fut.key)
-                    if fut.status == "finished":
-                        results = fut.result()
-                    else:
-                        exc = fut.exception() if fut.status == "error" else None
-                        if exc is None or _is_lost(exc):
-                            if lost < MAX_RESUBMITS and client.status == "running":
-                                ac.add(submit(part, lost + 1))
-                                continue
-                            raise MarginIncomplete(
-                                f"the Dask cluster lost margin runs ({len(part)}); "
-                                f"{Path(out) / MARGIN_CSV} holds every run finished so far: "
-                                "run the same command again to resume the search"
-                            )
-                        results = [{"metric": math.nan, "exceeded": True, "status": "error",
-                                    "error": f"task failed: {one_line(exc)}"} for _ in part]  # fmt: skip
-                    f.append(part, results)
-                    done.new += len(part)
-                    done.failed += sum(r["status"] != "ok" for r in results)
-                    fut.release()
-            except BaseException:
-                _cancel_quietly(client, submitted)
-                raise
+                progress(f"margin {spec.name}: {text}")
+            else:
+                line(min(done.rounds - 1, rounds) / rounds, text)
+            _round(client, spec, state.todo, plugin_name, n_workers, batch_size,
+                   task or margin_batch, f, done)  # fmt: skip
     finally:
         f.close()
+        line.done()
+        done.elapsed_s = time.perf_counter() - t0
     return done
+
+
+def _round(client, spec, todo, plugin_name, n_workers, batch_size, task, f, done) -> None:
+    """One round: every run of ``todo`` submitted together (in batches), each batch's rows
+    written as it completes. A lost or cancelled task is submitted again (up to the runner's
+    MAX_RESUBMITS), then :class:`MarginIncomplete`; a failed task gives error rows."""
+    from distributed import as_completed
+
+    from .runner import MAX_RESUBMITS, _cancel_quietly, _is_lost, batches
+    from .worker import one_line
+
+    pending: dict[str, tuple[list, int]] = {}
+    submitted = []
+
+    def submit(part, lost=0):
+        pts = [(k[0], k[1], x) for k, _, x in part]
+        fut = client.submit(task, spec, pts, plugin_name, pure=False)
+        pending[fut.key] = (part, lost)
+        submitted.append(fut)
+        return fut
+
+    parts = batches(list(range(len(todo))), n_workers, batch_size)
+    ac = as_completed([submit([todo[i] for i in b]) for b in parts])
+    try:
+        for fut in ac:
+            part, lost = pending.pop(fut.key)
+            if fut.status == "finished":
+                results = fut.result()
+            else:
+                exc = fut.exception() if fut.status == "error" else None
+                if exc is None or _is_lost(exc):
+                    if lost < MAX_RESUBMITS and client.status == "running":
+                        ac.add(submit(part, lost + 1))
+                        continue
+                    raise MarginIncomplete(
+                        f"the Dask cluster lost margin runs ({len(part)}); "
+                        f"{f.path} holds every run finished so far: run the same command "
+                        "again to resume the search"
+                    )
+                error = f"task failed: {one_line(exc)}"
+                results = [
+                    {"metric": math.nan, "exceeded": True, "status": "error", "error": error}
+                    for _ in part
+                ]
+            f.append(part, results)
+            done.new += len(part)
+            done.failed += sum(r["status"] != "ok" for r in results)
+            fut.release()
+    except BaseException:
+        _cancel_quietly(client, submitted)
+        raise

@@ -123,7 +123,10 @@ def write_summary(spec: StudySpec, table: str | Path, out: str | Path, result=No
     if result is not None:
         lines += ["", f"This session: {session_line(result)}."]
         if getattr(result, "margin", None) is not None:
-            lines[-1] += f" Margin search: {result.margin.new} runs in {result.margin.rounds} rounds."
+            mr = result.margin
+            lines[-1] += (
+                f" Margin search: {mr.new} runs in {mr.rounds} rounds, {mr.elapsed_s:.1f} s."
+            )
     lines += [
         "",
         "| variant | runs | failed | median max abs(e) [mrad] | worst max abs(e) [mrad] "
