@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import math
+import re
 import shutil
 import tomllib
 import warnings
@@ -334,3 +335,57 @@ def test_a_real_search_agrees_with_direct_runs(client, fmu_dir, tmp_path):
         runner.close()
     again = run_study(spec, tmp_path / "s", **quiet)  # resumed: nothing left
     assert again.new == 0 and again.margin is None
+
+
+# -- docs/studies.md: the shipped study's margin search --------------------------------------------
+MARGIN_TABLE = "| discretization (margin search) |"
+MARGIN_ROWS = {
+    "backward difference (default)": "backward",
+    "matched pole-zero": "matched",
+    "Tustin, Kb = 0": "tustin, Kb = 0",
+    "Tustin, full back-EMF": "tustin, full back-EMF",
+}
+
+
+def test_the_shipped_margin_numbers_in_the_docs(client, fmu_dir, tmp_path):
+    """docs/studies.md's margin table, recomputed: the shipped spec's search on the FMUs."""
+    from doc_claims import NUMBER, STUDIES_MD, check_digits, same_digits, table
+
+    from robotfmu.study import load_study
+    from robotfmu.study.margin_run import run_margin
+    from robotfmu.study.worker import FmuPair, FmuPlugin
+
+    spec = load_study("payload_mismatch")
+    m = spec.margin
+    plant, ctrl = (next(fmu_dir.glob(f"*_{k}_fmi3.fmu")) for k in ("plant", "controller"))
+    plugin = FmuPlugin(FmuPair.from_files(plant, ctrl, 6, "3.0"))
+    client.register_plugin(plugin, name=plugin.name)
+    try:
+        done = run_margin(spec, tmp_path, client, plugin.name, 1)
+    finally:
+        client.unregister_worker_plugin(plugin.name)
+    state = margin_state(spec, tmp_path)
+    assert state.complete and done.failed == 0
+    check_digits(STUDIES_MD, "`payload_mass` in {}–{} kg, {} draws of Km and R",
+                 m.low, m.high, m.draws)  # fmt: skip
+    check_digits(STUDIES_MD, "bisected to {} kg, the model's link masses exact; {} runs in {}",
+                 m.tolerance, done.new, done.rounds)  # fmt: skip
+    lines = table(STUDIES_MD, MARGIN_TABLE)
+    assert set(lines) == set(MARGIN_ROWS)
+    for name, variant in MARGIN_ROWS.items():
+        v = next(x for x in state.variants if x.name == variant)
+        a = v.answer
+        assert not v.violations, v.violations
+        cells = lines[name]
+        if a.below:
+            assert cells[0] == f"none: all {a.n} draws exceed at {m.low:g} kg" and a.at_low == a.n
+            continue
+        texts = [re.findall(NUMBER, c) for c in cells]
+        values = [[a.estimate], [a.lo, a.hi], [a.ci_hi, 100 * a.coverage]]
+        assert math.isnan(a.ci_lo) and cells[2].startswith("≤")
+        for t, want in zip(texts, values, strict=True):
+            ok = len(t) == len(want)
+            assert ok and all(same_digits(w, x) for w, x in zip(want, t, strict=True)), (
+                name, t, want)  # fmt: skip
+    k = state.variants[0].answer.k
+    check_digits(STUDIES_MD, "at most {} of the {} draws exceeds", k, m.draws)

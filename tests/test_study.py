@@ -458,7 +458,7 @@ def shipped(client, fmu_dir, tmp_path_factory):
 
     spec = load_study("payload_mismatch")
     out = tmp_path_factory.mktemp("payload_mismatch")
-    quiet = {"figures": False, "progress": lambda *a, **k: None}
+    quiet = {"figures": False, "progress": lambda *a, **k: None, "margin": False}
     res = run_study(spec, out, client=client, fmu_dir=fmu_dir, **quiet)
     rows = read_rows(res.table)
     assert len(rows) == 1024 and all(r["status"] == "ok" for r in rows)

@@ -254,6 +254,7 @@ def run_study(
 
         search = not margin_complete(spec, out)
     result_margin = None
+    grid_s = None  # the grid's time, without the margin search's
     try:
         if todo or search:
             if own and client is None:
@@ -273,7 +274,9 @@ def run_study(
             if todo:
                 _execute(client, spec, todo, plugin.name, n_workers, batch_size, table, prog,
                          show, on_batch, task or run_batch)  # fmt: skip
+            grid_s = prog.elapsed
             if search:
+                show(prog, final=True)  # the grid's line gives way to the search's
                 result_margin = run_margin(spec, out, client, plugin.name, n_workers,
                                            batch_size=batch_size)  # fmt: skip
         show(prog, final=True)
@@ -297,7 +300,7 @@ def run_study(
         done=prog.done,
         failed=prog.failed,
         new=prog.new,
-        elapsed_s=prog.elapsed,
+        elapsed_s=prog.elapsed if grid_s is None else grid_s,
         workers=n_workers,
         margin=result_margin,
     )
