@@ -23,7 +23,12 @@ import numpy as np
 import pytest
 
 from robotfmu.study import StudyError, study_from_dict
-from robotfmu.study.margin import answer, bisection_steps, quantile_interval
+from robotfmu.study.margin import (
+    answer,
+    bisection_steps,
+    draws_for_lower_end,
+    quantile_interval,
+)
 from robotfmu.study.margin_run import (
     MARGIN_CSV,
     _result,
@@ -389,3 +394,7 @@ def test_the_shipped_margin_numbers_in_the_docs(client, fmu_dir, tmp_path):
                 name, t, want)  # fmt: skip
     k = state.variants[0].answer.k
     check_digits(STUDIES_MD, "at most {} of the {} draws exceeds", k, m.draws)
+    need = draws_for_lower_end(m.probability, m.confidence)
+    check_digits(STUDIES_MD, "{} draws give it no lower end (that needs {})", m.draws, need)
+    check_digits(STUDIES_MD, "{} draws for p = {} at {} %", need, 0.05, 90)
+    assert quantile_interval(need, 0.05, 0.9)[0] == 1 > quantile_interval(need - 1, 0.05, 0.9)[0]

@@ -171,8 +171,10 @@ def margin_figure(spec: StudySpec, out: str | Path, state: MarginState | None = 
         else:
             c_lo = m.low if not math.isfinite(a.ci_lo) else a.ci_lo
             c_hi = m.high if not math.isfinite(a.ci_hi) else a.ci_hi
+            open_end = ", open below" if math.isnan(a.ci_lo) else ""
+            open_end += ", open above" if math.isnan(a.ci_hi) else ""
             ax.axvspan(c_lo, c_hi, color="C1", alpha=0.18,
-                       label=f"interval ({100 * a.coverage:.0f} %)")  # fmt: skip
+                       label=f"interval ({100 * a.coverage:.0f} %{open_end})")  # fmt: skip
             ax.axvline(a.estimate, color="C1", lw=1.5, label=f"tolerated {a.estimate:.3g}")
         ax.legend(fontsize=7, loc="lower right")
     for ax in list(axes.flat)[k:]:
