@@ -398,3 +398,66 @@ def test_the_shipped_margin_numbers_in_the_docs(client, fmu_dir, tmp_path):
     check_digits(STUDIES_MD, "{} draws give it no lower end (that needs {})", m.draws, need)
     check_digits(STUDIES_MD, "{} draws for p = {} at {} %", need, 0.05, 90)
     assert quantile_interval(need, 0.05, 0.9)[0] == 1 > quantile_interval(need - 1, 0.05, 0.9)[0]
+
+
+def _error_task(spec, points, name):
+    """The stub, with every run above 2 kg failing."""
+    rows = _stub_task(spec, points, name)
+    for (_, _, x), r in zip(points, rows, strict=True):
+        if x > 2.0:
+            r.update(metric=math.nan, status="error", error="stub: refused")
+            r["exceeded"] = _result({"status": "error", "error": ""}, spec.margin)["exceeded"]
+    return rows
+
+
+def test_failed_runs_count_as_exceeding_and_are_reported(client, tmp_path):
+    from robotfmu.study.margin_report import margin_lines
+    from robotfmu.study.margin_run import run_margin
+
+    spec = _spec(draws=4)
+    done = run_margin(spec, tmp_path, client, "none", 1, task=_error_task)
+    v = margin_state(spec, tmp_path).variants[0]
+    assert done.failed == v.failed > 0 and v.complete
+    assert np.all(v.upper <= 2.0 + spec.margin.tolerance)  # an error at x is "exceeded at x"
+    row = next(x for x in margin_lines(spec, tmp_path) if x.startswith("| base |"))
+    assert row.split("|")[8].strip() == str(v.failed)
+
+
+def test_the_cli_runs_the_search_after_the_grid_and_skips_it_on_request(
+    client, fmu_dir, tmp_path, capsys
+):
+    from robotfmu.cli import main
+
+    spec = tmp_path / "m.toml"
+    spec.write_text(
+        'name = "m"\nseed = 3\n[base]\nt_end = 1.0\nduration = 0.8\ngoal = 0.4\n'
+        '[factors]\nnominal_km_scale = { distribution = "normal", mean = 1.0, std = 0.05, '
+        "low = 0.9, high = 1.1 }\n"
+        '[margin]\nfactor = "payload_mass"\nrange = [0.0, 4.0]\ndraws = 2\ntolerance = 0.5\n'
+    )
+    common = ["study", str(spec), "--scheduler", client.scheduler.address, "--fmu-dir",
+              str(fmu_dir), "--out"]  # fmt: skip
+    for flag, out in (("--no-margin", tmp_path / "a"), ("--limit", tmp_path / "b")):
+        extra = [flag] if flag == "--no-margin" else [flag, "1"]
+        assert main([*common, str(out), *extra]) == 0
+        assert "margin:" not in capsys.readouterr().out and not (out / MARGIN_CSV).exists()
+        text = (out / "summary.md").read_text()
+        assert "| base | not run |" in text
+    out = tmp_path / "c"
+    assert main([*common, str(out)]) == 0
+    parsed = _toml_spec(spec)
+    state = margin_state(parsed, out)
+    runs, rounds = state.variants[0].runs, bisection_steps(parsed.margin) + 2
+    assert f"margin: {runs} runs in {rounds} rounds, 0 failed" in capsys.readouterr().out
+    text = (out / "summary.md").read_text()
+    assert f"{state.variants[0].answer.estimate:.3g} kg" in text and "Margin search:" in text
+    # other settings into the same folder: refused before any run, both tables kept
+    spec.write_text(spec.read_text().replace("tolerance = 0.5", "tolerance = 0.25"))
+    grid, margin = ((out / f).read_text() for f in ("runs.csv", MARGIN_CSV))
+    assert main([*common, str(out)]) == 2
+    assert "holds a margin search with other settings" in capsys.readouterr().err
+    assert [(out / f).read_text() for f in ("runs.csv", MARGIN_CSV)] == [grid, margin]
+
+
+def _toml_spec(path):
+    return study_from_dict(tomllib.loads(Path(path).read_text()))

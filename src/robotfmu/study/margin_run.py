@@ -203,11 +203,7 @@ class _MarginFile:
         self.spec, self.path = spec, out / MARGIN_CSV
         out.mkdir(parents=True, exist_ok=True)
         ident_path, ident = out / MARGIN_JSON, _ident(spec)
-        if ident_path.exists() and json.loads(ident_path.read_text(encoding="utf-8")) != ident:
-            raise StudyError(
-                f"{ident_path}: {out} holds a margin search with other settings (or of another "
-                f"study): delete {MARGIN_CSV} and {MARGIN_JSON} there to search again"
-            )
+        _check_ident(spec, out)
         if not ident_path.exists():
             if self.path.exists():
                 self.path.unlink()  # rows without their settings: unusable
@@ -304,7 +300,22 @@ def margin_state(spec: StudySpec, out: str | Path, rows: dict | None = None) -> 
 
 
 def margin_complete(spec: StudySpec, out: str | Path) -> bool:
-    return spec.margin is None or margin_state(spec, out).complete
+    """Whether ``out`` holds the whole search; StudyError (before any run) if it holds a
+    search with other settings."""
+    if spec.margin is None:
+        return True
+    _check_ident(spec, Path(out))
+    return margin_state(spec, out).complete
+
+
+def _check_ident(spec: StudySpec, out: Path) -> None:
+    ident_path = out / MARGIN_JSON
+    if ident_path.exists() and json.loads(ident_path.read_text(encoding="utf-8")) != _ident(spec):
+        raise StudyError(
+            f"{ident_path}: {out} holds a margin search with other settings (or of another "
+            f"study): delete {MARGIN_CSV} and {MARGIN_JSON} there to search again, or give "
+            "--no-margin"
+        )
 
 
 # -- the Dask task and loop ----------------------------------------------------------------------

@@ -248,14 +248,14 @@ def run_study(
     cluster = None
     plugin_name = None
     n_workers = 0
-    search = margin and limit is None and spec.margin is not None
-    if search:
-        from .margin_run import margin_complete, run_margin
-
-        search = not margin_complete(spec, out)
     result_margin = None
     grid_s = None  # the grid's time, without the margin search's
     try:
+        search = margin and limit is None and spec.margin is not None
+        if search:  # (a search with other settings in ``out`` stops here, before any run)
+            from .margin_run import margin_complete, run_margin
+
+            search = not margin_complete(spec, out)
         if todo or search:
             if own and client is None:
                 client, cluster = _connect(workers, scheduler)
