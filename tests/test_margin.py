@@ -64,6 +64,7 @@ def _spec(**margin):
         ({"factor": "ts"}, r"T_s must divide t_end"),
         ({"factor": "t_end"}, r"'t_end': a base-only field"),
         ({"factor": "nominal_km_scale"}, r"draws it at random"),
+        ({"factor": "plant.rtol"}, r"an FMU parameter is searched only if \[base\]"),
         ({"range": [1.0]}, r"range = \[1.0\]: required, \[low, high\] \[kg\]"),
         ({"range": [2.0, 1.0]}, r"range = \[2.0, 1.0\]: needs low < high"),
         ({"range": [-1.0, 1.0]}, r"range\[0\] = -1.0: must be >= 0"),

@@ -21,7 +21,12 @@ def add_parser(sub) -> None:
     )
     p.add_argument("study", nargs="?", help="a shipped study's name or the path of a .toml spec")
     p.add_argument("--list", action="store_true", help="list the shipped studies and exit")
-    p.add_argument("--limit", type=int, default=None, help="run only the first N runs")
+    p.add_argument(
+        "--limit",
+        type=int,
+        default=None,
+        help="run only the first N grid runs (to try a spec; the [margin] search is skipped)",
+    )
     p.add_argument(
         "--workers",
         type=int,

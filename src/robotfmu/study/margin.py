@@ -144,7 +144,7 @@ def _num(v: Any, where: str, unit: str = "") -> float:
 
 def parse_margin(raw: Any, spec_parts: dict[str, Any]) -> MarginSpec:
     """Validate ``[margin]``; ValueError naming the key and the value. ``spec_parts``: the
-    spec's ``factors``, ``variants``, ``n`` (joints), ``error_limit``."""
+    spec's ``factors``, ``variants``, ``n`` (joints), ``error_limit``, ``base``."""
     if not isinstance(raw, dict):
         raise ValueError(f"[margin] must be a table, not {raw!r}")
     unknown = sorted(set(raw) - set(_KEYS))
@@ -170,6 +170,11 @@ def parse_margin(raw: Any, spec_parts: dict[str, Any]) -> MarginSpec:
     for v in variants:
         if name in dict(v.values):
             raise ValueError(f"{where}: variant {v.name!r} sets it; the search varies it")
+    if fdef is None and name not in spec_parts["base"] and name not in factors:
+        raise ValueError(
+            f"{where}: an FMU parameter is searched only if [base] (or [factors]) gives it too "
+            f"([base] {name} = ...), so that its name is checked against the FMUs before any run"
+        )
     unit = "" if fdef is None else fdef.unit
     rng = raw.get("range")
     if not isinstance(rng, list) or len(rng) != 2:

@@ -71,8 +71,9 @@ def margin_lines(spec: StudySpec, out: str | Path, state: MarginState | None = N
         "",
         f"## Margin: tolerated {m.factor}",
         "",
-        f"Criterion: {m.criterion()} ({m.draws}: {', '.join(random) or 'none drawn'}; the grid's "
-        f"paired samples 0..{m.draws - 1}, the same at every step), searched in "
+        f"Criterion: {m.criterion()} ({m.draws}: {', '.join(random) or 'none drawn'}; "
+        + (f"the grid's paired samples 0..{m.draws - 1}" if spec.paired else "their own draws")
+        + ", the same at every step), searched in "
         f"{_g(m.low)} .. {_g(m.high)}{u} by bisection of every draw's threshold to "
         f"{_g(m.tolerance)}{u}; the other grid factors at their base values"
         + (f", fixed: {', '.join(held)}" if held else "")

@@ -305,7 +305,8 @@ def _parse(data: dict[str, Any], origin: str, root: str | Path | None = None) ->
     stab = _parse_figures(data.get("figures"), factors, variants)
     margin = None
     if "margin" in data:
-        parts = {"factors": factors, "variants": variants, "n": n, "error_limit": limit}
+        parts = {"factors": factors, "variants": variants, "n": n, "error_limit": limit,
+                 "base": base}  # fmt: skip
         margin = parse_margin(data["margin"], parts)
     spec = StudySpec(
         name=name,
