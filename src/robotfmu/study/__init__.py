@@ -11,6 +11,9 @@ on Dask distributed. ``robotfmu study NAME | PATH.toml``.
 - :mod:`~robotfmu.study.runner`: the client: cluster, batches, progress, resume;
 - :mod:`~robotfmu.study.table`: ``runs.csv`` and the output folder;
 - :mod:`~robotfmu.study.figures`, :mod:`~robotfmu.study.summary`: figures and summary.md;
+- :mod:`~robotfmu.study.margin` (``[margin]`` and its statistics),
+  :mod:`~robotfmu.study.margin_run` (the search on Dask, ``margin.csv``),
+  :mod:`~robotfmu.study.margin_report` (its summary section and figure): the margin search;
 - :mod:`~robotfmu.study.cli`: ``robotfmu study``.
 """
 

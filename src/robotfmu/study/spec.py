@@ -28,6 +28,11 @@ A spec file::
     [figures]
     stability_map = ["payload_mass", "nominal_mass_scale"]
 
+    [margin]                         # optional: the tolerated value of one factor (margin.py)
+    factor = "payload_mass"
+    range = [0.0, 3.0]
+    draws = 20
+
 The runs are the variants x the grid of the lists and ranges (first factor slowest) x
 ``samples`` draws of the distributions; run i's draws depend only on the spec, the seed and i.
 """
