@@ -462,3 +462,15 @@ def test_the_cli_runs_the_search_after_the_grid_and_skips_it_on_request(
 
 def _toml_spec(path):
     return study_from_dict(tomllib.loads(Path(path).read_text()))
+
+
+def test_the_docs_margin_example_parses_with_the_docs_spec():
+    """docs/studies.md's [margin] block, appended to its spec example, is a valid spec."""
+    from doc_claims import STUDIES_MD
+
+    blocks = re.findall(r"```toml\n(.*?)```", STUDIES_MD.read_text(encoding="utf-8"), re.S)
+    margin_block = next(b for b in blocks if b.startswith("[margin]"))
+    spec = study_from_dict(tomllib.loads(blocks[0] + margin_block))
+    m = spec.margin
+    assert (m.factor, m.low, m.high, m.draws, m.tolerance, dict(m.fixed)) == (
+        "payload_mass", 0.0, 3.0, 20, 0.05, {"nominal_mass_scale": 1.0})  # fmt: skip
