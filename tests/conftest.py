@@ -18,10 +18,13 @@ is built with ``sanitize=True`` (AddressSanitizer + UBSan).
 Under pytest-xdist (pyproject's addopts) the expensive session fixtures (the FMU builds, the
 paper's runs, the design report) are computed once per test run, not once per worker:
 :func:`_once_per_run` serializes the workers on an ``flock`` in the run's shared temporary
-folder; the first computes, the others read its pickle. The user cache (``~/.cache/robotfmu``)
-is shared by the workers as by any processes: its entries are written by atomic renames and
-held by ``flock`` (robotfmu.master.unzip, cachedir). The sanitizer test is collected first, so
-that its child pytest runs beside the rest rather than after it.
+folder; the first computes, the others read its pickle. The sanitizer child pytest
+(tests/test_sanitizers.py) is handed that folder in :data:`SHARED_ENV`: what does not depend on
+the sanitizer build (a numpy reference, via the ``once_per_run`` fixture) is computed once for
+both runs; its FMU builds are its own (their names say ``sanitize``). The user cache
+(``~/.cache/robotfmu``) is shared by the workers as by any processes: its entries are written
+by atomic renames and held by ``flock`` (robotfmu.master.unzip, cachedir). The sanitizer test
+is collected first, so that its child pytest runs beside the rest rather than after it.
 """
 
 from __future__ import annotations
@@ -40,8 +43,13 @@ import pytest
 TESTS = Path(__file__).resolve().parent
 #: set by tests/test_sanitizers.py for its child pytest: build every FMU with the sanitizers
 SANITIZE = os.environ.get("ROBOTFMU_TEST_SANITIZE") == "1"
+#: ... and the names of its FMU builds in :func:`_once_per_run` say so
+_SAN = "_sanitize" if SANITIZE else ""
 #: test files whose tests are collected first (their child process runs beside the others)
 FIRST = ("test_sanitizers.py",)
+#: the run's shared folder of :func:`_once_per_run`, handed by tests/test_sanitizers.py to its
+#: child pytest
+SHARED_ENV = "ROBOTFMU_TEST_SHARED"
 
 T = TypeVar("T")
 
@@ -56,13 +64,21 @@ def pytest_collection_modifyitems(config, items) -> None:
     items.sort(key=lambda item: (item.path.name not in FIRST, -count[item.path.name]))
 
 
+def shared_root(config, tmp_path_factory) -> Path:
+    """The folder of :func:`_once_per_run`'s results: :data:`SHARED_ENV` in the sanitizer
+    child, else the run's temporary folder (under pytest-xdist the workers' common parent)."""
+    if os.environ.get(SHARED_ENV):
+        return Path(os.environ[SHARED_ENV])
+    base = tmp_path_factory.getbasetemp()
+    return (base.parent if hasattr(config, "workerinput") else base) / "once_per_run"
+
+
 def _once_per_run(config, tmp_path_factory, name: str, make: Callable[[Path], T]) -> T:
-    """``make(folder)`` in a fresh folder, once per test run: under pytest-xdist the workers
-    share its (pickled) result through the run's common temporary folder, one at a time under
-    an ``flock``; a worker that failed leaves no result, and the next one computes it again."""
-    if not hasattr(config, "workerinput"):  # no xdist worker: this process is the whole run
-        return make(tmp_path_factory.mktemp(name))
-    root = tmp_path_factory.getbasetemp().parent / "once_per_run"
+    """``make(folder)`` in a fresh folder, once per test run: the processes of the run (the
+    pytest-xdist workers, the sanitizer child) share its (pickled) result through
+    :func:`shared_root`, one at a time under an ``flock``; a process that failed leaves no
+    result, and the next one computes it again."""
+    root = shared_root(config, tmp_path_factory)
     root.mkdir(exist_ok=True)
     done = root / f"{name}.pickle"
     with open(root / f"{name}.lock", "w") as lock:
@@ -98,7 +114,7 @@ class _FmuCache:
             self._paths[key] = _once_per_run(
                 self._config,
                 self._tmp,
-                f"fmus_{desc.name}_{kind}",
+                f"fmus_{desc.name}_{kind}{_SAN}",
                 lambda out: {
                     int(v[0]): str(build_fmu(specs[kind], desc, v, out, sanitize=SANITIZE))
                     for v in specs[kind].fmi_versions
@@ -114,6 +130,14 @@ class _FmuCache:
             for v, path in self.kind(robot, kind).items():
                 out[(kind, v)] = path
         return out
+
+
+@pytest.fixture(scope="session")
+def once_per_run(pytestconfig, tmp_path_factory) -> Callable[[str, Callable[[], T]], T]:
+    """``once_per_run(name, make) -> make()``, computed once for the whole test run (the
+    workers and the sanitizer child, :func:`_once_per_run`); for what does not depend on the
+    FMU build, e.g. a numpy reference: ``name`` must say everything the value depends on."""
+    return lambda name, make: _once_per_run(pytestconfig, tmp_path_factory, name, lambda _: make())
 
 
 @pytest.fixture(scope="session")
@@ -150,7 +174,7 @@ def clocked_test_fmu_paths(pytestconfig, tmp_path_factory) -> dict[int, str]:
     return _once_per_run(
         pytestconfig,
         tmp_path_factory,
-        "fmus_clocked",
+        f"fmus_clocked{_SAN}",
         lambda out: {
             int(v[0]): str(build_fmu(SPEC, robot, v, out, sanitize=SANITIZE))
             for v in ("2.0", "3.0")
@@ -175,7 +199,7 @@ def pd_fmu_paths(pytestconfig, tmp_path_factory) -> dict[int, str]:
     return _once_per_run(
         pytestconfig,
         tmp_path_factory,
-        "fmus_pd_joint",
+        f"fmus_pd_joint{_SAN}",
         lambda out: {
             int(v[0]): str(build_fmu(mod.SPEC, robot, v, out, sanitize=SANITIZE))
             for v in ("2.0", "3.0")
@@ -201,7 +225,7 @@ def paper_fmu_dir(built_fmus, tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def paper_runs(paper_fmu_dir) -> dict:
+def paper_runs(pytestconfig, tmp_path_factory, paper_fmu_dir) -> dict:
     """What ``robotfmu run`` computes for README's results table, by figure tag: the FMU
     co-simulations (robotfmu.master, FMI 3.0) of ``robotfmu.experiments.paper._scenarios`` --
     "tustin", "prewarp20", "backward", "tustin_kb0", "matched" -- over 3 s at T_s = 0.01 s, and
@@ -214,13 +238,17 @@ def paper_runs(paper_fmu_dir) -> dict:
     from robotfmu.sampled import simulate_analog
 
     puma = load_robot("puma560")
-    out: dict = {}
-    for _, tag, _, plant, cfg in _scenarios(puma, PAPER_TS):
-        out[tag] = simulate_fmu(plant, cfg, PAPER_TS, PAPER_T_END, fmu_dir=paper_fmu_dir)
-    fine = simulate_analog(puma, PAPER_T_END, output_step=PAPER_TS / 4)
-    out["analog_fine"] = fine
-    out["analog"] = _every(fine, 4, PAPER_TS)
-    return out
+
+    def make(_) -> dict:
+        out: dict = {}
+        for _, tag, _, plant, cfg in _scenarios(puma, PAPER_TS):
+            out[tag] = simulate_fmu(plant, cfg, PAPER_TS, PAPER_T_END, fmu_dir=paper_fmu_dir)
+        fine = simulate_analog(puma, PAPER_T_END, output_step=PAPER_TS / 4)
+        out["analog_fine"] = fine
+        out["analog"] = _every(fine, 4, PAPER_TS)
+        return out
+
+    return _once_per_run(pytestconfig, tmp_path_factory, f"paper_runs{_SAN}", make)
 
 
 def _every(res, k: int, ts: float):

@@ -856,9 +856,9 @@ def test_default_method_tracks_on_plant_fmu_where_tustin_fails(
 
 def test_planar2_controller(built_fmus):
     """The same sources build a 2-joint controller (planar2); its law equals the numpy model."""
-    paths = built_fmus("planar2")
+    path = built_fmus.kind("planar2", "controller")[2]  # (the other kinds: not needed here)
     robot = load_robot("planar2")
-    fmu = (read_model_description(paths[("controller", 2)]), extract(paths[("controller", 2)]))
+    fmu = (read_model_description(path), extract(path))
     c = Ctrl(
         fmu, 2, params={"velocity_source": 1, "reference_source": 1, "V_max1": 1e6, "V_max2": 1e6}
     )

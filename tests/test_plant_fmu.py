@@ -8,6 +8,8 @@ bit-identical FMI 2 / FMI 3 results, source-FMU rebuilds and FMU-state rollback.
 
 from __future__ import annotations
 
+import hashlib
+import pickle
 import shutil
 import zipfile
 from pathlib import Path
@@ -42,6 +44,26 @@ def fmus(request, tmp_path_factory) -> dict[tuple[str, int], Path]:
     out = tmp_path_factory.mktemp("plant_fmus")
     built = [p for r in robots for p in build_fmus(r, which=("plant",), out_dir=out)]
     return {(p.stem.split("_plant")[0], int(p.stem[-1])): p for p in built}
+
+
+@pytest.fixture(scope="module")
+def reference(request):
+    """``reference(robot, t_span, x0, V, **kw)`` -> ``dyn.simulate``'s (t, x), the numpy
+    reference, computed once per test run (conftest's ``once_per_run``: the sanitizer child's run
+    of this file reads the one the main run computed, or the other way round)."""
+    try:
+        once = request.getfixturevalue("once_per_run")
+    except pytest.FixtureLookupError:
+        once = None
+
+    def ref(robot, t_span, x0, V, **kw):
+        if once is None:
+            return dyn.simulate(robot, t_span, x0, V, **kw)
+        args = pickle.dumps((robot, t_span, x0, V, sorted(kw.items())))
+        key = f"numpy_reference_{robot.name}_{hashlib.sha256(args).hexdigest()[:16]}"
+        return once(key, lambda: dyn.simulate(robot, t_span, x0, V, **kw))
+
+    return ref
 
 
 def names(prefix: str, n: int) -> list[str]:
@@ -84,11 +106,11 @@ def runs(fmus):
 
 # -- the state over 10 s against the numpy reference ------------------------------------------
 @pytest.mark.parametrize("robot_name", ["puma560", "planar2"])
-def test_state_matches_numpy_reference(runs, robot_name):
+def test_state_matches_numpy_reference(runs, reference, robot_name):
     robot = load_robot(robot_name)
     t, out = runs[(robot_name, 3)]
     x0 = np.concatenate([robot.pose(Q0_TEST[robot_name]), np.zeros(robot.n)])
-    t_ref, x_ref = dyn.simulate(
+    t_ref, x_ref = reference(
         robot, (0.0, T_END), x0, np.array(V_TEST[robot_name]), rtol=1e-10, atol=1e-10, t_eval=t
     )
     np.testing.assert_allclose(t, t_ref, rtol=0, atol=1e-12)
@@ -407,7 +429,7 @@ def test_bad_parameter_values_are_refused_with_a_message(fmus, tmp_path, name, v
 
 
 # -- Coulomb friction, tunable voltage limit, integrator failure ---------------------------------
-def test_coulomb_friction_matches_numpy(fmus):
+def test_coulomb_friction_matches_numpy(fmus, reference):
     """coulomb_friction = true: motor-side Tc+ / Tc- (times G at the link) as in the numpy model.
     Voltages strong enough that no joint sticks: the numpy reference has no stick band (a
     sticking joint chatters there), the FMU's does (test_coulomb_stick_slip)."""
@@ -417,10 +439,10 @@ def test_coulomb_friction_matches_numpy(fmus):
     start = start_values(robot, V, q0, rtol=1e-10, atol=1e-12, coulomb_friction=True)
     t, out = simulate(fmus[("puma560", 3)], 6, start, stop_time=1.0)
     x0 = np.concatenate([q0, np.zeros(6)])
-    _, x_ref = dyn.simulate(robot, (0, 1.0), x0, V, rtol=1e-10, atol=1e-10, t_eval=t, coulomb=True)
+    _, x_ref = reference(robot, (0, 1.0), x0, V, rtol=1e-10, atol=1e-10, t_eval=t, coulomb=True)
     np.testing.assert_allclose(out["q"], x_ref[:, :6], rtol=0, atol=1e-7)
     np.testing.assert_allclose(out["qd"], x_ref[:, 6:], rtol=0, atol=1e-7)
-    _, x_free = dyn.simulate(robot, (0, 1.0), x0, V, rtol=1e-8, atol=1e-8, t_eval=t)
+    _, x_free = reference(robot, (0, 1.0), x0, V, rtol=1e-8, atol=1e-8, t_eval=t)
     assert np.abs(x_free[:, :6] - out["q"]).max() > 0.1  # the friction is really in there
 
 
@@ -501,7 +523,7 @@ def test_coulomb_stick_slip(fmus):
     assert abs(out["q"][-1, 1] - robot.pose("qn")[1]) > 0.1  # joint 2 (gravity) did
 
 
-def test_modified_dh_robot_matches_numpy(request, tmp_path_factory):
+def test_modified_dh_robot_matches_numpy(request, tmp_path_factory, reference):
     """puma560_akb (written in modified DH, converted into placements + axes when loaded), 1 s."""
     try:
         path = Path(request.getfixturevalue("built_fmus").kind("puma560_akb", "plant")[3])
@@ -513,7 +535,7 @@ def test_modified_dh_robot_matches_numpy(request, tmp_path_factory):
     q0 = robot.pose("qn")
     t, out = simulate(path, 6, start_values(robot, V, q0, rtol=1e-10, atol=1e-12), 1.0)
     x0 = np.concatenate([q0, np.zeros(6)])
-    _, x_ref = dyn.simulate(robot, (0, 1.0), x0, V, rtol=1e-10, atol=1e-10, t_eval=t)
+    _, x_ref = reference(robot, (0, 1.0), x0, V, rtol=1e-10, atol=1e-10, t_eval=t)
     np.testing.assert_allclose(out["q"], x_ref[:, :6], rtol=0, atol=1e-7)
     np.testing.assert_allclose(out["qd"], x_ref[:, 6:], rtol=0, atol=1e-7)
     assert np.ptp(out["q"][:, 1]) > 0.01
@@ -575,7 +597,7 @@ def test_dynamics_reuse_changes_no_bit(built_fmus, tmp_path, version):
 
 # -- issue 19: a non-unit joint axis given to the FMU --------------------------------------------
 @pytest.mark.parametrize("version", [3, 2])
-def test_non_unit_axis_parameters_are_normalized(fmus, version):
+def test_non_unit_axis_parameters_are_normalized(fmus, reference, version):
     """The FMU's axis parameters ax/ay/az of every joint set to random directions: the run
     matches the numpy reference of the robot with those unit axes (1 s, 1e-7), and the same
     directions given with lengths 0.01 .. 40 give the same run (the FMU normalizes; used as
@@ -601,7 +623,7 @@ def test_non_unit_axis_parameters_are_normalized(fmus, version):
     _, scaled = run(lengths)
     ref_robot = robot.replace(joint_axis=axes)
     x0 = np.concatenate([q0, np.zeros(6)])
-    _, x_ref = dyn.simulate(ref_robot, (0, 1.0), x0, V, rtol=1e-10, atol=1e-10, t_eval=t)
+    _, x_ref = reference(ref_robot, (0, 1.0), x0, V, rtol=1e-10, atol=1e-10, t_eval=t)
     np.testing.assert_allclose(unit["q"], x_ref[:, :6], rtol=0, atol=1e-7)
     np.testing.assert_allclose(unit["qd"], x_ref[:, 6:], rtol=0, atol=1e-7)
     for fam in ("q", "qd"):

@@ -107,9 +107,17 @@ def test_the_sanitizer_environment_catches_errors(tmp_path, call, report):
     assert report in _reports(logs) + proc.stderr
 
 
-def test_fmu_tests_under_address_and_undefined_behaviour_sanitizers(tmp_path):
+def test_fmu_tests_under_address_and_undefined_behaviour_sanitizers(
+    tmp_path, pytestconfig, tmp_path_factory
+):
+    """The child shares this run's :func:`conftest.shared_root` (its numpy references; its
+    FMU builds are its own)."""
+    from conftest import SHARED_ENV, shared_root
+
     logs = tmp_path / "logs"
     logs.mkdir()
+    env = sanitizer_env(logs)
+    env[SHARED_ENV] = str(shared_root(pytestconfig, tmp_path_factory))
     cmd = [
         sys.executable,
         "-m",
@@ -129,7 +137,7 @@ def test_fmu_tests_under_address_and_undefined_behaviour_sanitizers(tmp_path):
         *(str(TESTS / f) for f in FMU_TESTS),
     ]
     proc = subprocess.run(
-        cmd, env=sanitizer_env(logs), capture_output=True, text=True, timeout=1800, cwd=TESTS.parent
+        cmd, env=env, capture_output=True, text=True, timeout=1800, cwd=TESTS.parent
     )
     reports = _reports(logs) + "\n".join(
         line for line in proc.stderr.splitlines() if sanitizer_report(line)
