@@ -47,6 +47,23 @@ SANITIZE = os.environ.get("ROBOTFMU_TEST_SANITIZE") == "1"
 _SAN = "_sanitize" if SANITIZE else ""
 #: test files whose tests are collected first (their child process runs beside the others)
 FIRST = ("test_sanitizers.py",)
+#: then the files whose tests cost most (measured with --durations and per-test CPU time), so
+#: that pytest-xdist's last files are short ones: the run ends with both workers busy, not one
+#: of them on a long file alone. (loadfile hands each worker a file and the next one: the
+#: second of these waits behind the sanitizer test, so it is one that may start late.)
+HEAVY = (
+    "test_platforms.py",
+    "test_experiments.py",
+    "test_study.py",
+    "test_paper_claims.py",
+    "test_plant_fmu.py",
+    "test_main_job.py",
+    "test_fmu_hardening.py",
+    "test_urdf.py",
+    "test_controller_fmu.py",
+    "test_cli_imports.py",
+    "test_build.py",
+)
 #: the run's shared folder of :func:`_once_per_run`, handed by tests/test_sanitizers.py to its
 #: child pytest
 SHARED_ENV = "ROBOTFMU_TEST_SHARED"
@@ -55,13 +72,15 @@ T = TypeVar("T")
 
 
 def pytest_collection_modifyitems(config, items) -> None:
-    """The tests of :data:`FIRST` to the front, then the files with the most tests (what
-    pytest-xdist's own reordering does, which pyproject's ``--no-loadscope-reorder`` turns off
-    because it would put :data:`FIRST` last); a stable sort: a file's tests keep their order."""
+    """The tests of :data:`FIRST` to the front, then those of :data:`HEAVY` in its order, then
+    the files with the most tests (what pytest-xdist's own reordering does, which pyproject's
+    ``--no-loadscope-reorder`` turns off because it would put :data:`FIRST` last); a stable
+    sort: a file's tests keep their order."""
     count: dict[str, int] = {}
     for item in items:
         count[item.path.name] = count.get(item.path.name, 0) + 1
-    items.sort(key=lambda item: (item.path.name not in FIRST, -count[item.path.name]))
+    rank = {name: k for k, name in enumerate((*FIRST, *HEAVY))}
+    items.sort(key=lambda item: (rank.get(item.path.name, len(rank)), -count[item.path.name]))
 
 
 def shared_root(config, tmp_path_factory) -> Path:
