@@ -59,8 +59,9 @@ MSVCRT_MATH = {"plant": set(), "controller": {"tan"}, "controller_noclock": {"ta
 
 
 @pytest.fixture(scope="session")
-def multi_fmus(tmp_path_factory) -> dict[tuple[str, int], Path]:
-    """The five puma560 FMUs with every platform's binary: {(kind, FMI version): path}."""
+def multi_fmus(tmp_path_factory, wine_prefix) -> dict[tuple[str, int], Path]:
+    """The five puma560 FMUs with every platform's binary: {(kind, FMI version): path}.
+    (``wine_prefix`` first: wine creates its prefix while the compilers run.)"""
     from concurrent.futures import ThreadPoolExecutor
 
     from robotfmu.builder import build_fmu, known_specs
@@ -83,28 +84,58 @@ def extracted(multi_fmus, tmp_path_factory) -> dict[tuple[str, int], Path]:
     return {key: unzip_fmu(p, root / p.stem) for key, p in multi_fmus.items()}
 
 
+class _WinePrefix:
+    """A private WINEPREFIX, created in the background (``wineboot --init``: ~20 s) from the
+    start; :meth:`env` waits for it and gives a wine run's environment. Its wineserver stays
+    up to 30 s after the last wine process (``-p30``; its default, 3 s, would make most runs
+    of the driver start a new one: ~3 s each)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.boot = None
+        if shutil.which("wineboot") and shutil.which("wineserver"):
+            quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+            # (no pipes: the server it leaves running would hold them open)
+            subprocess.run(["wineserver", "-p30"], env=wine_env(path), timeout=60, **quiet)
+            self.boot = subprocess.Popen(
+                ["wineboot", "--init"],
+                env=wine_env(path),
+                stdin=subprocess.DEVNULL,
+                **quiet,
+            )
+
+    def env(self) -> dict[str, str]:
+        if self.boot is not None:
+            self.boot.wait(timeout=600)  # its exit code: the driver's run says what went wrong
+            self.boot = None
+        return wine_env(self.path)
+
+
 @pytest.fixture(scope="session")
 def wine_prefix(tmp_path_factory):
-    """A private WINEPREFIX for the session (its first wine start creates it: ~20 s);
-    at the end the wineserver it started is stopped and the prefix (~700 MB) removed."""
-    prefix = tmp_path_factory.mktemp("wineprefix")
+    """The session's private WINEPREFIX (:class:`_WinePrefix`); at the end the wineserver it
+    started is stopped and the prefix (~700 MB) removed."""
+    prefix = _WinePrefix(tmp_path_factory.mktemp("wineprefix"))
     yield prefix
+    if prefix.boot is not None:
+        prefix.boot.kill()
+        prefix.boot.wait()
     if shutil.which("wineserver"):
-        subprocess.run(["wineserver", "-k"], env=wine_env(prefix), capture_output=True)
-    shutil.rmtree(prefix, ignore_errors=True)
+        subprocess.run(["wineserver", "-k"], env=wine_env(prefix.path), capture_output=True)
+    shutil.rmtree(prefix.path, ignore_errors=True)
 
 
 class _Drivers:
     """tests/fmu_driver.c compiled per platform, on first request."""
 
-    def __init__(self, out: Path, prefix: Path):
+    def __init__(self, out: Path, prefix: _WinePrefix):
         self.out, self.prefix, self.exes = out, prefix, {}
 
     def run(self, name: str, stdin: str) -> subprocess.CompletedProcess:
         require(name)
         if name not in self.exes:
             self.exes[name] = driver_exe(name, self.out)
-        env = wine_env(self.prefix) if name == "x86_64-windows" else None
+        env = self.prefix.env() if name == "x86_64-windows" else None
         return run_driver(name, self.exes[name], stdin, env)
 
 
