@@ -5,7 +5,9 @@ another joint count failed with "24 input(s) neither connected..."."""
 from __future__ import annotations
 
 import json
+import shutil
 import zipfile
+from pathlib import Path
 
 import pytest
 
@@ -15,9 +17,16 @@ from robotfmu.description import load_robot
 
 
 @pytest.fixture(scope="module")
-def planar2_dir(tmp_path_factory):
+def planar2_dir(tmp_path_factory, built_fmus):
+    """A folder with planar2's FMI 3 pair: copies of the session's builds, which ensure_fmus
+    reuses (they are what it would build)."""
     d = tmp_path_factory.mktemp("reuse")
+    for kind in ("plant", "controller"):
+        src = Path(built_fmus.kind("planar2", kind)[3])
+        shutil.copy(src, d / src.name)
+    before = {f.name: f.stat().st_mtime_ns for f in d.iterdir()}
     ensure_fmus(load_robot("planar2"), d, "3.0")
+    assert {f.name: f.stat().st_mtime_ns for f in d.iterdir()} == before  # reused, not rebuilt
     return d
 
 
