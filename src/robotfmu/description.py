@@ -473,7 +473,82 @@ def _check_bodies(r: RobotDescription) -> None:
             )
 
 
+#: the sign rules of :func:`_each_field`, as attribute groups: >= 0, > 0, != 0, <= 0
+_AT_LEAST_ZERO = ("mass", "motor_inertia", "viscous_friction", "coulomb_friction_pos",
+                  "back_emf_constant")  # fmt: skip
+_POSITIVE = ("torque_constant", "resistance", "voltage_limit", "qd_max", "tau_max")
+_NONZERO, _AT_MOST_ZERO = ("gear_ratio",), ("coulomb_friction_neg",)
+_MAY_BE_INFINITE = frozenset({"q_min", "q_max", "qd_max", "tau_max"})
+
+
+def _passes(r: RobotDescription) -> bool:
+    """Whether every check of :func:`_each_field` passes, vectorized over the joints (a copy
+    made by ``replace`` per study run is checked in microseconds). Conservative: near a
+    tolerance it says False, and :func:`_each_field` decides (and names the value)."""
+    try:
+        if r.convention not in CONVENTIONS:
+            return False
+        n = r.joint_xyz.shape[0] if np.ndim(r.joint_xyz) == 2 else -1
+        finite, no_nan = [], []
+        for _, _, attr, shape, _, _ in JOINT_FIELDS:
+            arr = getattr(r, attr)
+            if not isinstance(arr, np.ndarray) or arr.shape != (n, *shape):
+                return False
+            (no_nan if attr in _MAY_BE_INFINITE else finite).append(arr.ravel())
+        if not (
+            np.isfinite(np.concatenate(finite)).all() and not np.isnan(np.concatenate(no_nan)).any()
+        ):
+            return False
+        if np.shape(r.gravity) != (3,) or not np.all(np.isfinite(r.gravity)):
+            return False
+        if len(r.joint_type) != n or len(r.joint_names) != n:
+            return False
+        if any(t not in JOINT_TYPES for t in r.joint_type):
+            return False
+        if np.shape(r.tool) != (4, 4) or not np.all(np.isfinite(r.tool)):
+            return False
+        if np.shape(r.frame_offsets) != (n, 4, 4):
+            return False
+        if n and np.max(np.abs(np.sqrt(np.sum(r.joint_axis**2, axis=1)) - 1.0)) > 5e-10:
+            return False
+
+        def group(attrs: tuple[str, ...]) -> np.ndarray:
+            return np.concatenate([getattr(r, a) for a in attrs])
+
+        if not (
+            (group(_AT_LEAST_ZERO) >= 0).all()
+            and (group(_POSITIVE) > 0).all()
+            and (group(_NONZERO) != 0).all()
+            and (group(_AT_MOST_ZERO) <= 0).all()
+        ):
+            return False
+        bounded = np.array([t == "revolute" for t in r.joint_type], dtype=bool)
+        if np.any(bounded & ~(np.isfinite(r.q_min) & np.isfinite(r.q_max))):
+            return False
+        if np.any(r.q_min >= r.q_max):
+            return False
+        if n:
+            i = r.inertia
+            J = np.stack(
+                [i[:, [0, 3, 5]], i[:, [3, 1, 4]], i[:, [5, 4, 2]]], axis=1
+            )  # the tensors of inertia_tensor, joint by joint
+            eig = np.linalg.eigvalsh(J)
+            tol = 1e-12 * np.maximum(1.0, np.max(np.abs(J), axis=(1, 2)))
+            if np.any(eig[:, 0] < -0.5 * tol):
+                return False
+    except (TypeError, ValueError, AttributeError, IndexError):
+        return False
+    return True
+
+
 def _validate(r: RobotDescription) -> None:
+    if not _passes(r):
+        _each_field(r)
+    _poses(r)
+
+
+def _each_field(r: RobotDescription) -> None:
+    """The per-field checks, value by value: raises naming the first bad one."""
     o = r.origin
     if r.convention not in CONVENTIONS:
         raise RobotDescriptionError(f"{o}: convention = {r.convention!r}: one of {CONVENTIONS}")
@@ -555,6 +630,11 @@ def _validate(r: RobotDescription) -> None:
             raise RobotDescriptionError(
                 f"{o}: [links] inertia[{j}] = {r.inertia[j].tolist()} (link {j + 1}) {problem}"
             )
+
+
+def _poses(r: RobotDescription) -> None:
+    """The named poses and the start pose: finite, n angles, within the limits."""
+    o, n = r.origin, r.n
     for pname, q in r.poses.items():
         if np.shape(q) != (n,) or not np.all(np.isfinite(q)):
             raise RobotDescriptionError(f"{o}: [poses] {pname}: expected {n} finite angles")

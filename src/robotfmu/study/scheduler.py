@@ -5,7 +5,9 @@ that name the option and no library warnings on the way.
   malformed address or an unreachable scheduler is a :class:`SchedulerError` naming the option
   and the value, raised before anything is written or printed;
 - :func:`local_cluster`: ``--workers N`` processes of one thread each, no dashboard port
-  contention ("Port 8787 is already in use"), worker logs below errors silenced.
+  contention ("Port 8787 is already in use"), worker logs below errors silenced, and no
+  statistical profiler in the workers (:data:`WORKER_CONFIG`: it samples every thread's stack
+  every 10 ms, time a run would otherwise have).
 """
 
 from __future__ import annotations
@@ -13,10 +15,20 @@ from __future__ import annotations
 import logging
 import re
 
-__all__ = ["CONNECT_TIMEOUT_S", "SchedulerError", "connect_scheduler", "local_cluster"]
+__all__ = [
+    "CONNECT_TIMEOUT_S",
+    "WORKER_CONFIG",
+    "SchedulerError",
+    "connect_scheduler",
+    "local_cluster",
+]
 
 #: how long to try an existing scheduler [s] before saying it is unreachable
 CONNECT_TIMEOUT_S = 10.0
+
+#: the Dask configuration the local workers start with (the nanny hands it to each worker
+#: process; its default already sets OMP/MKL/OPENBLAS_NUM_THREADS=1 there)
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 
 _ADDRESS = re.compile(r"^(?:(tcp|tls|ws|wss|inproc|ucx)://)?([^\s:/]+|\[[0-9a-fA-F:]+\]):(\d+)$")
 
@@ -56,14 +68,17 @@ def connect_scheduler(address: str, timeout: float | None = None):
 
 
 def local_cluster(n: int):
-    """(client, cluster): a LocalCluster of ``n`` worker processes, one thread each."""
+    """(client, cluster): a LocalCluster of ``n`` worker processes, one thread each, with
+    :data:`WORKER_CONFIG`."""
+    import dask
     from distributed import Client, LocalCluster
 
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",  # a free port: no "8787 is already in use" warning
-        silence_logs=logging.ERROR,
-    )
+    with dask.config.set(WORKER_CONFIG):
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",  # a free port: no "8787 is already in use" warning
+            silence_logs=logging.ERROR,
+        )
     return Client(cluster), cluster

@@ -4,7 +4,9 @@ thread reused across runs, and the task that turns a batch of run indices into t
 - :class:`FmuPair`: the plant and controller FMU files as bytes (built once, in the client);
 - :class:`FmuPlugin`: a ``distributed.WorkerPlugin`` carrying the pair; Dask sends it to every
   worker once (and to workers that join or restart later), and its ``setup`` unzips it once
-  into the worker's local directory;
+  into the worker's local directory, and moves what the worker holds by then (and again after
+  its first batch: the loaded FMUs, the master's session) out of the garbage collector's
+  sight (``gc.freeze``), so a run's collections do not traverse the worker's long-lived heap;
 - :class:`FmuRunner`: the unzipped FMUs in one process; :meth:`FmuRunner.simulate` is the one
   function that co-simulates a scenario through :mod:`robotfmu.master`;
 - :func:`run_batch`: the Dask task; every run's failure (an FMU error, a bad value) becomes
@@ -13,6 +15,7 @@ thread reused across runs, and the task that turns a batch of run indices into t
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import io
 import shutil
@@ -230,6 +233,7 @@ class FmuPlugin(WorkerPlugin):
         self._local: threading.local | None = None
         self._runners: list[FmuRunner] = []
         self._lock = threading.Lock()
+        self._settled = False
 
     def __getstate__(self) -> dict[str, Any]:  # only the bytes travel
         return {"fmus": self.fmus, "name": self.name}
@@ -242,6 +246,14 @@ class FmuPlugin(WorkerPlugin):
         self._folder = Path(tempfile.mkdtemp(prefix=f"{self.name}-", dir=root))
         self._dirs = self.fmus.extract(self._folder)
         self._local = threading.local()
+        if worker is not None:
+            gc.freeze()  # the worker's imports and state: long-lived
+
+    def settle(self) -> None:
+        """After a worker's first batch: its runner's FMUs and session are long-lived too."""
+        if not self._settled:
+            self._settled = True
+            gc.freeze()
 
     def runner(self) -> FmuRunner:
         """This thread's runner (created on first use)."""
@@ -271,4 +283,6 @@ def run_batch(spec: StudySpec, indices: Sequence[int], name: str) -> list[dict[s
     if plugin is None:
         raise RuntimeError(f"this worker has no plugin {name!r}: the FMUs were not shipped to it")
     runner = plugin.runner()
-    return [execute_run(runner, spec, int(i)) for i in indices]
+    rows = [execute_run(runner, spec, int(i)) for i in indices]
+    plugin.settle()
+    return rows
