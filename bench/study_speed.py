@@ -1,27 +1,35 @@
 """Benchmark of ``robotfmu.study`` on Dask: many runs of the 3 s paper scenario.
 
     python bench/study_speed.py [--runs 10000] [--runs-1 2000] [--serial 200] [--batch N]
-                                [--fmu-dir DIR] [--tasks-1 400]
+                                [--fmu-dir DIR] [--tasks-1 400] [--rounds 6]
 
 The paper scenario (PUMA 560, default backward-difference controller, every joint 0 -> 1 rad
 in 2 s, T_s = 0.01 s, 3 s, FMI 3.0 pair through robotfmu.master's fastest engine) with the
 controller's link masses drawn per run (normal, 1 %), so no two runs are the same. Measured:
 
-1. serial: ``--serial`` runs in this process on one FmuRunner (one master session reused) --
-   the per-run cost without Dask, split into the master's run (FMUs + stepping engine) and the
-   study's Python around it (scenario -> start values, metrics);
-2. 1 worker: ``--runs-1`` runs on a LocalCluster of 1 worker process (1 thread);
-3. 2 workers: ``--runs`` runs on a LocalCluster of 2 worker processes (1 thread each) -- the
-   issue's target is 10,000 runs in <= 120 s wall;
-4. per run, the time inside the runs on the workers (their ``wall_time_s`` column, summed) and
+1. serial: ``--serial`` runs in this process on one FmuRunner (one master session reused),
+   split into the master's session run (``Session.run``: FMU reset, start values, the stepping
+   engine), the study's Python around it (scenario -> start values, the recorded arrays,
+   metrics);
+2. worker run / session run: ``--rounds`` rounds, each ``--serial`` runs of the master's bare
+   session run in this process, then the same number of study runs (the study's task,
+   ``run_batch``) on a 1-worker cluster, the two taking turns so both see the same machine
+   load; the ratio of the means (target <= 1.15): the runs' ``wall_time_s`` (row, scenario,
+   metrics and all) against the bare ``Session.run`` of the same scenarios;
+3. 1 worker: ``--runs-1`` runs on a LocalCluster of 1 worker process (1 thread);
+4. 2 workers: ``--runs`` runs on a LocalCluster of 2 worker processes (1 thread each) --
+   target: 10,000 runs in <= 50 s wall, and the 1 -> 2 workers speed-up (rate on 2 workers /
+   rate on 1) >= 1.9;
+5. per run, the time inside the runs on the workers (their ``wall_time_s`` column, summed) and
    the scheduler's overhead: (wall x workers - that sum) / runs, with the automatic task size
    and with one run per task (``--tasks-1`` runs); and the worker processes' CPU time per run
    (if it stays while the time inside the runs grows with 2 workers, the workers did not get a
    core each: other load on the machine).
 
-Speed-up = rate on 2 workers / rate on 1 worker (target >= 1.8). The clusters are started
-before the clock starts (their start-up is printed apart). Run by hand, not in CI; numbers
-depend on the machine's load: ``uptime`` is printed before and after.
+The clusters are the study's own (:func:`robotfmu.study.scheduler.local_cluster`: processes of
+one thread, so each worker can have a core) and are started before the clock starts (their
+start-up is printed apart). Run by hand, not in CI; numbers depend on the machine's load:
+``uptime`` is printed before and after each part.
 """
 
 from __future__ import annotations
@@ -61,13 +69,22 @@ def uptime() -> str:
     return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
 
 
-def serial(spec, fmu_dir: Path, runs: int) -> dict:
-    """Runs in this process, each split into scenario -> start values, the master's run and
-    the metrics (the same steps as robotfmu.study.worker.execute_run)."""
+def _session_run(runner, scen):
+    """The master's bare session run of ``scen`` on ``runner``'s session (what
+    FmuRunner.simulate calls): its wall time [s]."""
+    from robotfmu.master import CoSimulationWarning
+
+    start = runner.changed(scen.start_values)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CoSimulationWarning)
+        t0 = time.perf_counter()
+        runner._session.run(start_values=start, step_size=scen.ts, stop_time=scen.t_end,
+                            record=runner.record, engine="auto")  # fmt: skip
+        return time.perf_counter() - t0
+
+
+def _local_runner(spec, fmu_dir: Path):
     from robotfmu.closed_loop import ensure_fmus
-    from robotfmu.study.metrics import run_metrics
-    from robotfmu.study.runs import run_point
-    from robotfmu.study.scenario import scenario
     from robotfmu.study.worker import FmuPair, FmuPlugin, execute_run
 
     pf, cf = ensure_fmus(spec.robot, fmu_dir, "3.0")
@@ -75,7 +92,20 @@ def serial(spec, fmu_dir: Path, runs: int) -> dict:
     plugin.setup()
     runner = plugin.runner()
     execute_run(runner, spec, 0)  # warm-up: loads and instantiates the FMUs once
-    t_scen = t_sim = t_met = 0.0
+    return plugin, runner
+
+
+def serial(spec, fmu_dir: Path, runs: int) -> dict:
+    """Runs in this process, each split into scenario -> start values, the master's session
+    run, the rest of FmuRunner.simulate (changed start values, the recorded arrays) and the
+    metrics (the same steps as robotfmu.study.worker.execute_run)."""
+    from robotfmu.study.metrics import run_metrics
+    from robotfmu.study.runs import run_point
+    from robotfmu.study.scenario import scenario
+    from robotfmu.study.worker import execute_run
+
+    plugin, runner = _local_runner(spec, fmu_dir)
+    t_scen = t_sim = t_met = t_sess = t_row = 0.0
     errors, engine = [], ""
     for i in range(runs):
         t0 = time.perf_counter()
@@ -87,32 +117,66 @@ def serial(spec, fmu_dir: Path, runs: int) -> dict:
                         amplifier_limit=scen.plant.voltage_limit,
                         resistance=scen.plant.resistance)  # fmt: skip
         t3 = time.perf_counter()
+        t_sess += _session_run(runner, scen)
+        t4 = time.perf_counter()
+        execute_run(runner, spec, i)
+        t_row += time.perf_counter() - t4
         t_scen, t_sim, t_met = t_scen + t1 - t0, t_sim + t2 - t1, t_met + t3 - t2
         errors.append(m["max_error_rad"])
     plugin.teardown()
     return {
         "per_run": (t_scen + t_sim + t_met) / runs,
         "scenario": t_scen / runs,
-        "master": t_sim / runs,
+        "simulate": t_sim / runs,
+        "session": t_sess / runs,
         "metrics": t_met / runs,
+        "execute_run": t_row / runs,
         "engine": engine,
         "max_error": max(errors),
     }
 
 
-def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) -> dict:
-    from distributed import Client, LocalCluster
+def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
+    """Rounds of ``runs`` bare session runs here, then the same runs as study runs on a
+    1-worker cluster (the study's task), taking turns; the means of both [s]."""
+    from robotfmu.study.runs import run_point
+    from robotfmu.study.scenario import scenario
+    from robotfmu.study.scheduler import local_cluster
+    from robotfmu.study.worker import FmuPlugin, run_batch
 
+    plugin, runner = _local_runner(spec, fmu_dir)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        client, cluster = local_cluster(1)
+    here = there = 0.0
+    n = 0
+    try:
+        remote = FmuPlugin(plugin.fmus)
+        client.register_plugin(remote, name=remote.name)
+        client.submit(run_batch, spec, list(range(runs)), remote.name, pure=False).result()
+        for r in range(rounds):
+            idx = list(range(r * runs, (r + 1) * runs))
+            scens = [scenario(spec.robot, run_point(spec, i).values) for i in idx]
+            here += sum(_session_run(runner, sc) for sc in scens)
+            rows = client.submit(run_batch, spec, idx, remote.name, pure=False).result()
+            there += sum(row["wall_time_s"] for row in rows)
+            n += runs
+    finally:
+        client.close()
+        cluster.close()
+        plugin.teardown()
+    return {"session": here / n, "worker": there / n, "runs": n}
+
+
+def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) -> dict:
     from robotfmu.study.runner import run_study
+    from robotfmu.study.scheduler import local_cluster
     from robotfmu.study.table import read_rows
 
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
-        )
-    client = Client(cluster)
+        client, cluster = local_cluster(workers)
     startup = time.perf_counter() - t0
     try:
         client.wait_for_workers(workers)
@@ -120,7 +184,7 @@ def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) 
         with tempfile.TemporaryDirectory() as out:
             t0 = time.perf_counter()
             res = run_study(spec, out, limit=runs, client=client, fmu_dir=fmu_dir,
-                            batch_size=batch, figures=False)  # fmt: skip
+                            batch_size=batch, figures=False, progress=_quiet)  # fmt: skip
             wall = time.perf_counter() - t0
             in_runs = sum(r["wall_time_s"] for r in read_rows(res.table))
         cpu1 = client.run(time.process_time)
@@ -137,6 +201,10 @@ def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) 
         "cpu": cpu,  # the worker processes' CPU time, summed
         "workers": workers,
     }
+
+
+def _quiet(*_args, **_kwargs) -> None:
+    """No progress line (its redraws would cost the client time the workers compete for)."""
 
 
 def _overhead(what: str, r: dict) -> None:
@@ -156,6 +224,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=10_000, help="runs on 2 workers (10000)")
     ap.add_argument("--runs-1", type=int, default=2000, help="runs on 1 worker (2000)")
     ap.add_argument("--serial", type=int, default=200, help="runs in this process (200)")
+    ap.add_argument("--rounds", type=int, default=6, help="worker/session rounds (6)")
     ap.add_argument("--tasks-1", type=int, default=400, help="runs with one run per task (400)")
     ap.add_argument("--batch", type=int, default=None, help="runs per task (default: automatic)")
     ap.add_argument("--fmu-dir", default=None, help="FMU folder (default: a temporary one)")
@@ -163,14 +232,27 @@ def main() -> None:
     print(f"before: {uptime()}")
     tmp = tempfile.TemporaryDirectory()
     fmu_dir = Path(args.fmu_dir or tmp.name)
-    spec = spec_for(max(args.runs, args.runs_1, args.serial, args.tasks_1))
-    s = serial(spec, fmu_dir, args.serial)
-    print(
-        f"serial ({args.serial} runs, one process): {1e3 * s['per_run']:.2f} ms per run = "
-        f"master run {1e3 * s['master']:.2f} ms (engine {s['engine']}) + scenario -> start "
-        f"values {1e3 * s['scenario']:.2f} ms + metrics {1e3 * s['metrics']:.2f} ms; max |e| "
-        f"over the runs {s['max_error']:.3g} rad"
-    )
+    need = max(args.runs, args.runs_1, args.serial * max(1, args.rounds), args.tasks_1)
+    spec = spec_for(need)
+    if args.serial > 0:
+        s = serial(spec, fmu_dir, args.serial)
+        print(
+            f"serial ({args.serial} runs, one process): {1e3 * s['per_run']:.2f} ms per run = "
+            f"FmuRunner.simulate {1e3 * s['simulate']:.2f} ms (engine {s['engine']}; the bare "
+            f"Session.run {1e3 * s['session']:.2f} ms) + scenario -> start values "
+            f"{1e3 * s['scenario']:.2f} ms + metrics {1e3 * s['metrics']:.2f} ms; execute_run "
+            f"(the row) {1e3 * s['execute_run']:.2f} ms = {s['execute_run'] / s['session']:.3f}"
+            f" x the session run; max |e| over the runs {s['max_error']:.3g} rad"
+        )
+        print(f"  {uptime()}")
+    if args.serial > 0 and args.rounds > 0:
+        w = worker_ratio(spec, fmu_dir, args.serial, args.rounds)
+        print(
+            f"worker run / session run ({w['runs']} runs each, taking turns): "
+            f"{1e3 * w['worker']:.2f} ms / {1e3 * w['session']:.2f} ms = "
+            f"{w['worker'] / w['session']:.3f} (target <= 1.15)"
+        )
+        print(f"  {uptime()}")
     rate1 = None
     if args.runs_1 > 0:
         one = on_cluster(spec, fmu_dir, 1, args.runs_1, args.batch)
@@ -180,17 +262,19 @@ def main() -> None:
             f"cluster start-up {one['startup']:.1f} s), {one['failed']} failed"
         )
         _overhead("1 worker, automatic task size", one)
+        print(f"  {uptime()}")
     if args.runs > 0:
         two = on_cluster(spec, fmu_dir, 2, args.runs, args.batch)
         rate2 = two["done"] / two["wall"]
         print(
             f"2 workers: {two['done']} runs in {two['wall']:.1f} s ({1e3 / rate2:.2f} ms per "
             f"run; cluster start-up {two['startup']:.1f} s), {two['failed']} failed; target "
-            "<= 120 s for 10,000 runs"
+            f"<= 50 s for 10,000 runs ({1e4 / rate2:.1f} s at this rate)"
         )
         _overhead("2 workers, automatic task size", two)
         if rate1:
-            print(f"speed-up 1 -> 2 workers: {rate2 / rate1:.2f} (target >= 1.8)")
+            print(f"speed-up 1 -> 2 workers: {rate2 / rate1:.2f} (target >= 1.9)")
+        print(f"  {uptime()}")
     if args.tasks_1 > 0:
         single = on_cluster(spec, fmu_dir, 1, args.tasks_1, 1)
         _overhead(f"1 worker, one run per task ({single['done']} runs)", single)

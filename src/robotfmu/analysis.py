@@ -108,12 +108,20 @@ def _growth_windows(
     starts = np.arange(k0, k1 - 9, 10)
     if len(starts) < 2:
         raise ValueError(f"alternating_growth: [{t_from}, {t_to}] s is too short for T_s = {ts}")
-    env = np.array([a[s : s + 10].max() for s in starts])
+    whole = k0 >= 0 and starts[-1] + 10 <= len(a)  # every window 10 ticks: one reshape
+    span = slice(k0, k0 + 10 * len(starts))
+    if whole:
+        env = a[span].reshape(len(starts), 10).max(axis=1)
+    else:
+        env = np.array([a[s : s + 10].max() for s in starts])
     ok = env >= floor
     if v_max is not None:
         lim = np.asarray(v_max, dtype=float) * (1.0 - 1e-9)
         sat = np.any(np.abs(V.reshape(len(V), -1)) >= lim, axis=1)
-        ok &= ~np.array([sat[s : s + 10].any() for s in starts])
+        if whole:
+            ok &= ~sat[span].reshape(len(starts), 10).any(axis=1)
+        else:
+            ok &= ~np.array([sat[s : s + 10].any() for s in starts])
     return starts, env, ok
 
 

@@ -80,6 +80,9 @@ class FmuPair:
         return out[0], out[1]
 
 
+_NO_START = object()  # a variable without a start in modelDescription.xml
+
+
 def one_line(exc: BaseException) -> str:
     """An exception's message on one line (the FMU's log lines joined by ' | ')."""
     text = str(exc) or type(exc).__name__
@@ -107,11 +110,11 @@ class FmuRunner:
         what it changes -- most of a study's ~400 values per run are the description's."""
         out = {}
         for fmu, values in start_values.items():
-            xml = self._xml_start[fmu]
+            get = self._xml_start[fmu].get
             out[fmu] = {
                 k: v
                 for k, v in values.items()
-                if k not in xml or xml[k] != v or type(xml[k]) is not type(v)
+                if type(x := get(k, _NO_START)) is not type(v) or x != v
             }
         return out
 
