@@ -123,13 +123,24 @@ def batches(
 ) -> list[list[int]]:
     """Split ``indices`` into tasks: ``batch_size`` runs each, or (None) about four tasks per
     worker, at most :data:`MAX_BATCH` runs, so the scheduler's cost per task is shared by many
-    runs while a lost task loses little and the last tasks balance the workers."""
-    if batch_size is None:
+    runs while a lost task loses little; the last ``n_workers`` tasks' runs then go in tasks a
+    quarter that size, so the workers finish together (no worker idles through a whole last
+    task of another)."""
+    auto = batch_size is None
+    if auto:
         batch_size = max(1, min(MAX_BATCH, math.ceil(len(indices) / (4 * max(1, n_workers)))))
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise ValueError(f"batch_size = {batch_size!r}: must be a whole number >= 1")
     idx = list(indices)
-    return [idx[k : k + batch_size] for k in range(0, len(idx), batch_size)]
+
+    def split(part: list[int], size: int) -> list[list[int]]:
+        return [part[k : k + size] for k in range(0, len(part), size)]
+
+    if not auto or n_workers < 2 or batch_size < 4:
+        return split(idx, batch_size)
+    tail = min(len(idx), batch_size * n_workers)
+    head = len(idx) - tail
+    return split(idx[:head], batch_size) + split(idx[head:], math.ceil(batch_size / 4))
 
 
 def check_against_fmus(spec: StudySpec, plant_fmu: Path, controller_fmu: Path) -> None:
