@@ -273,7 +273,12 @@ def main() -> None:
         )
         _overhead("2 workers, automatic task size", two)
         if rate1:
-            print(f"speed-up 1 -> 2 workers: {rate2 / rate1:.2f} (target >= 1.9)")
+            # the workers' CPU per run: what the rate would be if each worker had a core
+            cpu_rate = 2 * (one["cpu"] / one["done"]) / (two["cpu"] / two["done"])
+            print(
+                f"speed-up 1 -> 2 workers: {rate2 / rate1:.2f} (target >= 1.9); from the "
+                f"workers' CPU time per run (each worker on a core of its own): {cpu_rate:.2f}"
+            )
         print(f"  {uptime()}")
     if args.tasks_1 > 0:
         single = on_cluster(spec, fmu_dir, 1, args.tasks_1, 1)
