@@ -291,17 +291,17 @@ def bench_pair(robot, fmu_dir: Path, cache: Path, version: int, t_end: float, re
                 with caches_off():
                     timed("native, caches off", lambda: whole("native"))
                 new_process(i)
-                timed("native, session", lambda: s.run(record=q_names, record_every=steps))
-                timed("native, full record", lambda: whole("native", full_record, 1))
-                prof.append(
-                    s.run(record=q_names, record_every=steps, engine="native", profile=True).timing
-                )
-                if _has_ecos():
+                if _has_ecos():  # right after the new processes: a new process of its own
                     e = _ecos_once(ecos_cfg)
                     rows.setdefault("ecos", []).append(e["wall"])
                     if e["freed"] is not None:
                         rows.setdefault("ecos, incl. free", []).append(e["freed"])
                     last["ecos"] = np.array(e["q"])
+                timed("native, session", lambda: s.run(record=q_names, record_every=steps))
+                timed("native, full record", lambda: whole("native", full_record, 1))
+                prof.append(
+                    s.run(record=q_names, record_every=steps, engine="native", profile=True).timing
+                )
                 if i == 0:  # warm-up: page cache, the native kernel's build, imports
                     rows.clear()
                     prof.clear()
@@ -360,7 +360,8 @@ def report(results: list[dict], t_end: float, repeat: int, up: list[str]) -> Non
         own = statistics.median(r["all_calls"])
         print(head)
         print("-" * len(head))
-        for name, walls in r["rows"].items():
+        by_kind = sorted(r["rows"].items(), key=lambda kv: kv[0].startswith("ecos"))
+        for name, walls in by_kind:  # ecos last
             med = statistics.median(walls)
             label = f"ecos {ecospy_version()}" + name[4:] if name.startswith("ecos") else name
             label = "native, warm caches" if name == "native" else label

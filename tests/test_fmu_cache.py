@@ -416,9 +416,9 @@ def test_fallback_folder_must_be_private(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("version", [2, 3])
 def test_replayed_prototypes_equal_fmpys(built_fmus, tmp_path, monkeypatch, version):
-    """The second instance of a class gets exactly the ctypes prototypes fmpy's own
-    _loadFunctions derives (every FMI function: name, argument names and types, result), each
-    on first use."""
+    """Every instance gets exactly the ctypes prototypes fmpy's own _loadFunctions derives
+    (every FMI function: name, argument names and types, result), each on first use, derived
+    once per process."""
     from fmpy import extract, fmi2, fmi3, read_model_description
 
     path = built_fmus("puma560")[("plant", version)]
@@ -430,9 +430,7 @@ def test_replayed_prototypes_equal_fmpys(built_fmus, tmp_path, monkeypatch, vers
     theirs = fmi2.FMU2Slave if version == 2 else fmi3.FMU3Slave
     reference = theirs(**kw)
     first, second = ours(**kw), ours(**kw)
-    assert type(first) in fmi_calls._C_SIGNATURES
-    assert first._functions.keys() == reference._functions.keys()
-    assert len(second._functions) == 0  # typed on first use
+    assert len(first._functions) == len(second._functions) == 0  # typed on first use
     for fmu in (first, second):
         for name, f in reference._functions.items():
             g = fmu._functions[name]
@@ -442,10 +440,13 @@ def test_replayed_prototypes_equal_fmpys(built_fmus, tmp_path, monkeypatch, vers
                 f.argtypes,
                 f.restype,
             ), name
-    assert second._functions.keys() == reference._functions.keys()
+        assert fmu._functions.keys() == reference._functions.keys()
+    assert fmi_calls._C_SIGNATURES[ours].keys() == reference._functions.keys()
     assert len(reference._functions) >= (34 if version == 2 else 60)
-    with pytest.raises(KeyError):
-        second._functions["fmi3NoSuchFunction"]
+    other = "fmi3DoStep" if version == 2 else "fmi2DoStep"
+    for missing in ("fmi3NoSuchFunction", "fmi2NoSuchFunction", other, "freeLibrary"):
+        with pytest.raises(KeyError):
+            second._functions[missing]
     for fmu in (reference, first, second):
         fmu.freeLibrary()
 

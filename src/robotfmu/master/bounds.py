@@ -7,8 +7,6 @@ and the memory its recording takes. And the message of a model description fmpy 
 from __future__ import annotations
 
 import math
-import os
-import zipfile
 
 from .graph import ConfigurationError
 
@@ -34,17 +32,9 @@ MAX_STEPS = 10**8
 MAX_RECORD_BYTES = 2**30
 
 
-def check_md_size(name: str, path: str) -> None:
-    """Refuse a modelDescription.xml larger than :data:`MAX_MD_BYTES` before reading it (the
-    size its zip entry declares, or the file's)."""
-    try:
-        if os.path.isdir(path):
-            size = os.path.getsize(os.path.join(path, "modelDescription.xml"))
-        else:
-            with zipfile.ZipFile(path) as z:
-                size = z.getinfo("modelDescription.xml").file_size
-    except (OSError, KeyError, zipfile.BadZipFile):
-        return  # reading it says what is wrong
+def check_md_size(name: str, path: str, size: int) -> None:
+    """Refuse a modelDescription.xml of ``size`` bytes (the size its zip entry declares, or
+    the file's) larger than :data:`MAX_MD_BYTES`, before it is read."""
     if size > MAX_MD_BYTES:
         raise ConfigurationError(
             f"FMU {name!r}: the modelDescription.xml of {path} has {size} bytes; robotfmu "

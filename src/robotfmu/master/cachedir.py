@@ -161,14 +161,18 @@ def usable_dir(sub: str) -> Path | None:
 
 
 def _find_usable(sub: str) -> Path | None:
-    fallback = fallback_dir()
-    for base in (cache_dir(), fallback):
-        folder = base / sub
+    # the fallback is looked at only if the cache cannot be used: finding the temporary
+    # directory writes a probe file into it (tempfile.gettempdir, 0.3-4 ms on a first run)
+    for use_fallback in (False, True):
         try:
-            if base == fallback and private_fallback() is None:
-                continue
-            if base != fallback:
+            if use_fallback:
+                base = private_fallback()
+                if base is None:
+                    continue
+            else:
+                base = cache_dir()
                 base.mkdir(mode=0o700, parents=True, exist_ok=True)
+            folder = base / sub
             why = not_private(base)
             if why is None:
                 folder.mkdir(mode=0o700, exist_ok=True)

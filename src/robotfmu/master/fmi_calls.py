@@ -11,11 +11,14 @@ and the log callbacks installed here, so FMU log messages reach the same logger)
 from __future__ import annotations
 
 import functools
+import inspect
 import itertools
 import time
+import types
+import typing
 import weakref
 from collections.abc import Callable, Mapping
-from ctypes import byref, c_double, c_int, c_uint
+from ctypes import byref, c_char_p, c_double, c_int, c_uint
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,21 +51,53 @@ __all__ = [
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 FATAL = 4
 
-# fmpy class -> {method name: (C function name, argnames, argtypes, restype)}
+# fmpy class -> {FMI function name: (C function name, argnames, argtypes, restype)}, each
+# derived on first use in this process (:func:`_prototype`)
 _C_SIGNATURES: dict[type, dict[str, tuple[str, Any, Any, Any]]] = {}
+
+
+def _prototype(cls: type, name: str) -> tuple[str, Any, Any, Any]:
+    """The ctypes prototype fmpy's ``_FMU._loadFunctions`` gives the FMI function ``name`` of
+    the fmpy class ``cls`` (C name, argument names, argument types, result type), derived the
+    same way from the annotations of the wrapper method ``cls.<name>``: its parameters without
+    ``self``, a ``X | Y`` annotation as ``X``, ``bytes`` and ``int`` results as ``c_char_p`` and
+    ``c_int``. :class:`KeyError` if ``cls`` has no such FMI function (as fmpy's dict)."""
+    table = _C_SIGNATURES.setdefault(cls, {})
+    proto = table.get(name)
+    if proto is not None:
+        return proto
+    prefix = "fmi2" if issubclass(cls, fmi2._FMU2) else "fmi3"
+    method = getattr(cls, name, None) if name.startswith(prefix) else None
+    if not inspect.isfunction(method):
+        raise KeyError(name)
+    sig = inspect.signature(types.MethodType(method, _UNBOUND))  # bound: without ``self``
+    argnames, argtypes = [], []
+    for param in sig.parameters.values():
+        argnames.append(param.name)
+        ann = param.annotation
+        argtypes.append(typing.get_args(ann)[0] if isinstance(ann, types.UnionType) else ann)
+    restype = sig.return_annotation
+    restype = c_char_p if restype is bytes else c_int if restype is int else restype
+    proto = table[name] = (name, argnames, argtypes, restype)
+    return proto
+
+
+_UNBOUND = object()  # the ``self`` a wrapper is bound to for its signature only
 
 
 class _Prototyped(dict):
     """fmpy's ``_functions`` (FMI function name -> ctypes function of the loaded library),
-    filled on first use from the prototypes of ``table``: looking up and typing all 75 FMI 3
-    functions costs 0.3 ms per instance, a native run calls about ten of them from Python."""
+    each filled on first use with its prototype (:func:`_prototype`): fmpy's own
+    ``_loadFunctions`` looks up and types every FMI function (34 for FMI 2, 75 for FMI 3) from
+    its wrappers' annotations with ``inspect`` for every instance, while a native run calls
+    about ten of them from Python."""
 
-    def __init__(self, dll: Any, table: dict[str, tuple[str, Any, Any, Any]]) -> None:
+    def __init__(self, dll: Any, cls: type) -> None:
         super().__init__()
-        self._dll, self._table = dll, table
+        self._dll, self._cls = dll, cls
 
     def __missing__(self, name: str) -> Any:
-        c_name, argnames, argtypes, restype = self._table[name]
+        c_name, argnames, argtypes, restype = _prototype(self._cls, name)
         f = getattr(self._dll, c_name)
         f.argnames, f.argtypes, f.restype = argnames, argtypes, restype
         self[name] = f
@@ -70,28 +105,20 @@ class _Prototyped(dict):
 
 
 class _ReplayedSignatures:
-    """fmpy's FMU classes with their C prototypes derived once per process.
+    """fmpy's FMU classes with their C prototypes derived on first use, once per process.
 
     fmpy's ``_loadFunctions`` derives the ctypes prototype of every FMI function from its
-    wrapper's annotations (``inspect.getmembers`` and ``inspect.signature``): constructing an
-    instance took 1.5 ms (FMI 2) and 3.3 ms (FMI 3) when measured, 0.2 ms with the prototypes
-    replayed. Here the first instance of each class in a process runs fmpy's own
-    ``_loadFunctions``; every later one gets the same prototypes (names, argument types, result
-    type), set on its library's functions when fmpy first calls them (:class:`_Prototyped`),
-    so every function is as fmpy makes it (tests/test_fmu_cache.py compares).
+    wrapper's annotations (``inspect.getmembers`` and ``inspect.signature``) for every instance:
+    1.5-1.9 ms (FMI 2) and 3.3 ms (FMI 3) per instance when measured, paid by the first run of
+    every process. Here each function gets the same prototype (names, argument types, result
+    type) when fmpy first calls it (:class:`_Prototyped`, :func:`_prototype`), so every
+    function is as fmpy makes it (tests/test_fmu_cache.py compares all of them). A library
+    that lacks an FMI function fails when that function is first looked up (fmpy's own fails
+    on loading), as every instance but a process's first did before.
     """
 
     def _loadFunctions(self) -> None:  # noqa: N802 (fmpy's name)
-        cls = type(self)
-        table = _C_SIGNATURES.get(cls)
-        if table is None:
-            super()._loadFunctions()  # type: ignore[misc]
-            _C_SIGNATURES[cls] = {
-                name: (f.__name__, f.argnames, f.argtypes, f.restype)
-                for name, f in self._functions.items()  # type: ignore[attr-defined]
-            }
-            return
-        self._functions = _Prototyped(self.dll, table)  # type: ignore[attr-defined]
+        self._functions = _Prototyped(self.dll, type(self))  # type: ignore[attr-defined]
 
 
 class FMU2Slave(_ReplayedSignatures, fmi2.FMU2Slave):

@@ -161,10 +161,14 @@ def changed_error(name: str, path: str) -> ConfigurationError:
 
 def read_sources(name: str, path: str) -> tuple[bytes, bytes | None]:
     """The bytes of modelDescription.xml and of sources/buildDescription.xml (None: absent) of
-    the FMU at ``path`` (a .fmu file or an extracted directory)."""
+    the FMU at ``path`` (a .fmu file or an extracted directory); a modelDescription.xml past
+    :func:`.bounds.check_md_size`'s bound is refused before it is read (one opening of the
+    archive for both)."""
     try:
         if os.path.isdir(path):
-            with open(os.path.join(path, "modelDescription.xml"), "rb") as f:
+            md_path = os.path.join(path, "modelDescription.xml")
+            with open(md_path, "rb") as f:
+                check_md_size(name, path, os.fstat(f.fileno()).st_size)
                 xml = f.read()
             build_path = os.path.join(path, "sources", "buildDescription.xml")
             build = None
@@ -173,7 +177,9 @@ def read_sources(name: str, path: str) -> tuple[bytes, bytes | None]:
                     build = f.read()
             return xml, build
         with zipfile.ZipFile(path) as z:
-            xml = z.read("modelDescription.xml")
+            info = z.getinfo("modelDescription.xml")
+            check_md_size(name, path, info.file_size)
+            xml = z.read(info)
             try:
                 build = z.read("sources/buildDescription.xml")
             except KeyError:
@@ -308,8 +314,7 @@ def _load(name: str, path: str, cache: bool) -> tuple[ModelInfo, bytes, str, Any
     a cache hit) of the FMU at ``path``."""
     if not (os.path.isfile(path) or os.path.isdir(path)):
         raise ConfigurationError(f"FMU {name!r}: no such file or directory: {path}")
-    check_md_size(name, path)
-    xml, build = read_sources(name, path)
+    xml, build = read_sources(name, path)  # its size checked first
     check_variable_count(name, path, xml)
     use_cache = cache and cachedir.fmu_cache_enabled()
     key = mdcache.cache_key(xml, build) if use_cache else ""
