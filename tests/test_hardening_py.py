@@ -23,7 +23,7 @@ from robotfmu.master import (
     mdcache,
     unzip,
 )
-from robotfmu.master.fmu_description import describe
+from robotfmu.master.fmu_description import describe, open_archive
 
 
 @pytest.fixture
@@ -204,6 +204,29 @@ def _fmu_with_xml(path: Path, xml: bytes) -> Path:
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("modelDescription.xml", xml)
     return path
+
+
+def test_archive_member_names_are_zipfiles_own(tmp_path):
+    """open_archive decodes member names as zipfile does: ASCII names, UTF-8 flagged names and
+    names in zip's historical cp437 (no UTF-8 flag) give zipfile's own names."""
+    path = tmp_path / "names.fmu"
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("modelDescription.xml", b"<a/>")
+        z.writestr("binaries/x\u00e9.so", b"lib")  # written with the UTF-8 flag
+    with open_archive(str(path)) as z:
+        assert z.namelist() == ["modelDescription.xml", "binaries/x\u00e9.so"]
+    data = bytearray(path.read_bytes())
+    for sig, at in ((b"PK\x03\x04", 6), (b"PK\x01\x02", 8)):  # clear the flag: cp437 then
+        for m in re.finditer(re.escape(sig), bytes(data)):
+            flags = int.from_bytes(data[m.start() + at : m.start() + at + 2], "little")
+            data[m.start() + at : m.start() + at + 2] = (flags & ~0x800).to_bytes(2, "little")
+    path.write_bytes(bytes(data))
+    with zipfile.ZipFile(path) as z:
+        theirs = z.namelist()
+    assert theirs[1] == "binaries/x\u00e9.so".encode().decode("cp437") != "binaries/x\u00e9.so"
+    with open_archive(str(path)) as z:
+        assert z.namelist() == theirs
+        assert z.read(theirs[1]) == b"lib"
 
 
 def test_huge_model_descriptions_are_refused_before_parsing(tmp_path, monkeypatch):

@@ -39,6 +39,7 @@ __all__ = [
     "ModelInfo",
     "changed_error",
     "describe",
+    "open_archive",
     "read_description",
 ]
 
@@ -159,6 +160,17 @@ def changed_error(name: str, path: str) -> ConfigurationError:
     )
 
 
+def open_archive(path: str) -> zipfile.ZipFile:
+    """The FMU archive at ``path``, opened for reading. Member names without zip's UTF-8 flag
+    are decoded as ASCII if they are ASCII (zipfile's default, cp437, decodes them to the same
+    names): that spares a new process importing the cp437 codec on its first FMU (0.35-0.45 ms
+    when measured). An archive with other names is opened with zipfile's default."""
+    try:
+        return zipfile.ZipFile(path, metadata_encoding="ascii")
+    except UnicodeDecodeError:
+        return zipfile.ZipFile(path)
+
+
 def read_sources(name: str, path: str) -> tuple[bytes, bytes | None]:
     """The bytes of modelDescription.xml and of sources/buildDescription.xml (None: absent) of
     the FMU at ``path`` (a .fmu file or an extracted directory); a modelDescription.xml past
@@ -176,7 +188,7 @@ def read_sources(name: str, path: str) -> tuple[bytes, bytes | None]:
                 with open(build_path, "rb") as f:
                     build = f.read()
             return xml, build
-        with zipfile.ZipFile(path) as z:
+        with open_archive(path) as z:
             info = z.getinfo("modelDescription.xml")
             check_md_size(name, path, info.file_size)
             xml = z.read(info)

@@ -52,7 +52,7 @@ from pathlib import Path
 from typing import IO
 
 from . import cachedir
-from .fmu_description import changed_error
+from .fmu_description import changed_error, open_archive
 from .graph import ConfigurationError
 
 __all__ = ["Unzipped", "entry_key"]
@@ -344,7 +344,7 @@ class Unzipped:
             return src
         if src in self._by_path:
             return self._by_path[src]
-        with zipfile.ZipFile(src) as z:
+        with open_archive(src) as z:
             infos = [i for i in z.infolist() if not i.is_dir()]
             names = [i.filename for i in infos]
             _check_names(names, src)
