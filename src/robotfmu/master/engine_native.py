@@ -51,7 +51,7 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
-from . import cachedir
+from . import cachedir, stamps
 from .engine_python import early_return_error
 from .event_iteration import MAX_UPDATE_CALLS, unsettled_error
 from .fmi_calls import Caller, Instance
@@ -188,6 +188,24 @@ class NativeUnavailable(RuntimeError):
 
 @functools.cache
 def _key(cc: str) -> str:
+    """The kernel's build key: a digest of its source, the FMI headers it includes (from the
+    installed fmpy), the compiler, its flags and the platform; remembered across processes
+    by the files' status (:mod:`.stamps`: fmpy's ``__init__.py`` among them, as the headers
+    are found through it)."""
+    import fmpy
+
+    salt = repr((cc, CFLAGS, platform.machine(), sys.platform, str(SOURCE), fmpy.__file__))
+
+    def inputs() -> list[str]:
+        from robotfmu.fmi_headers import fmi_headers_dir
+
+        inc = fmi_headers_dir()
+        return [str(SOURCE), fmpy.__file__, *(str(inc / name) for name in _HEADERS)]
+
+    return stamps.remembered_digest("native_kernel", salt, inputs, lambda: _hashed_key(cc))
+
+
+def _hashed_key(cc: str) -> str:
     from robotfmu.fmi_headers import fmi_headers_dir
 
     h = hashlib.sha256()

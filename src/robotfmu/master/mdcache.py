@@ -33,7 +33,7 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
-from . import cachedir
+from . import cachedir, stamps
 
 __all__ = ["cache_key", "load", "store"]
 
@@ -48,6 +48,18 @@ _CODE = ("mdcache.py", "fmu_description.py", "var_info.py", "graph.py", "value_n
 
 @functools.cache
 def _code_version() -> bytes:
+    """A digest of the derivation code (:data:`_CODE`) and of the versions of fmpy, Python
+    and pickle; remembered across processes by the files' status (:mod:`.stamps`)."""
+    import fmpy
+
+    here = Path(__file__).parent
+    files = [str(here / name) for name in _CODE]
+    salt = repr((fmpy.__version__, sys.version_info[:2], pickle.HIGHEST_PROTOCOL, files))
+    hexed = stamps.remembered_digest("md_code", salt, lambda: files, lambda: _hashed().hex())
+    return bytes.fromhex(hexed)
+
+
+def _hashed() -> bytes:
     import fmpy
 
     h = hashlib.sha256()
