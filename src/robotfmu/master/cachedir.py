@@ -8,7 +8,8 @@ and entry must be private (:func:`not_private`: this user's own, writable by nob
 symbolic link); a folder that is not is refused with a warning naming it and why. Three
 caches live there: the compiled native kernel (:mod:`.engine_native`), what the master derives
 from a modelDescription.xml (``md/``, :mod:`.mdcache`) and the unzipped binaries of FMUs
-(``fmus/``, :mod:`.unzip`).
+(``fmus/``, :mod:`.unzip`); and the stamps of the digests in their keys (``stamps/``,
+:mod:`.stamps`).
 
 ``ROBOTFMU_FMU_CACHE=0`` (or ``off``/``false``/``no``) turns the two FMU caches off (every run
 reads the model descriptions with fmpy and unzips into temporary folders, as without them);
