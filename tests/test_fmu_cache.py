@@ -453,8 +453,9 @@ def test_replayed_prototypes_equal_fmpys(built_fmus, tmp_path, monkeypatch, vers
 
 def test_schedules_and_plans_kept_per_configuration(tmp_path, cache, monkeypatch):
     """The evaluation order is kept per configuration: the same FMUs and connections in a new
-    CoSimulation reuse it (by the model descriptions' cache keys), other connections or an
-    FMU added with cache=False do not; a session's runs with the same settings share one plan
+    CoSimulation reuse it (by the model descriptions' cache keys; in a new process from its
+    md/ entry, a damaged one derived again), other connections or an FMU added with
+    cache=False do not; a session's runs with the same settings share one plan
     and runs with other settings get their own; canBeInstantiatedOnlyOncePerProcess is read."""
     from master_fakes import install_fakes
 
@@ -482,6 +483,22 @@ def test_schedules_and_plans_kept_per_configuration(tmp_path, cache, monkeypatch
         assert sim.schedule() == build_schedule(interfaces, sim.system.connections)
     uncached = loop({"plant.x": "ctrl.e", "ctrl.v": "plant.u"}, cache=False)
     assert uncached.schedule() == sa and len(schedule.SCHEDULES) == 2  # kept in the sim only
+    # across processes: each shared schedule is an md/ entry, read instead of derived
+    entries = sorted((cache / "md").glob("schedule-*.pickle"))
+    assert len(entries) == 2
+    schedule.SCHEDULES.clear()
+    mdcache.RECENT.clear()  # as in a new process: only the files
+    monkeypatch.setattr(schedule, "build_schedule", None)  # not called
+    assert loop({"plant.x": "ctrl.e", "ctrl.v": "plant.u"}).schedule() == sa
+    assert loop({"ctrl.v": "plant.u"}).schedule() == sb
+    for entry in entries:  # a damaged entry: derived again and rewritten
+        entry.write_bytes(entry.read_bytes()[:-3] + b"xyz")
+    schedule.SCHEDULES.clear()
+    mdcache.RECENT.clear()
+    monkeypatch.setattr(schedule, "build_schedule", build_schedule)
+    assert loop({"plant.x": "ctrl.e", "ctrl.v": "plant.u"}).schedule() == sa
+    loaded = [mdcache.load(entry.stem, list) for entry in entries]
+    assert sorted(loaded, key=lambda x: x is None) == [sa, None]  # sb's is still damaged
     with a.session() as s:
         r1 = quiet_run(s.run, engine="python")
         r2 = quiet_run(s.run, engine="python")

@@ -12,6 +12,9 @@ of the derivation code (this module, :mod:`.fmu_description`, :mod:`.variables`,
 changed FMU, an fmpy upgrade or an edited robotfmu gets a new entry. fmpy stays the parser: a
 miss calls ``fmpy.read_model_description`` on the very bytes the key was computed from.
 
+The evaluation orders of configurations of cached FMUs are entries too
+(``schedule-<digest>``, :func:`.schedule.schedule_of`).
+
 Entries: ``<cache>/md/<key>.pickle`` (see :mod:`.cachedir` for the folder, the size bound and
 ``ROBOTFMU_FMU_CACHE=0``), written atomically (concurrent processes, e.g. Dask workers, each
 write a complete file; the last rename wins, all are equal). An entry holds the SHA-256 of its

@@ -31,6 +31,7 @@ Exchange schemes (the order of ``ops``):
 
 from __future__ import annotations
 
+import hashlib
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -38,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from . import cachedir, mdcache
 from .cachedir import memo_get, memo_put
 from .fmu_description import FmuDescription
 from .graph import Action, ConfigurationError, build_schedule
@@ -86,14 +88,27 @@ def schedule_of(
     local: OrderedDict[tuple, list[Action]],
 ) -> list[Action]:
     """:func:`.graph.build_schedule` of this configuration, kept in :data:`SCHEDULES` (shared
-    keys) or in ``local`` (the memo of the one CoSimulation the specs belong to)."""
+    keys) or in ``local`` (the memo of the one CoSimulation the specs belong to). A shared
+    key's schedule is also an entry of the model-description cache (:mod:`.mdcache`; its key
+    is a digest of the FMUs' cache keys, which cover the scheduling code, and the
+    connections): a new process's first run reads it (0.1 ms) instead of deriving it (0.7 ms
+    when measured)."""
     shared, key = configuration_key(specs, connections)
     memo = SCHEDULES if shared else local
     actions = memo_get(memo, key)
     if actions is not None:
         return actions
+    stored = None
+    if shared and cachedir.fmu_cache_enabled():  # and across processes: an entry of md/
+        stored = "schedule-" + hashlib.sha256(repr(key).encode()).hexdigest()[:40]
+        actions = mdcache.load(stored, list)
+        if actions is not None and all(isinstance(a, Action) for a in actions):
+            return memo_put(memo, key, actions)
     interfaces = {n: s.interface for n, s in specs.items()}
-    return memo_put(memo, key, build_schedule(interfaces, connections))
+    actions = build_schedule(interfaces, connections)
+    if stored is not None:
+        mdcache.store(stored, actions)
+    return memo_put(memo, key, actions)
 
 
 _DTYPES = {float: np.float64, int: np.int64, bool: np.bool_}
