@@ -1,5 +1,5 @@
 """robotfmu's persistent FMU caches (src/robotfmu/master/cachedir.py, mdcache.py, unzip.py)
-and the replayed fmpy prototypes (fmi_calls._ReplayedSignatures).
+and fmpy's prototypes derived on first use (fmi_calls._PrototypesOnFirstUse).
 
 A cache must never change a result: a hit gives the same FmuDescription and the same run bit for bit
 as a miss and as no cache at all; a corrupt or truncated entry is ignored and written anew; a
@@ -415,7 +415,7 @@ def test_fallback_folder_must_be_private(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("version", [2, 3])
-def test_replayed_prototypes_equal_fmpys(built_fmus, tmp_path, monkeypatch, version):
+def test_prototypes_on_first_use_equal_fmpys(built_fmus, tmp_path, monkeypatch, version):
     """Every instance gets exactly the ctypes prototypes fmpy's own _loadFunctions derives
     (every FMI function: name, argument names and types, result), each on first use, derived
     once per process."""

@@ -104,13 +104,13 @@ class _Prototyped(dict):
         return f
 
 
-class _ReplayedSignatures:
+class _PrototypesOnFirstUse:
     """fmpy's FMU classes with their C prototypes derived on first use, once per process.
 
     fmpy's ``_loadFunctions`` derives the ctypes prototype of every FMI function from its
     wrapper's annotations (``inspect.getmembers`` and ``inspect.signature``) for every instance:
-    1.5-1.9 ms (FMI 2) and 3.3 ms (FMI 3) per instance when measured, paid by the first run of
-    every process. Here each function gets the same prototype (names, argument types, result
+    constructing one of the project's plant FMUs with it took 1.8 ms (FMI 2) and 3.5 ms (FMI 3)
+    when measured, 0.1-0.2 ms without (the library already loaded). Here each function gets the same prototype (names, argument types, result
     type) when fmpy first calls it (:class:`_Prototyped`, :func:`_prototype`), so every
     function is as fmpy makes it (tests/test_fmu_cache.py compares all of them). A library
     that lacks an FMI function fails when that function is first looked up (fmpy's own fails
@@ -121,12 +121,12 @@ class _ReplayedSignatures:
         self._functions = _Prototyped(self.dll, type(self))  # type: ignore[attr-defined]
 
 
-class FMU2Slave(_ReplayedSignatures, fmi2.FMU2Slave):
-    """fmpy's FMU2Slave (see :class:`_ReplayedSignatures`)."""
+class FMU2Slave(_PrototypesOnFirstUse, fmi2.FMU2Slave):
+    """fmpy's FMU2Slave (see :class:`_PrototypesOnFirstUse`)."""
 
 
-class FMU3Slave(_ReplayedSignatures, fmi3.FMU3Slave):
-    """fmpy's FMU3Slave (see :class:`_ReplayedSignatures`)."""
+class FMU3Slave(_PrototypesOnFirstUse, fmi3.FMU3Slave):
+    """fmpy's FMU3Slave (see :class:`_PrototypesOnFirstUse`)."""
 
 
 @dataclass
