@@ -110,10 +110,11 @@ class _PrototypesOnFirstUse:
     fmpy's ``_loadFunctions`` derives the ctypes prototype of every FMI function from its
     wrapper's annotations (``inspect.getmembers`` and ``inspect.signature``) for every instance:
     constructing one of the project's plant FMUs with it took 1.8 ms (FMI 2) and 3.5 ms (FMI 3)
-    when measured, 0.1-0.2 ms without (the library already loaded). Here each function gets the same prototype (names, argument types, result
-    type) when fmpy first calls it (:class:`_Prototyped`, :func:`_prototype`), so every
-    function is as fmpy makes it (tests/test_fmu_cache.py compares all of them). A library
-    that lacks an FMI function fails when that function is first looked up (fmpy's own fails
+    when measured, 0.1-0.2 ms without (the library already loaded). Here each function gets
+    the same prototype (names, argument types, result type) when fmpy first calls it
+    (:class:`_Prototyped`, :func:`_prototype`), so every function is as fmpy makes it
+    (tests/test_fmu_cache.py compares all of them). A library that lacks an FMI function fails
+    when that function is first looked up (fmpy's own fails
     on loading), as every instance but a process's first did before.
     """
 
