@@ -114,8 +114,8 @@ class _PrototypesOnFirstUse:
     the same prototype (names, argument types, result type) when fmpy first calls it
     (:class:`_Prototyped`, :func:`_prototype`), so every function is as fmpy makes it
     (tests/test_fmu_cache.py compares all of them). A library that lacks an FMI function fails
-    when that function is first looked up (fmpy's own fails
-    on loading), as every instance but a process's first did before.
+    when that function is first looked up (fmpy's own fails on loading), as every instance
+    but a process's first did before.
     """
 
     def _loadFunctions(self) -> None:  # noqa: N802 (fmpy's name)
