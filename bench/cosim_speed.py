@@ -33,8 +33,10 @@ one process, loading included, except the session run:
   steps): what a study pays per run;
 - ``native, full record``: ``robotfmu run``'s record list (q, qd, i, tau, V, e, q_ref, qd_ref,
   qdd_ref: 9 n variables) at every tick;
-- ``ecos``: ecospy (C++) in a subprocess per repetition (ecos 0.7.2 aborts freeing an FMI 3
-  model with a <Clock>; the subprocess leaves by os._exit), timed inside it from
+- ``ecos``: ecospy (C++) in a subprocess per repetition, run right after the two new-process
+  runs (so the ratio of the first run of a new process to ecos compares processes started
+  under the same load; ecos 0.7.2 aborts freeing an FMI 3 model with a <Clock>; the
+  subprocess leaves by os._exit), timed inside it (after ``import ecospy``) from
   ``EcosSimulationStructure()`` to ``terminate()``: the same FMUs, parameter ``delay`` = 1,
   its Jacobi exchange (equal to the master's run with delay = 1; the final q are compared);
   ecos instantiates FMI 3 without event mode (the controller samples itself);
