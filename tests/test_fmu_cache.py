@@ -97,7 +97,8 @@ def test_cache_hit_equals_miss_and_no_cache(built_fmus, cache, monkeypatch, vers
     assert not cache.exists()
     miss = _pair(plant, ctrl)
     r_miss = _run(miss)
-    assert len(list((cache / "md").glob("*.pickle"))) == 2
+    md_entries = sorted(p.name for p in (cache / "md").glob("*.pickle"))
+    assert len(md_entries) == 3 and md_entries[-1].startswith("schedule-")  # + the schedule
     entries = [p for p in (cache / "fmus").iterdir() if not p.name.startswith(".")]
     assert len(entries) == 2
     real_reader = fmu_description.read_model_description
