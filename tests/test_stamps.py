@@ -42,7 +42,7 @@ def test_a_stamp_stands_while_the_files_keep_their_status(stamp_dir, tmp_path):
     b.write_bytes(b"#define Y 1")
     remembered, calls = _digester([a, b])
     first = remembered()
-    assert (stamp_dir / "t.json").is_file()
+    assert (stamp_dir / "t.stamp").is_file()
     assert remembered() == remembered() == first and len(calls) == 1
     b.write_bytes(b"#define Y 22")  # another size
     assert remembered() != first and len(calls) == 2
@@ -63,25 +63,25 @@ def test_files_changed_just_now_are_not_stamped(stamp_dir, tmp_path, monkeypatch
     a.write_bytes(b"int x;")
     remembered, calls = _digester([a])
     assert remembered() == remembered()
-    assert len(calls) == 2 and not (stamp_dir / "t.json").exists()
+    assert len(calls) == 2 and not (stamp_dir / "t.stamp").exists()
 
 
-@pytest.mark.parametrize("damage", ["garbage", "list", "fd", "symlink", "group-writable"])
+@pytest.mark.parametrize("damage", ["garbage", "cut", "numbers", "symlink", "group-writable"])
 def test_a_damaged_or_foreign_stamp_is_ignored_and_rewritten(stamp_dir, tmp_path, damage):
     a = tmp_path / "a.c"
     a.write_bytes(b"int x;")
     remembered, calls = _digester([a])
     good = remembered()
-    stamp = stamp_dir / "t.json"
+    stamp = stamp_dir / "t.stamp"
     text = stamp.read_text()
     if damage == "garbage":
         stamp.write_bytes(b"\x00{not json")
-    elif damage == "list":
-        stamp.write_text("[1, 2]")
-    elif damage == "fd":  # file names that are not names (os.stat takes an int as an fd)
-        stamp.write_text(text.replace(f'"files": ["{a}"]', '"files": [0]'))
+    elif damage == "cut":  # the file's line lost
+        stamp.write_text(text[: text.rindex("\n")])
+    elif damage == "numbers":  # a status number that is no number
+        stamp.write_text(text.replace(f" {a}", f"x {a}"))
     elif damage == "symlink":
-        elsewhere = tmp_path / "elsewhere.json"
+        elsewhere = tmp_path / "elsewhere.stamp"
         elsewhere.write_text(text.replace(good, "0" * 64))
         stamp.unlink()
         stamp.symlink_to(elsewhere)
@@ -104,7 +104,7 @@ def test_the_remembered_keys_are_the_hashed_ones(stamp_dir):
             assert mdcache._code_version() == mdcache._hashed()
             engine_native._key.cache_clear()
             mdcache._code_version.cache_clear()
-        assert {p.name for p in stamp_dir.iterdir()} == {"native_kernel.json", "md_code.json"}
+        assert {p.name for p in stamp_dir.iterdir()} == {"native_kernel.stamp", "md_code.stamp"}
     finally:
         engine_native._key.cache_clear()
         mdcache._code_version.cache_clear()
