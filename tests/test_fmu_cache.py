@@ -33,6 +33,7 @@ from robotfmu.master import (
     fmi_calls,
     fmu_description,
     mdcache,
+    schedule,
     unzip,
 )
 from robotfmu.master.fmu_description import describe
@@ -47,6 +48,7 @@ def cache(tmp_path, monkeypatch) -> Path:
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setattr(cachedir, "_USABLE", {})
     monkeypatch.setattr(mdcache, "RECENT", mdcache.OrderedDict())  # entries loaded in-process
+    monkeypatch.setattr(schedule, "SCHEDULES", schedule.OrderedDict())  # and schedules
     return folder
 
 
@@ -460,7 +462,6 @@ def test_schedules_and_plans_kept_per_configuration(tmp_path, cache, monkeypatch
     and runs with other settings get their own; canBeInstantiatedOnlyOncePerProcess is read."""
     from master_fakes import install_fakes
 
-    from robotfmu.master import schedule
     from robotfmu.master.graph import build_schedule
 
     fakes = install_fakes(monkeypatch, tmp_path / "fakes")
