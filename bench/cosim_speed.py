@@ -33,8 +33,10 @@ one process, loading included, except the session run:
   steps): what a study pays per run;
 - ``native, full record``: ``robotfmu run``'s record list (q, qd, i, tau, V, e, q_ref, qd_ref,
   qdd_ref: 9 n variables) at every tick;
-- ``ecos``: ecospy (C++) in a subprocess per repetition (ecos 0.7.2 aborts freeing an FMI 3
-  model with a <Clock>; the subprocess leaves by os._exit), timed inside it from
+- ``ecos``: ecospy (C++) in a subprocess per repetition, run right after the two new-process
+  runs (so the ratio of the first run of a new process to ecos compares processes started
+  under the same load; ecos 0.7.2 aborts freeing an FMI 3 model with a <Clock>; the
+  subprocess leaves by os._exit), timed inside it (after ``import ecospy``) from
   ``EcosSimulationStructure()`` to ``terminate()``: the same FMUs, parameter ``delay`` = 1,
   its Jacobi exchange (equal to the master's run with delay = 1; the final q are compared);
   ecos instantiates FMI 3 without event mode (the controller samples itself);
@@ -291,17 +293,17 @@ def bench_pair(robot, fmu_dir: Path, cache: Path, version: int, t_end: float, re
                 with caches_off():
                     timed("native, caches off", lambda: whole("native"))
                 new_process(i)
-                timed("native, session", lambda: s.run(record=q_names, record_every=steps))
-                timed("native, full record", lambda: whole("native", full_record, 1))
-                prof.append(
-                    s.run(record=q_names, record_every=steps, engine="native", profile=True).timing
-                )
-                if _has_ecos():
+                if _has_ecos():  # right after the new processes: a new process of its own
                     e = _ecos_once(ecos_cfg)
                     rows.setdefault("ecos", []).append(e["wall"])
                     if e["freed"] is not None:
                         rows.setdefault("ecos, incl. free", []).append(e["freed"])
                     last["ecos"] = np.array(e["q"])
+                timed("native, session", lambda: s.run(record=q_names, record_every=steps))
+                timed("native, full record", lambda: whole("native", full_record, 1))
+                prof.append(
+                    s.run(record=q_names, record_every=steps, engine="native", profile=True).timing
+                )
                 if i == 0:  # warm-up: page cache, the native kernel's build, imports
                     rows.clear()
                     prof.clear()
@@ -360,7 +362,8 @@ def report(results: list[dict], t_end: float, repeat: int, up: list[str]) -> Non
         own = statistics.median(r["all_calls"])
         print(head)
         print("-" * len(head))
-        for name, walls in r["rows"].items():
+        by_kind = sorted(r["rows"].items(), key=lambda kv: kv[0].startswith("ecos"))
+        for name, walls in by_kind:  # ecos last
             med = statistics.median(walls)
             label = f"ecos {ecospy_version()}" + name[4:] if name.startswith("ecos") else name
             label = "native, warm caches" if name == "native" else label

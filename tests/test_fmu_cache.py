@@ -1,5 +1,5 @@
 """robotfmu's persistent FMU caches (src/robotfmu/master/cachedir.py, mdcache.py, unzip.py)
-and the replayed fmpy prototypes (fmi_calls._ReplayedSignatures).
+and fmpy's prototypes derived on first use (fmi_calls._PrototypesOnFirstUse).
 
 A cache must never change a result: a hit gives the same FmuDescription and the same run bit for bit
 as a miss and as no cache at all; a corrupt or truncated entry is ignored and written anew; a
@@ -33,6 +33,7 @@ from robotfmu.master import (
     fmi_calls,
     fmu_description,
     mdcache,
+    schedule,
     unzip,
 )
 from robotfmu.master.fmu_description import describe
@@ -47,6 +48,7 @@ def cache(tmp_path, monkeypatch) -> Path:
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setattr(cachedir, "_USABLE", {})
     monkeypatch.setattr(mdcache, "RECENT", mdcache.OrderedDict())  # entries loaded in-process
+    monkeypatch.setattr(schedule, "SCHEDULES", schedule.OrderedDict())  # and schedules
     return folder
 
 
@@ -97,7 +99,8 @@ def test_cache_hit_equals_miss_and_no_cache(built_fmus, cache, monkeypatch, vers
     assert not cache.exists()
     miss = _pair(plant, ctrl)
     r_miss = _run(miss)
-    assert len(list((cache / "md").glob("*.pickle"))) == 2
+    md_entries = sorted(p.name for p in (cache / "md").glob("*.pickle"))
+    assert len(md_entries) == 3 and md_entries[-1].startswith("schedule-")  # + the schedule
     entries = [p for p in (cache / "fmus").iterdir() if not p.name.startswith(".")]
     assert len(entries) == 2
     real_reader = fmu_description.read_model_description
@@ -415,10 +418,10 @@ def test_fallback_folder_must_be_private(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("version", [2, 3])
-def test_replayed_prototypes_equal_fmpys(built_fmus, tmp_path, monkeypatch, version):
-    """The second instance of a class gets exactly the ctypes prototypes fmpy's own
-    _loadFunctions derives (every FMI function: name, argument names and types, result), each
-    on first use."""
+def test_prototypes_on_first_use_equal_fmpys(built_fmus, tmp_path, monkeypatch, version):
+    """Every instance gets exactly the ctypes prototypes fmpy's own _loadFunctions derives
+    (every FMI function: name, argument names and types, result), each on first use, derived
+    once per process."""
     from fmpy import extract, fmi2, fmi3, read_model_description
 
     path = built_fmus("puma560")[("plant", version)]
@@ -430,9 +433,7 @@ def test_replayed_prototypes_equal_fmpys(built_fmus, tmp_path, monkeypatch, vers
     theirs = fmi2.FMU2Slave if version == 2 else fmi3.FMU3Slave
     reference = theirs(**kw)
     first, second = ours(**kw), ours(**kw)
-    assert type(first) in fmi_calls._C_SIGNATURES
-    assert first._functions.keys() == reference._functions.keys()
-    assert len(second._functions) == 0  # typed on first use
+    assert len(first._functions) == len(second._functions) == 0  # typed on first use
     for fmu in (first, second):
         for name, f in reference._functions.items():
             g = fmu._functions[name]
@@ -442,22 +443,25 @@ def test_replayed_prototypes_equal_fmpys(built_fmus, tmp_path, monkeypatch, vers
                 f.argtypes,
                 f.restype,
             ), name
-    assert second._functions.keys() == reference._functions.keys()
+        assert fmu._functions.keys() == reference._functions.keys()
+    assert fmi_calls._C_SIGNATURES[ours].keys() == reference._functions.keys()
     assert len(reference._functions) >= (34 if version == 2 else 60)
-    with pytest.raises(KeyError):
-        second._functions["fmi3NoSuchFunction"]
+    other = "fmi3DoStep" if version == 2 else "fmi2DoStep"
+    for missing in ("fmi3NoSuchFunction", "fmi2NoSuchFunction", other, "freeLibrary"):
+        with pytest.raises(KeyError):
+            second._functions[missing]
     for fmu in (reference, first, second):
         fmu.freeLibrary()
 
 
 def test_schedules_and_plans_kept_per_configuration(tmp_path, cache, monkeypatch):
     """The evaluation order is kept per configuration: the same FMUs and connections in a new
-    CoSimulation reuse it (by the model descriptions' cache keys), other connections or an
-    FMU added with cache=False do not; a session's runs with the same settings share one plan
+    CoSimulation reuse it (by the model descriptions' cache keys; in a new process from its
+    md/ entry, a damaged one derived again), other connections or an FMU added with
+    cache=False do not; a session's runs with the same settings share one plan
     and runs with other settings get their own; canBeInstantiatedOnlyOncePerProcess is read."""
     from master_fakes import install_fakes
 
-    from robotfmu.master import schedule
     from robotfmu.master.graph import build_schedule
 
     fakes = install_fakes(monkeypatch, tmp_path / "fakes")
@@ -481,6 +485,22 @@ def test_schedules_and_plans_kept_per_configuration(tmp_path, cache, monkeypatch
         assert sim.schedule() == build_schedule(interfaces, sim.system.connections)
     uncached = loop({"plant.x": "ctrl.e", "ctrl.v": "plant.u"}, cache=False)
     assert uncached.schedule() == sa and len(schedule.SCHEDULES) == 2  # kept in the sim only
+    # across processes: each shared schedule is an md/ entry, read instead of derived
+    entries = sorted((cache / "md").glob("schedule-*.pickle"))
+    assert len(entries) == 2
+    schedule.SCHEDULES.clear()
+    mdcache.RECENT.clear()  # as in a new process: only the files
+    monkeypatch.setattr(schedule, "build_schedule", None)  # not called
+    assert loop({"plant.x": "ctrl.e", "ctrl.v": "plant.u"}).schedule() == sa
+    assert loop({"ctrl.v": "plant.u"}).schedule() == sb
+    for entry in entries:  # a damaged entry: derived again and rewritten
+        entry.write_bytes(entry.read_bytes()[:-3] + b"xyz")
+    schedule.SCHEDULES.clear()
+    mdcache.RECENT.clear()
+    monkeypatch.setattr(schedule, "build_schedule", build_schedule)
+    assert loop({"plant.x": "ctrl.e", "ctrl.v": "plant.u"}).schedule() == sa
+    loaded = [mdcache.load(entry.stem, list) for entry in entries]
+    assert sorted(loaded, key=lambda x: x is None) == [sa, None]  # sb's is still damaged
     with a.session() as s:
         r1 = quiet_run(s.run, engine="python")
         r2 = quiet_run(s.run, engine="python")

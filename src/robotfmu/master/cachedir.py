@@ -8,7 +8,8 @@ and entry must be private (:func:`not_private`: this user's own, writable by nob
 symbolic link); a folder that is not is refused with a warning naming it and why. Three
 caches live there: the compiled native kernel (:mod:`.engine_native`), what the master derives
 from a modelDescription.xml (``md/``, :mod:`.mdcache`) and the unzipped binaries of FMUs
-(``fmus/``, :mod:`.unzip`).
+(``fmus/``, :mod:`.unzip`); and the stamps of the digests in their keys (``stamps/``,
+:mod:`.stamps`).
 
 ``ROBOTFMU_FMU_CACHE=0`` (or ``off``/``false``/``no``) turns the two FMU caches off (every run
 reads the model descriptions with fmpy and unzips into temporary folders, as without them);
@@ -161,14 +162,18 @@ def usable_dir(sub: str) -> Path | None:
 
 
 def _find_usable(sub: str) -> Path | None:
-    fallback = fallback_dir()
-    for base in (cache_dir(), fallback):
-        folder = base / sub
+    # the fallback is looked at only if the cache cannot be used: finding the temporary
+    # directory writes a probe file into it (tempfile.gettempdir, 0.3-4 ms on a first run)
+    for use_fallback in (False, True):
         try:
-            if base == fallback and private_fallback() is None:
-                continue
-            if base != fallback:
+            if use_fallback:
+                base = private_fallback()
+                if base is None:
+                    continue
+            else:
+                base = cache_dir()
                 base.mkdir(mode=0o700, parents=True, exist_ok=True)
+            folder = base / sub
             why = not_private(base)
             if why is None:
                 folder.mkdir(mode=0o700, exist_ok=True)

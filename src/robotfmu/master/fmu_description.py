@@ -39,6 +39,7 @@ __all__ = [
     "ModelInfo",
     "changed_error",
     "describe",
+    "open_archive",
     "read_description",
 ]
 
@@ -159,12 +160,27 @@ def changed_error(name: str, path: str) -> ConfigurationError:
     )
 
 
+def open_archive(path: str) -> zipfile.ZipFile:
+    """The FMU archive at ``path``, opened for reading. Member names without zip's UTF-8 flag
+    are decoded as ASCII if they are ASCII (zipfile's default, cp437, decodes them to the same
+    names): that spares a new process importing the cp437 codec on its first FMU (0.35-0.45 ms
+    when measured). An archive with other names is opened with zipfile's default."""
+    try:
+        return zipfile.ZipFile(path, metadata_encoding="ascii")
+    except UnicodeDecodeError:
+        return zipfile.ZipFile(path)
+
+
 def read_sources(name: str, path: str) -> tuple[bytes, bytes | None]:
     """The bytes of modelDescription.xml and of sources/buildDescription.xml (None: absent) of
-    the FMU at ``path`` (a .fmu file or an extracted directory)."""
+    the FMU at ``path`` (a .fmu file or an extracted directory); a modelDescription.xml past
+    :func:`.bounds.check_md_size`'s bound is refused before it is read (one opening of the
+    archive for both)."""
     try:
         if os.path.isdir(path):
-            with open(os.path.join(path, "modelDescription.xml"), "rb") as f:
+            md_path = os.path.join(path, "modelDescription.xml")
+            with open(md_path, "rb") as f:
+                check_md_size(name, path, os.fstat(f.fileno()).st_size)
                 xml = f.read()
             build_path = os.path.join(path, "sources", "buildDescription.xml")
             build = None
@@ -172,8 +188,10 @@ def read_sources(name: str, path: str) -> tuple[bytes, bytes | None]:
                 with open(build_path, "rb") as f:
                     build = f.read()
             return xml, build
-        with zipfile.ZipFile(path) as z:
-            xml = z.read("modelDescription.xml")
+        with open_archive(path) as z:
+            info = z.getinfo("modelDescription.xml")
+            check_md_size(name, path, info.file_size)
+            xml = z.read(info)
             try:
                 build = z.read("sources/buildDescription.xml")
             except KeyError:
@@ -308,8 +326,7 @@ def _load(name: str, path: str, cache: bool) -> tuple[ModelInfo, bytes, str, Any
     a cache hit) of the FMU at ``path``."""
     if not (os.path.isfile(path) or os.path.isdir(path)):
         raise ConfigurationError(f"FMU {name!r}: no such file or directory: {path}")
-    check_md_size(name, path)
-    xml, build = read_sources(name, path)
+    xml, build = read_sources(name, path)  # its size checked first
     check_variable_count(name, path, xml)
     use_cache = cache and cachedir.fmu_cache_enabled()
     key = mdcache.cache_key(xml, build) if use_cache else ""

@@ -12,6 +12,9 @@ of the derivation code (this module, :mod:`.fmu_description`, :mod:`.variables`,
 changed FMU, an fmpy upgrade or an edited robotfmu gets a new entry. fmpy stays the parser: a
 miss calls ``fmpy.read_model_description`` on the very bytes the key was computed from.
 
+The evaluation orders of configurations of cached FMUs are entries too
+(``schedule-<digest>``, :func:`.schedule.schedule_of`).
+
 Entries: ``<cache>/md/<key>.pickle`` (see :mod:`.cachedir` for the folder, the size bound and
 ``ROBOTFMU_FMU_CACHE=0``), written atomically (concurrent processes, e.g. Dask workers, each
 write a complete file; the last rename wins, all are equal). An entry holds the SHA-256 of its
@@ -33,7 +36,7 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
-from . import cachedir
+from . import cachedir, stamps
 
 __all__ = ["cache_key", "load", "store"]
 
@@ -48,6 +51,18 @@ _CODE = ("mdcache.py", "fmu_description.py", "var_info.py", "graph.py", "value_n
 
 @functools.cache
 def _code_version() -> bytes:
+    """A digest of the derivation code (:data:`_CODE`) and of the versions of fmpy, Python
+    and pickle; remembered across processes by the files' status (:mod:`.stamps`)."""
+    import fmpy
+
+    here = Path(__file__).parent
+    files = [str(here / name) for name in _CODE]
+    salt = repr((fmpy.__version__, sys.version_info[:2], pickle.HIGHEST_PROTOCOL, files))
+    hexed = stamps.remembered_digest("md_code", salt, lambda: files, lambda: _hashed().hex())
+    return bytes.fromhex(hexed)
+
+
+def _hashed() -> bytes:
     import fmpy
 
     h = hashlib.sha256()
