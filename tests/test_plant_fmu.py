@@ -9,6 +9,7 @@ bit-identical FMI 2 / FMI 3 results, source-FMU rebuilds and FMU-state rollback.
 from __future__ import annotations
 
 import hashlib
+import os
 import pickle
 import shutil
 import zipfile
@@ -23,7 +24,9 @@ from robotfmu import dynamics as dyn
 from robotfmu.builder import build_fmus
 from robotfmu.description import load_robot
 
-T_END = 10.0
+# 10 s; 2 s in the sanitizer child (tests/test_sanitizers.py), which runs the same calls to
+# check memory safety, while this run checks the numbers over the whole 10 s
+T_END = 2.0 if os.environ.get("ROBOTFMU_TEST_SANITIZE") == "1" else 10.0
 DT = 0.01
 # constant test voltages [V]: the arm moves through ~1-2 rad in 10 s, well inside V_max
 V_TEST = {"puma560": [2.0, -5.0, 3.0, 1.0, -1.0, 0.5], "planar2": [3.0, -2.0]}
