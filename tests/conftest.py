@@ -233,6 +233,17 @@ PAPER_TS, PAPER_T_END = 0.01, 3.0
 PAPER_CHECK = 2.5
 
 
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory, built_fmus) -> Path:
+    """The session's puma560 FMI 3 pair copied into a folder of this test module's own (what
+    robotfmu.study builds into --fmu-dir; a test may add to it)."""
+    d = tmp_path_factory.mktemp("study_fmus")
+    for kind in ("plant", "controller"):
+        src = Path(built_fmus.kind("puma560", kind)[3])
+        shutil.copy(src, d / src.name)
+    return d
+
+
 @pytest.fixture(scope="session")
 def paper_fmu_dir(built_fmus, tmp_path_factory) -> Path:
     """The session's puma560 FMUs linked into one folder under the names

@@ -7,13 +7,14 @@ pre-check; a resume whose first pass has an error row keeps counting it."""
 
 from __future__ import annotations
 
-import shutil
 import warnings
 from pathlib import Path
 
 import pytest
 
 pytest.importorskip("distributed")
+
+from dask_client import local_client
 
 from robotfmu.study import StudyError, study_from_dict  # noqa: E402
 from robotfmu.study import runs as runs_module  # noqa: E402
@@ -25,27 +26,9 @@ QUIET = {"figures": False, "progress": lambda *a, **k: None}
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory, built_fmus) -> Path:
-    d = tmp_path_factory.mktemp("hardening_fmus")
-    for kind in ("plant", "controller"):
-        src = Path(built_fmus.kind("puma560", kind)[3])
-        shutil.copy(src, d / src.name)
-    return d
-
-
-@pytest.fixture(scope="module")
 def client():
-    from distributed import Client, LocalCluster
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        cluster = LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-        )
-    c = Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
+    with local_client(2) as c:
+        yield c
 
 
 def _cancelling_task(marker: Path | None):

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dask_client import local_client
 
 from robotfmu.study import StudyError, study_from_dict
 from robotfmu.study.margin import (
@@ -215,17 +216,8 @@ def test_a_non_monotone_metric_is_reported():
 @pytest.fixture(scope="module")
 def client():
     pytest.importorskip("distributed")
-    from distributed import Client, LocalCluster
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        cluster = LocalCluster(
-            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
-        )
-    c = Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
+    with local_client(1) as c:
+        yield c
 
 
 def _stub_task(spec, points, name):
@@ -297,15 +289,6 @@ def test_summary_section_and_figure(client, tmp_path):
 
 
 # -- a real search on the FMUs ------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory, built_fmus) -> Path:
-    d = tmp_path_factory.mktemp("margin_fmus")
-    for kind in ("plant", "controller"):
-        src = Path(built_fmus.kind("puma560", kind)[3])
-        shutil.copy(src, d / src.name)
-    return d
-
-
 def test_a_real_search_agrees_with_direct_runs(client, fmu_dir, tmp_path):
     from robotfmu.study.runner import run_study
     from robotfmu.study.table import read_rows

@@ -14,17 +14,16 @@ from __future__ import annotations
 import math
 import os
 import re
-import shutil
 import signal
 import warnings
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")
 
+from dask_client import local_client  # noqa: E402
 from doc_claims import (  # noqa: E402
     NUMBER,
     STUDIES_MD,
@@ -61,28 +60,9 @@ SPEC = {
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory, built_fmus) -> Path:
-    """The session's FMI 3 pair in one folder (what robotfmu.study builds into --fmu-dir)."""
-    d = tmp_path_factory.mktemp("study_fmus")
-    for kind in ("plant", "controller"):
-        src = Path(built_fmus.kind("puma560", kind)[3])
-        shutil.copy(src, d / src.name)
-    return d
-
-
-@pytest.fixture(scope="module")
 def client():
-    from distributed import Client, LocalCluster
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        cluster = LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-        )
-    c = Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
+    with local_client(2) as c:
+        yield c
 
 
 @pytest.fixture(scope="module")

@@ -66,24 +66,15 @@ def margin_values(spec: StudySpec, variant: int, draw: int, x: float) -> dict[st
     """Every factor's value of the margin run (variant, draw, x): the base with the variant's
     values, the grid factors at their base values, the random factors' draw ``draw`` (the
     grid's paired sample ``draw``), ``[margin.fixed]``, and the searched factor at ``x``."""
-    from .factors import Distribution, factor_def, is_raw
-    from .runs import _stream
+    from .factors import Distribution
+    from .runs import drawn
 
     m = spec.margin
     values = dict(spec.base)
     values.update(dict(spec.variants[variant].values))
     for name, f in spec.factors.items():
         if isinstance(f, Distribution):
-            v = f.draw(_stream(spec, name, f, draw))
-            if not is_raw(name):
-                where = f"[factors] {name} (margin draw {draw})"
-                try:
-                    v = factor_def(name, spec.robot.n).check(v, where)
-                except ValueError as exc:
-                    raise StudyError(
-                        f"{spec.origin}: {exc}; truncate the distribution with low/high"
-                    ) from None
-            values[name] = v
+            values[name] = drawn(spec, name, f, draw, f"[factors] {name} (margin draw {draw})")
     values.update(dict(m.fixed))
     values[m.factor] = float(x)
     return values

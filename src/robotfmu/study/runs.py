@@ -72,17 +72,20 @@ def run_point(spec: StudySpec, index: int) -> RunPoint:
             values[name] = f.values[next(it)]
         else:
             key = s if spec.paired else index
-            x = f.draw(_stream(spec, name, f, key))
-            if not is_raw(name):
-                where = f"[factors] {name} (draw for run {index})"
-                try:
-                    x = factor_def(name, spec.robot.n).check(x, where)
-                except ValueError as exc:
-                    raise StudyError(
-                        f"{spec.origin}: {exc}; truncate the distribution with low/high"
-                    ) from None
-            values[name] = x
+            values[name] = drawn(spec, name, f, key, f"[factors] {name} (draw for run {index})")
     return RunPoint(index=index, variant=variant.name, sample=s, values=values)
+
+
+def drawn(spec: StudySpec, name: str, f: Distribution, key: int, where: str) -> Any:
+    """Draw ``key`` of factor ``name`` (its own random stream), checked like a value given in
+    the spec (a StudyError naming ``where`` and the value otherwise); FMU parameters unchecked."""
+    x = f.draw(_stream(spec, name, f, key))
+    if is_raw(name):
+        return x
+    try:
+        return factor_def(name, spec.robot.n).check(x, where)
+    except ValueError as exc:
+        raise StudyError(f"{spec.origin}: {exc}; truncate the distribution with low/high") from None
 
 
 def run_points(spec: StudySpec, indices: Iterable[int]) -> list[RunPoint]:
