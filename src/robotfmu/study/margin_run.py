@@ -405,7 +405,7 @@ def _round(client, spec, todo, plugin_name, n_workers, batch_size, task, f, done
     MAX_RESUBMITS), then :class:`MarginIncomplete`; a failed task gives error rows."""
     from distributed import as_completed
 
-    from .runner import MAX_RESUBMITS, _cancel_quietly, _is_lost, batches
+    from .tasks import MAX_RESUBMITS, batches, cancel_quietly, is_lost
     from .worker import one_line
 
     pending: dict[str, tuple[list, int]] = {}
@@ -427,7 +427,7 @@ def _round(client, spec, todo, plugin_name, n_workers, batch_size, task, f, done
                 results = fut.result()
             else:
                 exc = fut.exception() if fut.status == "error" else None
-                if exc is None or _is_lost(exc):
+                if exc is None or is_lost(exc):
                     if lost < MAX_RESUBMITS and client.status == "running":
                         ac.add(submit(part, lost + 1))
                         continue
@@ -446,5 +446,5 @@ def _round(client, spec, todo, plugin_name, n_workers, batch_size, task, f, done
             done.failed += sum(r["status"] != "ok" for r in results)
             fut.release()
     except BaseException:
-        _cancel_quietly(client, submitted)
+        cancel_quietly(client, submitted)
         raise

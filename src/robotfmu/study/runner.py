@@ -10,10 +10,11 @@ chance alone, so only a run that kills its worker itself becomes an error row.
 
 A row is ``error`` only when the run itself failed (its message). A task the cluster cancelled
 or lost (the scheduler dropping the client, a lost connection) is no result: it is submitted
-again, at most :data:`MAX_RESUBMITS` times, then the study stops with
+again, at most :data:`~robotfmu.study.tasks.MAX_RESUBMITS` times, then the study stops with
 :class:`StudyIncomplete`, saying how many runs are missing; they are not in the table, so a
 rerun does them. Ctrl-C and a gone scheduler end at once: nothing is asked of a scheduler that
-is not there, and our own client and cluster are closed within :data:`CLOSE_TIMEOUT_S`.
+is not there, and our own client and cluster are closed within
+:data:`~robotfmu.study.tasks.CLOSE_TIMEOUT_S`.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,7 @@ from .runs import check_draws, run_point
 from .scenario import scenario
 from .spec import StudyError, StudySpec
 from .table import StudyTable
+from .tasks import MAX_RESUBMITS, batches, cancel_quietly, close_quietly, is_lost
 
 __all__ = [
     "MAX_RESUBMITS",
@@ -40,12 +42,6 @@ __all__ = [
     "check_against_fmus",
     "run_study",
 ]
-
-MAX_BATCH = 100
-#: how often a task the cluster cancelled or lost is submitted again before the study stops
-MAX_RESUBMITS = 3
-#: seconds to wait for our own client and LocalCluster to close
-CLOSE_TIMEOUT_S = 10
 
 
 @dataclass
@@ -117,31 +113,6 @@ class StudyResult:
     figures: list[Path] = field(default_factory=list)
     summary: Path | None = None
     margin: Any = None  # this session's margin search (margin_run.MarginRun), if it ran
-
-
-def batches(
-    indices: Sequence[int], n_workers: int, batch_size: int | None = None
-) -> list[list[int]]:
-    """Split ``indices`` into tasks: ``batch_size`` runs each, or (None) about four tasks per
-    worker, at most :data:`MAX_BATCH` runs, so the scheduler's cost per task is shared by many
-    runs while a lost task loses little; the last ``n_workers`` tasks' runs then go in tasks a
-    quarter that size, so the workers finish together (no worker idles through a whole last
-    task of another)."""
-    auto = batch_size is None
-    if auto:
-        batch_size = max(1, min(MAX_BATCH, math.ceil(len(indices) / (4 * max(1, n_workers)))))
-    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-        raise ValueError(f"batch_size = {batch_size!r}: must be a whole number >= 1")
-    idx = list(indices)
-
-    def split(part: list[int], size: int) -> list[list[int]]:
-        return [part[k : k + size] for k in range(0, len(part), size)]
-
-    if not auto or n_workers < 2 or batch_size < 4:
-        return split(idx, batch_size)
-    tail = min(len(idx), batch_size * n_workers)
-    head = len(idx) - tail
-    return split(idx[:head], batch_size) + split(idx[head:], math.ceil(batch_size / 4))
 
 
 def check_against_fmus(spec: StudySpec, plant_fmu: Path, controller_fmu: Path) -> None:
@@ -303,7 +274,7 @@ def run_study(
             except Exception:  # a worker gone away has nothing left to free
                 pass
         if own and client is not None:
-            _close_quietly(client, cluster)
+            close_quietly(client, cluster)
     result = StudyResult(
         out=Path(out),
         table=table.path,
@@ -359,7 +330,7 @@ def _execute(client, spec, todo, name, n_workers, batch_size, table, prog, show,
             exc = fut.exception() if fut.status == "error" else None
             if fut.status == "finished":
                 rows = fut.result()
-            elif exc is None or _is_lost(exc):
+            elif exc is None or is_lost(exc):
                 # cancelled or lost by the cluster: not a result of the runs, never a row
                 fut.release()
                 if attempt == 1:
@@ -401,10 +372,10 @@ def _execute(client, spec, todo, name, n_workers, batch_size, table, prog, show,
                 on_batch(rows)
             show(prog)
     except BaseException:
-        _cancel_quietly(client, submitted)
+        cancel_quietly(client, submitted)
         raise
     if lost_runs or prog.done < prog.total:
-        _cancel_quietly(client, submitted)
+        cancel_quietly(client, submitted)
         missing = prog.total - prog.done
         raise StudyIncomplete(
             f"the Dask cluster lost {len(lost_runs) or missing} run(s) "
@@ -423,41 +394,6 @@ class StudyIncomplete(RuntimeError):
     def __init__(self, message: str, missing: int) -> None:
         super().__init__(message)
         self.missing = missing
-
-
-def _is_lost(exc: BaseException) -> bool:
-    """``exc`` says the task was cancelled or its connection lost, not that a run failed."""
-    import asyncio
-    import concurrent.futures
-
-    from distributed.comm.core import CommClosedError
-
-    return isinstance(
-        exc, asyncio.CancelledError | concurrent.futures.CancelledError | CommClosedError
-    )
-
-
-def _cancel_quietly(client, futures) -> None:
-    """Cancel ``futures`` if the scheduler is still there (a gone one would make the client
-    wait its 30 s connect timeout: Ctrl-C must end promptly)."""
-    if client.status != "running":
-        return
-    try:
-        client.cancel(futures)
-    except Exception:
-        pass
-
-
-def _close_quietly(client, cluster) -> None:
-    """Close our own client and cluster within seconds, even if the scheduler is gone (its
-    default would be a TimeoutError after 60 s)."""
-    for thing in (client, cluster):
-        if thing is None:
-            continue
-        try:
-            thing.close(timeout=CLOSE_TIMEOUT_S)
-        except Exception:  # gone already: nothing left to close
-            pass
 
 
 def _failed_row(spec: StudySpec, index: int, exc: BaseException) -> dict[str, Any]:
