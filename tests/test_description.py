@@ -143,3 +143,23 @@ def test_replace_of_kinematics_drops_the_dh_record():
     assert q.convention == "general" and q.dh is None
     with pytest.raises(RobotDescriptionError, match="converted into the general form"):
         p.replace(a=[0.0] * 6)
+
+
+@pytest.mark.parametrize("rule", range(12))
+def test_every_sign_rule_names_the_bad_value(rule):
+    """Each per-joint sign rule (description._SIGN_RULES, checked at once by the fast path and
+    value by value after it) refuses a breaking value at joint 3 and names key, index, value."""
+    import dataclasses
+
+    from robotfmu.description import _SIGN_RULES, RobotDescriptionError
+
+    assert len(_SIGN_RULES) == 12
+    block, key, attr, ok, _ = _SIGN_RULES[rule]
+    robot = load_robot("puma560")
+    bad = next(v for v in (-1.0, 0.0, 1.0) if not ok(v))
+    arr = getattr(robot, attr).copy()
+    arr[2] = bad
+    with pytest.raises(RobotDescriptionError, match=rf"\[{block}\] {key}\[2\] = {bad!r} "):
+        dataclasses.replace(robot, **{attr: arr})
+    arr[2] = getattr(robot, attr)[2]
+    dataclasses.replace(robot, **{attr: arr})  # the value restored passes

@@ -473,11 +473,23 @@ def _check_bodies(r: RobotDescription) -> None:
             )
 
 
-#: the sign rules of :func:`_each_field`, as attribute groups: >= 0, > 0, != 0, <= 0
-_AT_LEAST_ZERO = ("mass", "motor_inertia", "viscous_friction", "coulomb_friction_pos",
-                  "back_emf_constant")  # fmt: skip
-_POSITIVE = ("torque_constant", "resistance", "voltage_limit", "qd_max", "tau_max")
-_NONZERO, _AT_MOST_ZERO = ("gear_ratio",), ("coulomb_friction_neg",)
+#: the per-joint sign rules (block, key, attribute, test of a value or an array, rule), checked
+#: in this order by :func:`_each_field` (naming the first bad value) and :func:`_passes` (at once)
+_SIGN_RULES = (
+    ("links", "mass", "mass", lambda v: v >= 0, "a mass must be >= 0"),
+    ("drive", "gear_ratio", "gear_ratio", lambda v: v != 0, "a gear ratio must not be zero"),
+    ("drive", "motor_inertia", "motor_inertia", lambda v: v >= 0, "must be >= 0"),
+    ("drive", "viscous_friction", "viscous_friction", lambda v: v >= 0, "must be >= 0"),
+    ("drive", "coulomb_friction_pos", "coulomb_friction_pos", lambda v: v >= 0, "must be >= 0"),
+    ("drive", "coulomb_friction_neg", "coulomb_friction_neg", lambda v: v <= 0, "must be <= 0"),
+    ("electrical", "torque_constant", "torque_constant", lambda v: v > 0, "must be > 0"),
+    ("electrical", "back_emf_constant", "back_emf_constant", lambda v: v >= 0, "must be >= 0"),
+    ("electrical", "resistance", "resistance", lambda v: v > 0, "a resistance must be > 0"),
+    ("electrical", "voltage_limit", "voltage_limit", lambda v: v > 0, "must be > 0"),
+    ("limits", "qd_max", "qd_max", lambda v: v > 0, "a velocity limit must be > 0"),
+    ("limits", "tau_max", "tau_max", lambda v: v > 0, "an effort limit must be > 0"),
+)
+#: per-joint fields that may be +-inf (never NaN); every other one must be finite
 _MAY_BE_INFINITE = frozenset({"q_min", "q_max", "qd_max", "tau_max"})
 
 
@@ -511,16 +523,7 @@ def _passes(r: RobotDescription) -> bool:
             return False
         if n and np.max(np.abs(np.sqrt(np.sum(r.joint_axis**2, axis=1)) - 1.0)) > 5e-10:
             return False
-
-        def group(attrs: tuple[str, ...]) -> np.ndarray:
-            return np.concatenate([getattr(r, a) for a in attrs])
-
-        if not (
-            (group(_AT_LEAST_ZERO) >= 0).all()
-            and (group(_POSITIVE) > 0).all()
-            and (group(_NONZERO) != 0).all()
-            and (group(_AT_MOST_ZERO) <= 0).all()
-        ):
+        if not all(np.all(ok(getattr(r, attr))) for _, _, attr, ok, _ in _SIGN_RULES):
             return False
         bounded = np.array([t == "revolute" for t in r.joint_type], dtype=bool)
         if np.any(bounded & ~(np.isfinite(r.q_min) & np.isfinite(r.q_max))):
@@ -553,14 +556,13 @@ def _each_field(r: RobotDescription) -> None:
     if r.convention not in CONVENTIONS:
         raise RobotDescriptionError(f"{o}: convention = {r.convention!r}: one of {CONVENTIONS}")
     n = r.joint_xyz.shape[0] if np.ndim(r.joint_xyz) == 2 else -1
-    may_be_infinite = {"q_min", "q_max", "qd_max", "tau_max"}
     for block, key, attr, shape, _, _ in JOINT_FIELDS:
         arr = getattr(r, attr)
         if not isinstance(arr, np.ndarray) or arr.shape != (n, *shape):
             raise RobotDescriptionError(
                 f"{o}: [{block}] {key} has shape {np.shape(arr)}, expected {(n, *shape)}"
             )
-        bad = np.isnan(arr) if attr in may_be_infinite else ~np.isfinite(arr)
+        bad = np.isnan(arr) if attr in _MAY_BE_INFINITE else ~np.isfinite(arr)
         if bad.any():
             idx = tuple(int(i) for i in np.argwhere(bad)[0])
             raise RobotDescriptionError(f"{o}: [{block}] {key}{list(idx)} = {arr[idx]}: not finite")
@@ -599,18 +601,8 @@ def _each_field(r: RobotDescription) -> None:
                 f"{o}: [kinematics] axis[{j}] = {r.joint_axis[j].tolist()} (joint {j + 1}): "
                 f"must be a unit vector (norm {norm:.6g})"
             )
-    check("links", "mass", r.mass, lambda v: v >= 0, "a mass must be >= 0")
-    check("drive", "gear_ratio", r.gear_ratio, lambda v: v != 0, "a gear ratio must not be zero")
-    check("drive", "motor_inertia", r.motor_inertia, lambda v: v >= 0, "must be >= 0")
-    check("drive", "viscous_friction", r.viscous_friction, lambda v: v >= 0, "must be >= 0")
-    check("drive", "coulomb_friction_pos", r.coulomb_friction_pos, lambda v: v >= 0, "must be >= 0")
-    check("drive", "coulomb_friction_neg", r.coulomb_friction_neg, lambda v: v <= 0, "must be <= 0")
-    check("electrical", "torque_constant", r.torque_constant, lambda v: v > 0, "must be > 0")
-    check("electrical", "back_emf_constant", r.back_emf_constant, lambda v: v >= 0, "must be >= 0")
-    check("electrical", "resistance", r.resistance, lambda v: v > 0, "a resistance must be > 0")
-    check("electrical", "voltage_limit", r.voltage_limit, lambda v: v > 0, "must be > 0")
-    check("limits", "qd_max", r.qd_max, lambda v: v > 0, "a velocity limit must be > 0")
-    check("limits", "tau_max", r.tau_max, lambda v: v > 0, "an effort limit must be > 0")
+    for block, key, attr, ok, rule in _SIGN_RULES:
+        check(block, key, getattr(r, attr), ok, rule)
     for j in range(n):
         if r.joint_type[j] == "revolute" and not (
             np.isfinite(r.q_min[j]) and np.isfinite(r.q_max[j])
