@@ -56,6 +56,7 @@ HEAVY = (
     "test_experiments.py",
     "test_study.py",
     "test_paper_claims.py",
+    "test_margin.py",
     "test_plant_fmu.py",
     "test_main_job.py",
     "test_fmu_hardening.py",
