@@ -136,8 +136,8 @@ def main(argv=None) -> int:
     import pinocchio as pin
 
     print(f"uptime: {os.popen('uptime').read().strip()}")
-    print(f"pinocchio {pin.__version__}; C compiled -O2 (the FMU flags); times per call, best "
-          f"of {args.repeat}")  # fmt: skip
+    print(f"pinocchio {pin.__version__}; C compiled -O3 -ffp-contract=off (the FMU flags); "
+          f"times per call, best of {args.repeat}")  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         lib = build_clib(Path(tmp))
         rows = [

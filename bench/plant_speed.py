@@ -3,8 +3,9 @@
     python bench/plant_speed.py [--robot puma560] [--count 200000] [--repeat 3]
 
 1. RHS: the C ``rb_forward_dynamics`` (Newton-Euler bias + n Newton-Euler mass-matrix columns +
-   Cholesky, eq. (14)) called in a C loop through ctypes (library compiled with -O2 in a temp
-   dir); the numpy reference ``robotfmu.dynamics.forward_dynamics`` for comparison.
+   Cholesky, eq. (14)) called in a C loop through ctypes (library compiled with the FMUs' -O3
+   and -ffp-contract=off in a temp dir); the numpy reference
+   ``robotfmu.dynamics.forward_dynamics`` for comparison.
 2. A 10 s standalone run of the plant FMU (``fmpy.simulate_fmu``, constant voltages,
    communication step 0.01 s, rtol 1e-8 (the FMU default) and 1e-10, atol = rtol/100), FMI 3.0
    and FMI 2.0; and the same 10 s run of the C integrator alone (ctypes), with its step counts.

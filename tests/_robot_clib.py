@@ -314,15 +314,22 @@ class CRobotLib:
         )
 
 
-def build_clib(out_dir: Path, opt: str = "-O2") -> CRobotLib:
-    """Compile the C dynamics + integrator + shim into out_dir and load it."""
+def build_clib(out_dir: Path, opt: str | None = None) -> CRobotLib:
+    """Compile the C dynamics + integrator + shim into out_dir and load it; with the FMUs'
+    optimization level and -ffp-contract=off (:data:`robotfmu.builder.platforms.COMMON_CFLAGS`)
+    unless ``opt`` names another level."""
+    from robotfmu.builder.platforms import COMMON_CFLAGS
+
+    fmu_flags = [f for f in COMMON_CFLAGS if f.startswith(("-O", "-ffp-contract"))]
+    if opt is not None:
+        fmu_flags = [opt if f.startswith("-O") else f for f in fmu_flags]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     shim = out_dir / "shim.c"
     shim.write_text(_SHIM)
     lib = out_dir / "librobot_dyn.so"
     cmd = [
-        "gcc", "-std=c99", opt, "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared",
+        "gcc", "-std=c99", *fmu_flags, "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared",
         f"-I{FMU_SRC / 'robot'}", f"-I{FMU_SRC / 'solver'}",
         str(FMU_SRC / "robot" / "robot_dynamics.c"), str(FMU_SRC / "solver" / "dopri5.c"),
         str(shim), "-o", str(lib), "-lm",

@@ -34,7 +34,7 @@ def test_the_record_names_robot_kind_version_and_key(planar2_dir):
     plant = planar2_dir / "planar2_plant_fmi3.fmu"
     rec = read_build_record(plant)
     assert rec["robot"] == "planar2" and rec["kind"] == "plant" and rec["fmi_version"] == "3.0"
-    assert len(rec["content_key"]) == 64 and "-O2" in rec["cflags"]
+    assert len(rec["content_key"]) == 64 and "-O3" in rec["cflags"]
     with zipfile.ZipFile(plant) as zf:  # the XML is not where the record is
         assert b"content_key" not in zf.read("modelDescription.xml")
 

@@ -271,7 +271,7 @@ def test_linux_binaries_need_glibc_2_29(extracted, name):
 @pytest.mark.parametrize("cc", ["gcc", "clang"])
 def test_shipped_sources_pass_strict_warnings(extracted, cc):
     """sources/ of every FMU: -std=c99 -Wall -Wextra -Werror -pedantic with gcc and clang,
-    against fmpy's FMI headers (the builder's own gcc -O2 build adds the optimizer's
+    against fmpy's FMI headers (the builder's own gcc -O3 build adds the optimizer's
     warnings)."""
     from robotfmu.fmi_headers import fmi_headers_dir
 
