@@ -29,6 +29,7 @@ from robotfmu.study.margin import (
     bisection_steps,
     draws_for_lower_end,
     quantile_interval,
+    ts_ladder,
 )
 from robotfmu.study.margin_run import (
     MARGIN_CSV,
@@ -62,7 +63,11 @@ def _spec(**margin):
         ({"factor": "payload"}, r"unknown factor 'payload'"),
         ({"factor": "method"}, r"factor = 'method': not a continuous number"),
         ({"factor": "delay"}, r"factor = 'delay': not a continuous number"),
-        ({"factor": "ts"}, r"T_s must divide t_end"),
+        ({"factor": "ts", "range": [0.3, 0.35]}, r"holds 1 admissible T_s \(T_s = t_end / k "
+         r"must divide t_end = 1.0 s\); widen it, e.g. to \[0.25, 0.333333\]"),
+        ({"factor": "ts", "range": [1e-9, 0.05]},
+         r"spans \d+ admissible T_s .* more than 100000: raise low"),
+        ({"factor": "ts", "range": [0.01, 0.5]}, r"ts = 0.5 s: .*at least 10 ticks"),
         ({"factor": "t_end"}, r"'t_end': a base-only field"),
         ({"factor": "nominal_km_scale"}, r"draws it at random"),
         ({"factor": "plant.rtol"}, r"an FMU parameter is searched only if \[base\]"),
@@ -288,6 +293,48 @@ def test_summary_section_and_figure(client, tmp_path):
     assert "incomplete" in row and f"{a.estimate:.3g}" not in row
 
 
+# -- T_s: bisection on its admissible values ---------------------------------------------------
+def test_the_ts_ladder_is_every_t_end_over_k_in_the_range():
+    from robotfmu.validators import tick_count
+
+    lad = ts_ladder(3.0, 0.005, 0.05)
+    assert lad == tuple(3.0 / k for k in range(600, 59, -1))
+    assert [tick_count(ts, 3.0) for ts in lad] == list(range(600, 59, -1))
+    assert ts_ladder(1.0, 0.0999999999, 0.2) == (0.1 / 1.0 * 1.0, 1.0 / 9, 0.125, 1.0 / 7,
+                                                 1.0 / 6, 0.2)  # fmt: skip
+    spec = _spec(factor="ts", range=[0.0105, 0.1], tolerance=None)
+    m = spec.margin
+    assert (m.low, m.high, len(m.ladder), m.tolerance) == (1.0 / 95, 0.1, 86, 0.0)
+    assert bisection_steps(m) == 7  # ceil(log2(85))
+    again = study_from_dict(tomllib.loads(spec.to_toml()))  # the snapped range gives it back
+    assert again.margin == m
+
+
+def test_a_ts_search_brackets_known_thresholds_between_adjacent_values():
+    spec = _spec(factor="ts", range=[0.01, 0.1], draws=8, tolerance=None)
+    m = spec.margin
+
+    def threshold(km):  # 0.02 .. 0.06 s over the truncated km draws
+        return 0.02 + 0.2 * (km - 0.9)
+
+    rows, state = _stub_rows(spec, lambda x, km: 0.008 * x / threshold(km))
+    v = state.variants[0]
+    true = np.array([threshold(margin_values(spec, 0, d, 0.0)["nominal_km_scale"])
+                     for d in range(m.draws)])  # fmt: skip
+    # exceeding means x >= threshold: x_i = the smallest ladder value >= the threshold
+    lad = np.array(m.ladder)
+    x_i = np.array([lad[lad >= t][0] for t in true])
+    assert np.all((v.lower < x_i) & (x_i <= v.upper)), (v.lower, x_i, v.upper)
+    pairs = zip(v.lower, v.upper, strict=True)
+    idx = [(m.ladder.index(lo), m.ladder.index(hi)) for lo, hi in pairs]
+    assert all(j == i + 1 for i, j in idx)  # resolved to adjacent admissible values
+    assert {r["x"] for r in rows.values()} <= set(m.ladder)  # every run on an admissible T_s
+    assert len(rows) <= m.draws * (4 + bisection_steps(m))
+    a = v.answer
+    assert a.discrete and a.estimate == a.lo and a.lo < np.sort(x_i)[a.k] <= a.hi
+    assert not v.violations
+
+
 # -- a real search on the FMUs ------------------------------------------------------------------
 def test_a_real_search_agrees_with_direct_runs(client, fmu_dir, tmp_path):
     from robotfmu.study.runner import run_study
@@ -324,6 +371,41 @@ def test_a_real_search_agrees_with_direct_runs(client, fmu_dir, tmp_path):
         runner.close()
     again = run_study(spec, tmp_path / "s", **quiet)  # resumed: nothing left
     assert again.new == 0 and again.margin is None
+
+
+def test_a_real_ts_search_agrees_with_direct_runs(client, fmu_dir, tmp_path):
+    """The T_s a loop tolerates, on its admissible values: at the answer's low end at most k
+    draws exceed, at the next admissible T_s more than k."""
+    from robotfmu.study.runner import run_study
+    from robotfmu.study.worker import FmuPair, FmuRunner, simulate_values
+
+    data = {**BASE_SPEC, "factors": {"nominal_km_scale": KM},
+            "margin": {"factor": "ts", "range": [0.01, 0.1], "draws": 3}}  # fmt: skip
+    spec = study_from_dict(data)
+    quiet = {"client": client, "fmu_dir": fmu_dir, "progress": lambda *a, **k: None}
+    run_study(spec, tmp_path / "s", figures=False, **quiet)
+    v = margin_state(spec, tmp_path / "s").variants[0]
+    a, lad = v.answer, spec.margin.ladder
+    assert v.complete and not v.violations and not (a.below or a.above)
+    assert a.estimate == a.lo and lad.index(a.hi) == lad.index(a.lo) + 1
+    assert 0.01 < a.lo < 0.1  # a real boundary inside the range
+    plant, ctrl = (next(fmu_dir.glob(f"*_{k}_fmi3.fmu")) for k in ("plant", "controller"))
+    runner = FmuRunner(*FmuPair.from_files(plant, ctrl, 6, "3.0").extract(tmp_path / "f"), 6)
+    try:
+
+        def exceeding(ts):
+            e = [simulate_values(runner, spec, margin_values(spec, 0, d, ts))["max_error_rad"]
+                 for d in range(spec.margin.draws)]  # fmt: skip
+            return sum(x > spec.error_limit for x in e)
+
+        assert exceeding(a.lo) <= a.k < exceeding(a.hi)
+    finally:
+        runner.close()
+    k = round(1.0 / a.lo)  # docs/studies.md quotes this search
+    claim = (f"0.01–0.1 s: {len(lad)} admissible values, {v.runs} runs) tolerates T_s = "
+             f"{a.lo:.3g} s (= 1/{k} s; bracket 1/{k} ..\n1/{k - 1} s)")  # fmt: skip
+    docs = (Path(__file__).parents[1] / "docs" / "studies.md").read_text(encoding="utf-8")
+    assert claim in docs
 
 
 # -- docs/studies.md: the shipped study's margin search --------------------------------------------

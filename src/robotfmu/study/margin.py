@@ -28,6 +28,12 @@ P(x_(l) <= q_p <= x_(u)) = B(u - 1; n, p) - B(l - 1; n, p), B the binomial CDF
 bisection. A draw with no exceeding within the range has x_i > high (censored), one exceeding
 already at ``low`` has x_i <= low: the order statistics need only which side they are on.
 A failed run (status error) counts as exceeding (a conservative choice, counted in the report).
+
+T_s (``factor = "ts"``) is searched on its admissible values only, T_s = t_end / k for the whole
+numbers k that put it in the range (:func:`ts_ladder`: every run must tick exactly at t_end),
+bisecting the index of that ladder down to adjacent values (or to ``tolerance``, if given);
+its answer is then the ladder value ``lo`` of the bracket: the largest T_s known to be
+tolerated.
 """
 
 from __future__ import annotations
@@ -47,6 +53,7 @@ __all__ = [
     "MarginSpec",
     "answer",
     "bisection_steps",
+    "ts_ladder",
     "draws_for_lower_end",
     "metric_column",
     "parse_margin",
@@ -66,6 +73,8 @@ _PER_JOINT = re.compile(r"^([a-z_]+)_j(\d+)$")
 _KEYS = ("factor", "range", "metric", "limit", "probability", "draws", "tolerance",
          "confidence", "fixed", "check")  # fmt: skip
 MAX_DRAWS = 10_000
+#: the most admissible T_s values a T_s search may span (t_end / k for consecutive k)
+MAX_LADDER = 100_000
 
 
 @dataclass(frozen=True)
@@ -84,6 +93,9 @@ class MarginSpec:
     fixed: tuple[tuple[str, Any], ...]
     check: bool = True
     unit: str = ""
+    #: the admissible values of a discrete factor (T_s: :func:`ts_ladder`), ascending; () for a
+    #: continuous one
+    ladder: tuple[float, ...] = ()
 
     @property
     def column(self) -> str:
@@ -160,11 +172,6 @@ def parse_margin(raw: Any, spec_parts: dict[str, Any]) -> MarginSpec:
     fdef = None if is_raw(name) else factor_def(name, n)
     if fdef is not None and fdef.type is not float:
         raise ValueError(f"{where}: not a continuous number (a {fdef.type.__name__} factor)")
-    if name == "ts":
-        raise ValueError(
-            f"{where}: T_s must divide t_end, so it cannot be bisected; give its values as a "
-            "grid ([factors] ts = [...])"
-        )
     if isinstance(factors.get(name), Distribution):
         raise ValueError(f"{where}: [factors] draws it at random; the searched factor is not")
     for v in variants:
@@ -184,6 +191,10 @@ def parse_margin(raw: Any, spec_parts: dict[str, Any]) -> MarginSpec:
         lo, hi = fdef.check(lo, "[margin] range[0]"), fdef.check(hi, "[margin] range[1]")
     if not lo < hi:
         raise ValueError(f"[margin] range = {rng!r}: needs low < high")
+    ladder: tuple[float, ...] = ()
+    if name == "ts":
+        ladder = ts_ladder(spec_parts["base"]["t_end"], lo, hi)
+        lo, hi = ladder[0], ladder[-1]
     metric = raw.get("metric", "max_error")
     try:
         _metric_parts(metric) if isinstance(metric, str) else _metric_parts("")
@@ -214,9 +225,9 @@ def parse_margin(raw: Any, spec_parts: dict[str, Any]) -> MarginSpec:
     draws = raw.get("draws", 40)
     if isinstance(draws, bool) or not isinstance(draws, int) or not 1 <= draws <= MAX_DRAWS:
         raise ValueError(f"[margin] draws = {draws!r}: must be a whole number in 1..{MAX_DRAWS}")
-    tol = raw.get("tolerance", (hi - lo) / 64)
+    tol = raw.get("tolerance", 0.0 if ladder else (hi - lo) / 64)
     tol = _num(tol, "[margin] tolerance", unit)
-    if not 0 < tol < hi - lo:
+    if not (0 < tol < hi - lo or (ladder and tol == 0)):  # a ladder's 0: to adjacent values
         raise ValueError(
             f"[margin] tolerance = {raw.get('tolerance')!r}: must be > 0 and below the range's "
             f"width {hi - lo:g} [{unit}]"
@@ -247,11 +258,36 @@ def parse_margin(raw: Any, spec_parts: dict[str, Any]) -> MarginSpec:
             "the same run (give a distribution in [factors] or draws = 1)"
         )
     return MarginSpec(name, lo, hi, metric, limit, float(p), draws, tol, float(conf),
-                      tuple(fixed), check, unit)  # fmt: skip
+                      tuple(fixed), check, unit, ladder)  # fmt: skip
+
+
+def ts_ladder(t_end: float, low: float, high: float) -> tuple[float, ...]:
+    """The admissible T_s of a search over [low, high] [s]: t_end / k for every whole k with
+    low <= t_end / k <= high (within the tick rule's 1e-9 relative slack), ascending.
+    ValueError (naming the range) if fewer than two, or more than :data:`MAX_LADDER`."""
+    slack = 1e-9
+    k_lo = max(1, math.ceil(t_end / high * (1 - slack)))
+    k_hi = math.floor(t_end / low * (1 + slack))
+    where = f"[margin] range = [{low!r}, {high!r}] s"
+    if k_hi - k_lo + 1 < 2:
+        raise ValueError(
+            f"{where}: holds {max(0, k_hi - k_lo + 1)} admissible T_s (T_s = t_end / k must "
+            f"divide t_end = {t_end!r} s); widen it, e.g. to [{t_end / (k_lo + 1):.6g}, "
+            f"{t_end / k_lo:.6g}]"
+        )
+    if k_hi - k_lo + 1 > MAX_LADDER:
+        raise ValueError(
+            f"{where}: spans {k_hi - k_lo + 1} admissible T_s (t_end / k, k = {k_lo}..{k_hi}), "
+            f"more than {MAX_LADDER}: raise low"
+        )
+    return tuple(t_end / k for k in range(k_hi, k_lo - 1, -1))
 
 
 def bisection_steps(m: MarginSpec) -> int:
-    """Bisection steps after the two ends: the smallest s with (high - low) / 2^s <= tol."""
+    """Bisection steps after the two ends: the smallest s with (high - low) / 2^s <= tol; on a
+    ladder of L values, the most that bisecting its index takes, ceil(log2(L - 1))."""
+    if m.ladder:
+        return max(0, math.ceil(math.log2(len(m.ladder) - 1) - 1e-12))
     return max(0, math.ceil(math.log2((m.high - m.low) / m.tolerance) - 1e-12))
 
 
@@ -309,10 +345,15 @@ class MarginAnswer:
     at_low: int
     below: bool
     above: bool
+    #: searched on a ladder of admissible values (T_s): the estimate is ``lo``, the largest
+    #: admissible value known to be tolerated
+    discrete: bool = False
 
     @property
     def estimate(self) -> float:
-        return 0.5 * (self.lo + self.hi) if not (self.below or self.above) else math.nan
+        if self.below or self.above:
+            return math.nan
+        return self.lo if self.discrete else 0.5 * (self.lo + self.hi)
 
 
 def answer(lower: np.ndarray, upper: np.ndarray, m: MarginSpec) -> MarginAnswer:
@@ -329,5 +370,5 @@ def answer(lower: np.ndarray, upper: np.ndarray, m: MarginSpec) -> MarginAnswer:
     return MarginAnswer(
         lo=lo, hi=hi, ci_lo=ci_lo, ci_hi=ci_hi, coverage=cov, n=n, k=k,
         censored=int(np.sum(np.isinf(upper))), at_low=int(np.sum(np.isinf(lower))),
-        below=bool(below), above=bool(above),
+        below=bool(below), above=bool(above), discrete=bool(m.ladder),
     )  # fmt: skip

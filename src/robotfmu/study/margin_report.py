@@ -57,6 +57,17 @@ def answer_cell(spec: StudySpec, v: VariantMargin) -> tuple[str, str]:
     return value, interval
 
 
+def _ladder_words(spec: StudySpec) -> str:
+    m, t_end = spec.margin, spec.base["t_end"]
+    k = (round(t_end / m.high), round(t_end / m.low))
+    to = f"{_g(m.tolerance)}{_unit(spec)}" if m.tolerance > 0 else "adjacent values"
+    return (
+        f"on the admissible values T_s = t_end / k (t_end = {_g(t_end)} s, k = {k[0]}..{k[1]}: "
+        f"{len(m.ladder)} values) to {to}; tolerated: the largest admissible value of the "
+        "bracket's low end"
+    )
+
+
 def margin_lines(spec: StudySpec, out: str | Path, state: MarginState | None = None) -> list[str]:
     """The "Margin" section of ``summary.md`` (empty without a ``[margin]``)."""
     m = spec.margin
@@ -74,8 +85,9 @@ def margin_lines(spec: StudySpec, out: str | Path, state: MarginState | None = N
         f"Criterion: {m.criterion()} ({m.draws}: {', '.join(random) or 'none drawn'}; "
         + (f"the grid's paired samples 0..{m.draws - 1}" if spec.paired else "their own draws")
         + ", the same at every step), searched in "
-        f"{_g(m.low)} .. {_g(m.high)}{u} by bisection of every draw's threshold to "
-        f"{_g(m.tolerance)}{u}; the other grid factors at their base values"
+        f"{_g(m.low)} .. {_g(m.high)}{u} by bisection of every draw's threshold "
+        + (_ladder_words(spec) if m.ladder else f"to {_g(m.tolerance)}{u}")
+        + "; the other grid factors at their base values"
         + (f", fixed: {', '.join(held)}" if held else "")
         + ". Tolerated: up to this value at most that fraction of the draws exceed the limit "
         "(the order statistic k + 1 of the draws' thresholds, k = floor(draws x probability); "

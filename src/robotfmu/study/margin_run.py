@@ -9,7 +9,9 @@ factors are the same at every step, and are the grid's paired sample i,
   exceeding at high x_i > high (censored); exceeding at high but not at low a bracket
   (low, high] (and the other way round a monotonicity violation, reported);
 - steps 2 .. S + 1: bisection of every open bracket, S = ceil(log2((high - low) / tolerance)),
-  one Dask round per step with every draw x variant of that step submitted together;
+  one Dask round per step with every draw x variant of that step submitted together (T_s, on
+  its ladder of admissible values: bisection of the index, S = ceil(log2(L - 1)) at most,
+  a draw's bracket done when its ends are adjacent values or within ``tolerance``);
 - with ``check`` one more round: a point the monotone model predicts but no run measured, per
   draw the middle of (low, a_i) (must not exceed) and of (b_i, high) (must exceed); a draw
   whose check disagrees is a violation, counted in the report.
@@ -23,6 +25,7 @@ means the file belongs to other settings (``margin.json`` tells, and is checked 
 
 from __future__ import annotations
 
+import bisect
 import csv
 import io
 import json
@@ -81,6 +84,23 @@ def margin_values(spec: StudySpec, variant: int, draw: int, x: float) -> dict[st
 
 
 # -- the plan ------------------------------------------------------------------------------------
+def _between(m: MarginSpec, a: float, b: float) -> float | None:
+    """The point halfway between a < b: their mean, or on a ladder the value halfway along
+    the index (None if a and b are adjacent there)."""
+    if not m.ladder:
+        return 0.5 * (a + b)
+    i, j = bisect.bisect_left(m.ladder, a), bisect.bisect_left(m.ladder, b)
+    return m.ladder[(i + j) // 2] if j - i > 1 else None
+
+
+def _bisect_at(m: MarginSpec, a: float, b: float) -> float | None:
+    """The next bisection point of the bracket (a, b]; None when it is resolved (only on a
+    ladder: the continuous bisection runs its fixed number of steps)."""
+    if m.ladder and m.tolerance > 0 and b - a <= m.tolerance:
+        return None
+    return _between(m, a, b)
+
+
 @dataclass
 class DrawResult:
     """One draw's bracket of x_i, (lower, upper], and what it says."""
@@ -112,7 +132,7 @@ def plan_draw(
     e_lo, e_hi = res[0][1], res[1][1]
     out = DrawResult(-math.inf, math.inf, False)
     checks: list[tuple[int, float, bool]] = []  # (step, x, expected exceeded)
-    mid = 0.5 * (lo + hi)
+    mid = _between(m, lo, hi)
     last = bisection_steps(m) + 1
     if e_lo:
         out.upper = lo
@@ -125,7 +145,9 @@ def plan_draw(
     else:
         a, b = lo, hi
         for s in range(2, last + 1):
-            x = 0.5 * (a + b)
+            x = _bisect_at(m, a, b)
+            if x is None:
+                break
             if not have(s, x):
                 return [(s, "bisect", x)], DrawResult(a, b, False)
             if res[s][1]:
@@ -134,9 +156,10 @@ def plan_draw(
                 a = x
         out.lower, out.upper = a, b
         if a > lo:
-            checks.append((last + 1, 0.5 * (lo + a), False))
+            checks.append((last + 1, _between(m, lo, a), False))
         if b < hi:
-            checks.append((last + 2, 0.5 * (b + hi), True))
+            checks.append((last + 2, _between(m, b, hi), True))
+    checks = [(s, x, e) for s, x, e in checks if x is not None]  # none between adjacent values
     if m.check:
         todo = [(s, "check", x) for s, x, _ in checks if not have(s, x)]
         if todo:

@@ -462,6 +462,8 @@ def _check_times(spec: StudySpec) -> None:
     t_end = spec.base["t_end"]
     fixed = dict(spec.margin.fixed) if spec.margin else {}
     ts_values = _possible(spec, "ts") + ([fixed["ts"]] if "ts" in fixed else [])
+    if spec.margin and spec.margin.factor == "ts":
+        ts_values += [spec.margin.low, spec.margin.high]
     where = "[factors] ts" if "ts" in spec.factors else "ts"
     if isinstance(spec.factors.get("ts"), Distribution) and spec.factors["ts"].kind != "choice":
         raise ValueError(
