@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import math
+import os
 import re
 import shutil
 import tomllib
@@ -487,6 +488,40 @@ def test_failed_runs_count_as_exceeding_and_are_reported(client, tmp_path):
     assert np.all(v.upper <= 2.0 + spec.margin.tolerance)  # an error at x is "exceeded at x"
     row = next(x for x in margin_lines(spec, tmp_path) if x.startswith("| base |"))
     assert row.split("|")[8].strip() == str(v.failed)
+
+
+def _deadly_task(spec, points, name):
+    """The stub, with the worker process dying at draw 1's high end."""
+    if any(d == 1 and x == spec.margin.high for _, d, x in points):
+        os._exit(1)
+    return _stub_task(spec, points, name)
+
+
+def test_a_run_that_kills_its_worker_is_one_error_row(tmp_path):
+    """Its batch (the whole first round here) is split into single runs, and only the run that
+    kills its worker alone is an error row (counted exceeding); the search goes on to the end
+    and gives the answer of the stub search with that run exceeding."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    from robotfmu.study.margin_run import run_margin
+
+    spec = _spec(draws=4)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cluster = LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+        with Client(cluster) as c:
+            done = run_margin(spec, tmp_path, c, "none", 1, batch_size=8, task=_deadly_task)
+        cluster.close()
+    rows = read_margin_rows(spec, tmp_path)
+    bad = [k for k, r in rows.items() if r["status"] != "ok"]
+    assert bad == [(0, 1, 1)] and done.failed == 1
+    assert rows[(0, 1, 1)]["error"].startswith("the worker running it died")
+    assert rows[(0, 1, 1)]["exceeded"]
+    v = margin_state(spec, tmp_path).variants[0]
+    assert v.complete and v.runs == len(rows)
 
 
 def test_the_cli_runs_the_search_after_the_grid_and_skips_it_on_request(

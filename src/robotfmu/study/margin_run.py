@@ -424,50 +424,27 @@ def run_margin(
 
 def _round(client, spec, todo, plugin_name, n_workers, batch_size, task, f, done) -> None:
     """One round: every run of ``todo`` submitted together (in batches), each batch's rows
-    written as it completes. A lost or cancelled task is submitted again (up to the runner's
-    MAX_RESUBMITS), then :class:`MarginIncomplete`; a failed task gives error rows."""
-    from distributed import as_completed
+    written as it completes (:func:`~robotfmu.study.tasks.run_tasks`: a lost or cancelled
+    task is submitted again, then :class:`MarginIncomplete`; a task that kills its worker is
+    split until the run that does it alone is an error row; a failed task gives error rows)."""
+    from .tasks import batches, failure, run_tasks
 
-    from .tasks import MAX_RESUBMITS, batches, cancel_quietly, is_lost
-    from .worker import one_line
-
-    pending: dict[str, tuple[list, int]] = {}
-    submitted = []
-
-    def submit(part, lost=0):
+    def submit(part):
         pts = [(k[0], k[1], x) for k, _, x in part]
-        fut = client.submit(task, spec, pts, plugin_name, pure=False)
-        pending[fut.key] = (part, lost)
-        submitted.append(fut)
-        return fut
+        return client.submit(task, spec, pts, plugin_name, pure=False)
 
-    parts = batches(list(range(len(todo))), n_workers, batch_size)
-    ac = as_completed([submit([todo[i] for i in b]) for b in parts])
-    try:
-        for fut in ac:
-            part, lost = pending.pop(fut.key)
-            if fut.status == "finished":
-                results = fut.result()
-            else:
-                exc = fut.exception() if fut.status == "error" else None
-                if exc is None or is_lost(exc):
-                    if lost < MAX_RESUBMITS and client.status == "running":
-                        ac.add(submit(part, lost + 1))
-                        continue
-                    raise MarginIncomplete(
-                        f"the Dask cluster lost margin runs ({len(part)}); "
-                        f"{f.path} holds every run finished so far: run the same command "
-                        "again to resume the search"
-                    )
-                error = f"task failed: {one_line(exc)}"
-                results = [
-                    {"metric": math.nan, "exceeded": True, "status": "error", "error": error}
-                    for _ in part
-                ]
-            f.append(part, results)
-            done.new += len(part)
-            done.failed += sum(r["status"] != "ok" for r in results)
-            fut.release()
-    except BaseException:
-        cancel_quietly(client, submitted)
-        raise
+    def write(part, results) -> None:
+        f.append(part, results)
+        done.new += len(part)
+        done.failed += sum(r["status"] != "ok" for r in results)
+
+    def failed(point, exc) -> dict[str, Any]:
+        return {"metric": math.nan, "exceeded": True, "status": "error", "error": failure(exc)}
+
+    parts = [[todo[i] for i in b] for b in batches(list(range(len(todo))), n_workers, batch_size)]
+    lost = run_tasks(client, submit, parts, write, failed)
+    if lost:
+        raise MarginIncomplete(
+            f"the Dask cluster lost margin runs ({len(lost)}); {f.path} holds every run "
+            "finished so far: run the same command again to resume the search"
+        )

@@ -31,7 +31,7 @@ from .runs import check_draws, run_point
 from .scenario import scenario
 from .spec import StudyError, StudySpec
 from .table import StudyTable
-from .tasks import MAX_RESUBMITS, batches, cancel_quietly, close_quietly, is_lost
+from .tasks import MAX_RESUBMITS, batches, close_quietly, failure, run_tasks
 
 __all__ = [
     "MAX_RESUBMITS",
@@ -300,82 +300,21 @@ def run_study(
 
 
 def _execute(client, spec, todo, name, n_workers, batch_size, table, prog, show, on_batch, task):
-    from distributed import as_completed
-    from distributed.scheduler import KilledWorker
+    def submit(batch: list[int]):
+        return client.submit(task, spec, batch, name, pure=False)
 
-    # key -> (runs, attempt (1: a KilledWorker run's second chance), times resubmitted as lost)
-    pending: dict[str, tuple[list[int], int, int]] = {}
-    retry: list[list[int]] = []  # single runs waiting for their second chance
-    retrying: list = []  # the second chance running (at most one at a time)
-    submitted: list = []
-    lost_runs: list[int] = []  # given up: not written, so a rerun redoes them
+    def done(batch: list[int], rows: list[dict]) -> None:
+        new = table.append(rows)
+        prog.done += new
+        prog.new += new
+        prog.failed = table.failed
+        if on_batch is not None:
+            on_batch(rows)
+        show(prog)
 
-    def submit(batch: list[int], attempt: int = 0, lost: int = 0):
-        f = client.submit(task, spec, batch, name, pure=False)
-        pending[f.key] = (batch, attempt, lost)
-        submitted.append(f)
-        return f
-
-    def next_retry() -> None:
-        if retry:
-            f = submit(retry.pop(0), 1)
-            retrying.append(f)
-            ac.add(f)
-
-    futures = [submit(b) for b in batches(todo, n_workers, batch_size)]
-    ac = as_completed(futures)
-    try:
-        for fut in ac:
-            batch, attempt, lost = pending.pop(fut.key)
-            exc = fut.exception() if fut.status == "error" else None
-            if fut.status == "finished":
-                rows = fut.result()
-            elif exc is None or is_lost(exc):
-                # cancelled or lost by the cluster: not a result of the runs, never a row
-                fut.release()
-                if attempt == 1:
-                    retrying.clear()
-                if lost < MAX_RESUBMITS and client.status == "running":
-                    f = submit(batch, attempt, lost + 1)
-                    if attempt == 1:
-                        retrying.append(f)
-                    ac.add(f)
-                    continue
-                lost_runs.extend(batch)
-                if client.status != "running":
-                    break  # the cluster went away: what is still queued is lost too
-                if attempt == 1:
-                    next_retry()
-                continue
-            else:
-                if isinstance(exc, KilledWorker) and len(batch) > 1:
-                    for i in batch:  # find the run that kills workers: one run per task
-                        ac.add(submit([i]))
-                    continue
-                if isinstance(exc, KilledWorker) and attempt == 0:
-                    # once more, alone (one retry in flight at a time): it may only have been
-                    # queued on a worker that another run killed
-                    retry.append(batch)
-                    if not retrying:
-                        next_retry()
-                    continue
-                rows = [_failed_row(spec, i, exc) for i in batch]
-            if attempt == 1:
-                retrying.clear()
-                next_retry()
-            new = table.append(rows)
-            prog.done += new
-            prog.new += new
-            prog.failed = table.failed
-            fut.release()
-            if on_batch is not None:
-                on_batch(rows)
-            show(prog)
-    except BaseException:
-        cancel_quietly(client, submitted)
-        raise
+    parts = batches(todo, n_workers, batch_size)
+    lost_runs = run_tasks(client, submit, parts, done, lambda i, exc: _failed_row(spec, i, exc))
     if lost_runs or prog.done < prog.total:
-        cancel_quietly(client, submitted)
         missing = prog.total - prog.done
         raise StudyIncomplete(
             f"the Dask cluster lost {len(lost_runs) or missing} run(s) "
@@ -397,10 +336,7 @@ class StudyIncomplete(RuntimeError):
 
 
 def _failed_row(spec: StudySpec, index: int, exc: BaseException) -> dict[str, Any]:
-    from .worker import one_line
-
     point = run_point(spec, index)
-    what = "the worker running it died" if type(exc).__name__ == "KilledWorker" else "task failed"
     return {
         "run": index,
         "variant": point.variant,
@@ -408,5 +344,5 @@ def _failed_row(spec: StudySpec, index: int, exc: BaseException) -> dict[str, An
         "seed": spec.seed,
         **point.varied(spec),
         "status": "error",
-        "error": f"{what}: {one_line(exc)}",
+        "error": failure(exc),
     }
