@@ -5,6 +5,7 @@ whose search did not finish says "not run" or "incomplete", never a number."""
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -188,9 +189,11 @@ def margin_figure(spec: StudySpec, out: str | Path, state: MarginState | None = 
             open_end += ", open above" if math.isnan(a.ci_hi) else ""
             ax.axvspan(c_lo, c_hi, color="C1", alpha=0.18,
                        label=f"interval ({100 * a.coverage:.0f} %{open_end})")  # fmt: skip
-            ax.axvline(a.estimate, color="C1", lw=1.5, label=f"tolerated {a.estimate:.3g}")
+            ax.axvline(a.estimate, color="C1", lw=1.5,
+                       label=f"tolerated {_g(a.estimate)}{_unit(spec)}")  # fmt: skip
         ax.legend(fontsize=7, loc="lower right")
     for ax in list(axes.flat)[k:]:
         ax.set_visible(False)
-    fig.suptitle(f"{spec.name}: tolerated {m.factor}, {m.criterion()}", fontsize=9)
+    title = f"{spec.name}: tolerated {m.factor}, {m.criterion()}"
+    fig.suptitle(textwrap.fill(title, width=13 * 5 * cols), fontsize=9)  # ~13 characters/inch
     return save_figure(fig, Path(out) / MARGIN_PNG)
