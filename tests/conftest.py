@@ -4,7 +4,8 @@
   ``"controller"`` and fmi_version the int 2 or 3; paths are ``str`` (what fmpy wants). Cached
   per robot name for the session; the controller is absent until its sources exist.
   ``built_fmus.kind("planar2", "plant")`` -> ``{2: path, 3: path}`` builds only that kind
-  (``"controller_noclock"``: ``{3: path}``, its only FMI version).
+  (``"controller_noclock"``: ``{3: path}``, its only FMI version);
+  ``built_fmus.kind("planar2", "plant", (3,))`` -> ``{3: path}`` only that FMI version.
 - ``plant_fmu_paths`` / ``controller_fmu_paths``: ``{2: path, 3: path}`` for puma560 (the
   controller fixture skips the test when the controller cannot be built yet).
 - ``clocked_test_fmu_paths``: ``{2: path, 3: path}`` of the tiny clocked test model in
@@ -13,7 +14,7 @@
   tests/fmu_models/pd_joint (puma560), a genuinely different controller with our names.
 
 With ``ROBOTFMU_TEST_SANITIZE=1`` (set by tests/test_sanitizers.py for its child run) every FMU
-is built with ``sanitize=True`` (AddressSanitizer + UBSan).
+is built with ``sanitize=True`` (AddressSanitizer + UBSan), at -O1 (:data:`SANITIZE_OPT`).
 
 Under pytest-xdist (pyproject's addopts) the expensive session fixtures (the FMU builds, the
 paper's runs, the design report) are computed once per test run, not once per worker:
@@ -113,34 +114,57 @@ def _once_per_run(config, tmp_path_factory, name: str, make: Callable[[Path], T]
         return value
 
 
+#: the sanitizer child's FMU builds at -O1 (after the shipped -O3: gcc takes the last): the
+#: checks ASan and UBSan add are the same at any level, and an instrumented -O3 build costs
+#: twice the compile time (puma560's plant: 5.8 s against 3.0 s of CPU, measured)
+SANITIZE_OPT = ("-O1",) if SANITIZE else ()
+
+
 class _FmuCache:
-    """Builds FMUs on first request, once per (robot, kind) for the whole session."""
+    """Builds FMUs on first request, once per (robot, kind, FMI version) for the whole run."""
 
     def __init__(self, config, tmp_path_factory):
         self._config = config
         self._tmp = tmp_path_factory
-        self._paths: dict[tuple[str, str], dict[int, str]] = {}
+        self._paths: dict[tuple[str, str, int], str] = {}
 
-    def kind(self, robot: str, kind: str) -> dict[int, str]:
+    def kind(
+        self, robot: str, kind: str, versions: tuple[int, ...] | None = None
+    ) -> dict[int, str]:
+        """``{fmi_version: path}`` of ``robot``'s ``kind``: the FMI versions in ``versions``
+        (default: every one the kind is built for); each is built once per run."""
         from robotfmu.builder.compile import build_fmu, known_specs
         from robotfmu.description import load_robot
 
-        key = (robot, kind)
-        if key not in self._paths:
-            specs = known_specs()
-            if kind not in specs:
-                raise KeyError(kind)
-            desc = load_robot(robot)
-            self._paths[key] = _once_per_run(
-                self._config,
-                self._tmp,
-                f"fmus_{desc.name}_{kind}{_SAN}",
-                lambda out: {
-                    int(v[0]): str(build_fmu(specs[kind], desc, v, out, sanitize=SANITIZE))
-                    for v in specs[kind].fmi_versions
-                },
-            )
-        return self._paths[key]
+        specs = known_specs()
+        if kind not in specs:
+            raise KeyError(kind)
+        spec = specs[kind]
+        built = {int(v[0]): v for v in spec.fmi_versions}
+        if versions is not None and not set(versions) <= set(built):
+            raise ValueError(f"{kind}: FMI {versions} asked, built for {sorted(built)}")
+        out: dict[int, str] = {}
+        for v in sorted(built) if versions is None else versions:
+            key = (robot, kind, v)
+            if key not in self._paths:
+                desc = load_robot(robot)
+                self._paths[key] = _once_per_run(
+                    self._config,
+                    self._tmp,
+                    f"fmus_{desc.name}_{kind}_fmi{v}{_SAN}",
+                    lambda out_dir, v=v, desc=desc: str(
+                        build_fmu(
+                            spec,
+                            desc,
+                            built[v],
+                            out_dir,
+                            sanitize=SANITIZE,
+                            extra_cflags=SANITIZE_OPT,
+                        )
+                    ),
+                )
+            out[v] = self._paths[key]
+        return out
 
     def __call__(self, robot: str = "puma560") -> dict[tuple[str, int], str]:
         from robotfmu.builder.compile import known_specs
@@ -196,7 +220,9 @@ def clocked_test_fmu_paths(pytestconfig, tmp_path_factory) -> dict[int, str]:
         tmp_path_factory,
         f"fmus_clocked{_SAN}",
         lambda out: {
-            int(v[0]): str(build_fmu(SPEC, robot, v, out, sanitize=SANITIZE))
+            int(v[0]): str(
+                build_fmu(SPEC, robot, v, out, sanitize=SANITIZE, extra_cflags=SANITIZE_OPT)
+            )
             for v in ("2.0", "3.0")
         },
     )
@@ -221,7 +247,9 @@ def pd_fmu_paths(pytestconfig, tmp_path_factory) -> dict[int, str]:
         tmp_path_factory,
         f"fmus_pd_joint{_SAN}",
         lambda out: {
-            int(v[0]): str(build_fmu(mod.SPEC, robot, v, out, sanitize=SANITIZE))
+            int(v[0]): str(
+                build_fmu(mod.SPEC, robot, v, out, sanitize=SANITIZE, extra_cflags=SANITIZE_OPT)
+            )
             for v in ("2.0", "3.0")
         },
     )
@@ -320,21 +348,42 @@ def puma_design(pytestconfig, tmp_path_factory):
     )
 
 
+#: the URDF arms of README's "Other arms"
+ARMS = ("ur5", "panda")
+
+
 @pytest.fixture(scope="session")
-def arm_runs(pytestconfig, tmp_path_factory) -> dict:
-    """The URDF arms of README's "Other arms", per robot ("ur5", "panda"): "fmu_dir" (its FMI 3.0
-    plant and controller, what `robotfmu run --robot NAME` builds), the co-simulated 3 s
+def arm_fmu_dirs(pytestconfig, tmp_path_factory) -> dict[str, Path]:
+    """Per arm of :data:`ARMS`, a folder with its FMI 3.0 plant and controller, what
+    `robotfmu run --robot NAME` builds (``robotfmu.closed_loop.ensure_fmus``), once per run."""
+    from robotfmu import load_robot
+    from robotfmu.closed_loop import ensure_fmus
+
+    def make(name: str, d: Path) -> Path:
+        ensure_fmus(load_robot(name), d, "3.0")
+        return d
+
+    return {
+        name: _once_per_run(
+            pytestconfig, tmp_path_factory, f"fmus_{name}", lambda d, n=name: make(n, d)
+        )
+        for name in ARMS
+    }
+
+
+@pytest.fixture(scope="session")
+def arm_runs(pytestconfig, tmp_path_factory, arm_fmu_dirs) -> dict:
+    """Per arm of :data:`ARMS`: "fmu_dir" (:func:`arm_fmu_dirs`), the co-simulated 3 s
     scenario with "backward" (the default) and "tustin", and "monolithic": robotfmu.sampled's run
     of the default controller over the first second (scipy DOP853, rtol 1e-10)."""
     from robotfmu import load_robot
-    from robotfmu.closed_loop import ensure_fmus
     from robotfmu.control import ControllerConfig
     from robotfmu.experiments.engine import simulate_fmu
     from robotfmu.sampled import simulate_sampled
 
-    def runs_of(name: str, d: Path) -> dict:
+    def runs_of(name: str) -> dict:
         robot = load_robot(name)
-        ensure_fmus(robot, d, "3.0")
+        d = arm_fmu_dirs[name]
         runs: dict = {"fmu_dir": d}
         for m in ("backward", "tustin"):
             cfg = ControllerConfig(method=m)
@@ -344,7 +393,7 @@ def arm_runs(pytestconfig, tmp_path_factory) -> dict:
 
     return {
         name: _once_per_run(
-            pytestconfig, tmp_path_factory, f"fmus_{name}", lambda d, n=name: runs_of(n, d)
+            pytestconfig, tmp_path_factory, f"arm_runs_{name}", lambda _, n=name: runs_of(n)
         )
-        for name in ("ur5", "panda")
+        for name in ARMS
     }

@@ -87,12 +87,20 @@ def test_import_master_imports_nothing_heavy():
 
 
 def test_build_imports_nothing_heavy(tmp_path):
+    """``robotfmu build`` in full (every kind's table, sources, XML, zip), its compiler call
+    replaced by one that writes an empty library: the compiler is another process, which
+    imports nothing into this one, and it would take 5 of this test's 6 s of CPU."""
     code = (
         "import contextlib, io\n"
+        "from pathlib import Path\n"
+        "import robotfmu.builder.platforms as p\n"
+        "calls = []\n"
+        "p.compile_binary = lambda src, lib, *a, **k: calls.append(Path(lib).write_bytes(b''))\n"
         "from robotfmu.cli import main\n"
         "with contextlib.redirect_stdout(io.StringIO()):\n"
         f"    rc = main(['build', '--out', {str(tmp_path)!r}, '--quiet'])\n"
         "assert rc == 0, rc\n"
+        "assert len(calls) == 5, calls\n"
     )
     assert _heavy_after(code) == []
     assert len(list(tmp_path.glob("*.fmu"))) == 5  # plant, controller x FMI 2/3, noclock

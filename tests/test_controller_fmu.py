@@ -856,7 +856,7 @@ def test_default_method_tracks_on_plant_fmu_where_tustin_fails(
 
 def test_planar2_controller(built_fmus):
     """The same sources build a 2-joint controller (planar2); its law equals the numpy model."""
-    path = built_fmus.kind("planar2", "controller")[2]  # (the other kinds: not needed here)
+    path = built_fmus.kind("planar2", "controller", (2,))[2]  # (nothing else needed here)
     robot = load_robot("planar2")
     fmu = (read_model_description(path), extract(path))
     c = Ctrl(

@@ -149,11 +149,6 @@ def test_unknown_engine_message(puma):
         simulate(puma, ControllerConfig(), 0.01, 0.1, engine="matlab")
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    return tmp_path_factory.mktemp("fmus")
-
-
 @pytest.mark.skipif(not fmu_status()[0], reason="FMU sources/master not available")
 def test_fmu_engine_equals_sampled_reference(fmu_dir, puma):
     """The co-simulation (plant FMU + controller FMU + master) equals the monolithic sampled-data

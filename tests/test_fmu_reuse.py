@@ -22,7 +22,7 @@ def planar2_dir(tmp_path_factory, built_fmus):
     reuses (they are what it would build)."""
     d = tmp_path_factory.mktemp("reuse")
     for kind in ("plant", "controller"):
-        src = Path(built_fmus.kind("planar2", kind)[3])
+        src = Path(built_fmus.kind("planar2", kind, (3,))[3])
         shutil.copy(src, d / src.name)
     before = {f.name: f.stat().st_mtime_ns for f in d.iterdir()}
     ensure_fmus(load_robot("planar2"), d, "3.0")

@@ -529,7 +529,7 @@ def test_coulomb_stick_slip(fmus):
 def test_modified_dh_robot_matches_numpy(request, tmp_path_factory, reference):
     """puma560_akb (written in modified DH, converted into placements + axes when loaded), 1 s."""
     try:
-        path = Path(request.getfixturevalue("built_fmus").kind("puma560_akb", "plant")[3])
+        path = Path(request.getfixturevalue("built_fmus").kind("puma560_akb", "plant", (3,))[3])
     except pytest.FixtureLookupError:
         out = tmp_path_factory.mktemp("akb")
         path = build_fmus("puma560_akb", fmi_versions=("3.0",), which=("plant",), out_dir=out)[0]

@@ -18,22 +18,10 @@ TS = 0.02
 MASS = {"distribution": "normal", "mean": 1.0, "std": 0.1, "low": 0.7, "high": 1.3}
 
 
-@pytest.fixture(scope="module")
-def arm_fmus(tmp_path_factory):
-    from robotfmu import load_robot
-    from robotfmu.closed_loop import ensure_fmus
-
-    d = tmp_path_factory.mktemp("verdict_fmus")
-    for name in ("ur5", "panda"):
-        ensure_fmus(load_robot(name), d, "3.0")
-    return d
-
-
 def _rows(spec, fmu_dir, runs):
     from robotfmu.study.worker import FmuPair, FmuPlugin, execute_run
 
-    name = spec.robot.name
-    paths = [next(fmu_dir.glob(f"{name}*_{k}_fmi3.fmu")) for k in ("plant", "controller")]
+    paths = [next(fmu_dir.glob(f"*_{k}_fmi3.fmu")) for k in ("plant", "controller")]
     plugin = FmuPlugin(FmuPair.from_files(*paths, spec.robot.n, "3.0"))
     plugin.setup()
     try:
@@ -52,11 +40,11 @@ def _spec(robot: str, method: str, samples: int = 4, seed: int = 1):
 
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
 @pytest.mark.parametrize("method", ["backward", "tustin"])
-def test_study_verdicts_agree_with_the_design_check(robot, method, arm_fmus):
+def test_study_verdicts_agree_with_the_design_check(robot, method, arm_fmu_dirs):
     from robotfmu.study.design_check import design_key, design_verdicts
 
     spec = _spec(robot, method)
-    rows = _rows(spec, arm_fmus, range(spec.n_runs))
+    rows = _rows(spec, arm_fmu_dirs[robot], range(spec.n_runs))
     key = design_key(spec, 0)
     (design, max_z), *_ = design_verdicts(spec, {key}).values()
     for r in rows:
@@ -72,7 +60,7 @@ def test_study_verdicts_agree_with_the_design_check(robot, method, arm_fmus):
         assert not {r["verdict"] for r in rows} & {"marginal", "unstable"}
 
 
-def test_the_ur5_runs_the_issue_reported_are_below_the_floor(arm_fmus):
+def test_the_ur5_runs_the_issue_reported_are_below_the_floor(arm_fmu_dirs):
     """The UR5 study of issue 21 (backward, 20 ms, nominal mass ~ N(1, 0.1)): runs 0 and 9 were
     "unstable" (growth 1.009 and 1.011 per tick) from 3 windows of the reference's jerk trace
     (13-18 mV at t = 0, 0.2 and 2 s) while the component ended at 1e-8 V; the design check
@@ -80,7 +68,7 @@ def test_the_ur5_runs_the_issue_reported_are_below_the_floor(arm_fmus):
     from robotfmu.study.design_check import design_key, design_verdicts
 
     spec = _spec("ur5", "backward", samples=10)
-    rows = _rows(spec, arm_fmus, [0, 9])
+    rows = _rows(spec, arm_fmu_dirs["ur5"], [0, 9])
     for r in rows:
         assert r["verdict"] == "below floor" and np.isnan(r["growth_per_tick"]), r
         assert r["alternating_amplitude_V"] < 1e-6
