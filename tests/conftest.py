@@ -14,7 +14,7 @@
   tests/fmu_models/pd_joint (puma560), a genuinely different controller with our names.
 
 With ``ROBOTFMU_TEST_SANITIZE=1`` (set by tests/test_sanitizers.py for its child run) every FMU
-is built with ``sanitize=True`` (AddressSanitizer + UBSan), at -O1 (:data:`SANITIZE_OPT`).
+is built with ``sanitize=True`` (AddressSanitizer + UBSan), at -O0 (:data:`SANITIZE_OPT`).
 
 Under pytest-xdist (pyproject's addopts) the expensive session fixtures (the FMU builds, the
 paper's runs, the design report) are computed once per test run, not once per worker:
@@ -114,10 +114,11 @@ def _once_per_run(config, tmp_path_factory, name: str, make: Callable[[Path], T]
         return value
 
 
-#: the sanitizer child's FMU builds at -O1 (after the shipped -O3: gcc takes the last): the
-#: checks ASan and UBSan add are the same at any level, and an instrumented -O3 build costs
-#: twice the compile time (puma560's plant: 5.8 s against 3.0 s of CPU, measured)
-SANITIZE_OPT = ("-O1",) if SANITIZE else ()
+#: the sanitizer child's FMU builds at -O0 (after the shipped -O3: gcc takes the last): what
+#: ASan and UBSan check is the same at any level (the -O3 build is the parent run's), and an
+#: instrumented -O3 build costs four times the compile (puma560's plant: 5.8 s of compiler CPU
+#: at -O3, 1.4 s at -O0, measured), while the child's runs are short
+SANITIZE_OPT = ("-O0",) if SANITIZE else ()
 
 
 class _FmuCache:
