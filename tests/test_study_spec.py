@@ -6,6 +6,7 @@ verdict on signals with known answers."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import tomllib
 
@@ -328,6 +329,74 @@ def test_each_factor_lands_in_plant_or_model():
     assert s.start_values["controller"]["delay"] == 1
     s = scenario(robot, {**spec.base, "controller.Kp": 500.0})
     assert s.start_values["controller"]["Kp"] == 500.0
+
+
+def _fresh(robot, values):
+    """The scenario made with nothing remembered from earlier runs."""
+    from robotfmu.study import scenario as scenario_module
+
+    scenario_module._parts.clear()
+    return scenario(robot, values)
+
+
+def _same_scenario(a, b) -> None:
+    assert a.start_values == b.start_values
+    for fmu in a.start_values:  # the same values of the same types in the same order
+        assert [(k, type(v)) for k, v in a.start_values[fmu].items()] == [
+            (k, type(v)) for k, v in b.start_values[fmu].items()
+        ]
+    for x, y in ((a.plant, b.plant), (a.nominal, b.nominal)):
+        for attr, arr in x.joint_values().items():
+            np.testing.assert_array_equal(arr, y.joint_values()[attr])
+    assert (a.ts, a.t_end, a.config.method, a.config.kp) == (b.ts, b.t_end, b.config.method,
+                                                             b.config.kp)  # fmt: skip
+
+
+def test_remembered_scenario_parts_are_never_stale():
+    """A scenario is the same whether its parts were made for it or remembered from earlier
+    runs: a value changed and then changed back to the base (payload, model scales, Kb, the
+    amplifier limit, the move, the gains) gives the base scenario again, and a changed value
+    never gets an earlier run's part (0.0 and -0.0, 1 and 1.0 are different values)."""
+    spec = study_from_dict({"name": "x", "base": {"t_end": 1.0}})
+    robot, base = spec.robot, dict(spec.base)
+    ref = _fresh(robot, base)
+    changes = [
+        {"payload_mass": 2.0, "payload_com": (0, 0, 0.1), "payload_radius": 0.05},
+        {"nominal_mass_scale": 1.2},
+        {"nominal_km_scale_j2": 0.9, "nominal_r_scale": 1.1},
+        {"kb_scale": 0.5},
+        {"voltage_limit": 24.0},
+        {"coulomb_friction_scale": 0.5},
+        {"goal": 0.4, "duration": 0.8},
+        {"kp": 500.0, "method": "tustin", "delay": 1, "ts": 0.005},
+        {"controller.Kp": 500.0, "plant.rtol": 1e-8},
+    ]
+    for change in changes:
+        changed = scenario(robot, {**base, **change})
+        _same_scenario(changed, _fresh(robot, {**base, **change}))
+        assert changed.start_values != ref.start_values, change
+        scenario(robot, {**base, **change})  # remembered now
+        _same_scenario(scenario(robot, base), ref)  # back to the base: the base's values
+    scenario(robot, {**base, "goal": 0.0, "duration": 2})
+    minus = scenario(robot, {**base, "goal": -0.0, "duration": 2})
+    assert math.copysign(1.0, minus.start_values["controller"]["ref_goal1"]) == -1.0
+    assert type(minus.start_values["controller"]["ref_duration1"]) is float
+    _same_scenario(minus, _fresh(robot, {**base, "goal": -0.0, "duration": 2}))
+
+
+def test_a_scenario_of_another_robot_object_with_other_fields_is_its_own():
+    """Parts are remembered per robot by every field, not just the FMU parameters: a copy
+    with another tool frame has its own plant and nominal model."""
+    spec = study_from_dict({"name": "x", "base": {"t_end": 1.0}})
+    robot, base = spec.robot, dict(spec.base)
+    moved = dataclasses.replace(robot, tool=robot.tool @ np.array(
+        [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.1], [0, 0, 0, 1.0]]))  # fmt: skip
+    a = scenario(robot, base)
+    s = scenario(moved, base)
+    assert s.plant.tool[2, 3] == robot.tool[2, 3] + 0.1
+    np.testing.assert_array_equal(s.plant.tool, moved.tool)
+    np.testing.assert_array_equal(s.nominal.tool, moved.tool)
+    assert scenario(robot, base).plant is a.plant  # the first robot's parts: still there
 
 
 # -- metrics -----------------------------------------------------------------------------------

@@ -43,16 +43,22 @@ def tracking_metrics(
     T_s). Non-finite samples count as divergence: max error = inf."""
     e = np.asarray(e, dtype=float)
     V = np.asarray(V, dtype=float)
-    finite = np.all(np.isfinite(e), axis=1)
-    ee = np.where(np.isfinite(e), e, np.inf)
+    finite = np.isfinite(e)
+    diverged = not finite.all()
+    ee = np.where(finite, e, np.inf) if diverged else e
+    abs_v = np.abs(V)
+    if len(V) and np.isfinite(abs_v).all():
+        peak = abs_v.max(axis=0)
+    else:  # NaN counts as inf, inf as the largest float
+        peak = np.max(np.abs(np.nan_to_num(V, nan=np.inf)), axis=0)
     out: dict[str, np.ndarray | float] = {
         "max_error": np.max(np.abs(ee), axis=0),
         "rms_error": np.sqrt(np.mean(ee**2, axis=0)),
-        "peak_voltage": np.max(np.abs(np.nan_to_num(V, nan=np.inf)), axis=0),
-        "diverged": bool(not finite.all()),
+        "peak_voltage": peak,
+        "diverged": bool(diverged),
     }
     if voltage_limit is not None:
-        sat = np.abs(V) >= np.asarray(voltage_limit) - tol_v
+        sat = abs_v >= np.asarray(voltage_limit) - tol_v
         out["saturation_time"] = sat.sum(axis=0) * float(ts)
         idx = np.flatnonzero(sat.any(axis=1))
         out["first_saturation"] = float(t[idx[0]]) if idx.size else math.nan

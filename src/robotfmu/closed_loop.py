@@ -35,6 +35,7 @@ __all__ = [
     "SIGNALS",
     "METRIC_SIGNALS",
     "LoopSetup",
+    "controller_setting_values",
     "controller_start_values",
     "ensure_fmus",
     "fmu_status",
@@ -43,6 +44,7 @@ __all__ = [
     "prepare",
     "record_names",
     "reference_inputs_unused",
+    "robot_values",
     "robot_connections",
     "signal_arrays",
 ]
@@ -166,7 +168,9 @@ def robot_connections(
 
 
 # -- the start values ----------------------------------------------------------------------------
-def _robot_values(robot: RobotDescription) -> dict[str, float | bool]:
+def robot_values(robot: RobotDescription) -> dict[str, float | bool]:
+    """The robot-description parameters of either FMU (the plant's, or the controller's
+    nominal model) as start values."""
     from robotfmu.builder.robot_params import robot_parameter_values
 
     return robot_parameter_values(robot)
@@ -181,7 +185,7 @@ def plant_start_values(
     atol: float = 1e-12,
 ) -> dict[str, float | bool]:
     """Start values of the plant FMU: the robot description, the initial state, tolerances."""
-    values = _robot_values(plant)
+    values = robot_values(plant)
     for j in range(plant.n):
         values[f"q_start{j + 1}"] = float(q0[j])
         values[f"qd_start{j + 1}"] = float(qd0[j])
@@ -194,13 +198,25 @@ def controller_start_values(
 ) -> dict[str, float | int | bool]:
     """Start values of the controller FMU for ``config`` (names of fmu_src/controller and
     fmu_src/controller/variables.py): nominal model, gains, T_s, method, delay, law, reference."""
+    settings = controller_setting_values(config, nominal, ts)
+    values: dict[str, float | int | bool] = dict(robot_values(nominal))
+    values.update(settings)
+    return values
+
+
+def controller_setting_values(
+    config: ControllerConfig, nominal: RobotDescription, ts: float
+) -> dict[str, float | int | bool]:
+    """The start values of :func:`controller_start_values` other than the nominal model's
+    parameters (the external-reference inputs, gains, T_s, method, delay, law, reference): they
+    depend on ``nominal`` only through its number of joints and, without a trajectory in
+    ``config``, its start pose."""
     from robotfmu._fmu_src.controller.variables import ITEMS
 
     if not config.saturate:
         raise ValueError("the controller FMU always saturates at V_max: use saturate=True")
     traj = config.trajectory or QuinticTrajectory.for_robot(nominal)
-    values: dict[str, float | int | bool] = dict(_robot_values(nominal))
-    values.update(reference_inputs_unused(nominal.n))
+    values: dict[str, float | int | bool] = reference_inputs_unused(nominal.n)
     values.update(
         {
             "Ts": float(ts),

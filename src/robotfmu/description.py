@@ -32,6 +32,7 @@ and the FMU builder (generated C header and modelDescription start values).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import tomllib
@@ -101,6 +102,11 @@ DH_FIELDS: tuple[tuple[str, str, str], ...] = (
 _OPTIONAL = {"qd_max": math.inf, "tau_max": math.inf}  # per-joint fields with a default
 _BLOCKS = ("kinematics", "links", "drive", "electrical", "limits", "poses")
 _KINEMATIC_ATTRS = {"joint_xyz", "joint_rpy", "joint_axis", "com", "inertia"}
+#: the per-joint number fields a ``replace`` checks alone (the limits take part in checks of
+#: other fields and the poses: a change of them is checked in full)
+_NUMBER_ATTRS = frozenset(
+    attr for *_, attr, _, _, _ in JOINT_FIELDS if attr not in {"q_min", "q_max"}
+)
 CONVENTIONS = ("general", "standard", "modified")
 
 
@@ -167,6 +173,11 @@ class RobotDescription:
     origin: str = "<memory>"
 
     def __post_init__(self) -> None:
+        self._fill_defaults()
+        _validate(self)
+
+    def _fill_defaults(self) -> None:
+        """The joint types, names and frame offsets a description was given without."""
         n = int(np.shape(self.joint_xyz)[0]) if np.ndim(self.joint_xyz) == 2 else 0
         if not self.joint_type:
             object.__setattr__(self, "joint_type", ("revolute",) * n)
@@ -174,7 +185,6 @@ class RobotDescription:
             object.__setattr__(self, "joint_names", tuple(f"joint{j + 1}" for j in range(n)))
         if self.frame_offsets is None:
             object.__setattr__(self, "frame_offsets", np.tile(np.eye(4), (n, 1, 1)))
-        _validate(self)
 
     # -- derived quantities (paper eq. 13-15) -------------------------------------------------
     @property
@@ -240,6 +250,11 @@ class RobotDescription:
         Scalars given for per-joint fields are broadcast to every joint. Changing a kinematic
         or inertial field (joint_xyz, joint_rpy, joint_axis, com, inertia) makes the copy a
         general-form description (its DH rows no longer describe it).
+
+        A copy that changes only per-joint number fields (mass, inertia, Km, R, ...; not the
+        joint limits) is checked for those fields (and, failing that, in full, so a bad value
+        is named as always); the fields it shares with this validated description are not
+        checked again (a study makes such a copy per run).
         """
         if "convention" in changes or any(k in changes for k in ("d", "a", "alpha", "offset")):
             raise RobotDescriptionError(
@@ -255,7 +270,17 @@ class RobotDescription:
             fixed[key] = value
         if _KINEMATIC_ATTRS & set(changes) and self.dh is not None:
             fixed.update(convention="general", dh=None, frame_offsets=None)
-        return dataclasses.replace(self, **fixed, origin=f"{self.origin} (modified)")
+        origin = f"{self.origin} (modified)"
+        if not changes or not set(changes) <= _NUMBER_ATTRS:
+            return dataclasses.replace(self, **fixed, origin=origin)
+        new = copy.copy(self)  # shares the unchanged fields, as dataclasses.replace does
+        for key, value in fixed.items():
+            object.__setattr__(new, key, value)
+        object.__setattr__(new, "origin", origin)
+        new._fill_defaults()
+        if not _passes(new, frozenset(changes)):
+            _validate(new)
+        return new
 
     def joint_values(self) -> dict[str, np.ndarray]:
         """Every per-joint field by attribute name (radians for angles)."""
@@ -493,44 +518,55 @@ _SIGN_RULES = (
 _MAY_BE_INFINITE = frozenset({"q_min", "q_max", "qd_max", "tau_max"})
 
 
-def _passes(r: RobotDescription) -> bool:
+def _passes(r: RobotDescription, only: frozenset[str] | None = None) -> bool:
     """Whether every check of :func:`_each_field` passes, vectorized over the joints (a copy
     made by ``replace`` per study run is checked in microseconds). Conservative: near a
-    tolerance it says False, and :func:`_each_field` decides (and names the value)."""
+    tolerance it says False, and :func:`_each_field` decides (and names the value). ``only``:
+    just the checks of these per-joint fields (of a copy whose other fields passed)."""
+
+    def wanted(attr: str) -> bool:
+        return only is None or attr in only
+
     try:
         if r.convention not in CONVENTIONS:
             return False
         n = r.joint_xyz.shape[0] if np.ndim(r.joint_xyz) == 2 else -1
         finite, no_nan = [], []
         for _, _, attr, shape, _, _ in JOINT_FIELDS:
+            if not wanted(attr):
+                continue
             arr = getattr(r, attr)
             if not isinstance(arr, np.ndarray) or arr.shape != (n, *shape):
                 return False
             (no_nan if attr in _MAY_BE_INFINITE else finite).append(arr.ravel())
-        if not (
-            np.isfinite(np.concatenate(finite)).all() and not np.isnan(np.concatenate(no_nan)).any()
-        ):
+        if finite and not np.isfinite(np.concatenate(finite)).all():
             return False
-        if np.shape(r.gravity) != (3,) or not np.all(np.isfinite(r.gravity)):
-            return False
-        if len(r.joint_type) != n or len(r.joint_names) != n:
-            return False
-        if any(t not in JOINT_TYPES for t in r.joint_type):
-            return False
-        if np.shape(r.tool) != (4, 4) or not np.all(np.isfinite(r.tool)):
+        if no_nan and np.isnan(np.concatenate(no_nan)).any():
             return False
         if np.shape(r.frame_offsets) != (n, 4, 4):
             return False
-        if n and np.max(np.abs(np.sqrt(np.sum(r.joint_axis**2, axis=1)) - 1.0)) > 5e-10:
+        if only is None:
+            if np.shape(r.gravity) != (3,) or not np.all(np.isfinite(r.gravity)):
+                return False
+            if len(r.joint_type) != n or len(r.joint_names) != n:
+                return False
+            if any(t not in JOINT_TYPES for t in r.joint_type):
+                return False
+            if np.shape(r.tool) != (4, 4) or not np.all(np.isfinite(r.tool)):
+                return False
+        if n and wanted("joint_axis"):
+            if np.max(np.abs(np.sqrt(np.sum(r.joint_axis**2, axis=1)) - 1.0)) > 5e-10:
+                return False
+        if not all(np.all(ok(getattr(r, attr))) for _, _, attr, ok, _ in _SIGN_RULES
+                   if wanted(attr)):  # fmt: skip
             return False
-        if not all(np.all(ok(getattr(r, attr))) for _, _, attr, ok, _ in _SIGN_RULES):
-            return False
-        bounded = np.array([t == "revolute" for t in r.joint_type], dtype=bool)
-        if np.any(bounded & ~(np.isfinite(r.q_min) & np.isfinite(r.q_max))):
-            return False
-        if np.any(r.q_min >= r.q_max):
-            return False
-        if n:
+        if only is None:
+            bounded = np.array([t == "revolute" for t in r.joint_type], dtype=bool)
+            if np.any(bounded & ~(np.isfinite(r.q_min) & np.isfinite(r.q_max))):
+                return False
+            if np.any(r.q_min >= r.q_max):
+                return False
+        if n and wanted("inertia"):
             i = r.inertia
             J = np.stack(
                 [i[:, [0, 3, 5]], i[:, [3, 1, 4]], i[:, [5, 4, 2]]], axis=1

@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 
 import numpy as np
@@ -27,12 +28,21 @@ __all__ = ["VERDICTS", "energy_drawn", "metric_columns", "run_metrics"]
 VERDICTS = ("stable", "marginal", "unstable", "below floor", "saturated")
 
 
+#: the per-joint metrics (of :func:`robotfmu.analysis.tracking_metrics`) and their units
+_PER_JOINT = {"max_error": "rad", "rms_error": "rad", "peak_voltage": "V", "saturation_time": "s"}
+
+
+@functools.cache
+def _per_joint_columns(n: int) -> dict[str, tuple[str, ...]]:
+    """metric -> its columns for joints 1..n."""
+    return {k: tuple(f"{k}_j{j}_{u}" for j in range(1, n + 1)) for k, u in _PER_JOINT.items()}
+
+
 def metric_columns(n: int) -> list[str]:
     """The metric columns of the table, in order, for ``n`` joints."""
     cols = ["max_error_rad", "rms_error_rad", "peak_voltage_V", "saturation_time_s"]
-    for prefix in ("max_error", "rms_error", "peak_voltage", "saturation_time"):
-        unit = {"max_error": "rad", "rms_error": "rad", "peak_voltage": "V"}.get(prefix, "s")
-        cols += [f"{prefix}_j{j}_{unit}" for j in range(1, n + 1)]
+    for names in _per_joint_columns(n).values():
+        cols += names
     cols += ["growth_per_tick", "alternating_amplitude_V", "verdict", "energy_J"]
     return cols
 
@@ -62,19 +72,14 @@ def run_metrics(
     n = e.shape[1]
     m = tracking_metrics(t, e, V, voltage_limit, ts)
     row: dict[str, float | str] = {
-        "max_error_rad": float(np.max(m["max_error"])),
-        "rms_error_rad": float(np.max(m["rms_error"])),
-        "peak_voltage_V": float(np.max(m["peak_voltage"])),
-        "saturation_time_s": float(np.max(m["saturation_time"])),
+        "max_error_rad": float(m["max_error"].max()),
+        "rms_error_rad": float(m["rms_error"].max()),
+        "peak_voltage_V": float(m["peak_voltage"].max()),
+        "saturation_time_s": float(m["saturation_time"].max()),
     }
-    for key, unit in (
-        ("max_error", "rad"),
-        ("rms_error", "rad"),
-        ("peak_voltage", "V"),
-        ("saturation_time", "s"),
-    ):
-        for j in range(n):
-            row[f"{key}_j{j + 1}_{unit}"] = float(m[key][j])
+    per_joint = _per_joint_columns(n)
+    for key in _PER_JOINT:
+        row.update(zip(per_joint[key], np.asarray(m[key], dtype=float).tolist(), strict=True))
     alt = z_minus_one_mode(V, ts, v_max=voltage_limit)
     row["growth_per_tick"] = alt.growth
     row["alternating_amplitude_V"] = alt.end_amplitude

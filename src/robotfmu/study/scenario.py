@@ -18,7 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from robotfmu.closed_loop import controller_start_values, plant_start_values
+from robotfmu.closed_loop import (
+    controller_setting_values,
+    plant_start_values,
+    robot_values,
+)
 from robotfmu.control import ControllerConfig, QuinticTrajectory
 from robotfmu.description import RobotDescription
 
@@ -98,47 +102,114 @@ def _per_joint(values: dict[str, Any], name: str, n: int) -> np.ndarray:
 
 
 def _digest(robot: RobotDescription) -> bytes:
-    """A key equal for two descriptions with the same numbers."""
+    """A key equal for two descriptions with the same fields (every number bit for bit)."""
+    import dataclasses
     import hashlib
 
     h = hashlib.blake2b(digest_size=16)
-    h.update(robot.name.encode() + robot.convention.encode())
-    for v in (robot.gravity, *robot.joint_values().values()):
-        h.update(np.ascontiguousarray(v, dtype=float).tobytes())
+
+    def feed(x: Any) -> None:
+        if isinstance(x, np.ndarray):
+            h.update(f"{x.dtype.str}{x.shape}".encode() + np.ascontiguousarray(x).tobytes())
+        elif isinstance(x, dict):
+            h.update(b"{")
+            for k, v in x.items():
+                feed(k)
+                feed(v)
+            h.update(b"}")
+        elif isinstance(x, list | tuple):
+            h.update(b"(")
+            for v in x:
+                feed(v)
+            h.update(b")")
+        elif dataclasses.is_dataclass(x):
+            h.update(type(x).__name__.encode())
+            feed([getattr(x, f.name) for f in dataclasses.fields(x)])
+        else:
+            h.update(repr((type(x).__name__, x)).encode())
+
+    feed(robot)
     return h.digest()
 
 
-class _PlantValues:
-    """plant_start_values, remembered per plant (a study repeats few plants: the Monte-Carlo
-    draws are in the controller's model)."""
+def _key(x: Any) -> Any:
+    """A hashable key of a factor value, equal only for the same value bit for bit (0.0 and
+    -0.0, 1 and 1.0 and True are different keys; NaN never matches: always built anew)."""
+    if isinstance(x, float):
+        return (type(x), float(x).hex())
+    if isinstance(x, np.ndarray):
+        return (np.ndarray, x.dtype.str, x.shape, x.tobytes())
+    if isinstance(x, list | tuple):
+        return (type(x), tuple(_key(v) for v in x))
+    return (type(x), x)
+
+
+class _Memo:
+    """key -> a scenario part, the oldest dropped beyond ``size`` entries. A part is shared by
+    every scenario with its key, so it must not be changed (descriptions, trajectories and the
+    start-value dicts here are only read; :func:`scenario` copies the dicts it hands out)."""
 
     def __init__(self, size: int = 64) -> None:
         self.size, self.cache = size, {}
 
-    def __call__(self, plant, q0, qd0, rtol, atol) -> dict[str, Any]:
-
-        key = (_digest(plant), q0.tobytes(), qd0.tobytes(), rtol, atol)
-        hit = self.cache.get(key)
-        if hit is None:
+    def get(self, key: Any, make) -> Any:
+        hit = self.cache.get(key, _MISS)
+        if hit is _MISS:
             if len(self.cache) >= self.size:
                 self.cache.pop(next(iter(self.cache)))
-            hit = self.cache[key] = plant_start_values(plant, q0, qd0, rtol=rtol, atol=atol)
-        return dict(hit)
+            hit = self.cache[key] = make()
+        return hit
+
+    def clear(self) -> None:
+        self.cache.clear()
 
 
-_plant_values = _PlantValues()
+_MISS = object()
 
 
-def scenario(robot: RobotDescription, values: dict[str, Any]) -> Scenario:
-    """The scenario of one run of ``robot`` with the resolved factor ``values`` (a
-    :class:`~robotfmu.study.runs.RunPoint`'s)."""
+class _Parts:
+    """The parts of a scenario, remembered per process by the factor values they are made of:
+    a study's runs share most of them (a Monte-Carlo draw changes the controller's model only,
+    a grid repeats plants and settings), and a run's scenario is the same whether its parts
+    were made for it or for an earlier run."""
 
-    n = robot.n
+    def __init__(self) -> None:
+        self.robots: dict[int, tuple[RobotDescription, bytes]] = {}
+        self.motor, self.plant, self.plant_values = _Memo(), _Memo(), _Memo()
+        self.nominal, self.nominal_values = _Memo(), _Memo()
+        self.traj, self.settings = _Memo(), _Memo()
+
+    def robot_key(self, robot: RobotDescription) -> bytes:
+        """The digest of ``robot``, computed once per description object."""
+        hit = self.robots.get(id(robot))
+        if hit is None or hit[0] is not robot:
+            if len(self.robots) >= 16:
+                self.robots.clear()
+            hit = self.robots[id(robot)] = (robot, _digest(robot))
+        return hit[1]
+
+    def clear(self) -> None:
+        self.robots.clear()
+        for m in (self.motor, self.plant, self.plant_values, self.nominal,
+                  self.nominal_values, self.traj, self.settings):  # fmt: skip
+            m.clear()
+
+
+_parts = _Parts()
+
+
+def _motor(robot: RobotDescription, kb_scale: float, voltage_limit) -> RobotDescription:
+    """The motor itself (plant and nominal model alike): Kb scaled, the amplifier limit."""
     motor = robot
-    if values["kb_scale"] != 1.0:
-        motor = motor.replace(back_emf_constant=robot.back_emf_constant * values["kb_scale"])
-    if values.get("voltage_limit") is not None:
-        motor = motor.replace(voltage_limit=values["voltage_limit"])
+    if kb_scale != 1.0:
+        motor = motor.replace(back_emf_constant=robot.back_emf_constant * kb_scale)
+    if voltage_limit is not None:
+        motor = motor.replace(voltage_limit=voltage_limit)
+    return motor
+
+
+def _plant(motor: RobotDescription, values: dict[str, Any]) -> RobotDescription:
+    """The plant: the motor with its Coulomb friction scaled and the payload."""
     plant = motor
     fric = float(values["coulomb_friction_scale"])
     if fric > 0:
@@ -151,19 +222,55 @@ def scenario(robot: RobotDescription, values: dict[str, Any]) -> Scenario:
         plant = with_payload(
             plant, mp, values["payload_com"], sphere_inertia(mp, values["payload_radius"])
         )
+    return plant
+
+
+def _nominal(motor: RobotDescription, scales: dict[str, np.ndarray]) -> RobotDescription:
+    """The controller's model: the motor with link masses and inertias, Km, Kb, R scaled."""
+    if not any(np.any(s != 1.0) for s in scales.values()):
+        return motor
+    return motor.replace(
+        mass=motor.mass * scales["mass"],
+        inertia=motor.inertia * scales["mass"][:, None],
+        torque_constant=motor.torque_constant * scales["km"],
+        back_emf_constant=motor.back_emf_constant * scales["kb"],
+        resistance=motor.resistance * scales["r"],
+    )
+
+
+#: the factor values each part is made of (besides the robot and the joints' count): its key
+_MOTOR_KEYS = ("kb_scale", "voltage_limit")
+_PLANT_KEYS = ("coulomb_friction_scale", "payload_mass", "payload_com", "payload_radius")
+_TRAJ_KEYS = ("goal", "duration")
+_TOLERANCE_KEYS = ("rtol", "atol")
+_SETTING_KEYS = ("law", "kp", "kd", "method", "prewarp_omega", "velocity", "delay", "ts")
+
+
+def scenario(robot: RobotDescription, values: dict[str, Any]) -> Scenario:
+    """The scenario of one run of ``robot`` with the resolved factor ``values`` (a
+    :class:`~robotfmu.study.runs.RunPoint`'s). Its parts are remembered by the values they
+    are made of (:class:`_Parts`), and made in the same order for every run (so a run with
+    two bad values names the same one whichever parts it shares)."""
+    n = robot.n
+    parts = _parts
+    mkey = (parts.robot_key(robot), *(_key(values.get(k)) for k in _MOTOR_KEYS))
+    motor = parts.motor.get(
+        mkey, lambda: _motor(robot, values["kb_scale"], values.get("voltage_limit"))
+    )
+    pkey = (mkey, *(_key(values[k]) for k in _PLANT_KEYS))
+    plant = parts.plant.get(pkey, lambda: _plant(motor, values))
     scales = {
         name: _per_joint(values, f"nominal_{name}_scale", n) for name in ("mass", "km", "kb", "r")
     }
-    nominal = motor
-    if any(np.any(s != 1.0) for s in scales.values()):
-        nominal = motor.replace(
-            mass=motor.mass * scales["mass"],
-            inertia=motor.inertia * scales["mass"][:, None],
-            torque_constant=motor.torque_constant * scales["km"],
-            back_emf_constant=motor.back_emf_constant * scales["kb"],
-            resistance=motor.resistance * scales["r"],
-        )
-    traj = QuinticTrajectory.default(n, goal_rad=values["goal"], duration_s=values["duration"])
+    nkey = (mkey, *(s.tobytes() for s in scales.values()))
+    nominal = parts.nominal.get(nkey, lambda: _nominal(motor, scales))
+    tkey = (n, *(_key(values[k]) for k in _TRAJ_KEYS))
+    traj = parts.traj.get(
+        tkey,
+        lambda: QuinticTrajectory.default(
+            n, goal_rad=values["goal"], duration_s=values["duration"]
+        ),
+    )
     config = ControllerConfig(
         law=values["law"],
         nominal=nominal,
@@ -176,10 +283,16 @@ def scenario(robot: RobotDescription, values: dict[str, Any]) -> Scenario:
         trajectory=traj,
     )
     ts, t_end = float(values["ts"]), float(values["t_end"])
-    pv = _plant_values(plant, traj(0.0)[0], np.zeros(n), values["rtol"], values["atol"])
+    pvkey = (pkey, tkey, *(_key(values[k]) for k in _TOLERANCE_KEYS))
+    pv = dict(parts.plant_values.get(pvkey, lambda: plant_start_values(
+        plant, traj(0.0)[0], np.zeros(n), rtol=values["rtol"], atol=values["atol"]
+    )))  # fmt: skip
     pv["enc_counts"] = int(values["encoder_counts"])
-    pv["coulomb_friction"] = fric > 0
-    cv = controller_start_values(config, nominal, ts)
+    pv["coulomb_friction"] = float(values["coulomb_friction_scale"]) > 0
+    skey = (tkey, *(_key(values[k]) for k in _SETTING_KEYS))
+    settings = parts.settings.get(skey, lambda: controller_setting_values(config, nominal, ts))
+    cv = dict(parts.nominal_values.get(nkey, lambda: robot_values(nominal)))
+    cv.update(settings)
     start = {"plant": pv, "controller": cv}
     for key, val in values.items():
         if is_raw(key):
