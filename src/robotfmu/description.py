@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -532,9 +533,7 @@ def _passes(r: RobotDescription, only: frozenset[str] | None = None) -> bool:
             return False
         n = r.joint_xyz.shape[0] if np.ndim(r.joint_xyz) == 2 else -1
         finite, no_nan = [], []
-        for _, _, attr, shape, _, _ in JOINT_FIELDS:
-            if not wanted(attr):
-                continue
+        for _, _, attr, shape, _, _ in JOINT_FIELDS if only is None else _fields_of(only):
             arr = getattr(r, attr)
             if not isinstance(arr, np.ndarray) or arr.shape != (n, *shape):
                 return False
@@ -578,6 +577,12 @@ def _passes(r: RobotDescription, only: frozenset[str] | None = None) -> bool:
     except (TypeError, ValueError, AttributeError, IndexError):
         return False
     return True
+
+
+@functools.cache
+def _fields_of(attrs: frozenset[str]) -> tuple[tuple, ...]:
+    """The rows of :data:`JOINT_FIELDS` of these attributes."""
+    return tuple(row for row in JOINT_FIELDS if row[2] in attrs)
 
 
 def _validate(r: RobotDescription) -> None:

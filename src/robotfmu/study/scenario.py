@@ -13,6 +13,7 @@ from the builder's tables), so no robot-parameter name is written here.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -94,11 +95,18 @@ def with_payload(
 
 
 def _per_joint(values: dict[str, Any], name: str, n: int) -> np.ndarray:
-    """The all-joint scale times each joint's own (``<name>_j<k>``)."""
+    """The all-joint scale times each joint's own (``<name>_j<k>``; a joint without one keeps
+    the all-joint scale, which is what times 1.0 gives, bit for bit)."""
     s = np.full(n, float(values.get(name, 1.0)))
-    for k in range(1, n + 1):
-        s[k - 1] *= float(values.get(f"{name}_j{k}", 1.0))
+    for k, key in enumerate(_joint_keys(name, n)):
+        if key in values:
+            s[k] *= float(values[key])
     return s
+
+
+@functools.cache
+def _joint_keys(name: str, n: int) -> tuple[str, ...]:
+    return tuple(f"{name}_j{k}" for k in range(1, n + 1))
 
 
 def _digest(robot: RobotDescription) -> bytes:
@@ -153,11 +161,17 @@ class _Memo:
         self.size, self.cache = size, {}
 
     def get(self, key: Any, make) -> Any:
+        """The part of ``key``, made by ``make()`` if it is not remembered (threads of one
+        worker may both make it: the same part, remembered once)."""
         hit = self.cache.get(key, _MISS)
         if hit is _MISS:
+            hit = make()
             if len(self.cache) >= self.size:
-                self.cache.pop(next(iter(self.cache)))
-            hit = self.cache[key] = make()
+                try:
+                    self.cache.pop(next(iter(self.cache)), None)
+                except (RuntimeError, StopIteration):  # another thread changed it meanwhile
+                    pass
+            self.cache[key] = hit
         return hit
 
     def clear(self) -> None:
