@@ -253,6 +253,24 @@ def kernel_library(cc: str | None = None, directory: str | os.PathLike | None = 
     cache is not writable and that folder is this user's own);
     :class:`NativeUnavailable` (the message says why) if that is impossible."""
     cc = cc or CC
+    where = None
+    if directory is None:  # the cache folder follows these: the kernel loaded for them
+        env = os.environ
+        where = (cc, env.get("ROBOTFMU_CACHE_DIR"), env.get("XDG_CACHE_HOME"), env.get("HOME"))
+        lib = _BY_PLACE.get(where)
+        if lib is not None:
+            return lib
+    lib = _kernel_library(cc, directory)
+    if where is not None:
+        _BY_PLACE[where] = lib
+    return lib
+
+
+#: the kernel loaded for (compiler, $ROBOTFMU_CACHE_DIR, $XDG_CACHE_HOME, $HOME): every run asks
+_BY_PLACE: dict[tuple, ctypes.CDLL] = {}
+
+
+def _kernel_library(cc: str, directory: str | os.PathLike | None):
     try:
         name = f"robotfmu_native_kernel_{_key(cc)}.so"
     except Exception as e:  # no fmpy headers
@@ -342,6 +360,67 @@ def _array(values, dtype):
     return np.ascontiguousarray(np.asarray(values, dtype=dtype))
 
 
+class _PlanArrays:
+    """The kernel's read-only view of a plan (its ops, clocks, recorded slots, the slots'
+    values before the first tick), built once per plan: a session's runs share their plan."""
+
+    def __init__(self, plan: Plan) -> None:
+        self.keep: list[object] = []  # every buffer the structures point into
+
+        def ptr(a: np.ndarray, ctype):
+            self.keep.append(a)
+            return a.ctypes.data_as(POINTER(ctype))
+
+        all_ops = [*plan.ops, *plan.extra]
+        self.ops = (_Op * max(1, len(all_ops)))()
+        for i, op in enumerate(all_ops):
+            o = self.ops[i]
+            o.kind, o.fmu, o.clock, o.n = _OP[op.kind], op.fmu, op.clock, len(op.vrs)
+            o.type = op.native if op.native is not None else 0
+            o.skip_first = 1 if op.skip_first else 0
+            o.vr = ptr(_array(op.vrs or [0], np.uint32), c_uint32)
+            o.slot = ptr(_array(op.slots or [0], np.int32), c_int32)
+        self.clocks = (_Clock * max(1, len(plan.clocks)))()
+        for i, c in enumerate(plan.clocks):
+            k = self.clocks[i]
+            k.every, k.offset, k.vr, k.fmu = c.every, c.offset, c.vr, c.fmu
+        self.rec_slot_ptr = ptr(_array(plan.rec_slots or [0], np.int32), c_int32)
+        self.slot_init = _array(
+            [np.nan if v is None else float(v) for v in plan.slot_init] or [0.0], float
+        )
+        self.n_scratch = max([1, *(len(op.vrs) for op in all_ops)])
+
+
+_PLAN_ARRAYS: dict[int, tuple[Plan, _PlanArrays]] = {}
+_FUNCTIONS: dict[int, tuple[object, list[int]]] = {}
+
+
+def _functions(fmu, version: int) -> list[int]:
+    """The addresses of the FMI functions the kernel calls in ``fmu``'s library (in
+    :data:`_FN2` / :data:`_FN3` order), looked up once per loaded FMU."""
+    hit = _FUNCTIONS.get(id(fmu))
+    if hit is None or hit[0] is not fmu:
+        if len(_FUNCTIONS) >= 32:
+            _FUNCTIONS.clear()
+        addrs = [
+            c_void_p.from_buffer(getattr(fmu.dll, name)).value
+            for name in (_FN2 if version == 2 else _FN3)
+        ]
+        hit = _FUNCTIONS[id(fmu)] = (fmu, addrs)
+    return hit[1]
+
+
+def _static(plan: Plan) -> _PlanArrays:
+    """:class:`_PlanArrays` of ``plan`` (engines only read a plan), remembered for the last
+    few plans (held, so that their ids stay theirs)."""
+    hit = _PLAN_ARRAYS.get(id(plan))
+    if hit is None or hit[0] is not plan:
+        if len(_PLAN_ARRAYS) >= 32:
+            _PLAN_ARRAYS.clear()
+        hit = _PLAN_ARRAYS[id(plan)] = (plan, _PlanArrays(plan))
+    return hit[1]
+
+
 def run_native(
     plan: Plan, insts: Sequence[Instance], caller: Caller, *, profile: bool = False
 ) -> Outcome:
@@ -353,6 +432,8 @@ def run_native(
         keep.append(a)
         return a.ctypes.data_as(POINTER(ctype))
 
+    st = _static(plan)
+    keep.append(st)
     n_fmus = len(insts)
     fmus = (_Fmu * n_fmus)()
     for i, inst in enumerate(insts):
@@ -360,34 +441,16 @@ def run_native(
         v = inst.spec.version
         comp = inst.fmu.component
         f.component = comp.value if isinstance(comp, c_void_p) else comp
-        for j, name in enumerate(_FN2 if v == 2 else _FN3):
-            f.fn[j] = c_void_p.from_buffer(getattr(inst.fmu.dll, name)).value
+        addrs = _functions(inst.fmu, v)
+        f.fn[: len(addrs)] = addrs
         f.fmi_version = v
         f.clocked = 1 if inst.spec.clocks else 0
 
-    all_ops = [*plan.ops, *plan.extra]
-    ops = (_Op * max(1, len(all_ops)))()
-    for i, op in enumerate(all_ops):
-        o = ops[i]
-        o.kind, o.fmu, o.clock, o.n = _OP[op.kind], op.fmu, op.clock, len(op.vrs)
-        o.type = op.native if op.native is not None else 0
-        o.skip_first = 1 if op.skip_first else 0
-        o.vr = ptr(_array(op.vrs or [0], np.uint32), c_uint32)
-        o.slot = ptr(_array(op.slots or [0], np.int32), c_int32)
-    clocks = (_Clock * max(1, len(plan.clocks)))()
-    for i, c in enumerate(plan.clocks):
-        clocks[i].every, clocks[i].offset, clocks[i].vr, clocks[i].fmu = (
-            c.every,
-            c.offset,
-            c.vr,
-            c.fmu,
-        )
-
     n_rec_rows, n_rec = plan.n_rec, len(plan.rec_slots)
-    slots = _array([np.nan if v is None else float(v) for v in plan.slot_init] or [0.0], float)
+    slots = st.slot_init.copy()
     rec = np.zeros((n_rec_rows, max(1, n_rec)))
     rec_time = np.zeros(max(1, n_rec_rows))
-    scratch = np.zeros(max([1, *(len(op.vrs) for op in all_ops)]), dtype=np.float64)
+    scratch = np.zeros(st.n_scratch, dtype=np.float64)
     in_event = _array([inst.in_event_mode for inst in insts], np.uint8)
     pending = _array([inst.pending_event for inst in insts], np.uint8)
     fired = np.zeros(max(1, len(plan.clocks)), dtype=np.uint8)
@@ -395,8 +458,8 @@ def run_native(
     call_s, step_s = np.zeros(n_fmus), np.zeros(n_fmus)
 
     run = _Run()
-    run.fmus, run.ops, run.clocks = fmus, ops, clocks
-    run.rec_slot = ptr(_array(plan.rec_slots or [0], np.int32), c_int32)
+    run.fmus, run.ops, run.clocks = fmus, st.ops, st.clocks
+    run.rec_slot = st.rec_slot_ptr
     run.slots, run.rec, run.rec_time = (
         ptr(slots, c_double),
         ptr(rec, c_double),
@@ -413,7 +476,7 @@ def run_native(
     run.n_rows, run.n_slots, run.n_scratch = n_rec_rows, len(slots), len(scratch)
     run.term_fmu = run.err_fmu = -1
     run.max_updates = MAX_UPDATE_CALLS
-    keep += [fmus, ops, clocks]
+    keep.append(fmus)
 
     t_begin = time.perf_counter()
     try:

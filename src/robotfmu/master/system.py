@@ -83,6 +83,7 @@ class System:
         self.specs: dict[str, FmuDescription] = {}
         self.connections: list[Connection] = []
         self._schedules: OrderedDict[tuple, list[Action]] = OrderedDict()  # not shared
+        self._records: dict[tuple[str, ...], list[tuple[str, str]]] = {}
         self.active_instances: list[str] = []
 
     def add(self, spec: FmuDescription) -> None:
@@ -90,6 +91,7 @@ class System:
         if spec.name in self.specs:
             raise ConfigurationError(f"an FMU instance named {spec.name!r} was already added")
         self.specs[spec.name] = spec
+        self._records.clear()
 
     def spec(self, name: str, where: str = "") -> FmuDescription:
         """The instance ``name`` (else the closest names; ``where`` is appended)."""
@@ -199,12 +201,7 @@ class System:
         if options.record is None:
             rec_vars = [(n, v) for n, s in self.specs.items() for v in s.interface.outputs]
         else:
-            rec_vars = []
-            for q in options.record:
-                inst, var = self.lookup(q, "variable")
-                if var.conv is str:
-                    raise ConfigurationError(f"{q} is a String variable; it cannot be recorded")
-                rec_vars.append((inst, var.name))
+            rec_vars = self._recorded(options.record)
 
         missing = self.unconnected_inputs(merged)
         if missing:
@@ -226,6 +223,24 @@ class System:
             actions=actions,
             start_values=merged,
         )
+
+    def _recorded(self, record) -> list[tuple[str, str]]:
+        """(instance, variable) of each name to record, checked; remembered per list of names
+        (a session's runs record the same) until an FMU is added."""
+        key = tuple(record) if all(type(q) is str for q in record) else None
+        hit = self._records.get(key) if key is not None else None
+        if hit is None:
+            hit = []
+            for q in record:
+                inst, var = self.lookup(q, "variable")
+                if var.conv is str:
+                    raise ConfigurationError(f"{q} is a String variable; it cannot be recorded")
+                hit.append((inst, var.name))
+            if key is not None:
+                if len(self._records) >= 16:
+                    self._records.clear()
+                self._records[key] = hit
+        return list(hit)
 
     def _check_clocks(self, h: float) -> None:
         """Every input clock is periodic and its known interval and shift are whole steps."""
