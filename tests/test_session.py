@@ -68,6 +68,24 @@ def test_session_instantiates_once_and_resets_between_runs(fakes):
         s.run()
 
 
+def test_each_run_records_its_own_names_after_other_lists(fakes):
+    """The recorded names' lookups are remembered per list: runs recording other lists in
+    between do not change what a list records, and a bad name is still refused."""
+    sim = _fake_sim(fakes)
+    with sim.session() as s:
+        a = s.run(record=["plant.x"], strict=True)
+        b = s.run(record=["ctrl.v", "plant.x"], strict=True)
+        c = s.run(record=["plant.x"], strict=True)
+        with pytest.raises(ConfigurationError, match="nope"):
+            s.run(record=["plant.nope"], strict=True)
+        d = s.run(record=("ctrl.v", "plant.x"), strict=True)
+    assert a.names == c.names == ["plant.x"] and b.names == d.names == ["ctrl.v", "plant.x"]
+    assert_same_run(a, c, "the first list again")
+    assert_same_run(b, d, "the second list again")
+    np.testing.assert_array_equal(b["plant.x"], a["plant.x"])
+    np.testing.assert_allclose(a["plant.x"], _zoh(2.0), rtol=0, atol=1e-15)
+
+
 def test_failed_reset_frees_and_instantiates_again(fakes):
     fresh = _fake_sim(fakes).run(strict=True)
     sim = _fake_sim(fakes)
