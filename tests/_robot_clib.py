@@ -138,13 +138,21 @@ class RobotParams(ctypes.Structure):
         ("Kb", _DA),
         ("R", _DA),
         ("V_max", _DA),
+        ("Jo", (_D * 9) * RB_MAX_JOINTS),
+        ("mr", (_D * 3) * RB_MAX_JOINTS),
+        ("Jr", _DA),
+        ("damp", _DA),
+        ("K0", (_D * 9) * RB_MAX_JOINTS),
+        ("Kc", (_D * 9) * RB_MAX_JOINTS),
+        ("Ks", (_D * 9) * RB_MAX_JOINTS),
     ]
 
 
 def params_from_description(robot: RobotDescription, coulomb: bool = False) -> RobotParams:
     """RobotParams holding the numbers of a robot description, with the derived placement
     rotations E and unit axes ax computed in numpy (the C rb_params_prepare is checked against
-    them in test_c_dynamics.py)."""
+    them in test_c_dynamics.py); the other derived constants are set by ``rb_params_derive``,
+    which every :class:`CRobotLib` call runs first."""
     p = RobotParams()
     n = robot.n
     p.n = n
@@ -201,40 +209,46 @@ class CRobotLib:
             getattr(self.lib, name).restype = ctypes.c_int
         self.lib.shim_dp5_linear.restype = ctypes.c_int
 
+    def _p(self, p: RobotParams):
+        """p by reference, its derived constants (rb_params_derive) brought up to date: a test
+        may have changed a parameter since."""
+        self.lib.rb_params_derive(ctypes.byref(p))
+        return ctypes.byref(p)
+
     def rne(self, p: RobotParams, q, qd=None, qdd=None) -> np.ndarray:
         q = np.ascontiguousarray(q, float)
         tau = np.zeros(p.n)
         qd_a = None if qd is None else np.ascontiguousarray(qd, float)
         qdd_a = None if qdd is None else np.ascontiguousarray(qdd, float)
         args = [None if v is None else _ptr(v) for v in (qd_a, qdd_a)]
-        self.lib.rb_rne(ctypes.byref(p), _ptr(q), args[0], args[1], _ptr(tau), self.work)
+        self.lib.rb_rne(self._p(p), _ptr(q), args[0], args[1], _ptr(tau), self.work)
         return tau
 
     def inverse_dynamics(self, p: RobotParams, q, qd, qdd) -> np.ndarray:
         q, qd, qdd = (np.ascontiguousarray(v, float) for v in (q, qd, qdd))
         u = np.zeros(p.n)
         self.lib.rb_inverse_dynamics(
-            ctypes.byref(p), _ptr(q), _ptr(qd), _ptr(qdd), _ptr(u), self.work
+            self._p(p), _ptr(q), _ptr(qd), _ptr(qdd), _ptr(u), self.work
         )
         return u
 
     def mass_matrix(self, p: RobotParams, q) -> np.ndarray:
         q = np.ascontiguousarray(q, float)
         D = np.zeros((p.n, p.n))
-        self.lib.rb_mass_matrix(ctypes.byref(p), _ptr(q), _ptr(D), self.work)
+        self.lib.rb_mass_matrix(self._p(p), _ptr(q), _ptr(D), self.work)
         return D
 
     def bias(self, p: RobotParams, q, qd) -> np.ndarray:
         q, qd = (np.ascontiguousarray(v, float) for v in (q, qd))
         h = np.zeros(p.n)
-        self.lib.rb_bias(ctypes.byref(p), _ptr(q), _ptr(qd), _ptr(h), self.work)
+        self.lib.rb_bias(self._p(p), _ptr(q), _ptr(qd), _ptr(h), self.work)
         return h
 
     def forward_dynamics(self, p: RobotParams, q, qd, u) -> np.ndarray:
         q, qd, u = (np.ascontiguousarray(v, float) for v in (q, qd, u))
         qdd = np.zeros(p.n)
         rc = self.lib.rb_forward_dynamics(
-            ctypes.byref(p), _ptr(q), _ptr(qd), _ptr(u), _ptr(qdd), self.work
+            self._p(p), _ptr(q), _ptr(qd), _ptr(u), _ptr(qdd), self.work
         )
         if rc:
             raise ArithmeticError(f"rb_forward_dynamics: D not positive definite (pivot {rc})")
@@ -245,7 +259,7 @@ class CRobotLib:
         q, qd, u = (np.ascontiguousarray(v, float) for v in (q, qd, u))
         qdd, f = np.zeros(p.n), np.zeros(p.n)
         rc = self.lib.rb_forward_dynamics_stick(
-            ctypes.byref(p), _ptr(q), _ptr(qd), _ptr(u), _D(v_stick), _ptr(qdd), _ptr(f),
+            self._p(p), _ptr(q), _ptr(qd), _ptr(u), _D(v_stick), _ptr(qdd), _ptr(f),
             self.work,
         )  # fmt: skip
         if rc:
@@ -255,19 +269,19 @@ class CRobotLib:
     def input_torque(self, p: RobotParams, V) -> np.ndarray:
         V = np.ascontiguousarray(V, float)
         u = np.zeros(p.n)
-        self.lib.rb_input_torque(ctypes.byref(p), _ptr(V), _ptr(u))
+        self.lib.rb_input_torque(self._p(p), _ptr(V), _ptr(u))
         return u
 
     def motor_current(self, p: RobotParams, V, qd) -> np.ndarray:
         V, qd = (np.ascontiguousarray(v, float) for v in (V, qd))
         i = np.zeros(p.n)
-        self.lib.rb_motor_current(ctypes.byref(p), _ptr(V), _ptr(qd), _ptr(i))
+        self.lib.rb_motor_current(self._p(p), _ptr(V), _ptr(qd), _ptr(i))
         return i
 
     def load_torque(self, p: RobotParams, i, qd, qdd) -> np.ndarray:
         i, qd, qdd = (np.ascontiguousarray(v, float) for v in (i, qd, qdd))
         tau = np.zeros(p.n)
-        self.lib.rb_load_torque(ctypes.byref(p), _ptr(i), _ptr(qd), _ptr(qdd), _ptr(tau))
+        self.lib.rb_load_torque(self._p(p), _ptr(i), _ptr(qd), _ptr(qdd), _ptr(tau))
         return tau
 
     def simulate(
@@ -278,7 +292,7 @@ class CRobotLib:
         out = np.zeros((n_comm + 1, 2 * p.n))
         stats = (ctypes.c_long * 3)()
         rc = self.lib.shim_simulate(
-            ctypes.byref(p), _ptr(x0), _ptr(V), _D(t_end), n_comm, _D(rtol), _D(atol),
+            self._p(p), _ptr(x0), _ptr(V), _D(t_end), n_comm, _D(rtol), _D(atol),
             _D(h_max), _ptr(out), stats,
         )  # fmt: skip
         if rc:
@@ -304,13 +318,13 @@ class CRobotLib:
     def mm_loop(self, p: RobotParams, q, count: int) -> None:
         q = np.ascontiguousarray(q, float)
         D = np.zeros((p.n, p.n))
-        self.lib.shim_mm_loop(ctypes.byref(p), _ptr(q), _ptr(D), ctypes.c_long(count))
+        self.lib.shim_mm_loop(self._p(p), _ptr(q), _ptr(D), ctypes.c_long(count))
 
     def fd_loop(self, p: RobotParams, q, qd, u, count: int) -> None:
         q, qd, u = (np.ascontiguousarray(v, float) for v in (q, qd, u))
         qdd = np.zeros(p.n)
         self.lib.shim_fd_loop(
-            ctypes.byref(p), _ptr(q), _ptr(qd), _ptr(u), _ptr(qdd), ctypes.c_long(count)
+            self._p(p), _ptr(q), _ptr(qd), _ptr(u), _ptr(qdd), ctypes.c_long(count)
         )
 
 

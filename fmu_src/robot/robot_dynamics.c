@@ -57,12 +57,45 @@ static void mat_mul(const double A[9], const double B[9], double C[9])
             C[3 * i + k] = A[3 * i] * B[k] + A[3 * i + 1] * B[3 + k] + A[3 * i + 2] * B[6 + k];
 }
 
-int rb_params_prepare(RobotParams *p)
+void rb_params_derive(RobotParams *p)
 {
     for (int j = 0; j < p->n; j++) {
+        const double *r = p->r[j], *I = p->I[j], m = p->m[j];
+        const double rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+        double *J = p->Jo[j];
+        J[0] = I[0] + m * (rr - r[0] * r[0]);
+        J[4] = I[1] + m * (rr - r[1] * r[1]);
+        J[8] = I[2] + m * (rr - r[2] * r[2]);
+        J[1] = J[3] = I[3] - m * r[0] * r[1];
+        J[5] = J[7] = I[4] - m * r[1] * r[2];
+        J[2] = J[6] = I[5] - m * r[0] * r[2];
+        for (int k = 0; k < 3; k++) p->mr[j][k] = m * r[k];
+        const double G = p->G[j];
+        p->Jr[j] = G * G * p->Jm[j];
+        p->damp[j] = G * G * (p->Bm[j] + p->Km[j] * p->Kb[j] / p->R[j]);
+        const double *E = p->E[j], *a = p->ax[j];
+        const double ax_x[9] = {0.0, -a[2], a[1], a[2], 0.0, -a[0], -a[1], a[0], 0.0};
+        double Ea[3];
+        rot_mul(E, a, Ea);
+        mat_mul(E, ax_x, p->Ks[j]);
+        for (int i = 0; i < 3; i++)
+            for (int k = 0; k < 3; k++) {
+                p->K0[j][3 * i + k] = Ea[i] * a[k];
+                p->Kc[j][3 * i + k] = E[3 * i + k] - p->K0[j][3 * i + k];
+            }
+    }
+}
+
+int rb_params_prepare(RobotParams *p)
+{
+    int bad = 0;
+    for (int j = 0; j < p->n && !bad; j++) {
         const double *a = p->axis[j];
         const double norm = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
-        if (!(norm > 0.0) || !isfinite(norm)) return j + 1;
+        if (!(norm > 0.0) || !isfinite(norm)) {
+            bad = j + 1;
+            break;
+        }
         for (int k = 0; k < 3; k++) p->ax[j][k] = a[k] / norm;
         /* Rz(yaw) Ry(pitch) Rx(roll) */
         const double cr = cos(p->rpy[j][0]), sr = sin(p->rpy[j][0]);
@@ -73,32 +106,31 @@ int rb_params_prepare(RobotParams *p)
         E[3] = sy * cp; E[4] = sy * sp * sr + cy * cr; E[5] = sy * sp * cr - cy * sr;
         E[6] = -sp;     E[7] = cp * sr;                E[8] = cp * cr;
     }
-    return 0;
+    rb_params_derive(p);
+    return bad;
 }
 
 /* ---- kinematics: rotations frame j-1 <- j at q (shared by every pass at this q) ------------ */
-static void kinematics(const RobotParams *p, const double *q, RobotWork *w)
+static void kinematics(const RobotParams *restrict p, const double *restrict q,
+                       RobotWork *restrict w)
 {
     for (int j = 0; j < p->n; j++) {
-        /* Rodrigues: Rot(a, q) = c I + s [a]x + (1 - c) a a^T */
-        const double *a = p->ax[j];
-        const double c = cos(q[j]), s = sin(q[j]), v = 1.0 - c;
-        const double A[9] = {
-            c + v * a[0] * a[0],        v * a[0] * a[1] - s * a[2], v * a[0] * a[2] + s * a[1],
-            v * a[1] * a[0] + s * a[2], c + v * a[1] * a[1],        v * a[1] * a[2] - s * a[0],
-            v * a[2] * a[0] - s * a[1], v * a[2] * a[1] + s * a[0], c + v * a[2] * a[2],
-        };
-        mat_mul(p->E[j], A, w->Rot[j]);
+        const double c = cos(q[j]), s = sin(q[j]);
+        const double *K0 = p->K0[j], *Kc = p->Kc[j], *Ks = p->Ks[j];
+        double *R = w->Rot[j];
+        for (int k = 0; k < 9; k++) R[k] = K0[k] + c * Kc[k] + s * Ks[k];
     }
 }
 
-/* One Newton-Euler pass on the kinematics in w.  qd, qdd non-NULL; grav NULL = no gravity.
- * Link j's origin lies on joint j's axis; moments are taken about it. */
-static void rne_core(const RobotParams *p, RobotWork *w, const double *qd, const double *qdd,
-                     const double *grav, double *tau)
+/* One Newton-Euler pass on the kinematics in w.  qd non-NULL; qdd NULL = zero; grav NULL = no
+ * gravity.  Link j's origin lies on joint j's axis; moments are taken about it.  Inlined into
+ * each caller, so the zero-acceleration pass drops the qdd terms (a qdd_j = 0 adds nothing). */
+static inline void rne_core(const RobotParams *restrict p, RobotWork *restrict w,
+                            const double *restrict qd, const double *restrict qdd,
+                            const double *grav, double *restrict tau)
 {
     const int n = p->n;
-    double wp[3] = {0.0, 0.0, 0.0}, wdp[3] = {0.0, 0.0, 0.0}, vdp[3] = {0.0, 0.0, 0.0};
+    double wp[3], wdp[3], vdp[3] = {0.0, 0.0, 0.0};
     if (grav) {
         /* base accelerating upwards = gravity acting on every link */
         vdp[0] = -grav[0];
@@ -110,21 +142,32 @@ static void rne_core(const RobotParams *p, RobotWork *w, const double *qd, const
         const double *R = w->Rot[j], *ps = p->xyz[j], *a = p->ax[j];
         double *wj = w->w[j], *wdj = w->wd[j], *vdj = w->vd[j];
         double t[3], u[3], s[3], wr[3];
-        /* acceleration of the new origin, a point of link j-1 */
-        cross(wdp, ps, t);
-        cross(wp, ps, u);
-        cross(wp, u, u);
-        s[0] = vdp[0] + t[0] + u[0];
-        s[1] = vdp[1] + t[1] + u[1];
-        s[2] = vdp[2] + t[2] + u[2];
-        rot_tmul(R, s, vdj);
-        rot_tmul(R, wp, wr);
-        rot_tmul(R, wdp, wdj);
         const double za[3] = {a[0] * qd[j], a[1] * qd[j], a[2] * qd[j]};
-        cross(wr, za, t); /* (R^T w_{j-1}) x (a qd_j) */
-        for (int k = 0; k < 3; k++) {
-            wj[k] = wr[k] + za[k];
-            wdj[k] += a[k] * qdd[j] + t[k];
+        if (j == 0) { /* the base is at rest: w_{-1} = w'_{-1} = 0 */
+            rot_tmul(R, vdp, vdj);
+            for (int k = 0; k < 3; k++) {
+                wj[k] = za[k];
+                wdj[k] = qdd ? a[k] * qdd[j] : 0.0;
+            }
+        } else {
+            /* acceleration of the new origin, a point of link j-1 */
+            cross(wdp, ps, t);
+            cross(wp, ps, u);
+            cross(wp, u, u);
+            s[0] = vdp[0] + t[0] + u[0];
+            s[1] = vdp[1] + t[1] + u[1];
+            s[2] = vdp[2] + t[2] + u[2];
+            rot_tmul(R, s, vdj);
+            rot_tmul(R, wp, wr);
+            rot_tmul(R, wdp, wdj);
+            cross(wr, za, t); /* (R^T w_{j-1}) x (a qd_j) */
+            for (int k = 0; k < 3; k++) {
+                wj[k] = wr[k] + za[k];
+                if (qdd)
+                    wdj[k] += a[k] * qdd[j] + t[k];
+                else
+                    wdj[k] += t[k];
+            }
         }
         /* COM acceleration, inertial force and moment */
         const double *r = p->r[j];
@@ -177,14 +220,17 @@ void rb_rne(const RobotParams *p, const double *q, const double *qd, const doubl
 {
     memset(w->qz, 0, sizeof w->qz);
     kinematics(p, q, w);
-    rne_core(p, w, qd ? qd : w->qz, qdd ? qdd : w->qz, p->gravity, tau);
+    if (qdd)
+        rne_core(p, w, qd ? qd : w->qz, qdd, p->gravity, tau);
+    else
+        rne_core(p, w, qd ? qd : w->qz, NULL, p->gravity, tau);
 }
 
 void rb_motor_damping(const RobotParams *p, const double *qd, double *f)
 {
     for (int j = 0; j < p->n; j++) {
-        double G = p->G[j];
-        f[j] = G * G * (p->Bm[j] + p->Km[j] * p->Kb[j] / p->R[j]) * qd[j];
+        const double G = p->G[j];
+        f[j] = p->damp[j] * qd[j];
         if (p->coulomb_friction) {
             double wm = G * qd[j]; /* motor velocity */
             double tc = wm > 0.0 ? p->Tc_pos[j] : (wm < 0.0 ? p->Tc_neg[j] : 0.0);
@@ -202,7 +248,7 @@ void rb_inverse_dynamics(const RobotParams *p, const double *q, const double *qd
         for (int j = 0; j < p->n; j++) u[j] += w->col[j];
     }
     if (qdd) {
-        for (int j = 0; j < p->n; j++) u[j] += p->G[j] * p->G[j] * p->Jm[j] * qdd[j];
+        for (int j = 0; j < p->n; j++) u[j] += p->Jr[j] * qdd[j];
     }
 }
 
@@ -212,38 +258,36 @@ void rb_inverse_dynamics(const RobotParams *p, const double *q, const double *qd
  *   hc_j += R hc + Mc p,   Jc_j += R Jc R^T + Mc (|p|^2 1 - p p^T) + 2 (p.h) 1 - p h^T - h p^T
  * with h = R hc.  A unit acceleration of joint j (axis through the origin) needs the wrench
  * F = a x hc_j, n = Jc_j a; D_ij = a_i . n after carrying it to frame i (n += p x F). */
-static void mass_matrix_core(const RobotParams *p, double *D, RobotWork *w)
+static void mass_matrix_core(const RobotParams *restrict p, double *restrict D,
+                             RobotWork *restrict w)
 {
     const int n = p->n;
     for (int j = 0; j < n; j++) { /* each link about its own origin */
-        const double *r = p->r[j], *I = p->I[j], m = p->m[j];
-        const double rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-        double *J = w->Jc[j];
-        J[0] = I[0] + m * (rr - r[0] * r[0]);
-        J[4] = I[1] + m * (rr - r[1] * r[1]);
-        J[8] = I[2] + m * (rr - r[2] * r[2]);
-        J[1] = J[3] = I[3] - m * r[0] * r[1];
-        J[5] = J[7] = I[4] - m * r[1] * r[2];
-        J[2] = J[6] = I[5] - m * r[0] * r[2];
-        w->Mc[j] = m;
-        for (int k = 0; k < 3; k++) w->hc[j][k] = m * r[k];
+        memcpy(w->Jc[j], p->Jo[j], sizeof w->Jc[j]);
+        memcpy(w->hc[j], p->mr[j], sizeof w->hc[j]);
+        w->Mc[j] = p->m[j];
     }
     for (int j = n - 1; j > 0; j--) { /* fold composite j into frame j-1 */
         const double *R = w->Rot[j], *ps = p->xyz[j], M = w->Mc[j];
-        double h[3], RJ[9], RJRt[9], Rt[9];
+        double h[3], RJ[9];
         rot_mul(R, w->hc[j], h);
         mat_mul(R, w->Jc[j], RJ);
-        for (int a = 0; a < 3; a++)
-            for (int b = 0; b < 3; b++) Rt[3 * a + b] = R[3 * b + a];
-        mat_mul(RJ, Rt, RJRt);
         const double pp = ps[0] * ps[0] + ps[1] * ps[1] + ps[2] * ps[2];
-        const double ph = ps[0] * h[0] + ps[1] * h[1] + ps[2] * h[2];
+        const double ph2 = 2.0 * (ps[0] * h[0] + ps[1] * h[1] + ps[2] * h[2]);
         double *J = w->Jc[j - 1];
+        /* R J R^T and the shift terms are symmetric: the upper triangle, mirrored (Jc stays
+         * exactly symmetric) */
         for (int a = 0; a < 3; a++) {
-            for (int b = 0; b < 3; b++) {
-                const double delta = a == b ? 1.0 : 0.0;
-                J[3 * a + b] += RJRt[3 * a + b] + M * (pp * delta - ps[a] * ps[b])
-                                + 2.0 * ph * delta - ps[a] * h[b] - h[a] * ps[b];
+            const double *ra = RJ + 3 * a;
+            for (int b = a; b < 3; b++) {
+                const double *rb = R + 3 * b;
+                const double rjr = ra[0] * rb[0] + ra[1] * rb[1] + ra[2] * rb[2];
+                if (a == b) {
+                    J[4 * a] += rjr + M * (pp - ps[a] * ps[a]) + ph2 - ps[a] * h[a] - h[a] * ps[a];
+                } else {
+                    J[3 * a + b] += rjr - M * (ps[a] * ps[b]) - ps[a] * h[b] - h[a] * ps[b];
+                    J[3 * b + a] = J[3 * a + b];
+                }
             }
             w->hc[j - 1][a] += h[a] + M * ps[a];
         }
@@ -254,7 +298,7 @@ static void mass_matrix_core(const RobotParams *p, double *D, RobotWork *w)
         double F[3], nm[3], t[3];
         cross(a, w->hc[j], F);
         for (int k = 0; k < 3; k++) nm[k] = J[3 * k] * a[0] + J[3 * k + 1] * a[1] + J[3 * k + 2] * a[2];
-        D[j * n + j] = a[0] * nm[0] + a[1] * nm[1] + a[2] * nm[2] + p->G[j] * p->G[j] * p->Jm[j];
+        D[j * n + j] = a[0] * nm[0] + a[1] * nm[1] + a[2] * nm[2] + p->Jr[j];
         for (int i = j - 1; i >= 0; i--) { /* carry the wrench from frame i+1 to frame i */
             rot_mul(w->Rot[i + 1], F, F);
             rot_mul(w->Rot[i + 1], nm, nm);
@@ -278,8 +322,7 @@ void rb_mass_matrix(const RobotParams *p, const double *q, double *D, RobotWork 
 
 static void bias_core(const RobotParams *p, const double *qd, double *h, RobotWork *w)
 {
-    memset(w->qz, 0, sizeof w->qz);
-    rne_core(p, w, qd, w->qz, p->gravity, h);
+    rne_core(p, w, qd, NULL, p->gravity, h);
     rb_motor_damping(p, qd, w->col);
     for (int j = 0; j < p->n; j++) h[j] += w->col[j];
 }
@@ -380,12 +423,11 @@ int rb_forward_dynamics_stick(const RobotParams *p, const double *q, const doubl
         return rc;
     }
     kinematics(p, q, w);
-    memset(w->qz, 0, sizeof w->qz);
-    rne_core(p, w, qd, w->qz, p->gravity, w->h); /* C qd + g */
+    rne_core(p, w, qd, NULL, p->gravity, w->h); /* C qd + g */
     mass_matrix_core(p, w->D, w);
     for (int j = 0; j < n; j++) {
-        double G = p->G[j];
-        double h0 = w->h[j] + G * G * (p->Bm[j] + p->Km[j] * p->Kb[j] / p->R[j]) * qd[j];
+        const double G = p->G[j];
+        const double h0 = w->h[j] + p->damp[j] * qd[j];
         w->r[j] = u[j] - h0; /* = D qdd + f */
         w->stuck[j] = fabs(qd[j]) < v_stick;
         if (!w->stuck[j]) {

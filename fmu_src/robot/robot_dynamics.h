@@ -62,6 +62,15 @@ typedef struct {
     double Kb[RB_MAX_JOINTS];    /* back-EMF constant [V.s/rad] */
     double R[RB_MAX_JOINTS];     /* armature resistance [Ohm] */
     double V_max[RB_MAX_JOINTS]; /* amplifier voltage limit [V] */
+    /* derived by rb_params_derive (called by rb_params_prepare): per-parameter constants of
+     * every dynamics call */
+    double Jo[RB_MAX_JOINTS][9];  /* link inertia about its origin, I + m (|r|^2 1 - r r^T) */
+    double mr[RB_MAX_JOINTS][3];  /* first moment m r */
+    double Jr[RB_MAX_JOINTS];     /* reflected rotor inertia G^2 Jm */
+    double damp[RB_MAX_JOINTS];   /* link-side viscous + electrical damping G^2 (Bm + Km Kb / R) */
+    /* joint rotation frame j-1 <- j at q: E Rot(ax, q) = K0 + cos(q) Kc + sin(q) Ks (Rodrigues:
+     * K0 = E ax ax^T, Kc = E - K0, Ks = E [ax]x), row-major */
+    double K0[RB_MAX_JOINTS][9], Kc[RB_MAX_JOINTS][9], Ks[RB_MAX_JOINTS][9];
 } RobotParams;
 
 /* Pre-sized workspace (pointer-free: it may live inside an FMU state snapshot). Its content
@@ -87,9 +96,15 @@ typedef struct {
     int stuck[RB_MAX_JOINTS];
 } RobotWork;
 
-/* Derive E and ax from rpy and axis (call after setting xyz, rpy, axis).  Returns 0, or j+1 if
- * the axis of joint j is zero or not finite (ax is then left as given). */
+/* E and ax from rpy and axis, then rb_params_derive (call after setting every parameter).
+ * Returns 0, or j+1 if the axis of joint j is zero or not finite (ax is then left as given, and
+ * so are E and ax of the joints after it). */
 int rb_params_prepare(RobotParams *p);
+
+/* Derive Jo, mr, Jr, damp, K0, Kc, Ks from E, ax and the link and drive-train parameters (the
+ * rest of rb_params_prepare, for a caller that sets E and ax itself).  Every dynamics call reads
+ * them: call again after changing any parameter. */
+void rb_params_derive(RobotParams *p);
 
 /* Rigid-arm inverse dynamics with gravity (eq. (2)): tau = A(q) qdd + C(q, qd) qd + g(q).
  * No motor terms.  qd or qdd may be NULL (= zero). */
