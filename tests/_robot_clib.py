@@ -227,9 +227,7 @@ class CRobotLib:
     def inverse_dynamics(self, p: RobotParams, q, qd, qdd) -> np.ndarray:
         q, qd, qdd = (np.ascontiguousarray(v, float) for v in (q, qd, qdd))
         u = np.zeros(p.n)
-        self.lib.rb_inverse_dynamics(
-            self._p(p), _ptr(q), _ptr(qd), _ptr(qdd), _ptr(u), self.work
-        )
+        self.lib.rb_inverse_dynamics(self._p(p), _ptr(q), _ptr(qd), _ptr(qdd), _ptr(u), self.work)
         return u
 
     def mass_matrix(self, p: RobotParams, q) -> np.ndarray:
