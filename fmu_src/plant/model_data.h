@@ -33,6 +33,8 @@ typedef struct {
 
     /* scratch */
     int rhs_fail;         /* pivot (j+1) of the last failed Cholesky in the RHS, 0 if none */
+    int dyn_valid;        /* work holds D's factor and h at x_dyn (plant_rhs, no Coulomb) */
+    double x_dyn[2 * RB_MAX_JOINTS];
     double qdd[RB_MAX_JOINTS];
     double f_rhs[RB_MAX_JOINTS]; /* friction acting at the last right-hand-side evaluation */
     double i[RB_MAX_JOINTS];

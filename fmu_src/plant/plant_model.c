@@ -57,14 +57,31 @@
 
 static bool in_family(int vr, int base) { return vr >= base && vr < base + N_JOINTS; }
 
-/* x' = [q', D^-1 (u - h)] with u held in the model data */
+/* q'' at x = [q, q'] with u held in the model data, and the friction f acting.  At the x of the
+ * last evaluation without Coulomb friction only u can be new (the outputs after an input change
+ * at the end of a communication step): D's factor and h from that evaluation are reused, the
+ * same numbers. */
+static int plant_dynamics(ModelData *md, const double *x, double *qdd, double *f)
+{
+    if (md->dyn_valid && memcmp(x, md->x_dyn, 2 * N_JOINTS * sizeof(double)) == 0) {
+        rb_forward_dynamics_resolve(&md->p, md->u, qdd, &md->work);
+        memset(f, 0, N_JOINTS * sizeof(double));
+        return 0;
+    }
+    int rc = rb_forward_dynamics_stick(&md->p, x, x + N_JOINTS, md->u, md->v_stick, qdd, f,
+                                       &md->work);
+    md->dyn_valid = rc == 0 && !md->p.coulomb_friction;
+    if (md->dyn_valid) memcpy(md->x_dyn, x, 2 * N_JOINTS * sizeof(double));
+    return rc;
+}
+
+/* x' = [q', D^-1 (u - h)] */
 static int plant_rhs(double t, const double *x, double *dx, void *ctx)
 {
     ModelData *md = (ModelData *)ctx;
     (void)t;
     memcpy(dx, x + N_JOINTS, N_JOINTS * sizeof(double));
-    int rc = rb_forward_dynamics_stick(&md->p, x, x + N_JOINTS, md->u, md->v_stick,
-                                       dx + N_JOINTS, md->f_rhs, &md->work);
+    int rc = plant_dynamics(md, x, dx + N_JOINTS, md->f_rhs);
     if (rc) md->rhs_fail = rc;
     return rc;
 }
@@ -135,8 +152,7 @@ static Status compute_outputs(Instance *inst)
     const double *q = md->x, *qd = md->x + N_JOINTS;
     double f[RB_MAX_JOINTS];
     hold_inputs(s);
-    int rc = rb_forward_dynamics_stick(&md->p, q, qd, md->u, md->v_stick, md->qdd, f,
-                                       &md->work);
+    int rc = plant_dynamics(md, md->x, md->qdd, f);
     if (rc) {
         fmu_log_error(inst, "t = %.17g: mass matrix D(q) not positive definite at joint %d "
                       "(q%d = %g): cannot compute the outputs", s->time, rc, rc, q[rc - 1]);
@@ -187,6 +203,7 @@ static Status derive(Instance *inst)
         return ST_ERROR;
     }
     md->p = p;
+    md->dyn_valid = 0; /* new parameters */
     md->ode_opt.rtol = VAL(s, VR_rtol);
     md->ode_opt.atol = VAL(s, VR_atol);
     md->ode_opt.h_max = VAL(s, VR_h_max);
@@ -199,6 +216,7 @@ static Status derive(Instance *inst)
 static Status check_mass_matrix(Instance *inst, const double *q, const char *where)
 {
     ModelData *md = &fmu_state(inst)->model;
+    md->dyn_valid = 0; /* work is used here */
     rb_mass_matrix(&md->p, q, md->D, &md->work);
     int rc = rb_cholesky(md->D, N_JOINTS);
     if (rc) {

@@ -333,7 +333,10 @@ void rb_bias(const RobotParams *p, const double *q, const double *qd, double *h,
     bias_core(p, qd, h, w);
 }
 
-int rb_cholesky(double *A, int n)
+/* The factorization and the solve as inline bodies: rb_cholesky and rb_cholesky_solve call
+ * them with a constant n for every n up to RB_MAX_JOINTS, so the compiler unrolls the short
+ * loops (the same operations in the same order: the same numbers). */
+static inline int cholesky_n(double *restrict A, const int n)
 {
     for (int j = 0; j < n; j++) {
         double s = A[j * n + j];
@@ -351,7 +354,7 @@ int rb_cholesky(double *A, int n)
     return 0;
 }
 
-void rb_cholesky_solve(const double *L, int n, double *b)
+static inline void cholesky_solve_n(const double *restrict L, const int n, double *restrict b)
 {
     for (int i = 0; i < n; i++) { /* L y = b */
         double s = b[i];
@@ -362,6 +365,40 @@ void rb_cholesky_solve(const double *L, int n, double *b)
         double s = b[i];
         for (int k = i + 1; k < n; k++) s -= L[k * n + i] * b[k];
         b[i] = s / L[i * n + i];
+    }
+}
+
+#if RB_MAX_JOINTS != 8
+#error "rb_cholesky's cases are written for RB_MAX_JOINTS = 8"
+#endif
+
+int rb_cholesky(double *A, int n)
+{
+    switch (n) {
+    case 1: return cholesky_n(A, 1);
+    case 2: return cholesky_n(A, 2);
+    case 3: return cholesky_n(A, 3);
+    case 4: return cholesky_n(A, 4);
+    case 5: return cholesky_n(A, 5);
+    case 6: return cholesky_n(A, 6);
+    case 7: return cholesky_n(A, 7);
+    case 8: return cholesky_n(A, 8);
+    default: return cholesky_n(A, n);
+    }
+}
+
+void rb_cholesky_solve(const double *L, int n, double *b)
+{
+    switch (n) {
+    case 1: cholesky_solve_n(L, 1, b); return;
+    case 2: cholesky_solve_n(L, 2, b); return;
+    case 3: cholesky_solve_n(L, 3, b); return;
+    case 4: cholesky_solve_n(L, 4, b); return;
+    case 5: cholesky_solve_n(L, 5, b); return;
+    case 6: cholesky_solve_n(L, 6, b); return;
+    case 7: cholesky_solve_n(L, 7, b); return;
+    case 8: cholesky_solve_n(L, 8, b); return;
+    default: cholesky_solve_n(L, n, b); return;
     }
 }
 
@@ -377,6 +414,13 @@ int rb_forward_dynamics(const RobotParams *p, const double *q, const double *qd,
     for (int j = 0; j < n; j++) qdd[j] = u[j] - w->h[j];
     rb_cholesky_solve(w->D, n, qdd);
     return 0;
+}
+
+void rb_forward_dynamics_resolve(const RobotParams *p, const double *u, double *qdd,
+                                 const RobotWork *w)
+{
+    for (int j = 0; j < p->n; j++) qdd[j] = u[j] - w->h[j];
+    rb_cholesky_solve(w->D, p->n, qdd);
 }
 
 void rb_input_torque(const RobotParams *p, const double *V, double *u)

@@ -131,6 +131,13 @@ void rb_motor_damping(const RobotParams *p, const double *qd, double *f);
 int rb_forward_dynamics(const RobotParams *p, const double *q, const double *qd, const double *u,
                         double *qdd, RobotWork *w);
 
+/* qdd = D(q)^-1 (u - h(q, qd)) for a new u at the q, qd of the last successful
+ * rb_forward_dynamics call on w (or rb_forward_dynamics_stick without Coulomb friction): the
+ * Cholesky factor and h it left in w, the same numbers as calling it again.  The caller keeps
+ * track of which q, qd that was and that w was not used since. */
+void rb_forward_dynamics_resolve(const RobotParams *p, const double *u, double *qdd,
+                                 const RobotWork *w);
+
 /* Forward dynamics with Coulomb friction and sticking (Karnopp's stick band, generalized to the
  * coupled chain), for RobotParams.coulomb_friction = true; identical to rb_forward_dynamics
  * otherwise.  A joint with |qd_j| < v_stick [rad/s] is tentatively stuck: q''_j = 0 and its
