@@ -138,13 +138,14 @@ class RobotParams(ctypes.Structure):
         ("Kb", _DA),
         ("R", _DA),
         ("V_max", _DA),
+        ("Ez", (_D * 9) * RB_MAX_JOINTS),
+        ("xyz_z", (_D * 3) * RB_MAX_JOINTS),
+        ("r_z", (_D * 3) * RB_MAX_JOINTS),
+        ("I_z", (_D * 6) * RB_MAX_JOINTS),
         ("Jo", (_D * 9) * RB_MAX_JOINTS),
         ("mr", (_D * 3) * RB_MAX_JOINTS),
         ("Jr", _DA),
         ("damp", _DA),
-        ("K0", (_D * 9) * RB_MAX_JOINTS),
-        ("Kc", (_D * 9) * RB_MAX_JOINTS),
-        ("Ks", (_D * 9) * RB_MAX_JOINTS),
     ]
 
 

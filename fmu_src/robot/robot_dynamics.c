@@ -57,32 +57,63 @@ static void mat_mul(const double A[9], const double B[9], double C[9])
             C[3 * i + k] = A[3 * i] * B[k] + A[3 * i + 1] * B[3 + k] + A[3 * i + 2] * B[6 + k];
 }
 
+/* B (row-major) with B e_z = a for a unit axis a: columns u, v, a, with u from Gram-Schmidt on
+ * e_x (e_y for an axis near x) and v = a x u.  Exact for a coordinate axis; 1 for a = e_z. */
+static void axis_frame(const double a[3], double B[9])
+{
+    const double ex = fabs(a[0]) > 0.9 ? 0.0 : 1.0, ey = 1.0 - ex;
+    const double ea = ex * a[0] + ey * a[1];
+    double u[3] = {ex - ea * a[0], ey - ea * a[1], -ea * a[2]}, v[3];
+    const double nu = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    for (int k = 0; k < 3; k++) u[k] /= nu;
+    cross(a, u, v);
+    for (int k = 0; k < 3; k++) {
+        B[3 * k] = u[k];
+        B[3 * k + 1] = v[k];
+        B[3 * k + 2] = a[k];
+    }
+}
+
+static void transpose(const double A[9], double T[9])
+{
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) T[3 * a + b] = A[3 * b + a];
+}
+
 void rb_params_derive(RobotParams *p)
 {
+    double Bpt[9] = {1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0}; /* B_{j-1}^T (base: 1) */
     for (int j = 0; j < p->n; j++) {
-        const double *r = p->r[j], *I = p->I[j], m = p->m[j];
+        double B[9], Bt[9], T[9], Ic[9];
+        axis_frame(p->ax[j], B);
+        transpose(B, Bt);
+        /* rotation (j-1)' <- j' = B_{j-1}^T E Rot(ax, q) B = B_{j-1}^T E B Rz(q) */
+        mat_mul(Bpt, p->E[j], T);
+        mat_mul(T, B, p->Ez[j]);
+        rot_mul(Bpt, p->xyz[j], p->xyz_z[j]);
+        rot_mul(Bt, p->r[j], p->r_z[j]);
+        const double *I = p->I[j];
+        const double Im[9] = {I[0], I[3], I[5], I[3], I[1], I[4], I[5], I[4], I[2]};
+        mat_mul(Bt, Im, T);
+        mat_mul(T, B, Ic);
+        /* B^T I B is symmetric: its upper triangle */
+        double *Iz = p->I_z[j];
+        Iz[0] = Ic[0]; Iz[1] = Ic[4]; Iz[2] = Ic[8]; Iz[3] = Ic[1]; Iz[4] = Ic[5]; Iz[5] = Ic[2];
+        memcpy(Bpt, Bt, sizeof Bpt);
+
+        const double *r = p->r_z[j], m = p->m[j];
         const double rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
         double *J = p->Jo[j];
-        J[0] = I[0] + m * (rr - r[0] * r[0]);
-        J[4] = I[1] + m * (rr - r[1] * r[1]);
-        J[8] = I[2] + m * (rr - r[2] * r[2]);
-        J[1] = J[3] = I[3] - m * r[0] * r[1];
-        J[5] = J[7] = I[4] - m * r[1] * r[2];
-        J[2] = J[6] = I[5] - m * r[0] * r[2];
+        J[0] = Iz[0] + m * (rr - r[0] * r[0]);
+        J[4] = Iz[1] + m * (rr - r[1] * r[1]);
+        J[8] = Iz[2] + m * (rr - r[2] * r[2]);
+        J[1] = J[3] = Iz[3] - m * r[0] * r[1];
+        J[5] = J[7] = Iz[4] - m * r[1] * r[2];
+        J[2] = J[6] = Iz[5] - m * r[0] * r[2];
         for (int k = 0; k < 3; k++) p->mr[j][k] = m * r[k];
         const double G = p->G[j];
         p->Jr[j] = G * G * p->Jm[j];
         p->damp[j] = G * G * (p->Bm[j] + p->Km[j] * p->Kb[j] / p->R[j]);
-        const double *E = p->E[j], *a = p->ax[j];
-        const double ax_x[9] = {0.0, -a[2], a[1], a[2], 0.0, -a[0], -a[1], a[0], 0.0};
-        double Ea[3];
-        rot_mul(E, a, Ea);
-        mat_mul(E, ax_x, p->Ks[j]);
-        for (int i = 0; i < 3; i++)
-            for (int k = 0; k < 3; k++) {
-                p->K0[j][3 * i + k] = Ea[i] * a[k];
-                p->Kc[j][3 * i + k] = E[3 * i + k] - p->K0[j][3 * i + k];
-            }
     }
 }
 
@@ -116,15 +147,20 @@ static void kinematics(const RobotParams *restrict p, const double *restrict q,
 {
     for (int j = 0; j < p->n; j++) {
         const double c = cos(q[j]), s = sin(q[j]);
-        const double *K0 = p->K0[j], *Kc = p->Kc[j], *Ks = p->Ks[j];
+        const double *E = p->Ez[j];
         double *R = w->Rot[j];
-        for (int k = 0; k < 9; k++) R[k] = K0[k] + c * Kc[k] + s * Ks[k];
+        for (int i = 0; i < 3; i++) { /* Ez Rz(q) */
+            R[3 * i] = E[3 * i] * c + E[3 * i + 1] * s;
+            R[3 * i + 1] = E[3 * i + 1] * c - E[3 * i] * s;
+            R[3 * i + 2] = E[3 * i + 2];
+        }
     }
 }
 
-/* One Newton-Euler pass on the kinematics in w.  qd non-NULL; qdd NULL = zero; grav NULL = no
- * gravity.  Link j's origin lies on joint j's axis; moments are taken about it.  Inlined into
- * each caller, so the zero-acceleration pass drops the qdd terms (a qdd_j = 0 adds nothing). */
+/* One Newton-Euler pass on the kinematics in w, in the z-axis link frames (joint j turns link j
+ * about z of frame j').  qd non-NULL; qdd NULL = zero; grav NULL = no gravity.  Link j's origin
+ * lies on joint j's axis; moments are taken about it.  Inlined into each caller, so the
+ * zero-acceleration pass drops the qdd terms. */
 static inline void rne_core(const RobotParams *restrict p, RobotWork *restrict w,
                             const double *restrict qd, const double *restrict qdd,
                             const double *grav, double *restrict tau)
@@ -139,16 +175,15 @@ static inline void rne_core(const RobotParams *restrict p, RobotWork *restrict w
     }
     /* outward recursion: velocities and accelerations of every link in its own frame */
     for (int j = 0; j < n; j++) {
-        const double *R = w->Rot[j], *ps = p->xyz[j], *a = p->ax[j];
+        const double *R = w->Rot[j], *ps = p->xyz_z[j];
         double *wj = w->w[j], *wdj = w->wd[j], *vdj = w->vd[j];
-        double t[3], u[3], s[3], wr[3];
-        const double za[3] = {a[0] * qd[j], a[1] * qd[j], a[2] * qd[j]};
+        double t[3], u[3], s[3];
         if (j == 0) { /* the base is at rest: w_{-1} = w'_{-1} = 0 */
             rot_tmul(R, vdp, vdj);
-            for (int k = 0; k < 3; k++) {
-                wj[k] = za[k];
-                wdj[k] = qdd ? a[k] * qdd[j] : 0.0;
-            }
+            wj[0] = wj[1] = 0.0;
+            wj[2] = qd[j];
+            wdj[0] = wdj[1] = 0.0;
+            wdj[2] = qdd ? qdd[j] : 0.0;
         } else {
             /* acceleration of the new origin, a point of link j-1 */
             cross(wdp, ps, t);
@@ -158,19 +193,16 @@ static inline void rne_core(const RobotParams *restrict p, RobotWork *restrict w
             s[1] = vdp[1] + t[1] + u[1];
             s[2] = vdp[2] + t[2] + u[2];
             rot_tmul(R, s, vdj);
-            rot_tmul(R, wp, wr);
+            rot_tmul(R, wp, wj);
             rot_tmul(R, wdp, wdj);
-            cross(wr, za, t); /* (R^T w_{j-1}) x (a qd_j) */
-            for (int k = 0; k < 3; k++) {
-                wj[k] = wr[k] + za[k];
-                if (qdd)
-                    wdj[k] += a[k] * qdd[j] + t[k];
-                else
-                    wdj[k] += t[k];
-            }
+            /* w_j = R^T w_{j-1} + z qd_j; w'_j = R^T w'_{j-1} + (R^T w_{j-1}) x z qd_j + z qdd_j */
+            wdj[0] += wj[1] * qd[j];
+            wdj[1] += -(wj[0] * qd[j]);
+            if (qdd) wdj[2] += qdd[j];
+            wj[2] += qd[j];
         }
         /* COM acceleration, inertial force and moment */
-        const double *r = p->r[j];
+        const double *r = p->r_z[j];
         double vc[3], Iw[3], Iwd[3];
         cross(wdj, r, t);
         cross(wj, r, u);
@@ -181,8 +213,8 @@ static inline void rne_core(const RobotParams *restrict p, RobotWork *restrict w
         w->F[j][0] = p->m[j] * vc[0];
         w->F[j][1] = p->m[j] * vc[1];
         w->F[j][2] = p->m[j] * vc[2];
-        inertia_mul(p->I[j], wj, Iw);
-        inertia_mul(p->I[j], wdj, Iwd);
+        inertia_mul(p->I_z[j], wj, Iw);
+        inertia_mul(p->I_z[j], wdj, Iwd);
         cross(wj, Iw, t);
         w->N[j][0] = Iwd[0] + t[0];
         w->N[j][1] = Iwd[1] + t[1];
@@ -192,25 +224,24 @@ static inline void rne_core(const RobotParams *restrict p, RobotWork *restrict w
         vdp[0] = vdj[0]; vdp[1] = vdj[1]; vdp[2] = vdj[2];
     }
     /* inward recursion: force f and moment nm (about link j's origin) exerted on link j by
-     * link j-1 */
+     * link j-1; the joint torque is nm's z component */
     double f[3] = {0.0, 0.0, 0.0}, nm[3] = {0.0, 0.0, 0.0};
     for (int j = n - 1; j >= 0; j--) {
         double fR[3] = {0.0, 0.0, 0.0}, nR[3] = {0.0, 0.0, 0.0}, t[3], c[3] = {0.0, 0.0, 0.0};
         if (j < n - 1) {
             rot_mul(w->Rot[j + 1], f, fR);
             rot_mul(w->Rot[j + 1], nm, nR);
-            cross(p->xyz[j + 1], fR, c); /* link j+1 attached at its placement */
+            cross(p->xyz_z[j + 1], fR, c); /* link j+1 attached at its placement */
         }
         const double *F = w->F[j], *N = w->N[j];
-        cross(p->r[j], F, t);
+        cross(p->r_z[j], F, t);
         nm[0] = N[0] + nR[0] + t[0] + c[0];
         nm[1] = N[1] + nR[1] + t[1] + c[1];
         nm[2] = N[2] + nR[2] + t[2] + c[2];
         f[0] = fR[0] + F[0];
         f[1] = fR[1] + F[1];
         f[2] = fR[2] + F[2];
-        const double *a = p->ax[j];
-        tau[j] = nm[0] * a[0] + nm[1] * a[1] + nm[2] * a[2];
+        tau[j] = nm[2];
     }
 }
 
@@ -268,7 +299,7 @@ static void mass_matrix_core(const RobotParams *restrict p, double *restrict D,
         w->Mc[j] = p->m[j];
     }
     for (int j = n - 1; j > 0; j--) { /* fold composite j into frame j-1 */
-        const double *R = w->Rot[j], *ps = p->xyz[j], M = w->Mc[j];
+        const double *R = w->Rot[j], *ps = p->xyz_z[j], M = w->Mc[j];
         double h[3], RJ[9];
         rot_mul(R, w->hc[j], h);
         mat_mul(R, w->Jc[j], RJ);
@@ -294,22 +325,19 @@ static void mass_matrix_core(const RobotParams *restrict p, double *restrict D,
         w->Mc[j - 1] += M;
     }
     for (int j = 0; j < n; j++) {
-        const double *a = p->ax[j], *J = w->Jc[j];
-        double F[3], nm[3], t[3];
-        cross(a, w->hc[j], F);
-        for (int k = 0; k < 3; k++) nm[k] = J[3 * k] * a[0] + J[3 * k + 1] * a[1] + J[3 * k + 2] * a[2];
-        D[j * n + j] = a[0] * nm[0] + a[1] * nm[1] + a[2] * nm[2] + p->Jr[j];
-        for (int i = j - 1; i >= 0; i--) { /* carry the wrench from frame i+1 to frame i */
+        /* unit acceleration of joint j (axis z): wrench F = z x hc_j, nm = Jc_j z */
+        const double *J = w->Jc[j], *hc = w->hc[j];
+        double F[3] = {-hc[1], hc[0], 0.0}, nm[3] = {J[2], J[5], J[8]}, t[3];
+        D[j * n + j] = nm[2] + p->Jr[j];
+        for (int i = j - 1; i >= 0; i--) { /* carry the wrench from frame (i+1)' to frame i' */
             rot_mul(w->Rot[i + 1], F, F);
             rot_mul(w->Rot[i + 1], nm, nm);
-            cross(p->xyz[i + 1], F, t);
+            cross(p->xyz_z[i + 1], F, t);
             nm[0] += t[0];
             nm[1] += t[1];
             nm[2] += t[2];
-            const double *ai = p->ax[i];
-            const double dij = ai[0] * nm[0] + ai[1] * nm[1] + ai[2] * nm[2];
-            D[i * n + j] = dij;
-            D[j * n + i] = dij;
+            D[i * n + j] = nm[2];
+            D[j * n + i] = nm[2];
         }
     }
 }

@@ -62,21 +62,24 @@ typedef struct {
     double Kb[RB_MAX_JOINTS];    /* back-EMF constant [V.s/rad] */
     double R[RB_MAX_JOINTS];     /* armature resistance [Ohm] */
     double V_max[RB_MAX_JOINTS]; /* amplifier voltage limit [V] */
-    /* derived by rb_params_derive (called by rb_params_prepare): per-parameter constants of
-     * every dynamics call */
-    double Jo[RB_MAX_JOINTS][9];  /* link inertia about its origin, I + m (|r|^2 1 - r r^T) */
-    double mr[RB_MAX_JOINTS][3];  /* first moment m r */
-    double Jr[RB_MAX_JOINTS];     /* reflected rotor inertia G^2 Jm */
-    double damp[RB_MAX_JOINTS];   /* link-side viscous + electrical damping G^2 (Bm + Km Kb / R) */
-    /* joint rotation frame j-1 <- j at q: E Rot(ax, q) = K0 + cos(q) Kc + sin(q) Ks (Rodrigues:
-     * K0 = E ax ax^T, Kc = E - K0, Ks = E [ax]x), row-major */
-    double K0[RB_MAX_JOINTS][9], Kc[RB_MAX_JOINTS][9], Ks[RB_MAX_JOINTS][9];
+    /* derived by rb_params_derive (called by rb_params_prepare): the constants of every
+     * dynamics call.  The dynamics run in link frames turned so that every joint axis is z:
+     * frame j' = frame j B_j with B_j e_z = ax_j (B_j = 1 where ax_j = e_z already, as in a DH
+     * chain), which leaves the joint-space results unchanged. */
+    double Ez[RB_MAX_JOINTS][9];   /* placement rotation frame (j-1)' <- j' at q = 0 */
+    double xyz_z[RB_MAX_JOINTS][3]; /* placement translation in frame (j-1)' */
+    double r_z[RB_MAX_JOINTS][3];  /* centre of mass in frame j' */
+    double I_z[RB_MAX_JOINTS][6];  /* inertia about the COM in frame j' (same order as I) */
+    double Jo[RB_MAX_JOINTS][9];   /* inertia about the link origin in frame j' (row-major) */
+    double mr[RB_MAX_JOINTS][3];   /* first moment m r_z */
+    double Jr[RB_MAX_JOINTS];      /* reflected rotor inertia G^2 Jm */
+    double damp[RB_MAX_JOINTS];    /* link-side viscous + electrical damping G^2 (Bm + Km Kb / R) */
 } RobotParams;
 
 /* Pre-sized workspace (pointer-free: it may live inside an FMU state snapshot). Its content
  * between calls carries no information. */
 typedef struct {
-    double Rot[RB_MAX_JOINTS][9]; /* rotation frame j-1 <- j (columns: axes of j in j-1) */
+    double Rot[RB_MAX_JOINTS][9]; /* rotation frame (j-1)' <- j' (columns: axes of j' in (j-1)') */
     double w[RB_MAX_JOINTS][3], wd[RB_MAX_JOINTS][3], vd[RB_MAX_JOINTS][3];
     double F[RB_MAX_JOINTS][3], N[RB_MAX_JOINTS][3];
     /* composite rigid bodies (links j..n) in frame j, about its origin */
@@ -101,9 +104,9 @@ typedef struct {
  * so are E and ax of the joints after it). */
 int rb_params_prepare(RobotParams *p);
 
-/* Derive Jo, mr, Jr, damp, K0, Kc, Ks from E, ax and the link and drive-train parameters (the
- * rest of rb_params_prepare, for a caller that sets E and ax itself).  Every dynamics call reads
- * them: call again after changing any parameter. */
+/* Derive Ez, xyz_z, r_z, I_z, Jo, mr, Jr, damp from E, ax and the other parameters (the rest of
+ * rb_params_prepare, for a caller that sets E and ax itself).  Every dynamics call reads them:
+ * call again after changing any parameter. */
 void rb_params_derive(RobotParams *p);
 
 /* Rigid-arm inverse dynamics with gravity (eq. (2)): tau = A(q) qdd + C(q, qd) qd + g(q).
