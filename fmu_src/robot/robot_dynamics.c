@@ -293,18 +293,18 @@ static void mass_matrix_core(const RobotParams *restrict p, double *restrict D,
                              RobotWork *restrict w)
 {
     const int n = p->n;
-    for (int j = 0; j < n; j++) { /* each link about its own origin */
-        memcpy(w->Jc[j], p->Jo[j], sizeof w->Jc[j]);
-        memcpy(w->hc[j], p->mr[j], sizeof w->hc[j]);
-        w->Mc[j] = p->m[j];
-    }
-    for (int j = n - 1; j > 0; j--) { /* fold composite j into frame j-1 */
-        const double *R = w->Rot[j], *ps = p->xyz_z[j], M = w->Mc[j];
+    /* the outermost composite is link n-1 alone, about its own origin */
+    memcpy(w->Jc[n - 1], p->Jo[n - 1], sizeof w->Jc[n - 1]);
+    memcpy(w->hc[n - 1], p->mr[n - 1], sizeof w->hc[n - 1]);
+    w->Mc[n - 1] = p->m[n - 1];
+    for (int j = n - 1; j > 0; j--) { /* composite j-1 = link j-1 + composite j folded in */
+        const double *R = w->Rot[j], *ps = p->xyz_z[j], *Jj = w->Jc[j], M = w->Mc[j];
         double h[3], RJ[9];
         rot_mul(R, w->hc[j], h);
-        mat_mul(R, w->Jc[j], RJ);
+        mat_mul(R, Jj, RJ);
         const double pp = ps[0] * ps[0] + ps[1] * ps[1] + ps[2] * ps[2];
         const double ph2 = 2.0 * (ps[0] * h[0] + ps[1] * h[1] + ps[2] * h[2]);
+        const double *Jo = p->Jo[j - 1], *mr = p->mr[j - 1];
         double *J = w->Jc[j - 1];
         /* R J R^T and the shift terms are symmetric: the upper triangle, mirrored (Jc stays
          * exactly symmetric) */
@@ -314,22 +314,24 @@ static void mass_matrix_core(const RobotParams *restrict p, double *restrict D,
                 const double *rb = R + 3 * b;
                 const double rjr = ra[0] * rb[0] + ra[1] * rb[1] + ra[2] * rb[2];
                 if (a == b) {
-                    J[4 * a] += rjr + M * (pp - ps[a] * ps[a]) + ph2 - ps[a] * h[a] - h[a] * ps[a];
+                    J[4 * a] = Jo[4 * a] + (rjr + M * (pp - ps[a] * ps[a]) + ph2 - ps[a] * h[a]
+                                            - h[a] * ps[a]);
                 } else {
-                    J[3 * a + b] += rjr - M * (ps[a] * ps[b]) - ps[a] * h[b] - h[a] * ps[b];
+                    J[3 * a + b] = Jo[3 * a + b] + (rjr - M * (ps[a] * ps[b]) - ps[a] * h[b]
+                                                    - h[a] * ps[b]);
                     J[3 * b + a] = J[3 * a + b];
                 }
             }
-            w->hc[j - 1][a] += h[a] + M * ps[a];
+            w->hc[j - 1][a] = mr[a] + (h[a] + M * ps[a]);
         }
-        w->Mc[j - 1] += M;
+        w->Mc[j - 1] = p->m[j - 1] + M;
     }
     for (int j = 0; j < n; j++) {
         /* unit acceleration of joint j (axis z): wrench F = z x hc_j, nm = Jc_j z */
         const double *J = w->Jc[j], *hc = w->hc[j];
         double F[3] = {-hc[1], hc[0], 0.0}, nm[3] = {J[2], J[5], J[8]}, t[3];
         D[j * n + j] = nm[2] + p->Jr[j];
-        for (int i = j - 1; i >= 0; i--) { /* carry the wrench from frame (i+1)' to frame i' */
+        for (int i = j - 1; i > 0; i--) { /* carry the wrench from frame (i+1)' to frame i' */
             rot_mul(w->Rot[i + 1], F, F);
             rot_mul(w->Rot[i + 1], nm, nm);
             cross(p->xyz_z[i + 1], F, t);
@@ -338,6 +340,15 @@ static void mass_matrix_core(const RobotParams *restrict p, double *restrict D,
             nm[2] += t[2];
             D[i * n + j] = nm[2];
             D[j * n + i] = nm[2];
+        }
+        if (j > 0) { /* into frame 0': only the z component of the moment is needed */
+            const double *R = w->Rot[1], *ps = p->xyz_z[1];
+            const double F0 = R[0] * F[0] + R[1] * F[1] + R[2] * F[2];
+            const double F1 = R[3] * F[0] + R[4] * F[1] + R[5] * F[2];
+            const double n2 = R[6] * nm[0] + R[7] * nm[1] + R[8] * nm[2];
+            const double d0j = n2 + (ps[0] * F1 - ps[1] * F0);
+            D[j] = d0j;
+            D[j * n] = d0j;
         }
     }
 }
