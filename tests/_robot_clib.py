@@ -204,7 +204,7 @@ class CRobotLib:
                 f"C has {self.lib.shim_sizeof_params()}: update tests/_robot_clib.py"
             )
         self.work = ctypes.create_string_buffer(int(self.lib.shim_sizeof_work()))
-        for name in ("rb_forward_dynamics", "rb_forward_dynamics_stick", "rb_cholesky",
+        for name in ("rb_forward_dynamics", "rb_forward_dynamics_stick", "rb_ldlt",
                      "rb_params_prepare",
                      "shim_simulate", "shim_fd_loop"):  # fmt: skip
             getattr(self.lib, name).restype = ctypes.c_int

@@ -32,7 +32,7 @@ typedef struct {
     double u_fsal[RB_MAX_JOINTS];    /* u of the last integration (FSAL valid while equal) */
 
     /* scratch */
-    int rhs_fail;         /* pivot (j+1) of the last failed Cholesky in the RHS, 0 if none */
+    int rhs_fail;         /* pivot (j+1) of the last failed LDL^T in the RHS, 0 if none */
     int dyn_valid;        /* work holds D's factor and h at x_dyn (plant_rhs, no Coulomb) */
     double x_dyn[2 * RB_MAX_JOINTS];
     double qdd[RB_MAX_JOINTS];

@@ -218,7 +218,7 @@ static Status check_mass_matrix(Instance *inst, const double *q, const char *whe
     ModelData *md = &fmu_state(inst)->model;
     md->dyn_valid = 0; /* work is used here */
     rb_mass_matrix(&md->p, q, md->D, &md->work);
-    int rc = rb_cholesky(md->D, N_JOINTS);
+    int rc = rb_ldlt(md->D, N_JOINTS);
     if (rc) {
         int j = rc - 1;
         fmu_log_error(inst, "mass matrix D(q) at %s is not positive definite (pivot of joint "

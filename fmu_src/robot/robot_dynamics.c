@@ -372,72 +372,74 @@ void rb_bias(const RobotParams *p, const double *q, const double *qd, double *h,
     bias_core(p, qd, h, w);
 }
 
-/* The factorization and the solve as inline bodies: rb_cholesky and rb_cholesky_solve call
- * them with a constant n for every n up to RB_MAX_JOINTS, so the compiler unrolls the short
- * loops (the same operations in the same order: the same numbers). */
-static inline int cholesky_n(double *restrict A, const int n)
+/* The factorization and the solve as inline bodies: rb_ldlt and rb_ldlt_solve call them with a
+ * constant n for every n up to RB_MAX_JOINTS, so the compiler unrolls the short loops.  LDL^T
+ * (the square-root-free Cholesky) with 1/d_j kept on the diagonal: no square root, and no
+ * division in the solve, whose chain of dependent operations ends every right-hand side. */
+static inline int ldlt_n(double *restrict A, const int n)
 {
     for (int j = 0; j < n; j++) {
         double s = A[j * n + j];
-        for (int k = 0; k < j; k++) s -= A[j * n + k] * A[j * n + k];
+        for (int k = 0; k < j; k++) s -= A[j * n + k] * A[k * n + j];
         if (!(s > 0.0) || !isfinite(s)) return j + 1;
-        double ljj = sqrt(s);
-        A[j * n + j] = ljj;
+        const double inv = 1.0 / s;
+        A[j * n + j] = inv;
         for (int i = j + 1; i < n; i++) {
             double t = A[i * n + j];
-            for (int k = 0; k < j; k++) t -= A[i * n + k] * A[j * n + k];
-            A[i * n + j] = t / ljj;
+            for (int k = 0; k < j; k++) t -= A[i * n + k] * A[k * n + j];
+            A[j * n + i] = t; /* L_ij d_j, for the pivots and rows below */
+            A[i * n + j] = t * inv;
         }
-        for (int k = j + 1; k < n; k++) A[j * n + k] = 0.0; /* clear the upper triangle */
     }
     return 0;
 }
 
-static inline void cholesky_solve_n(const double *restrict L, const int n, double *restrict b)
+static inline void ldlt_solve_n(const double *restrict L, const int n, double *restrict b)
 {
-    for (int i = 0; i < n; i++) { /* L y = b */
+    for (int i = 1; i < n; i++) { /* L y = b */
         double s = b[i];
         for (int k = 0; k < i; k++) s -= L[i * n + k] * b[k];
-        b[i] = s / L[i * n + i];
+        b[i] = s;
     }
-    for (int i = n - 1; i >= 0; i--) { /* L^T x = y */
+    for (int i = 0; i < n; i++) b[i] *= L[i * n + i];
+    for (int i = n - 2; i >= 0; i--) { /* L^T x = y */
         double s = b[i];
         for (int k = i + 1; k < n; k++) s -= L[k * n + i] * b[k];
-        b[i] = s / L[i * n + i];
+        b[i] = s;
     }
 }
 
 #if RB_MAX_JOINTS != 8
-#error "rb_cholesky's cases are written for RB_MAX_JOINTS = 8"
+#error "rb_ldlt's cases are written for RB_MAX_JOINTS = 8"
 #endif
 
-int rb_cholesky(double *A, int n)
+int rb_ldlt(double *A, int n)
 {
     switch (n) {
-    case 1: return cholesky_n(A, 1);
-    case 2: return cholesky_n(A, 2);
-    case 3: return cholesky_n(A, 3);
-    case 4: return cholesky_n(A, 4);
-    case 5: return cholesky_n(A, 5);
-    case 6: return cholesky_n(A, 6);
-    case 7: return cholesky_n(A, 7);
-    case 8: return cholesky_n(A, 8);
-    default: return cholesky_n(A, n);
+    case 1: return ldlt_n(A, 1);
+    case 2: return ldlt_n(A, 2);
+    case 3: return ldlt_n(A, 3);
+    case 4: return ldlt_n(A, 4);
+    case 5: return ldlt_n(A, 5);
+    case 6: return ldlt_n(A, 6);
+    case 7: return ldlt_n(A, 7);
+    case 8: return ldlt_n(A, 8);
+    default: return ldlt_n(A, n);
     }
 }
 
-void rb_cholesky_solve(const double *L, int n, double *b)
+void rb_ldlt_solve(const double *L, int n, double *b)
 {
     switch (n) {
-    case 1: cholesky_solve_n(L, 1, b); return;
-    case 2: cholesky_solve_n(L, 2, b); return;
-    case 3: cholesky_solve_n(L, 3, b); return;
-    case 4: cholesky_solve_n(L, 4, b); return;
-    case 5: cholesky_solve_n(L, 5, b); return;
-    case 6: cholesky_solve_n(L, 6, b); return;
-    case 7: cholesky_solve_n(L, 7, b); return;
-    case 8: cholesky_solve_n(L, 8, b); return;
-    default: cholesky_solve_n(L, n, b); return;
+    case 1: ldlt_solve_n(L, 1, b); return;
+    case 2: ldlt_solve_n(L, 2, b); return;
+    case 3: ldlt_solve_n(L, 3, b); return;
+    case 4: ldlt_solve_n(L, 4, b); return;
+    case 5: ldlt_solve_n(L, 5, b); return;
+    case 6: ldlt_solve_n(L, 6, b); return;
+    case 7: ldlt_solve_n(L, 7, b); return;
+    case 8: ldlt_solve_n(L, 8, b); return;
+    default: ldlt_solve_n(L, n, b); return;
     }
 }
 
@@ -448,10 +450,10 @@ int rb_forward_dynamics(const RobotParams *p, const double *q, const double *qd,
     kinematics(p, q, w);
     bias_core(p, qd, w->h, w);
     mass_matrix_core(p, w->D, w);
-    int rc = rb_cholesky(w->D, n);
+    int rc = rb_ldlt(w->D, n);
     if (rc) return rc;
     for (int j = 0; j < n; j++) qdd[j] = u[j] - w->h[j];
-    rb_cholesky_solve(w->D, n, qdd);
+    rb_ldlt_solve(w->D, n, qdd);
     return 0;
 }
 
@@ -459,7 +461,7 @@ void rb_forward_dynamics_resolve(const RobotParams *p, const double *u, double *
                                  const RobotWork *w)
 {
     for (int j = 0; j < p->n; j++) qdd[j] = u[j] - w->h[j];
-    rb_cholesky_solve(w->D, p->n, qdd);
+    rb_ldlt_solve(w->D, p->n, qdd);
 }
 
 void rb_input_torque(const RobotParams *p, const double *V, double *u)
@@ -527,10 +529,10 @@ int rb_forward_dynamics_stick(const RobotParams *p, const double *q, const doubl
             for (int b = 0; b < nf; b++) w->Lsub[a * nf + b] = w->D[w->idx[a] * n + w->idx[b]];
         for (int j = 0; j < n; j++) qdd[j] = 0.0;
         if (nf > 0) {
-            int rc = rb_cholesky(w->Lsub, nf);
+            int rc = rb_ldlt(w->Lsub, nf);
             if (rc) return w->idx[rc - 1] + 1;
             for (int a = 0; a < nf; a++) w->e[a] = w->r[w->idx[a]] - w->f[w->idx[a]];
-            rb_cholesky_solve(w->Lsub, nf, w->e);
+            rb_ldlt_solve(w->Lsub, nf, w->e);
             for (int a = 0; a < nf; a++) qdd[w->idx[a]] = w->e[a];
         }
         /* friction that holds each stuck joint; release the worst violation */

@@ -18,7 +18,8 @@
  * The torques come from one recursive Newton-Euler pass (Luh-Walker-Paul, quantities in link
  * frames); the mass matrix A(q) from the composite-rigid-body algorithm (composite inertias
  * about the link origins, folded inwards; column j's joint wrench carried up the chain); the
- * forward dynamics solves D q'' = u - h by an in-place Cholesky factorization.
+ * forward dynamics solves D q'' = u - h by an in-place LDL^T (square-root-free Cholesky)
+ * factorization.
  *
  * Coulomb friction (optional, RobotParams.coulomb_friction): motor-side torque Tc_pos for a
  * positive motor velocity G q' > 0, Tc_neg (a negative number) for G q' < 0, 0 at rest;
@@ -130,13 +131,13 @@ void rb_bias(const RobotParams *p, const double *q, const double *qd, double *h,
 void rb_motor_damping(const RobotParams *p, const double *qd, double *f);
 
 /* Forward dynamics qdd = D(q)^-1 (u - h(q, qd)) (eq. (14)).  Returns 0 on success, j+1 if the
- * Cholesky factorization fails at pivot j (D not positive definite, or non-finite). */
+ * LDL^T factorization fails at pivot j (D not positive definite, or non-finite). */
 int rb_forward_dynamics(const RobotParams *p, const double *q, const double *qd, const double *u,
                         double *qdd, RobotWork *w);
 
 /* qdd = D(q)^-1 (u - h(q, qd)) for a new u at the q, qd of the last successful
  * rb_forward_dynamics call on w (or rb_forward_dynamics_stick without Coulomb friction): the
- * Cholesky factor and h it left in w, the same numbers as calling it again.  The caller keeps
+ * LDL^T factor and h it left in w, the same numbers as calling it again.  The caller keeps
  * track of which q, qd that was and that w was not used since. */
 void rb_forward_dynamics_resolve(const RobotParams *p, const double *u, double *qdd,
                                  const RobotWork *w);
@@ -150,7 +151,7 @@ void rb_forward_dynamics_resolve(const RobotParams *p, const double *u, double *
  * band friction is G Tc(G qd) exactly as in rb_bias.  Without the band, a joint coming to rest
  * against a load below its friction switches sign at every integrator step (a sliding mode an
  * explicit integrator cannot resolve).  f_out (may be NULL): the link-side friction torque
- * applied [N.m].  Returns 0, or j+1 if a Cholesky factorization fails. */
+ * applied [N.m].  Returns 0, or j+1 if an LDL^T factorization fails. */
 int rb_forward_dynamics_stick(const RobotParams *p, const double *q, const double *qd,
                               const double *u, double v_stick, double *qdd, double *f_out,
                               RobotWork *w);
@@ -166,10 +167,12 @@ void rb_motor_current(const RobotParams *p, const double *V, const double *qd, d
 void rb_load_torque(const RobotParams *p, const double *i, const double *qd, const double *qdd,
                     double *tau_l);
 
-/* In-place Cholesky D = L L^T (lower triangle of the row-major n*n A overwritten by L).
- * Returns 0, or j+1 if pivot j is not positive (or not finite). */
-int rb_cholesky(double *A, int n);
-/* Solve L L^T x = b in place (b overwritten by x) with the factor from rb_cholesky. */
-void rb_cholesky_solve(const double *L, int n, double *b);
+/* In-place LDL^T factorization D = L diag(d) L^T of the symmetric row-major n*n A (read from its
+ * lower triangle): L (unit lower triangular) below the diagonal, 1/d_j on it, the upper triangle
+ * scratch.  Returns 0, or j+1 if pivot d_j is not positive (or not finite): A is positive
+ * definite exactly when every pivot is. */
+int rb_ldlt(double *A, int n);
+/* Solve L diag(d) L^T x = b in place (b overwritten by x) with the factor from rb_ldlt. */
+void rb_ldlt_solve(const double *L, int n, double *b);
 
 #endif /* ROBOTFMU_ROBOT_DYNAMICS_H */
