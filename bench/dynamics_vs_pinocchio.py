@@ -6,7 +6,7 @@ Per robot, the same states, best of ``--repeat``:
 
 * mass matrix: C ``rb_mass_matrix`` (composite-rigid-body algorithm + motor inertia) against
   ``pinocchio.crba`` (with ``armature`` = G^2 Jm);
-* forward dynamics: C ``rb_forward_dynamics`` (CRBA + one Newton-Euler bias pass + Cholesky)
+* forward dynamics: C ``rb_forward_dynamics`` (CRBA + one Newton-Euler bias pass + LDL^T)
   against ``pinocchio.aba`` (articulated-body algorithm, armature set, torque u - b qd).
 
 The C code runs in a C loop (``shim_*_loop`` in tests/_robot_clib.py, no call overhead);
@@ -145,7 +145,7 @@ def main(argv=None) -> int:
         ]
     print()
     print("| robot | n | C rb_mass_matrix (CRBA) | pin.crba (net of call overhead) | pin / C "
-          "(net) | C rb_forward_dynamics (CRBA + NE + Cholesky) | pin.aba (net) | pin / C "
+          "(net) | C rb_forward_dynamics (CRBA + NE + LDL^T) | pin.aba (net) | pin / C "
           "(net) |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|")
     us = 1e6

@@ -2,8 +2,8 @@
 
     python bench/plant_speed.py [--robot puma560] [--count 200000] [--repeat 3]
 
-1. RHS: the C ``rb_forward_dynamics`` (Newton-Euler bias + n Newton-Euler mass-matrix columns +
-   Cholesky, eq. (14)) called in a C loop through ctypes (library compiled with the FMUs' -O3
+1. RHS: the C ``rb_forward_dynamics`` (Newton-Euler bias + composite-rigid-body mass matrix +
+   LDL^T, eq. (14)) called in a C loop through ctypes (library compiled with the FMUs' -O3
    and -ffp-contract=off in a temp dir); the numpy reference
    ``robotfmu.dynamics.forward_dynamics`` for comparison.
 2. A 10 s standalone run of the plant FMU (``fmpy.simulate_fmu``, constant voltages,
