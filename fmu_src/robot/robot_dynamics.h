@@ -18,7 +18,8 @@
  * The torques come from one recursive Newton-Euler pass (Luh-Walker-Paul, quantities in link
  * frames); the mass matrix A(q) from the composite-rigid-body algorithm (composite inertias
  * about the link origins, folded inwards; column j's joint wrench carried up the chain); the
- * forward dynamics solves D q'' = u - h by an in-place Cholesky factorization.
+ * forward dynamics solves D q'' = u - h by an in-place LDL^T (square-root-free Cholesky)
+ * factorization.
  *
  * Coulomb friction (optional, RobotParams.coulomb_friction): motor-side torque Tc_pos for a
  * positive motor velocity G q' > 0, Tc_neg (a negative number) for G q' < 0, 0 at rest;
@@ -62,12 +63,24 @@ typedef struct {
     double Kb[RB_MAX_JOINTS];    /* back-EMF constant [V.s/rad] */
     double R[RB_MAX_JOINTS];     /* armature resistance [Ohm] */
     double V_max[RB_MAX_JOINTS]; /* amplifier voltage limit [V] */
+    /* derived by rb_params_derive (called by rb_params_prepare): the constants of every
+     * dynamics call.  The dynamics run in link frames turned so that every joint axis is z:
+     * frame j' = frame j B_j with B_j e_z = ax_j (B_j = 1 where ax_j = e_z already, as in a DH
+     * chain), which leaves the joint-space results unchanged. */
+    double Ez[RB_MAX_JOINTS][9];   /* placement rotation frame (j-1)' <- j' at q = 0 */
+    double xyz_z[RB_MAX_JOINTS][3]; /* placement translation in frame (j-1)' */
+    double r_z[RB_MAX_JOINTS][3];  /* centre of mass in frame j' */
+    double I_z[RB_MAX_JOINTS][6];  /* inertia about the COM in frame j' (same order as I) */
+    double Jo[RB_MAX_JOINTS][9];   /* inertia about the link origin in frame j' (row-major) */
+    double mr[RB_MAX_JOINTS][3];   /* first moment m r_z */
+    double Jr[RB_MAX_JOINTS];      /* reflected rotor inertia G^2 Jm */
+    double damp[RB_MAX_JOINTS];    /* link-side viscous + electrical damping G^2 (Bm + Km Kb / R) */
 } RobotParams;
 
 /* Pre-sized workspace (pointer-free: it may live inside an FMU state snapshot). Its content
  * between calls carries no information. */
 typedef struct {
-    double Rot[RB_MAX_JOINTS][9]; /* rotation frame j-1 <- j (columns: axes of j in j-1) */
+    double Rot[RB_MAX_JOINTS][9]; /* rotation frame (j-1)' <- j' (columns: axes of j' in (j-1)') */
     double w[RB_MAX_JOINTS][3], wd[RB_MAX_JOINTS][3], vd[RB_MAX_JOINTS][3];
     double F[RB_MAX_JOINTS][3], N[RB_MAX_JOINTS][3];
     /* composite rigid bodies (links j..n) in frame j, about its origin */
@@ -87,9 +100,15 @@ typedef struct {
     int stuck[RB_MAX_JOINTS];
 } RobotWork;
 
-/* Derive E and ax from rpy and axis (call after setting xyz, rpy, axis).  Returns 0, or j+1 if
- * the axis of joint j is zero or not finite (ax is then left as given). */
+/* E and ax from rpy and axis, then rb_params_derive (call after setting every parameter).
+ * Returns 0, or j+1 if the axis of joint j is zero or not finite (ax is then left as given, and
+ * so are E and ax of the joints after it). */
 int rb_params_prepare(RobotParams *p);
+
+/* Derive Ez, xyz_z, r_z, I_z, Jo, mr, Jr, damp from E, ax and the other parameters (the rest of
+ * rb_params_prepare, for a caller that sets E and ax itself).  Every dynamics call reads them:
+ * call again after changing any parameter. */
+void rb_params_derive(RobotParams *p);
 
 /* Rigid-arm inverse dynamics with gravity (eq. (2)): tau = A(q) qdd + C(q, qd) qd + g(q).
  * No motor terms.  qd or qdd may be NULL (= zero). */
@@ -112,9 +131,16 @@ void rb_bias(const RobotParams *p, const double *q, const double *qd, double *h,
 void rb_motor_damping(const RobotParams *p, const double *qd, double *f);
 
 /* Forward dynamics qdd = D(q)^-1 (u - h(q, qd)) (eq. (14)).  Returns 0 on success, j+1 if the
- * Cholesky factorization fails at pivot j (D not positive definite, or non-finite). */
+ * LDL^T factorization fails at pivot j (D not positive definite, or non-finite). */
 int rb_forward_dynamics(const RobotParams *p, const double *q, const double *qd, const double *u,
                         double *qdd, RobotWork *w);
+
+/* qdd = D(q)^-1 (u - h(q, qd)) for a new u at the q, qd of the last successful
+ * rb_forward_dynamics call on w (or rb_forward_dynamics_stick without Coulomb friction): the
+ * LDL^T factor and h it left in w, the same numbers as calling it again.  The caller keeps
+ * track of which q, qd that was and that w was not used since. */
+void rb_forward_dynamics_resolve(const RobotParams *p, const double *u, double *qdd,
+                                 const RobotWork *w);
 
 /* Forward dynamics with Coulomb friction and sticking (Karnopp's stick band, generalized to the
  * coupled chain), for RobotParams.coulomb_friction = true; identical to rb_forward_dynamics
@@ -125,7 +151,7 @@ int rb_forward_dynamics(const RobotParams *p, const double *q, const double *qd,
  * band friction is G Tc(G qd) exactly as in rb_bias.  Without the band, a joint coming to rest
  * against a load below its friction switches sign at every integrator step (a sliding mode an
  * explicit integrator cannot resolve).  f_out (may be NULL): the link-side friction torque
- * applied [N.m].  Returns 0, or j+1 if a Cholesky factorization fails. */
+ * applied [N.m].  Returns 0, or j+1 if an LDL^T factorization fails. */
 int rb_forward_dynamics_stick(const RobotParams *p, const double *q, const double *qd,
                               const double *u, double v_stick, double *qdd, double *f_out,
                               RobotWork *w);
@@ -141,10 +167,12 @@ void rb_motor_current(const RobotParams *p, const double *V, const double *qd, d
 void rb_load_torque(const RobotParams *p, const double *i, const double *qd, const double *qdd,
                     double *tau_l);
 
-/* In-place Cholesky D = L L^T (lower triangle of the row-major n*n A overwritten by L).
- * Returns 0, or j+1 if pivot j is not positive (or not finite). */
-int rb_cholesky(double *A, int n);
-/* Solve L L^T x = b in place (b overwritten by x) with the factor from rb_cholesky. */
-void rb_cholesky_solve(const double *L, int n, double *b);
+/* In-place LDL^T factorization D = L diag(d) L^T of the symmetric row-major n*n A (read from its
+ * lower triangle): L (unit lower triangular) below the diagonal, 1/d_j on it, the upper triangle
+ * scratch.  Returns 0, or j+1 if pivot d_j is not positive (or not finite): A is positive
+ * definite exactly when every pivot is. */
+int rb_ldlt(double *A, int n);
+/* Solve L diag(d) L^T x = b in place (b overwritten by x) with the factor from rb_ldlt. */
+void rb_ldlt_solve(const double *L, int n, double *b);
 
 #endif /* ROBOTFMU_ROBOT_DYNAMICS_H */
