@@ -11,6 +11,10 @@ V_max{j}``, and the scalars ``gravity_x gravity_y gravity_z coulomb_friction``.
 
 from __future__ import annotations
 
+import functools
+
+import numpy as np
+
 from robotfmu.description import JOINT_FIELDS, RobotDescription
 
 from .source_tree import header_define
@@ -128,16 +132,27 @@ def _families(robot: RobotDescription):
             yield spec, [float(v) for v in values]
 
 
+@functools.cache
+def _value_names(n: int) -> tuple[str, ...]:
+    """The per-joint parameter names of :func:`robot_parameter_values` for ``n`` joints, in
+    table order (family-major, joints 1..n), then the gravity components."""
+    names = [f"{spec[0]}{j + 1}" for specs in _ROBOT_FIELDS.values() for spec in specs
+             for j in range(n)]  # fmt: skip
+    return (*names, "gravity_x", "gravity_y", "gravity_z")
+
+
 def robot_parameter_values(robot: RobotDescription) -> dict[str, float | bool]:
     """name -> start value of :func:`robot_parameters` (the same values, bit for bit), without
-    building the variable table: what a run sets on the FMUs (a study does so per run)."""
+    building the variable table: what a run sets on the FMUs (a study does so per run, so the
+    names are made once per joint count and the values read column by column)."""
     _check(robot)
-    out: dict[str, float | bool] = {}
-    for (family, *_), values in _families(robot):
-        for j, v in enumerate(values):
-            out[f"{family}{j + 1}"] = v
-    for k, ax in enumerate("xyz"):
-        out[f"gravity_{ax}"] = float(robot.gravity[k])
+    values: list[float] = []
+    for attr, specs in _ROBOT_FIELDS.items():
+        data = np.asarray(getattr(robot, attr), dtype=float)
+        for spec in specs:
+            values += (data if spec[1] is None else data[:, spec[1]]).tolist()
+    values += np.asarray(robot.gravity, dtype=float)[:3].tolist()
+    out: dict[str, float | bool] = dict(zip(_value_names(robot.n), values, strict=True))
     out["coulomb_friction"] = False
     return out
 
