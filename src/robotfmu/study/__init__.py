@@ -9,7 +9,8 @@ on Dask distributed. ``robotfmu study NAME | PATH.toml``.
 - :mod:`~robotfmu.study.metrics`: a run's row from its recorded ticks;
 - :mod:`~robotfmu.study.worker`: the FMUs on the workers, the batch task;
 - :mod:`~robotfmu.study.runner`: the client: cluster, batches, progress, resume;
-- :mod:`~robotfmu.study.tasks`: task sizes, lost against failed tasks, quiet cancel/close;
+- :mod:`~robotfmu.study.tasks`: task sizes, the task loop (lost tasks resubmitted, a task that
+  kills workers split into single runs) the grid and the margin search share, quiet cancel/close;
 - :mod:`~robotfmu.study.table`: ``runs.csv`` and the output folder;
 - :mod:`~robotfmu.study.figures`, :mod:`~robotfmu.study.summary`: figures and summary.md;
 - :mod:`~robotfmu.study.margin` (``[margin]`` and its statistics),
