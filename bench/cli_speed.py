@@ -12,11 +12,19 @@ row, the median over the rounds of its ratio to ``fmpy --help`` in the same roun
 
 Targets: every ``robotfmu ... --help`` <= ``fmpy --help``; ``import robotfmu.master``
 <= 0.3 s. Run by hand, never in CI; ``uptime`` is printed before and after.
+
+Bytecode: an installation's first import writes robotfmu's ``__pycache__`` (an editable
+install is not compiled by pip), so later processes only read it. Where that is switched off
+(``PYTHONDONTWRITEBYTECODE``, as on some CI machines) every process would compile robotfmu's
+sources again (about 0.1 s more per row); the bench then compiles them once first
+(``compileall``, what the first import does elsewhere) and says so. ``--no-compile`` measures
+without that.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -55,8 +63,22 @@ def _uptime() -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7, help="rounds after the warm-up (7)")
+    ap.add_argument("--no-compile", action="store_true",
+                    help="do not compile robotfmu's sources first where bytecode is not written")
     args = ap.parse_args()
     rows = _rows()
+    if sys.flags.dont_write_bytecode or os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        if args.no_compile:
+            print("bytecode is not written here (PYTHONDONTWRITEBYTECODE): every process "
+                  "compiles robotfmu's sources")  # fmt: skip
+        else:
+            import compileall
+
+            import robotfmu
+
+            compileall.compile_dir(os.path.dirname(robotfmu.__file__), quiet=1)
+            print("bytecode is not written here (PYTHONDONTWRITEBYTECODE): robotfmu's sources "
+                  "compiled once first, as a first import does elsewhere (--no-compile: not)")
     print(f"uptime before: {_uptime()}")
     rounds: list[dict[str, float]] = []
     for r in range(args.repeat + 1):
