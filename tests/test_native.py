@@ -9,6 +9,7 @@ engine="auto" falls back to python and says why, engine="native" refuses.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import json
 import os
 import signal
@@ -175,15 +176,24 @@ def test_fmu_error_mid_run_native_equals_python(clocked_test_fmu_paths, native, 
 def test_ctrl_c_stops_a_native_run_cleanly(built_fmus, native, monkeypatch):
     """SIGINT during a long native run: KeyboardInterrupt at the end of the chunk it came in
     (the kernel returns every CHUNK_SECONDS), FMUs terminated, the session usable afterwards,
-    everything freed at the end. Deterministic: the signal is sent from within the second
-    chunk's call (a wrapper around the kernel's entry), and the number of chunks counted, not
-    the wall time, shows that the run stopped there and not at t = 3000 s."""
+    everything freed at the end. Deterministic: the signal is sent to the main thread from
+    within the second chunk's call (a wrapper around the kernel's entry) and has surely arrived
+    by the third; the number of chunks counted, not the wall time, shows that the run stopped
+    there and not at t = 3000 s. The test's own SIGINT handler (what Python's default one does:
+    raise KeyboardInterrupt, and count the calls) and no cyclic garbage collection during the
+    run: what another test of the worker left behind (a handler, a finalizer run in the window,
+    which would swallow the exception) cannot take the signal."""
     plant = built_fmus.kind("puma560", "plant")[3]
     sim = CoSimulation(step_size=0.01, stop_time=3000.0)  # ~3e5 steps: many chunks
     sim.add_fmu("plant", plant, start_values={f"V{j}": 0.0 for j in range(1, 7)})
     real = engine_native.kernel_library()
-    chunks = []
-    sender = threading.Thread(target=os.kill, args=(os.getpid(), signal.SIGINT))
+    chunks, handled = [], []
+    main = threading.main_thread().ident
+    sender = threading.Thread(target=signal.pthread_kill, args=(main, signal.SIGINT))
+
+    def on_sigint(signum, frame):
+        handled.append(len(chunks))
+        raise KeyboardInterrupt
 
     class Kernel:  # the real kernel, with SIGINT sent while the second chunk is being called
         def __getattr__(self, name):
@@ -200,8 +210,17 @@ def test_ctrl_c_stops_a_native_run_cleanly(built_fmus, native, monkeypatch):
     with sim.session() as s:
         s.run(stop_time=0.1, strict=True)  # warm: load, compile, page in
         monkeypatch.setattr(engine_native, "kernel_library", lambda *a, **k: Kernel())
-        with pytest.raises(KeyboardInterrupt):
-            s.run(strict=True, record=["plant.q2"], engine="native")
+        previous = signal.signal(signal.SIGINT, on_sigint)
+        gc_was_on = gc.isenabled()
+        gc.disable()
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                s.run(strict=True, record=["plant.q2"], engine="native")
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            if gc_was_on:
+                gc.enable()
+        assert len(handled) == 1 and handled[0] in (2, 3), (handled, len(chunks))
         assert len(chunks) in (2, 3)  # stopped at the signal, not after 3000 s of chunks
         monkeypatch.undo()
         r = s.run(stop_time=0.1, strict=True, engine="native")
