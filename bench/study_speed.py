@@ -14,8 +14,9 @@ controller's link masses drawn per run (normal, 1 %), so no two runs are the sam
 2. worker run / session run: ``--rounds`` rounds, each ``--serial`` runs of the master's bare
    session run in this process, then the same number of study runs (the study's task,
    ``run_batch``) on a 1-worker cluster, the two taking turns so both see the same machine
-   load; the ratio of the means (target <= 1.15): the runs' ``wall_time_s`` (row, scenario,
-   metrics and all) against the bare ``Session.run`` of the same scenarios;
+   load; the ratio of the means (target <= 1.15): the task's wall time on the worker per run
+   (run points, scenarios, co-simulations, the batch's metrics: everything ``run_batch``
+   does) against the bare ``Session.run`` of the same scenarios;
 3. 1 worker: ``--runs-1`` runs on a LocalCluster of 1 worker process (1 thread);
 4. 2 workers: ``--runs`` runs on a LocalCluster of 2 worker processes (1 thread each) --
    target: 10,000 runs in <= 50 s wall, and the 1 -> 2 workers speed-up (rate on 2 workers /
@@ -95,14 +96,20 @@ def _local_runner(spec, fmu_dir: Path):
     return plugin, runner
 
 
+#: runs per batch of the serial rows (robotfmu.study.worker.execute_runs, as a task's)
+_BATCH = 50
+
+
 def serial(spec, fmu_dir: Path, runs: int) -> dict:
     """Runs in this process, each split into scenario -> start values, the master's session
     run, the rest of FmuRunner.simulate (changed start values, the recorded arrays) and the
-    metrics (the same steps as robotfmu.study.worker.execute_run)."""
+    metrics of the run alone; then the same runs as the study's rows
+    (robotfmu.study.worker.execute_runs, :data:`_BATCH` runs at a time: the metrics of a
+    batch at once), their wall time per run."""
     from robotfmu.study.metrics import run_metrics
     from robotfmu.study.runs import run_point
     from robotfmu.study.scenario import scenario
-    from robotfmu.study.worker import execute_run
+    from robotfmu.study.worker import execute_runs
 
     plugin, runner = _local_runner(spec, fmu_dir)
     t_scen = t_sim = t_met = t_sess = t_row = 0.0
@@ -118,11 +125,12 @@ def serial(spec, fmu_dir: Path, runs: int) -> dict:
                         resistance=scen.plant.resistance)  # fmt: skip
         t3 = time.perf_counter()
         t_sess += _session_run(runner, scen)
-        t4 = time.perf_counter()
-        execute_run(runner, spec, i)
-        t_row += time.perf_counter() - t4
         t_scen, t_sim, t_met = t_scen + t1 - t0, t_sim + t2 - t1, t_met + t3 - t2
         errors.append(m["max_error_rad"])
+    for k in range(0, runs, _BATCH):  # the study's rows, a task's batch at a time
+        t4 = time.perf_counter()
+        execute_runs(runner, spec, range(k, min(runs, k + _BATCH)))
+        t_row += time.perf_counter() - t4
     plugin.teardown()
     return {
         "per_run": (t_scen + t_sim + t_met) / runs,
@@ -134,6 +142,14 @@ def serial(spec, fmu_dir: Path, runs: int) -> dict:
         "engine": engine,
         "max_error": max(errors),
     }
+
+
+def _timed(task, *args):
+    """``task(*args)`` on the worker, with its wall time there [s] (what the rows cost the
+    worker, batched work and all)."""
+    t0 = time.perf_counter()
+    out = task(*args)
+    return out, time.perf_counter() - t0
 
 
 def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
@@ -158,8 +174,11 @@ def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
             idx = list(range(r * runs, (r + 1) * runs))
             scens = [scenario(spec.robot, run_point(spec, i).values) for i in idx]
             here += sum(_session_run(runner, sc) for sc in scens)
-            rows = client.submit(run_batch, spec, idx, remote.name, pure=False).result()
-            there += sum(row["wall_time_s"] for row in rows)
+            rows, wall = client.submit(
+                _timed, run_batch, spec, idx, remote.name, pure=False
+            ).result()
+            assert len(rows) == len(idx)
+            there += wall
             n += runs
     finally:
         client.close()
@@ -240,8 +259,9 @@ def main() -> None:
             f"serial ({args.serial} runs, one process): {1e3 * s['per_run']:.2f} ms per run = "
             f"FmuRunner.simulate {1e3 * s['simulate']:.2f} ms (engine {s['engine']}; the bare "
             f"Session.run {1e3 * s['session']:.2f} ms) + scenario -> start values "
-            f"{1e3 * s['scenario']:.2f} ms + metrics {1e3 * s['metrics']:.2f} ms; execute_run "
-            f"(the row) {1e3 * s['execute_run']:.2f} ms = {s['execute_run'] / s['session']:.3f}"
+            f"{1e3 * s['scenario']:.2f} ms + metrics {1e3 * s['metrics']:.2f} ms (alone); "
+            f"execute_runs (the rows, {_BATCH} at a time) {1e3 * s['execute_run']:.2f} ms = "
+            f"{s['execute_run'] / s['session']:.3f}"
             f" x the session run; max |e| over the runs {s['max_error']:.3g} rad"
         )
         print(f"  {uptime()}")

@@ -163,3 +163,59 @@ def test_every_sign_rule_names_the_bad_value(rule):
         dataclasses.replace(robot, **{attr: arr})
     arr[2] = getattr(robot, attr)[2]
     dataclasses.replace(robot, **{attr: arr})  # the value restored passes
+
+
+_SCALED_FIELDS = ("mass", "inertia", "torque_constant", "back_emf_constant", "resistance",
+                  "coulomb_friction_pos", "coulomb_friction_neg", "qd_max")  # fmt: skip
+
+
+@pytest.mark.parametrize("robot", ["puma560", "ur5", "panda"])
+def test_scaled_is_the_replace_of_the_products_and_keeps_the_kinematics(robot):
+    """``scaled`` (a study's nominal model per run) against ``replace`` of the products: the
+    same numbers bit for bit, over random factors >= 0 per joint and scalars (0 included for
+    the fields whose rule allows it); the copy passes the full validation; the kinematics and
+    the DH record are the original's (fkine at a random pose equal bit for bit), where
+    ``replace`` of an inertia drops the DH frames."""
+    from robotfmu.description import _validate
+    from robotfmu.dynamics import fkine
+
+    r = load_robot(robot)
+    rng = np.random.default_rng(7)
+    for k in range(40):
+        factors = {
+            name: (float(rng.uniform(0.5, 2.0)) if k % 3 == 0 else rng.uniform(0.5, 2.0, r.n))
+            for name in _SCALED_FIELDS
+        }
+        if k % 4 == 1:  # a factor 0 where the rule allows it (">= 0", "<= 0")
+            factors["mass"] = factors["coulomb_friction_neg"] = 0.0
+        s = r.scaled(**factors)
+        for name, f in factors.items():
+            f = np.asarray(f)
+            cur = getattr(r, name)
+            want = cur * (f[:, None] if f.ndim and cur.ndim == 2 else f)
+            assert np.array_equal(getattr(s, name), want, equal_nan=False), name
+        _validate(s)
+        assert s.convention == r.convention and s.dh == r.dh
+        q = rng.uniform(-1.0, 1.0, r.n)
+        assert np.array_equal(fkine(s, q), fkine(r, q))
+    assert r.scaled().mass is r.mass and r.scaled(mass=1.0).origin.endswith("(modified)")
+
+
+@pytest.mark.parametrize(
+    ("factors", "message"),
+    [
+        ({"mass": -0.1}, r"scaled\(mass=-0.1\): a factor must be finite and >= 0"),
+        ({"resistance": np.inf}, r"scaled\(resistance=inf\): a factor must be finite"),
+        ({"inertia": np.nan}, r"scaled\(inertia=nan\): a factor must be finite"),
+        ({"mass": [1.0, 2.0]}, r"a scalar or one per joint \(6\)"),
+        ({"com": 2.0}, r"scaled\(com=...\): not a field a factor scales; one of \[.*'inertia'"),
+        ({"torque_constant": 0.0}, r"torque_constant\[0\] = 0.0 \(joint 1\): must be > 0"),
+        ({"gear_ratio": [1, 1, 0, 1, 1, 1]}, r"gear_ratio\[2\] = -?0.0 \(joint 3\): .*not be zero"),
+        ({"qd_max": 0.0}, r"scaled\(qd_max=0.0\): joint 1: qd_max = inf times 0 is undefined"),
+        ({"mass": 1e308}, r"mass\[1\] = inf: not finite"),
+    ],
+)
+def test_scaled_refuses_what_breaks_a_rule_and_names_it(factors, message):
+    r = load_robot("puma560")
+    with pytest.raises(RobotDescriptionError, match=message):
+        r.scaled(**factors)

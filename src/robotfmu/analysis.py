@@ -16,6 +16,7 @@ import numpy as np
 
 __all__ = [
     "tracking_metrics",
+    "tracking_metrics_batch",
     "alternating_component",
     "alternating_growth",
     "ALTERNATING_FLOOR_V",
@@ -23,9 +24,11 @@ __all__ = [
     "GROWTH_TOL",
     "AlternatingSummary",
     "alternating_summary",
+    "alternating_summaries",
     "MEASURED_VERDICTS",
     "disagrees",
     "z_minus_one_mode",
+    "z_minus_one_modes",
 ]
 
 
@@ -40,28 +43,59 @@ def tracking_metrics(
 ) -> dict[str, np.ndarray | float]:
     """Max and RMS tracking error per joint [rad], peak |V| per joint [V], and the time in
     saturation per joint [s] (ticks whose held voltage is within ``tol_v`` of the limit, times
-    T_s). Non-finite samples count as divergence: max error = inf."""
+    T_s). Non-finite samples count as divergence: max error = inf. One run of
+    :func:`tracking_metrics_batch`."""
+    m = tracking_metrics_batch(
+        t, np.asarray(e, dtype=float)[None], np.asarray(V, dtype=float)[None], voltage_limit, ts,
+        tol_v=tol_v,
+    )  # fmt: skip
+    out: dict[str, np.ndarray | float] = {k: v[0] for k, v in m.items()}
+    out["diverged"] = bool(out["diverged"])
+    if "first_saturation" in out:
+        out["first_saturation"] = float(out["first_saturation"])
+    return out
+
+
+def tracking_metrics_batch(
+    t: np.ndarray,
+    e: np.ndarray,
+    V: np.ndarray,
+    voltage_limit: np.ndarray | None,
+    ts: float,
+    *,
+    tol_v: float = 1e-9,
+) -> dict[str, np.ndarray]:
+    """:func:`tracking_metrics` of runs stacked on a first axis, at once: ``e``, ``V`` (runs,
+    ticks[, joints]) on the ticks ``t``; every result with the runs first ("diverged" a bool
+    and "first_saturation" [s] (NaN: never) per run), each run's numbers those of the run
+    alone, bit for bit (the reductions run along the ticks either way)."""
     e = np.asarray(e, dtype=float)
     V = np.asarray(V, dtype=float)
+    runs = e.shape[0]
     finite = np.isfinite(e)
-    diverged = not finite.all()
-    ee = np.where(finite, e, np.inf) if diverged else e
+    diverged = ~finite.reshape(runs, -1).all(axis=1)
+    ee = np.where(finite, e, np.inf) if diverged.any() else e
     abs_v = np.abs(V)
-    if len(V) and np.isfinite(abs_v).all():
-        peak = abs_v.max(axis=0)
-    else:  # NaN counts as inf, inf as the largest float
-        peak = np.max(np.abs(np.nan_to_num(V, nan=np.inf)), axis=0)
-    out: dict[str, np.ndarray | float] = {
-        "max_error": np.max(np.abs(ee), axis=0),
-        "rms_error": np.sqrt(np.mean(ee**2, axis=0)),
+    peak = abs_v.max(axis=1)
+    bad = ~np.isfinite(peak)
+    if bad.any():  # NaN counts as inf, inf as the largest float
+        for r in np.flatnonzero(bad.reshape(runs, -1).any(axis=1)):
+            peak[r] = np.max(np.abs(np.nan_to_num(V[r], nan=np.inf)), axis=0)
+    out: dict[str, np.ndarray] = {
+        "max_error": np.max(np.abs(ee), axis=1),
+        "rms_error": np.sqrt(np.mean(ee**2, axis=1)),
         "peak_voltage": peak,
-        "diverged": bool(diverged),
+        "diverged": diverged,
     }
     if voltage_limit is not None:
         sat = abs_v >= np.asarray(voltage_limit) - tol_v
-        out["saturation_time"] = sat.sum(axis=0) * float(ts)
-        idx = np.flatnonzero(sat.any(axis=1))
-        out["first_saturation"] = float(t[idx[0]]) if idx.size else math.nan
+        out["saturation_time"] = sat.sum(axis=1) * float(ts)
+        any_joint = sat.reshape(runs, sat.shape[1], -1).any(axis=2)
+        hit = any_joint.any(axis=1)
+        first = np.full(runs, math.nan)
+        if hit.any():
+            first[hit] = np.asarray(t, dtype=float)[any_joint[hit].argmax(axis=1)]
+        out["first_saturation"] = first
     return out
 
 
@@ -72,14 +106,17 @@ def alternating_component(V: np.ndarray) -> np.ndarray:
     For V_k = A_k (-1)^k + a smooth part, a_k = A_k up to O(T_s^4 d4V/dt4) and the slow change
     of A_k: a mode at z = -rho shows as |a_k| ~ rho^k (rho > 1: unstable; rho = 1: the marginal
     mode the Tustin compensator leaves on the unit circle)."""
-    V = np.asarray(V, dtype=float)
+    return _alternating(np.asarray(V, dtype=float)[None])[0]
+
+
+def _alternating(V: np.ndarray) -> np.ndarray:
+    """:func:`alternating_component` of runs (runs, ticks[, joints]) at once."""
     a = np.zeros_like(V)
-    sign = np.where(np.arange(V.shape[0]) % 2 == 0, 1.0, -1.0)
-    if V.ndim > 1:
-        sign = sign[:, None]
-    if V.shape[0] > 4:
-        d4 = V[4:] - 4.0 * V[3:-1] + 6.0 * V[2:-2] - 4.0 * V[1:-3] + V[:-4]
-        a[4:] = sign[4:] * d4 / 16.0
+    ticks = V.shape[1]
+    if ticks > 4:
+        sign = np.where(np.arange(ticks) % 2 == 0, 1.0, -1.0).reshape(ticks, *(1,) * (V.ndim - 2))
+        d4 = V[:, 4:] - 4.0 * V[:, 3:-1] + 6.0 * V[:, 2:-2] - 4.0 * V[:, 1:-3] + V[:, :-4]
+        a[:, 4:] = sign[4:] * d4 / 16.0
     return a
 
 
@@ -92,10 +129,11 @@ ALTERNATING_FLOOR_V = 1e-3
 ALTERNATING_MIN_WINDOWS = 3
 
 
-def _envelope(V: np.ndarray) -> np.ndarray:
-    """max_j |a_k|: the alternating component's magnitude per tick, largest over the joints."""
-    a = np.abs(alternating_component(V))
-    return np.max(a, axis=1) if a.ndim > 1 else a
+def _envelope(a: np.ndarray) -> np.ndarray:
+    """max_j |a_k| per run and tick (runs, ticks): the magnitude of the alternating components
+    ``a`` (runs, ticks[, joints]), largest over the joints."""
+    a = np.abs(a)
+    return a.reshape(a.shape[0], a.shape[1], -1).max(axis=2) if a.ndim > 2 else a
 
 
 def _growth_windows(
@@ -107,32 +145,34 @@ def _growth_windows(
     floor: float,
     v_max: float | np.ndarray | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(window starts k, envelope of ``a`` (:func:`_envelope` of ``V``) per 10-tick window,
-    usable mask: envelope >= ``floor`` and no |V_j| at ``v_max``) over [t_from, t_to];
-    ValueError below two windows."""
+    """(window starts k, envelope of ``a`` (:func:`_envelope` of the runs ``V``) per run and
+    10-tick window, usable mask per run and window: envelope >= ``floor`` and no |V_j| at
+    ``v_max``) over [t_from, t_to]; ValueError below two windows."""
+    runs, ticks = a.shape
     k0, k1 = round(t_from / ts), round(t_to / ts)
     starts = np.arange(k0, k1 - 9, 10)
     if len(starts) < 2:
         raise ValueError(f"alternating_growth: [{t_from}, {t_to}] s is too short for T_s = {ts}")
-    whole = k0 >= 0 and starts[-1] + 10 <= len(a)  # every window 10 ticks: one reshape
+    whole = k0 >= 0 and starts[-1] + 10 <= ticks  # every window 10 ticks: one reshape
     span = slice(k0, k0 + 10 * len(starts))
     if whole:
-        env = a[span].reshape(len(starts), 10).max(axis=1)
+        env = a[:, span].reshape(runs, len(starts), 10).max(axis=2)
     else:
-        env = np.array([a[s : s + 10].max() for s in starts])
+        env = np.stack([a[:, s : s + 10].max(axis=1) for s in starts], axis=1)
     ok = env >= floor
     if v_max is not None:
         lim = np.asarray(v_max, dtype=float) * (1.0 - 1e-9)
-        sat = np.any(np.abs(V.reshape(len(V), -1)) >= lim, axis=1)
+        sat = np.any(np.abs(V.reshape(runs, ticks, -1)) >= lim, axis=2)
         if whole:
-            ok &= ~sat[span].reshape(len(starts), 10).any(axis=1)
+            ok &= ~sat[:, span].reshape(runs, len(starts), 10).any(axis=2)
         else:
-            ok &= ~np.array([sat[s : s + 10].any() for s in starts])
+            ok &= ~np.stack([sat[:, s : s + 10].any(axis=1) for s in starts], axis=1)
     return starts, env, ok
 
 
 def _growth(starts: np.ndarray, env: np.ndarray, ok: np.ndarray, floor: float) -> float:
-    """exp of the least-squares slope of log envelope over the usable windows (NaN: too few)."""
+    """exp of the least-squares slope of log envelope over the usable windows of one run (NaN:
+    too few)."""
     if ok.sum() < max(2, ALTERNATING_MIN_WINDOWS if floor > 0 else 2):
         return math.nan
     slope = np.polyfit(starts[ok], np.log(np.maximum(env[ok], 1e-300)), 1)[0]
@@ -155,9 +195,9 @@ def alternating_growth(
     rho < 1 that it decays. NaN -- the estimate says nothing -- with fewer than
     :data:`ALTERNATING_MIN_WINDOWS` such windows. What the reports state is this estimate over
     the whole run: :func:`z_minus_one_mode`."""
-    V = np.asarray(V, dtype=float)
-    starts, env, ok = _growth_windows(V, _envelope(V), ts, t_from, t_to, floor, v_max)
-    return _growth(starts, env, ok, floor)
+    V = np.asarray(V, dtype=float)[None]
+    starts, env, ok = _growth_windows(V, _envelope(_alternating(V)), ts, t_from, t_to, floor, v_max)
+    return _growth(starts, env[0], ok[0], floor)
 
 
 #: a measured growth per tick within this of 1 is "marginal" (the estimate's resolution)
@@ -195,32 +235,65 @@ def alternating_summary(
     v_max: float | np.ndarray | None = None,
 ) -> AlternatingSummary:
     """:class:`AlternatingSummary` of ``V`` (ticks x joints) over [t_from, t_to] [s], windows
-    reaching ``v_max`` [V] left out as in :func:`alternating_growth`."""
+    reaching ``v_max`` [V] left out as in :func:`alternating_growth`: one run of
+    :func:`alternating_summaries`."""
+    return alternating_summaries(np.asarray(V, dtype=float)[None], ts, t_from, t_to, v_max=v_max)[0]
+
+
+def alternating_summaries(
+    V: np.ndarray,
+    ts: float,
+    t_from: float,
+    t_to: float,
+    *,
+    v_max: float | np.ndarray | None = None,
+) -> list[AlternatingSummary]:
+    """:func:`alternating_summary` of runs stacked on a first axis (runs, ticks[, joints]), the
+    arrays at once and the growth fit per run that has windows for one: each run's summary is
+    that of the run alone, bit for bit."""
     from robotfmu.design.jury import verdict_from_poles
 
     V = np.asarray(V, dtype=float)
-    a = _envelope(V)
+    runs, ticks = V.shape[0], V.shape[1]
+    a = _envelope(_alternating(V))
     try:
         starts, env, ok = _growth_windows(V, a, ts, t_from, t_to, ALTERNATING_FLOOR_V, v_max)
-        rho = _growth(starts, env, ok, ALTERNATING_FLOOR_V)
-        peak, windows = float(env.max()), int(ok.sum())
+        rhos = [_growth(starts, env[r], ok[r], ALTERNATING_FLOOR_V) for r in range(runs)]
+        peaks, counts = env.max(axis=1).tolist(), ok.sum(axis=1).tolist()
     except ValueError:  # fewer than two 10-tick windows
-        rho, peak, windows = math.nan, math.nan, 0
-    end = float(a[-max(10, len(a) // 20) :].max()) if len(a) else math.nan
-    verdict = verdict_from_poles([rho], tol=GROWTH_TOL) if math.isfinite(rho) else ""
-    if verdict in ("marginal", "unstable") and not end >= ALTERNATING_FLOOR_V:
-        # a mode that does not decay is still there at the end: below the floor there, the
-        # windows above it were transients (the reference's jerk steps), not a mode
-        rho, verdict = math.nan, ""
-    if not verdict:
-        k0, k1 = round(t_from / ts), round(t_to / ts) + 1
-        lim = None if v_max is None else np.asarray(v_max, dtype=float) * (1.0 - 1e-9)
-        window = V.reshape(len(V), -1)[k0:k1]
-        saturated = lim is not None and bool(np.any(np.abs(window) >= lim))
-        verdict = "saturated" if saturated else "below floor"
-    return AlternatingSummary(
-        growth=rho, end_amplitude=end, verdict=verdict, peak=peak, windows=windows
-    )
+        rhos, peaks, counts = [math.nan] * runs, [math.nan] * runs, [0] * runs
+    ends = a[:, -max(10, ticks // 20) :].max(axis=1).tolist() if ticks else [math.nan] * runs
+    saturated: list[bool] | None = None
+    out = []
+    for r in range(runs):
+        rho, end = rhos[r], ends[r]
+        verdict = verdict_from_poles([rho], tol=GROWTH_TOL) if math.isfinite(rho) else ""
+        if verdict in ("marginal", "unstable") and not end >= ALTERNATING_FLOOR_V:
+            # a mode that does not decay is still there at the end: below the floor there, the
+            # windows above it were transients (the reference's jerk steps), not a mode
+            rho, verdict = math.nan, ""
+        if not verdict:
+            if saturated is None:
+                saturated = _saturated(V, ts, t_from, t_to, v_max)
+            verdict = "saturated" if saturated[r] else "below floor"
+        out.append(
+            AlternatingSummary(
+                growth=rho, end_amplitude=end, verdict=verdict, peak=peaks[r], windows=counts[r]
+            )
+        )
+    return out
+
+
+def _saturated(
+    V: np.ndarray, ts: float, t_from: float, t_to: float, v_max: float | np.ndarray | None
+) -> list[bool]:
+    """Per run (runs, ticks[, joints]): whether some |V_j| reaches ``v_max`` in [t_from, t_to]."""
+    if v_max is None:
+        return [False] * V.shape[0]
+    k0, k1 = round(t_from / ts), round(t_to / ts) + 1
+    lim = np.asarray(v_max, dtype=float) * (1.0 - 1e-9)
+    window = V.reshape(V.shape[0], V.shape[1], -1)[:, k0:k1]
+    return np.any(np.abs(window) >= lim, axis=(1, 2)).tolist()
 
 
 #: the verdicts that state a measured z = -1 growth (the others say nothing about the mode)
@@ -246,5 +319,12 @@ def z_minus_one_mode(
     t_k = k ``ts`` from 0) over the whole run, the 10-tick windows that reach the amplifier
     limit ``v_max`` [V] left out. One estimator, one window: the tests hold README's numbers
     to it (tests/test_readme_claims.py)."""
+    return z_minus_one_modes(np.asarray(V, dtype=float)[None], ts, v_max=v_max)[0]
+
+
+def z_minus_one_modes(
+    V: np.ndarray, ts: float, *, v_max: float | np.ndarray | None = None
+) -> list[AlternatingSummary]:
+    """:func:`z_minus_one_mode` of runs stacked on a first axis (runs, ticks[, joints])."""
     V = np.asarray(V, dtype=float)
-    return alternating_summary(V, ts, 0.0, (len(V) - 1) * ts, v_max=v_max)
+    return alternating_summaries(V, ts, 0.0, (V.shape[1] - 1) * ts, v_max=v_max)

@@ -283,6 +283,63 @@ class RobotDescription:
             _validate(new)
         return new
 
+    def scaled(self, **factors) -> RobotDescription:
+        """A validated copy with per-joint number fields multiplied by positive factors, e.g.
+        ``robot.scaled(mass=s, inertia=s, resistance=1.1)``: a factor is a scalar or one per
+        joint (an inertia row's six entries take its joint's factor); the products are the
+        ones ``replace(mass=robot.mass * s, ...)`` makes, bit for bit.
+
+        A finite factor >= 0 keeps the inertias' positive semi-definiteness and every sign rule
+        but "> 0" and "not zero", so the copy is checked for what scaling can still break: those
+        rules (a factor 0, a product that underflows), a finite value turned infinite or NaN
+        (overflow, 0 x inf); failing that, in full (:meth:`replace`, which names the bad value).
+        A factor that is not finite and >= 0 is a RobotDescriptionError naming the field and
+        the factor.
+        """
+        n = self.n
+        factor = {}
+        for key, f in factors.items():
+            if key not in _SCALABLE:
+                raise RobotDescriptionError(
+                    f"{self.origin}: scaled({key}=...): not a field a factor scales; one of "
+                    f"{sorted(_SCALABLE)} (others: replace)"
+                )
+            factor[key] = np.asarray(f, dtype=float)
+        every = np.concatenate([s.ravel() for s in factor.values()]) if factor else np.zeros(0)
+        if not (np.isfinite(every).all() and (every >= 0).all()) or any(
+            s.shape not in ((), (n,)) for s in factor.values()
+        ):
+            key, f = next(
+                (k, factors[k])
+                for k, s in factor.items()
+                if s.shape not in ((), (n,)) or not (np.isfinite(s).all() and (s >= 0).all())
+            )
+            raise RobotDescriptionError(
+                f"{self.origin}: scaled({key}={f!r}): a factor must be finite and >= 0, "
+                f"a scalar or one per joint ({n})"
+            )
+        values = {}
+        with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+            for key, s in factor.items():
+                current = getattr(self, key)
+                values[key] = current * (s[:, None] if s.ndim and current.ndim == 2 else s)
+        if values and not _scaled_passes(self, values):
+            for key, value in values.items():
+                j = np.flatnonzero(
+                    np.isnan(value).any(axis=-1) if value.ndim == 2 else np.isnan(value)
+                )
+                if j.size:
+                    raise RobotDescriptionError(
+                        f"{self.origin}: scaled({key}={factors[key]!r}): joint {j[0] + 1}: "
+                        f"{key} = {float(getattr(self, key)[j[0]])} times 0 is undefined"
+                    )
+            return self.replace(**values)  # names the bad value
+        new = copy.copy(self)
+        for key, value in values.items():
+            object.__setattr__(new, key, value)
+        object.__setattr__(new, "origin", f"{self.origin} (modified)")
+        return new
+
     def joint_values(self) -> dict[str, np.ndarray]:
         """Every per-joint field by attribute name (radians for angles)."""
         return {attr: getattr(self, attr) for _, _, attr, _, _, _ in JOINT_FIELDS}
@@ -577,6 +634,29 @@ def _passes(r: RobotDescription, only: frozenset[str] | None = None) -> bool:
     except (TypeError, ValueError, AttributeError, IndexError):
         return False
     return True
+
+
+#: the fields :meth:`RobotDescription.scaled` scales: the inertias and every per-joint number
+#: with a sign rule (:data:`_SIGN_RULES`; a factor >= 0 keeps the kinematics, the inertias'
+#: definiteness and every rule but the strict ones)
+_SCALABLE = frozenset({"inertia", *(attr for _, _, attr, _, _ in _SIGN_RULES)})
+#: ... the strict ones ("> 0", "not zero": the rules 0 breaks)
+_STRICT = frozenset(attr for _, _, attr, ok, _ in _SIGN_RULES if not ok(0.0))
+
+
+def _scaled_passes(r: RobotDescription, values: dict[str, np.ndarray]) -> bool:
+    """Whether the fields ``values`` of validated ``r``, scaled by factors >= 0, pass what
+    scaling can break, all fields at once: no NaN (0 x inf), no finite value turned infinite
+    (overflow), and the strict sign rules (:data:`_STRICT`: a factor 0, a product that
+    underflows to 0); the others ("<= 0", ">= 0") hold for any factor >= 0."""
+    new = np.concatenate([v.ravel() for v in values.values()])
+    old = np.concatenate([getattr(r, k).ravel() for k in values])
+    if np.isnan(new).any() or np.count_nonzero(np.isfinite(new)) != np.count_nonzero(
+        np.isfinite(old)
+    ):
+        return False
+    strict = [v.ravel() for k, v in values.items() if k in _STRICT]
+    return not strict or bool(np.all(np.concatenate(strict) != 0))
 
 
 @functools.cache

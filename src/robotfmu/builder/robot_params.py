@@ -12,6 +12,7 @@ V_max{j}``, and the scalars ``gravity_x gravity_y gravity_z coulomb_friction``.
 from __future__ import annotations
 
 import functools
+from collections.abc import Collection
 
 import numpy as np
 
@@ -116,6 +117,12 @@ def _check(robot: RobotDescription) -> None:
             f"robot {robot.name!r} has {robot.n} joints: the FMUs' C dynamics hold at most "
             f"{RB_MAX_JOINTS} (RB_MAX_JOINTS in fmu_src/robot/robot_dynamics.h)"
         )
+    _check_fields()
+
+
+@functools.cache
+def _check_fields() -> None:
+    """Every per-joint field of a description is an FMU parameter or documented as none."""
     known = {attr for _, _, attr, _, _, _ in JOINT_FIELDS}
     missing = known - set(_ROBOT_FIELDS) - _NOT_PARAMETERS
     if missing:
@@ -141,20 +148,37 @@ def _value_names(n: int) -> tuple[str, ...]:
     return (*names, "gravity_x", "gravity_y", "gravity_z")
 
 
-def robot_parameter_values(robot: RobotDescription) -> dict[str, float | bool]:
+def robot_parameter_values(
+    robot: RobotDescription, fields: Collection[str] | None = None
+) -> dict[str, float | bool]:
     """name -> start value of :func:`robot_parameters` (the same values, bit for bit), without
     building the variable table: what a run sets on the FMUs (a study does so per run, so the
-    names are made once per joint count and the values read column by column)."""
+    names are made once per joint count and the values read column by column). ``fields``:
+    only the parameters of these description attributes (e.g. ``{"mass", "inertia"}``), in
+    table order: what differs between a description and a copy that changed only those."""
     _check(robot)
     values: list[float] = []
+    names: list[str] = []
     for attr, specs in _ROBOT_FIELDS.items():
+        if fields is not None and attr not in fields:
+            continue
         data = np.asarray(getattr(robot, attr), dtype=float)
         for spec in specs:
             values += (data if spec[1] is None else data[:, spec[1]]).tolist()
+        if fields is not None:
+            names += _attr_names(robot.n, attr)
+    if fields is not None:
+        return dict(zip(names, values, strict=True))
     values += np.asarray(robot.gravity, dtype=float)[:3].tolist()
     out: dict[str, float | bool] = dict(zip(_value_names(robot.n), values, strict=True))
     out["coulomb_friction"] = False
     return out
+
+
+@functools.cache
+def _attr_names(n: int, attr: str) -> tuple[str, ...]:
+    """The parameter names of description attribute ``attr`` for ``n`` joints, in table order."""
+    return tuple(f"{spec[0]}{j + 1}" for spec in _ROBOT_FIELDS[attr] for j in range(n))
 
 
 def robot_parameters(robot: RobotDescription) -> list[Variable]:

@@ -338,24 +338,29 @@ def margin_batch(
 ) -> list[dict[str, Any]]:
     """The Dask task: for each (variant index, draw, x) the run's metric, exceeded, status
     and error, on this worker's runner from the plugin ``name``
-    (:class:`~robotfmu.study.worker.FmuPlugin`; :func:`~robotfmu.study.worker.simulate_values`)."""
+    (:class:`~robotfmu.study.worker.FmuPlugin`; :func:`~robotfmu.study.worker.simulate_many`)."""
     from distributed import get_worker
 
-    from .worker import one_line, simulate_values
+    from .worker import one_line, simulate_many
 
     plugin = get_worker().plugins.get(name)
     if plugin is None:
         raise RuntimeError(f"this worker has no plugin {name!r}: the FMUs were not shipped to it")
     runner = plugin.runner()
     m = spec.margin
-    out = []
+    out: list[dict[str, Any] | None] = []
+    todo: list[tuple[int, dict[str, Any]]] = []
     for v, d, x in points:
         try:
-            r = simulate_values(runner, spec, margin_values(spec, v, d, x))
+            todo.append((len(out), margin_values(spec, v, d, x)))
+            out.append(None)
         except Exception as exc:  # a value the scenario refuses: this run's row says so
-            r = {"status": "error", "error": one_line(exc)}
-        out.append(_result(r, m))
-    return out
+            out.append(_result({"status": "error", "error": one_line(exc)}, m))
+    for (k, _), r in zip(
+        todo, simulate_many(runner, spec, [vals for _, vals in todo]), strict=True
+    ):
+        out[k] = _result(r, m)
+    return out  # type: ignore[return-value]
 
 
 def _result(r: dict[str, Any], m: MarginSpec) -> dict[str, Any]:

@@ -16,13 +16,13 @@
 from __future__ import annotations
 
 import functools
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from robotfmu.analysis import tracking_metrics, z_minus_one_mode
+from robotfmu.analysis import tracking_metrics_batch, z_minus_one_modes
 
-__all__ = ["VERDICTS", "energy_drawn", "metric_columns", "run_metrics"]
+__all__ = ["VERDICTS", "energy_drawn", "metric_columns", "run_metrics", "run_metrics_batch"]
 
 #: the verdicts a row can have (sampled.AlternatingSummary)
 VERDICTS = ("stable", "marginal", "unstable", "below floor", "saturated")
@@ -50,11 +50,19 @@ def metric_columns(n: int) -> list[str]:
 def energy_drawn(V: np.ndarray, i: np.ndarray, resistance: np.ndarray, ts: float) -> float:
     """int sum_j V_j i_j dt over the recorded ticks [J] (see the module docstring); V the held
     voltages at the motor (after the amplifier), i the currents just after each tick."""
-    V, i = np.asarray(V, dtype=float), np.asarray(i, dtype=float)
-    if len(V) < 2:
-        return 0.0
-    i_end = i[1:] - (V[1:] - V[:-1]) / np.asarray(resistance, dtype=float)
-    return float(np.sum(V[:-1] * 0.5 * (i[:-1] + i_end)) * ts)
+    return _energies(
+        np.asarray(V, dtype=float)[None], np.asarray(i, dtype=float)[None], resistance, ts
+    )[0]
+
+
+def _energies(V: np.ndarray, i: np.ndarray, resistance: np.ndarray, ts: float) -> list[float]:
+    """:func:`energy_drawn` of runs (runs, ticks, joints): the products at once, each run's
+    sum its own (numpy's pairwise sum over the run's ticks x joints, as for the run alone)."""
+    if V.shape[1] < 2:
+        return [0.0] * V.shape[0]
+    i_end = i[:, 1:] - (V[:, 1:] - V[:, :-1]) / np.asarray(resistance, dtype=float)
+    power = V[:, :-1] * 0.5 * (i[:, :-1] + i_end)
+    return [float(np.sum(p) * ts) for p in power]
 
 
 def run_metrics(
@@ -67,25 +75,57 @@ def run_metrics(
 ) -> dict[str, float | str]:
     """The metric columns from the recorded ``arrays`` "t", "e", "V", "i" (ticks x joints):
     ``voltage_limit`` counts saturation (min of amplifier and controller limit),
-    ``amplifier_limit`` clips V at the motor (the plant's), ``resistance`` the plant's R."""
-    t, e, V, i = (np.asarray(arrays[k], dtype=float) for k in ("t", "e", "V", "i"))
-    n = e.shape[1]
-    m = tracking_metrics(t, e, V, voltage_limit, ts)
-    row: dict[str, float | str] = {
-        "max_error_rad": float(m["max_error"].max()),
-        "rms_error_rad": float(m["rms_error"].max()),
-        "peak_voltage_V": float(m["peak_voltage"].max()),
-        "saturation_time_s": float(m["saturation_time"].max()),
+    ``amplifier_limit`` clips V at the motor (the plant's), ``resistance`` the plant's R. One
+    run of :func:`run_metrics_batch`."""
+    return run_metrics_batch(
+        [arrays],
+        ts=ts,
+        voltage_limit=voltage_limit,
+        amplifier_limit=amplifier_limit,
+        resistance=resistance,
+    )[0]
+
+
+def run_metrics_batch(
+    runs: Sequence[Mapping[str, np.ndarray]],
+    *,
+    ts: float,
+    voltage_limit: np.ndarray,
+    amplifier_limit: np.ndarray,
+    resistance: np.ndarray,
+) -> list[dict[str, float | str]]:
+    """:func:`run_metrics` of runs of one scenario's settings (the same ``ts`` and limits) and
+    the same number of ticks, stacked and computed at once (numpy's per-call cost paid once,
+    not per run); each row that of the run alone, bit for bit."""
+    if not runs:
+        return []
+    t = np.asarray(runs[0]["t"], dtype=float)
+    e, V, i = (np.stack([np.asarray(r[k], dtype=float) for r in runs]) for k in ("e", "V", "i"))
+    n = e.shape[2]
+    m = tracking_metrics_batch(t, e, V, voltage_limit, ts)
+    worst = {
+        col: m[key].max(axis=1).tolist()
+        for col, key in (
+            ("max_error_rad", "max_error"),
+            ("rms_error_rad", "rms_error"),
+            ("peak_voltage_V", "peak_voltage"),
+            ("saturation_time_s", "saturation_time"),
+        )
     }
     per_joint = _per_joint_columns(n)
-    for key in _PER_JOINT:
-        row.update(zip(per_joint[key], np.asarray(m[key], dtype=float).tolist(), strict=True))
-    alt = z_minus_one_mode(V, ts, v_max=voltage_limit)
-    row["growth_per_tick"] = alt.growth
-    row["alternating_amplitude_V"] = alt.end_amplitude
-    row["verdict"] = alt.verdict
-    if m.get("diverged"):
-        row["verdict"] = "unstable"
-    v_motor = np.clip(V, -np.asarray(amplifier_limit), np.asarray(amplifier_limit))
-    row["energy_J"] = energy_drawn(v_motor, i, resistance, ts)
-    return row
+    joints = {key: np.asarray(m[key], dtype=float).tolist() for key in _PER_JOINT}
+    alt = z_minus_one_modes(V, ts, v_max=voltage_limit)
+    limit = np.asarray(amplifier_limit)
+    energy = _energies(np.clip(V, -limit, limit), i, resistance, ts)
+    diverged = m["diverged"].tolist()
+    rows = []
+    for r in range(len(runs)):
+        row: dict[str, float | str] = {col: worst[col][r] for col in worst}
+        for key in _PER_JOINT:
+            row.update(zip(per_joint[key], joints[key][r], strict=True))
+        row["growth_per_tick"] = alt[r].growth
+        row["alternating_amplitude_V"] = alt[r].end_amplitude
+        row["verdict"] = "unstable" if diverged[r] else alt[r].verdict
+        row["energy_J"] = energy[r]
+        rows.append(row)
+    return rows

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from robotfmu.builder.robot_params import robot_parameter_values
 from robotfmu.closed_loop import (
     controller_setting_values,
     plant_start_values,
@@ -240,16 +241,46 @@ def _plant(motor: RobotDescription, values: dict[str, Any]) -> RobotDescription:
 
 
 def _nominal(motor: RobotDescription, scales: dict[str, np.ndarray]) -> RobotDescription:
-    """The controller's model: the motor with link masses and inertias, Km, Kb, R scaled."""
-    if not any(np.any(s != 1.0) for s in scales.values()):
-        return motor
-    return motor.replace(
-        mass=motor.mass * scales["mass"],
-        inertia=motor.inertia * scales["mass"][:, None],
-        torque_constant=motor.torque_constant * scales["km"],
-        back_emf_constant=motor.back_emf_constant * scales["kb"],
-        resistance=motor.resistance * scales["r"],
-    )
+    """The controller's model: the motor with link masses and inertias, Km, Kb, R scaled (the
+    fields whose scales are all exactly 1 left as they are: what times 1.0 gives, bit for
+    bit)."""
+    ones = np.ones(motor.n).tobytes()
+    factors: dict[str, np.ndarray] = {}
+    for name, attrs in _NOMINAL_SCALES.items():
+        if scales[name].tobytes() != ones:
+            factors.update(dict.fromkeys(attrs, scales[name]))
+    return motor.scaled(**factors) if factors else motor
+
+
+#: scale name -> the description fields it scales (:func:`_nominal`)
+_NOMINAL_SCALES = {
+    "mass": ("mass", "inertia"),
+    "km": ("torque_constant",),
+    "kb": ("back_emf_constant",),
+    "r": ("resistance",),
+}
+
+
+def _nominal_values(
+    parts: _Parts, mkey: tuple, motor: RobotDescription, nominal: RobotDescription
+) -> dict[str, Any]:
+    """The controller's robot parameters of ``nominal``: the motor's (remembered) with those of
+    the fields :func:`_nominal` scaled read anew (the same values as ``robot_values(nominal)``,
+    in its order, bit for bit)."""
+    base = parts.nominal_values.get((mkey, "motor"), lambda: robot_values(motor))
+    scaled = [a for attrs in _NOMINAL_SCALES.values() for a in attrs
+              if getattr(nominal, a) is not getattr(motor, a)]  # fmt: skip
+    if not scaled:
+        return base
+    out = dict(base)
+    out.update(robot_parameter_values(nominal, scaled))
+    return out
+
+
+@functools.cache
+def _raw_keys(keys: tuple[str, ...]) -> tuple[str, ...]:
+    """The FMU-parameter factors (``plant.<var>``, ``controller.<var>``) among ``keys``."""
+    return tuple(k for k in keys if is_raw(k))
 
 
 #: the factor values each part is made of (besides the robot and the joints' count): its key
@@ -305,11 +336,10 @@ def scenario(robot: RobotDescription, values: dict[str, Any]) -> Scenario:
     pv["coulomb_friction"] = float(values["coulomb_friction_scale"]) > 0
     skey = (tkey, *(_key(values[k]) for k in _SETTING_KEYS))
     settings = parts.settings.get(skey, lambda: controller_setting_values(config, nominal, ts))
-    cv = dict(parts.nominal_values.get(nkey, lambda: robot_values(nominal)))
+    cv = dict(parts.nominal_values.get(nkey, lambda: _nominal_values(parts, mkey, motor, nominal)))
     cv.update(settings)
     start = {"plant": pv, "controller": cv}
-    for key, val in values.items():
-        if is_raw(key):
-            fmu, _, var = key.partition(".")
-            start[fmu][var] = val
+    for key in _raw_keys(tuple(values)):
+        fmu, _, var = key.partition(".")
+        start[fmu][var] = values[key]
     return Scenario(plant, nominal, config, ts, t_end, start)

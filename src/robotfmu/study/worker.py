@@ -34,7 +34,7 @@ from distributed import WorkerPlugin, get_worker
 
 from robotfmu import closed_loop
 
-from .metrics import run_metrics
+from .metrics import run_metrics, run_metrics_batch
 from .runs import run_point
 from .scenario import Scenario, scenario
 from .spec import StudySpec
@@ -44,7 +44,9 @@ __all__ = [
     "FmuPlugin",
     "FmuRunner",
     "execute_run",
+    "execute_runs",
     "simulate_values",
+    "simulate_many",
     "run_batch",
     "one_line",
 ]
@@ -184,41 +186,105 @@ def _xml_starts(fmu_dir: str) -> dict[str, Any]:
 def simulate_values(runner: FmuRunner, spec: StudySpec, values: dict[str, Any]) -> dict[str, Any]:
     """Co-simulate the scenario of factor ``values`` on ``runner``: the run's metrics, "engine",
     and "status" "ok", or status "error" with the one-line message (metrics then absent)."""
-    out: dict[str, Any] = {}
-    try:
-        scen = scenario(spec.robot, values)
-        arrays, out["engine"] = runner.simulate(scen)
-        out.update(
-            run_metrics(
-                arrays,
-                ts=scen.ts,
-                voltage_limit=scen.voltage_limit,
-                amplifier_limit=scen.plant.voltage_limit,
-                resistance=scen.plant.resistance,
-            )
-        )
-        out["status"], out["error"] = "ok", ""
-    except Exception as exc:  # an FMU error or a value the models refuse: the run's row says so
-        out["status"], out["error"] = "error", one_line(exc)
-        out.setdefault("engine", "")
+    out = simulate_many(runner, spec, [values])[0]
+    del out["wall_time_s"]
     return out
+
+
+def simulate_many(
+    runner: FmuRunner, spec: StudySpec, runs: Sequence[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """:func:`simulate_values` of several runs: each co-simulated in turn, then the metrics of
+    the runs that share their settings (T_s, limits, R, tick count) at once
+    (:func:`~robotfmu.study.metrics.run_metrics_batch`: each row that of the run alone); each
+    out dict's "wall_time_s" is the run's own time plus its share of its group's metrics."""
+    outs: list[dict[str, Any]] = []
+    groups: dict[tuple, list[tuple[int, dict[str, np.ndarray], Scenario]]] = {}
+    for k, values in enumerate(runs):
+        t0 = time.perf_counter()
+        out: dict[str, Any] = {}
+        try:
+            scen = scenario(spec.robot, values)
+            arrays, out["engine"] = runner.simulate(scen)
+            key = (
+                scen.ts,
+                len(arrays["t"]),
+                *(np.asarray(x, dtype=float).tobytes() for x in _limits(scen)),
+            )
+            groups.setdefault(key, []).append((k, arrays, scen))
+        except Exception as exc:  # an FMU error or a value the models refuse: the row says so
+            out["status"], out["error"] = "error", one_line(exc)
+            out.setdefault("engine", "")
+        out["wall_time_s"] = time.perf_counter() - t0
+        outs.append(out)
+    for members in groups.values():
+        t0 = time.perf_counter()
+        scen = members[0][2]
+        try:
+            rows = run_metrics_batch([a for _, a, _ in members], **_metric_settings(scen))
+        except Exception:  # cannot happen for recorded arrays; each run alone names its error
+            rows = [_one_metrics(a, sc) for _, a, sc in members]
+        share = (time.perf_counter() - t0) / len(members)
+        for (k, _, _), row in zip(members, rows, strict=True):
+            outs[k].update(row)
+            if "error" not in row:
+                outs[k]["status"], outs[k]["error"] = "ok", ""
+            outs[k]["wall_time_s"] += share
+    return outs
+
+
+def _limits(scen: Scenario) -> tuple:
+    return (scen.voltage_limit, scen.plant.voltage_limit, scen.plant.resistance)
+
+
+def _metric_settings(scen: Scenario) -> dict[str, Any]:
+    """The keyword arguments of :func:`~robotfmu.study.metrics.run_metrics` for ``scen``."""
+    voltage_limit, amplifier_limit, resistance = _limits(scen)
+    return {
+        "ts": scen.ts,
+        "voltage_limit": voltage_limit,
+        "amplifier_limit": amplifier_limit,
+        "resistance": resistance,
+    }
+
+
+def _one_metrics(arrays: dict[str, np.ndarray], scen: Scenario) -> dict[str, Any]:
+    try:
+        return run_metrics(arrays, **_metric_settings(scen))
+    except Exception as exc:
+        return {"status": "error", "error": one_line(exc)}
 
 
 def execute_run(runner: FmuRunner, spec: StudySpec, index: int) -> dict[str, Any]:
     """Run ``index`` of ``spec`` on ``runner``: its table row (factor values, metrics, status
     "ok", or status "error" with the message and NaN metrics)."""
+    return execute_runs(runner, spec, [index])[0]
+
+
+def execute_runs(
+    runner: FmuRunner, spec: StudySpec, indices: Sequence[int]
+) -> list[dict[str, Any]]:
+    """The table rows of runs ``indices`` of ``spec`` on ``runner`` (:func:`simulate_many`);
+    a row's "wall_time_s" covers its run point, scenario, co-simulation and its share of the
+    batch's metrics."""
     t0 = time.perf_counter()
-    point = run_point(spec, index)
-    row: dict[str, Any] = {
-        "run": index,
-        "variant": point.variant,
-        "sample": point.sample,
-        "seed": spec.seed,
-        **point.varied(spec),
-    }
-    row.update(simulate_values(runner, spec, point.values))
-    row["wall_time_s"] = time.perf_counter() - t0
-    return row
+    points = [run_point(spec, int(i)) for i in indices]
+    point_s = (time.perf_counter() - t0) / max(1, len(points))
+    outs = simulate_many(runner, spec, [p.values for p in points])
+    rows = []
+    for point, out in zip(points, outs, strict=True):
+        row: dict[str, Any] = {
+            "run": point.index,
+            "variant": point.variant,
+            "sample": point.sample,
+            "seed": spec.seed,
+            **point.varied(spec),
+        }
+        wall = out.pop("wall_time_s") + point_s
+        row.update(out)
+        row["wall_time_s"] = wall
+        rows.append(row)
+    return rows
 
 
 def plugin_name(digest: str) -> str:
@@ -286,6 +352,6 @@ def run_batch(spec: StudySpec, indices: Sequence[int], name: str) -> list[dict[s
     if plugin is None:
         raise RuntimeError(f"this worker has no plugin {name!r}: the FMUs were not shipped to it")
     runner = plugin.runner()
-    rows = [execute_run(runner, spec, int(i)) for i in indices]
+    rows = execute_runs(runner, spec, indices)
     plugin.settle()
     return rows
