@@ -70,18 +70,19 @@ def uptime() -> str:
     return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
 
 
-def _session_run(runner, scen):
+def _session_run(runner, scen, cpu: bool = False):
     """The master's bare session run of ``scen`` on ``runner``'s session (what
-    FmuRunner.simulate calls): its wall time [s]."""
+    FmuRunner.simulate calls): its wall time [s] (with ``cpu``: and this thread's CPU time)."""
     from robotfmu.master import CoSimulationWarning
 
     start = runner.changed(scen.start_values)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CoSimulationWarning)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         runner._session.run(start_values=start, step_size=scen.ts, stop_time=scen.t_end,
                             record=runner.record, engine="auto")  # fmt: skip
-        return time.perf_counter() - t0
+        wall, used = time.perf_counter() - t0, time.thread_time() - c0
+        return (wall, used) if cpu else wall
 
 
 def _local_runner(spec, fmu_dir: Path):
@@ -145,11 +146,11 @@ def serial(spec, fmu_dir: Path, runs: int) -> dict:
 
 
 def _timed(task, *args):
-    """``task(*args)`` on the worker, with its wall time there [s] (what the rows cost the
-    worker, batched work and all)."""
-    t0 = time.perf_counter()
+    """``task(*args)`` on the worker, with its wall time and its thread's CPU time there [s]
+    (what the rows cost the worker, batched work and all)."""
+    t0, c0 = time.perf_counter(), time.thread_time()
     out = task(*args)
-    return out, time.perf_counter() - t0
+    return out, time.perf_counter() - t0, time.thread_time() - c0
 
 
 def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
@@ -164,7 +165,7 @@ def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         client, cluster = local_cluster(1)
-    here = there = 0.0
+    here = there = here_cpu = there_cpu = 0.0
     n = 0
     try:
         remote = FmuPlugin(plugin.fmus)
@@ -173,18 +174,26 @@ def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
         for r in range(rounds):
             idx = list(range(r * runs, (r + 1) * runs))
             scens = [scenario(spec.robot, run_point(spec, i).values) for i in idx]
-            here += sum(_session_run(runner, sc) for sc in scens)
-            rows, wall = client.submit(
+            for sc in scens:
+                wall, used = _session_run(runner, sc, cpu=True)
+                here, here_cpu = here + wall, here_cpu + used
+            rows, wall, used = client.submit(
                 _timed, run_batch, spec, idx, remote.name, pure=False
             ).result()
             assert len(rows) == len(idx)
-            there += wall
+            there, there_cpu = there + wall, there_cpu + used
             n += runs
     finally:
         client.close()
         cluster.close()
         plugin.teardown()
-    return {"session": here / n, "worker": there / n, "runs": n}
+    return {
+        "session": here / n,
+        "worker": there / n,
+        "session_cpu": here_cpu / n,
+        "worker_cpu": there_cpu / n,
+        "runs": n,
+    }
 
 
 def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) -> dict:
@@ -270,7 +279,9 @@ def main() -> None:
         print(
             f"worker run / session run ({w['runs']} runs each, taking turns): "
             f"{1e3 * w['worker']:.2f} ms / {1e3 * w['session']:.2f} ms = "
-            f"{w['worker'] / w['session']:.3f} (target <= 1.15)"
+            f"{w['worker'] / w['session']:.3f} (target <= 1.15); by the threads' CPU time "
+            f"{1e3 * w['worker_cpu']:.2f} ms / {1e3 * w['session_cpu']:.2f} ms = "
+            f"{w['worker_cpu'] / w['session_cpu']:.3f}"
         )
         print(f"  {uptime()}")
     rate1 = None

@@ -36,7 +36,7 @@ class RunPoint:
 
     def varied(self, spec: StudySpec) -> dict[str, Any]:
         """The values of the table's factor columns."""
-        return {k: self.values[k] for k in spec.varied}
+        return {k: self.values[k] for k in _layout(spec).varied}
 
 
 def _stream(spec: StudySpec, name: str, dist: Distribution, key: int) -> np.random.Generator:
@@ -45,35 +45,65 @@ def _stream(spec: StudySpec, name: str, dist: Distribution, key: int) -> np.rand
     return np.random.default_rng(ss)
 
 
+@dataclass(frozen=True)
+class _Layout:
+    """What :func:`run_point` reads of a spec for every run, worked out once per spec."""
+
+    n_runs: int
+    grid_size: int
+    bases: tuple[dict[str, Any], ...]  # per variant: the base with the variant's values
+    sizes: tuple[int, ...]  # the grid lists' lengths, in spec order
+    factors: tuple[tuple[str, Levels | Distribution], ...]
+    varied: tuple[str, ...]
+
+
+_LAYOUTS: dict[int, tuple[StudySpec, _Layout]] = {}
+
+
+def _layout(spec: StudySpec) -> _Layout:
+    hit = _LAYOUTS.get(id(spec))
+    if hit is None or hit[0] is not spec:
+        if len(_LAYOUTS) >= 16:
+            _LAYOUTS.clear()
+        layout = _Layout(
+            n_runs=spec.n_runs,
+            grid_size=spec.grid_size,
+            bases=tuple({**spec.base, **dict(v.values)} for v in spec.variants),
+            sizes=tuple(len(f.values) for f in spec.factors.values() if isinstance(f, Levels)),
+            factors=tuple(spec.factors.items()),
+            varied=tuple(spec.varied),
+        )
+        hit = _LAYOUTS[id(spec)] = (spec, layout)
+    return hit[1]
+
+
 def run_point(spec: StudySpec, index: int) -> RunPoint:
     """Run ``index`` (0-based) of ``spec``; its drawn values are checked like the spec's."""
     if isinstance(index, bool) or not isinstance(index, int | np.integer):
         raise TypeError(f"run index {index!r}: must be an integer")
     index = int(index)
-    if not 0 <= index < spec.n_runs:
-        raise IndexError(f"run index {index}: the study has runs 0..{spec.n_runs - 1}")
+    lay = _layout(spec)
+    if not 0 <= index < lay.n_runs:
+        raise IndexError(f"run index {index}: the study has runs 0..{lay.n_runs - 1}")
     s = index % spec.samples
     rest = index // spec.samples
-    g = rest % spec.grid_size
-    v = rest // spec.grid_size
-    variant = spec.variants[v]
-    values = dict(spec.base)
-    values.update(dict(variant.values))
+    g = rest % lay.grid_size
+    v = rest // lay.grid_size
+    values = dict(lay.bases[v])
     # grid coordinates: mixed radix, the last list fastest
-    sizes = [len(f.values) for f in spec.factors.values() if isinstance(f, Levels)]
     coords, r = [], g
-    for size in reversed(sizes):
+    for size in reversed(lay.sizes):
         coords.append(r % size)
         r //= size
     coords.reverse()
     it = iter(coords)
-    for name, f in spec.factors.items():
+    key = s if spec.paired else index
+    for name, f in lay.factors:
         if isinstance(f, Levels):
             values[name] = f.values[next(it)]
         else:
-            key = s if spec.paired else index
             values[name] = drawn(spec, name, f, key, f"[factors] {name} (draw for run {index})")
-    return RunPoint(index=index, variant=variant.name, sample=s, values=values)
+    return RunPoint(index=index, variant=spec.variants[v].name, sample=s, values=values)
 
 
 def drawn(spec: StudySpec, name: str, f: Distribution, key: int, where: str) -> Any:
