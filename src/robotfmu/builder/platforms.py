@@ -29,11 +29,13 @@ import platform as _pyplatform
 import shutil
 import subprocess
 import sys
+import tempfile
 import zipfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import objcache
 from .source_tree import BuildError
 
 __all__ = [
@@ -209,41 +211,44 @@ def compile_binary(
     include_dirs: Sequence[Path] = (),
 ) -> None:
     """Compile every .c of ``sources_dir`` into the shared library ``out_lib`` for platform
-    ``name`` (``extra_cflags`` after the common flags, compile and link). The compiler runs in
-    ``sources_dir`` on relative file names, so no temporary path reaches the binary."""
+    ``name`` (``extra_cflags`` after the common flags, compile and link): each unit to an
+    object (in parallel, through the object cache of :mod:`.objcache`), then one link. The
+    compiler runs in ``sources_dir`` on relative file names, so no temporary path reaches the
+    binary: the bytes are those of a one-call ``cc *.c -o lib`` build."""
     p = PLATFORMS[name]
     cc = cc or compiler(name)
     c_files = sorted(f.name for f in Path(sources_dir).glob("*.c"))
-    cmd = [
-        cc,
-        *COMMON_CFLAGS,
-        *p.cflags,
-        *extra_cflags,
-        "-I.",
-        *(f"-I{d}" for d in include_dirs),
-        *c_files,
-        *_COMMON_LDFLAGS,
-        *extra_cflags,
-        "-o",
-        str(Path(out_lib).resolve()),
-        *p.ldflags,
-    ]
+    cflags = [*COMMON_CFLAGS, *p.cflags, *extra_cflags]
+    includes = ["-I.", *(f"-I{d}" for d in include_dirs)]
     # the compiler never runs under the caller's LD_PRELOAD (e.g. a sanitizer runtime)
     env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
-    try:
-        proc = subprocess.run(
-            cmd, capture_output=True, text=True, timeout=300, env=env, cwd=sources_dir
-        )
-    except FileNotFoundError:
-        raise BuildError(
-            f"C compiler {cc!r} for {name} not found: install it with: apt-get install "
-            + " ".join(packages(name))
-        ) from None
+    with tempfile.TemporaryDirectory(prefix="robotfmu-objects-") as tmp:
+        try:
+            objects, failures = objcache.compile_objects(
+                cc, [*cflags, *includes], Path(sources_dir), c_files, Path(tmp), env
+            )
+            if failures:
+                raise _compile_error(out_lib, name, failures)
+            link = [cc, *cflags, *map(str, objects), *_COMMON_LDFLAGS, *extra_cflags]
+            link += ["-o", str(Path(out_lib).resolve()), *p.ldflags]
+            proc = subprocess.run(
+                link, capture_output=True, text=True, timeout=300, env=env, cwd=sources_dir
+            )
+        except FileNotFoundError:
+            raise BuildError(
+                f"C compiler {cc!r} for {name} not found: install it with: apt-get install "
+                + " ".join(packages(name))
+            ) from None
     if proc.returncode != 0:
-        raise BuildError(
-            f"compiling {Path(out_lib).name} failed ({name}):\n  {' '.join(cmd)}\n"
-            f"{proc.stderr.strip()}"
-        )
+        raise _compile_error(out_lib, name, [objcache.CompileFailure(link, proc.stderr)])
+
+
+def _compile_error(
+    out_lib: Path, name: str, failures: Sequence[objcache.CompileFailure]
+) -> BuildError:
+    """The :class:`BuildError` of a failed build: each failed command and its messages."""
+    text = "\n".join(f"  {' '.join(f.command)}\n{f.stderr.strip()}" for f in failures)
+    return BuildError(f"compiling {Path(out_lib).name} failed ({name}):\n{text}")
 
 
 #: every zip entry's timestamp (the earliest a zip can hold): the .fmu depends on content only

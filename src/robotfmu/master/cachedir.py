@@ -5,11 +5,13 @@ The directory: ``$ROBOTFMU_CACHE_DIR``, else ``$XDG_CACHE_HOME/robotfmu``, else
 ``~/.cache/robotfmu``; if that cannot be used, ``<tmp>/robotfmu-<uid>``. What is loaded from a
 cache runs as this user (a pickle, a kernel library, an FMU's binaries), so every cache folder
 and entry must be private (:func:`not_private`: this user's own, writable by nobody else, no
-symbolic link); a folder that is not is refused with a warning naming it and why. Three
-caches live there: the compiled native kernel (:mod:`.engine_native`), what the master derives
-from a modelDescription.xml (``md/``, :mod:`.mdcache`) and the unzipped binaries of FMUs
-(``fmus/``, :mod:`.unzip`); and the stamps of the digests in their keys (``stamps/``,
-:mod:`.stamps`).
+symbolic link); a folder that is not is refused with a warning naming it and why. The master's
+three caches live there: the compiled native kernel (:mod:`.engine_native`), what the master
+derives from a modelDescription.xml (``md/``, :mod:`.mdcache`) and the unzipped binaries of
+FMUs (``fmus/``, :mod:`.unzip`); and the stamps of the digests in their keys (``stamps/``,
+:mod:`.stamps`). The FMU builder keeps its compiled objects in ``objects/``
+(:mod:`robotfmu.builder.objcache`: ``ROBOTFMU_OBJECT_CACHE=0`` turns it off,
+``ROBOTFMU_OBJECT_CACHE_MB`` bounds it, default 200).
 
 ``ROBOTFMU_FMU_CACHE=0`` (or ``off``/``false``/``no``) turns the two FMU caches off (every run
 reads the model descriptions with fmpy and unzips into temporary folders, as without them);
@@ -40,6 +42,8 @@ __all__ = [
     "memo_get",
     "memo_put",
     "not_private",
+    "object_cache_enabled",
+    "object_cache_max_bytes",
     "private_enough",
     "private_fallback",
     "prune",
@@ -68,18 +72,37 @@ def fallback_dir() -> Path:
     return Path(tempfile.gettempdir()) / f"robotfmu-{uid}"
 
 
+def _switched_on(var: str) -> bool:
+    return os.environ.get(var, "").strip().lower() not in _OFF
+
+
+def _max_bytes(var: str) -> int:
+    try:
+        mb = float(os.environ.get(var, DEFAULT_MAX_MB))
+    except ValueError:
+        mb = DEFAULT_MAX_MB
+    return max(0, int(mb * 1e6))
+
+
 def fmu_cache_enabled() -> bool:
     """False if ``$ROBOTFMU_FMU_CACHE`` turns the FMU caches off."""
-    return os.environ.get("ROBOTFMU_FMU_CACHE", "").strip().lower() not in _OFF
+    return _switched_on("ROBOTFMU_FMU_CACHE")
 
 
 def fmu_cache_max_bytes() -> int:
     """The size bound of each FMU cache [bytes] (``$ROBOTFMU_FMU_CACHE_MB``, default 200)."""
-    try:
-        mb = float(os.environ.get("ROBOTFMU_FMU_CACHE_MB", DEFAULT_MAX_MB))
-    except ValueError:
-        mb = DEFAULT_MAX_MB
-    return max(0, int(mb * 1e6))
+    return _max_bytes("ROBOTFMU_FMU_CACHE_MB")
+
+
+def object_cache_enabled() -> bool:
+    """False if ``$ROBOTFMU_OBJECT_CACHE`` turns the builder's object cache off."""
+    return _switched_on("ROBOTFMU_OBJECT_CACHE")
+
+
+def object_cache_max_bytes() -> int:
+    """The size bound of the object cache [bytes] (``$ROBOTFMU_OBJECT_CACHE_MB``, default
+    200)."""
+    return _max_bytes("ROBOTFMU_OBJECT_CACHE_MB")
 
 
 def _why(st: os.stat_result, directory: bool) -> str | None:
