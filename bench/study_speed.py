@@ -12,8 +12,9 @@ controller's link masses drawn per run (normal, 1 %), so no two runs are the sam
    engine), the study's Python around it (scenario -> start values, the recorded arrays,
    metrics);
 2. worker run / session run: ``--rounds`` rounds, each ``--serial`` runs of the master's bare
-   session run in this process, then the same number of study runs (the study's task,
-   ``run_batch``) on a 1-worker cluster, the two taking turns so both see the same machine
+   session run in this process, then the same study runs (the study's task, ``run_batch``,
+   in tasks of the study's automatic size for one worker: at most 100 runs, submitted at
+   once as a study does) on a 1-worker cluster, the two taking turns so both see the same machine
    load; the ratio of the means (target <= 1.15): the task's wall time on the worker per run
    (run points, scenarios, co-simulations, the batch's metrics: everything ``run_batch``
    does) against the bare ``Session.run`` of the same scenarios;
@@ -104,9 +105,9 @@ _BATCH = 50
 def serial(spec, fmu_dir: Path, runs: int) -> dict:
     """Runs in this process, each split into scenario -> start values, the master's session
     run, the rest of FmuRunner.simulate (changed start values, the recorded arrays) and the
-    metrics of the run alone; then the same runs as the study's rows
-    (robotfmu.study.worker.execute_runs, :data:`_BATCH` runs at a time: the metrics of a
-    batch at once), their wall time per run."""
+    metrics of the run alone, and the same runs as the study's rows
+    (robotfmu.study.worker.execute_runs, the metrics of a batch at once), taking turns
+    :data:`_BATCH` runs at a time; the rows' wall time per run."""
     from robotfmu.study.metrics import run_metrics
     from robotfmu.study.runs import run_point
     from robotfmu.study.scenario import scenario
@@ -115,22 +116,23 @@ def serial(spec, fmu_dir: Path, runs: int) -> dict:
     plugin, runner = _local_runner(spec, fmu_dir)
     t_scen = t_sim = t_met = t_sess = t_row = 0.0
     errors, engine = [], ""
-    for i in range(runs):
-        t0 = time.perf_counter()
-        scen = scenario(spec.robot, run_point(spec, i).values)
-        t1 = time.perf_counter()
-        arrays, engine = runner.simulate(scen)
-        t2 = time.perf_counter()
-        m = run_metrics(arrays, ts=scen.ts, voltage_limit=scen.voltage_limit,
-                        amplifier_limit=scen.plant.voltage_limit,
-                        resistance=scen.plant.resistance)  # fmt: skip
-        t3 = time.perf_counter()
-        t_sess += _session_run(runner, scen)
-        t_scen, t_sim, t_met = t_scen + t1 - t0, t_sim + t2 - t1, t_met + t3 - t2
-        errors.append(m["max_error_rad"])
-    for k in range(0, runs, _BATCH):  # the study's rows, a task's batch at a time
+    for k in range(0, runs, _BATCH):  # a task's batch at a time: split runs, then the rows
+        batch = range(k, min(runs, k + _BATCH))
+        for i in batch:
+            t0 = time.perf_counter()
+            scen = scenario(spec.robot, run_point(spec, i).values)
+            t1 = time.perf_counter()
+            arrays, engine = runner.simulate(scen)
+            t2 = time.perf_counter()
+            m = run_metrics(arrays, ts=scen.ts, voltage_limit=scen.voltage_limit,
+                            amplifier_limit=scen.plant.voltage_limit,
+                            resistance=scen.plant.resistance)  # fmt: skip
+            t3 = time.perf_counter()
+            t_sess += _session_run(runner, scen)
+            t_scen, t_sim, t_met = t_scen + t1 - t0, t_sim + t2 - t1, t_met + t3 - t2
+            errors.append(m["max_error_rad"])
         t4 = time.perf_counter()
-        execute_runs(runner, spec, range(k, min(runs, k + _BATCH)))
+        execute_runs(runner, spec, batch)
         t_row += time.perf_counter() - t4
     plugin.teardown()
     return {
@@ -159,6 +161,7 @@ def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
     from robotfmu.study.runs import run_point
     from robotfmu.study.scenario import scenario
     from robotfmu.study.scheduler import local_cluster
+    from robotfmu.study.tasks import batches
     from robotfmu.study.worker import FmuPlugin, run_batch
 
     plugin, runner = _local_runner(spec, fmu_dir)
@@ -177,11 +180,14 @@ def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
             for sc in scens:
                 wall, used = _session_run(runner, sc, cpu=True)
                 here, here_cpu = here + wall, here_cpu + used
-            rows, wall, used = client.submit(
-                _timed, run_batch, spec, idx, remote.name, pure=False
-            ).result()
-            assert len(rows) == len(idx)
-            there, there_cpu = there + wall, there_cpu + used
+            tasks = batches(idx, 1)  # the study's task size (at most MAX_BATCH runs) ...
+            futures = [  # ... all submitted at once, as a study does: queued on the worker
+                client.submit(_timed, run_batch, spec, task, remote.name, pure=False)
+                for task in tasks
+            ]
+            for task, (rows, wall, used) in zip(tasks, client.gather(futures), strict=True):
+                assert len(rows) == len(task)
+                there, there_cpu = there + wall, there_cpu + used
             n += runs
     finally:
         client.close()
