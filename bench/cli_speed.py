@@ -63,8 +63,11 @@ def _uptime() -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7, help="rounds after the warm-up (7)")
-    ap.add_argument("--no-compile", action="store_true",
-                    help="do not compile robotfmu's sources first where bytecode is not written")
+    ap.add_argument(
+        "--no-compile",
+        action="store_true",
+        help="do not compile robotfmu's sources first where bytecode is not written",
+    )
     args = ap.parse_args()
     rows = _rows()
     if sys.flags.dont_write_bytecode or os.environ.get("PYTHONDONTWRITEBYTECODE"):
@@ -77,8 +80,10 @@ def main() -> None:
             import robotfmu
 
             compileall.compile_dir(os.path.dirname(robotfmu.__file__), quiet=1)
-            print("bytecode is not written here (PYTHONDONTWRITEBYTECODE): robotfmu's sources "
-                  "compiled once first, as a first import does elsewhere (--no-compile: not)")
+            print(
+                "bytecode is not written here (PYTHONDONTWRITEBYTECODE): robotfmu's sources "
+                "compiled once first, as a first import does elsewhere (--no-compile: not)"
+            )
     print(f"uptime before: {_uptime()}")
     rounds: list[dict[str, float]] = []
     for r in range(args.repeat + 1):

@@ -64,10 +64,15 @@ def _spec(**margin):
         ({"factor": "payload"}, r"unknown factor 'payload'"),
         ({"factor": "method"}, r"factor = 'method': not a continuous number"),
         ({"factor": "delay"}, r"factor = 'delay': not a continuous number"),
-        ({"factor": "ts", "range": [0.3, 0.35]}, r"holds 1 admissible T_s \(T_s = t_end / k "
-         r"must divide t_end = 1.0 s\); widen it, e.g. to \[0.25, 0.333333\]"),
-        ({"factor": "ts", "range": [1e-9, 0.05]},
-         r"spans \d+ admissible T_s .* more than 100000: raise low"),
+        (
+            {"factor": "ts", "range": [0.3, 0.35]},
+            r"holds 1 admissible T_s \(T_s = t_end / k "
+            r"must divide t_end = 1.0 s\); widen it, e.g. to \[0.25, 0.333333\]",
+        ),
+        (
+            {"factor": "ts", "range": [1e-9, 0.05]},
+            r"spans \d+ admissible T_s .* more than 100000: raise low",
+        ),
         ({"factor": "ts", "range": [0.01, 0.5]}, r"ts = 0.5 s: .*at least 10 ticks"),
         ({"factor": "t_end"}, r"'t_end': a base-only field"),
         ({"factor": "nominal_km_scale"}, r"draws it at random"),
