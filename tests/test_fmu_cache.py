@@ -41,9 +41,12 @@ from robotfmu.master.fmu_description import describe
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch) -> Path:
-    """An empty cache folder for this test (the FMU caches on, default bound)."""
+    """An empty cache folder for this test (the FMU caches on, default bound). The builder's
+    object cache is off: an FMU the test is the first to build (the session's build fixture
+    builds on first use) writes nothing into the folder."""
     folder = tmp_path / "cache"
     monkeypatch.setenv("ROBOTFMU_CACHE_DIR", str(folder))
+    monkeypatch.setenv("ROBOTFMU_OBJECT_CACHE", "0")
     for var in ("ROBOTFMU_FMU_CACHE", "ROBOTFMU_FMU_CACHE_MB"):
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setattr(cachedir, "_USABLE", {})

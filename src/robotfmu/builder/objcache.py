@@ -159,27 +159,7 @@ def _store(entry: Path, obj: bytes) -> None:
         cachedir.write_atomic(entry, _MAGIC + hashlib.sha256(obj).digest() + obj)
     except OSError:
         return
-    _prune(entry.parent, keep=entry)
-
-
-def _prune(folder: Path, keep: Path) -> None:
-    from robotfmu.master import cachedir
-
-    entries = []
-    try:
-        with os.scandir(folder) as it:
-            for e in it:
-                if e.name.endswith(".o"):
-                    st = e.stat(follow_symlinks=False)
-                    entries.append((Path(e.path), st.st_size, st.st_mtime))
-    except OSError:
-        return
-
-    def remove(path: Path) -> bool:
-        os.unlink(path)  # a builder that opened it still reads it whole (POSIX)
-        return True
-
-    cachedir.prune(entries, cachedir.object_cache_max_bytes(), remove, keep=keep)
+    cachedir.prune_files(entry.parent, ".o", cachedir.object_cache_max_bytes(), keep=entry)
 
 
 @contextlib.contextmanager

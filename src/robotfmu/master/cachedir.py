@@ -279,3 +279,25 @@ def prune(
                 total -= size
         except OSError:
             continue
+
+
+def prune_files(folder: Path, suffix: str, max_bytes: int, keep: Path | None = None) -> None:
+    """:func:`prune` of the files of ``folder`` whose names end with ``suffix`` (their sizes and
+    modification times; never following a symlink): what the md and the object caches keep
+    below their bounds. Removing a file does not disturb a process that opened it (POSIX);
+    never raises."""
+    entries = []
+    try:
+        with os.scandir(folder) as it:
+            for e in it:
+                if e.name.endswith(suffix):
+                    st = e.stat(follow_symlinks=False)
+                    entries.append((Path(e.path), st.st_size, st.st_mtime))
+    except OSError:
+        return
+
+    def remove(path: Path) -> bool:
+        os.unlink(path)
+        return True
+
+    prune(entries, max_bytes, remove, keep=keep)

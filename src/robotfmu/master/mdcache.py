@@ -129,23 +129,5 @@ def store(key: str, obj: Any) -> None:
         cachedir.write_atomic(path, _MAGIC + hashlib.sha256(payload).digest() + payload)
     except Exception:
         return
-    _prune(folder, keep=path)
+    cachedir.prune_files(folder, ".pickle", cachedir.fmu_cache_max_bytes(), keep=path)
     cachedir.memo_put(RECENT, (str(path), key), obj, RECENT_SIZE)
-
-
-def _prune(folder: Path, keep: Path) -> None:
-    entries = []
-    try:
-        with os.scandir(folder) as it:
-            for e in it:
-                if e.name.endswith(".pickle"):
-                    st = e.stat()
-                    entries.append((Path(e.path), st.st_size, st.st_mtime))
-    except OSError:
-        return
-
-    def remove(path: Path) -> bool:
-        os.unlink(path)  # a reader that opened it still reads it whole (POSIX)
-        return True
-
-    cachedir.prune(entries, cachedir.fmu_cache_max_bytes(), remove, keep=keep)
