@@ -19,6 +19,20 @@ static void cross(const double a[3], const double b[3], double c[3])
     c[2] = c2;
 }
 
+/* out = a + w' x r + w x (w x r): the acceleration of the point r of a body whose origin
+ * accelerates by a, turning at w with w' */
+static void point_acceleration(const double a[3], const double wd[3], const double w[3],
+                               const double r[3], double out[3])
+{
+    double t[3], u[3];
+    cross(wd, r, t);
+    cross(w, r, u);
+    cross(w, u, u);
+    out[0] = a[0] + t[0] + u[0];
+    out[1] = a[1] + t[1] + u[1];
+    out[2] = a[2] + t[2] + u[2];
+}
+
 /* y = R x (frame j -> frame j-1) */
 static void rot_mul(const double R[9], const double x[3], double y[3])
 {
@@ -177,7 +191,7 @@ static inline void rne_core(const RobotParams *restrict p, RobotWork *restrict w
     for (int j = 0; j < n; j++) {
         const double *R = w->Rot[j], *ps = p->xyz_z[j];
         double *wj = w->w[j], *wdj = w->wd[j], *vdj = w->vd[j];
-        double t[3], u[3], s[3];
+        double t[3], s[3];
         if (j == 0) { /* the base is at rest: w_{-1} = w'_{-1} = 0 */
             rot_tmul(R, vdp, vdj);
             wj[0] = wj[1] = 0.0;
@@ -186,12 +200,7 @@ static inline void rne_core(const RobotParams *restrict p, RobotWork *restrict w
             wdj[2] = qdd ? qdd[j] : 0.0;
         } else {
             /* acceleration of the new origin, a point of link j-1 */
-            cross(wdp, ps, t);
-            cross(wp, ps, u);
-            cross(wp, u, u);
-            s[0] = vdp[0] + t[0] + u[0];
-            s[1] = vdp[1] + t[1] + u[1];
-            s[2] = vdp[2] + t[2] + u[2];
+            point_acceleration(vdp, wdp, wp, ps, s);
             rot_tmul(R, s, vdj);
             rot_tmul(R, wp, wj);
             rot_tmul(R, wdp, wdj);
@@ -204,12 +213,7 @@ static inline void rne_core(const RobotParams *restrict p, RobotWork *restrict w
         /* COM acceleration, inertial force and moment */
         const double *r = p->r_z[j];
         double vc[3], Iw[3], Iwd[3];
-        cross(wdj, r, t);
-        cross(wj, r, u);
-        cross(wj, u, u);
-        vc[0] = vdj[0] + t[0] + u[0];
-        vc[1] = vdj[1] + t[1] + u[1];
-        vc[2] = vdj[2] + t[2] + u[2];
+        point_acceleration(vdj, wdj, wj, r, vc);
         w->F[j][0] = p->m[j] * vc[0];
         w->F[j][1] = p->m[j] * vc[1];
         w->F[j][2] = p->m[j] * vc[2];
