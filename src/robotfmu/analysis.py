@@ -56,6 +56,20 @@ def tracking_metrics(
     return out
 
 
+def _ticks_last(x: np.ndarray) -> np.ndarray:
+    """Runs (runs, ticks[, joints]) as a contiguous (runs, joints, ticks) copy (one joint for
+    (runs, ticks)): every reduction along the ticks then runs over contiguous memory, about ten
+    times faster than over the ticks axis of (runs, ticks, joints) with its few joints inside."""
+    x = np.asarray(x, dtype=float)
+    return np.ascontiguousarray(x.reshape(x.shape[0], x.shape[1], -1).transpose(0, 2, 1))
+
+
+def _per_joint_limit(v_max: float | np.ndarray) -> np.ndarray:
+    """A limit (scalar or per joint) broadcasting against (runs, joints, ticks)."""
+    lim = np.asarray(v_max, dtype=float)
+    return lim.reshape(-1, 1) if lim.ndim else lim
+
+
 def tracking_metrics_batch(
     t: np.ndarray,
     e: np.ndarray,
@@ -68,29 +82,30 @@ def tracking_metrics_batch(
     """:func:`tracking_metrics` of runs stacked on a first axis, at once: ``e``, ``V`` (runs,
     ticks[, joints]) on the ticks ``t``; every result with the runs first ("diverged" a bool
     and "first_saturation" [s] (NaN: never) per run), each run's numbers those of the run
-    alone, bit for bit (the reductions run along the ticks either way)."""
+    alone, bit for bit (each run's reductions run along its own ticks either way)."""
     e = np.asarray(e, dtype=float)
-    V = np.asarray(V, dtype=float)
-    runs = e.shape[0]
-    finite = np.isfinite(e)
+    runs, shape = e.shape[0], e.shape[:1] + e.shape[2:]  # the per-joint results' shape
+    ee, vv = _ticks_last(e), _ticks_last(V)  # (runs, joints, ticks)
+    finite = np.isfinite(ee)
     diverged = ~finite.reshape(runs, -1).all(axis=1)
-    ee = np.where(finite, e, np.inf) if diverged.any() else e
-    abs_v = np.abs(V)
-    peak = abs_v.max(axis=1)
+    if diverged.any():
+        ee = np.where(finite, ee, np.inf)
+    abs_v = np.abs(vv)
+    peak = abs_v.max(axis=2)
     bad = ~np.isfinite(peak)
     if bad.any():  # NaN counts as inf, inf as the largest float
-        for r in np.flatnonzero(bad.reshape(runs, -1).any(axis=1)):
-            peak[r] = np.max(np.abs(np.nan_to_num(V[r], nan=np.inf)), axis=0)
+        for r in np.flatnonzero(bad.any(axis=1)):
+            peak[r] = np.max(np.abs(np.nan_to_num(vv[r], nan=np.inf)), axis=1)
     out: dict[str, np.ndarray] = {
-        "max_error": np.max(np.abs(ee), axis=1),
-        "rms_error": np.sqrt(np.mean(ee**2, axis=1)),
-        "peak_voltage": peak,
+        "max_error": np.abs(ee).max(axis=2).reshape(shape),
+        "rms_error": np.sqrt(np.mean(ee**2, axis=2)).reshape(shape),
+        "peak_voltage": peak.reshape(shape),
         "diverged": diverged,
     }
     if voltage_limit is not None:
-        sat = abs_v >= np.asarray(voltage_limit) - tol_v
-        out["saturation_time"] = sat.sum(axis=1) * float(ts)
-        any_joint = sat.reshape(runs, sat.shape[1], -1).any(axis=2)
+        sat = abs_v >= _per_joint_limit(voltage_limit) - tol_v
+        out["saturation_time"] = (sat.sum(axis=2) * float(ts)).reshape(shape)
+        any_joint = sat.any(axis=1)  # (runs, ticks)
         hit = any_joint.any(axis=1)
         first = np.full(runs, math.nan)
         if hit.any():
@@ -106,17 +121,19 @@ def alternating_component(V: np.ndarray) -> np.ndarray:
     For V_k = A_k (-1)^k + a smooth part, a_k = A_k up to O(T_s^4 d4V/dt4) and the slow change
     of A_k: a mode at z = -rho shows as |a_k| ~ rho^k (rho > 1: unstable; rho = 1: the marginal
     mode the Tustin compensator leaves on the unit circle)."""
-    return _alternating(np.asarray(V, dtype=float)[None])[0]
+    V = np.asarray(V, dtype=float)
+    a = _alternating(_ticks_last(V[None]))[0]  # (joints, ticks)
+    return a.T.reshape(V.shape).copy()
 
 
 def _alternating(V: np.ndarray) -> np.ndarray:
-    """:func:`alternating_component` of runs (runs, ticks[, joints]) at once."""
+    """:func:`alternating_component` of runs (runs, joints, ticks) at once."""
     a = np.zeros_like(V)
-    ticks = V.shape[1]
+    ticks = V.shape[2]
     if ticks > 4:
-        sign = np.where(np.arange(ticks) % 2 == 0, 1.0, -1.0).reshape(ticks, *(1,) * (V.ndim - 2))
-        d4 = V[:, 4:] - 4.0 * V[:, 3:-1] + 6.0 * V[:, 2:-2] - 4.0 * V[:, 1:-3] + V[:, :-4]
-        a[:, 4:] = sign[4:] * d4 / 16.0
+        sign = np.where(np.arange(4, ticks) % 2 == 0, 1.0 / 16.0, -1.0 / 16.0)
+        d4 = V[..., 4:] - 4.0 * V[..., 3:-1] + 6.0 * V[..., 2:-2] - 4.0 * V[..., 1:-3] + V[..., :-4]
+        a[..., 4:] = sign * d4
     return a
 
 
@@ -131,9 +148,8 @@ ALTERNATING_MIN_WINDOWS = 3
 
 def _envelope(a: np.ndarray) -> np.ndarray:
     """max_j |a_k| per run and tick (runs, ticks): the magnitude of the alternating components
-    ``a`` (runs, ticks[, joints]), largest over the joints."""
-    a = np.abs(a)
-    return a.reshape(a.shape[0], a.shape[1], -1).max(axis=2) if a.ndim > 2 else a
+    ``a`` (runs, joints, ticks), largest over the joints."""
+    return np.abs(a).max(axis=1)
 
 
 def _growth_windows(
@@ -145,9 +161,9 @@ def _growth_windows(
     floor: float,
     v_max: float | np.ndarray | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(window starts k, envelope of ``a`` (:func:`_envelope` of the runs ``V``) per run and
-    10-tick window, usable mask per run and window: envelope >= ``floor`` and no |V_j| at
-    ``v_max``) over [t_from, t_to]; ValueError below two windows."""
+    """(window starts k, envelope of ``a`` (:func:`_envelope` of the runs ``V``, (runs, joints,
+    ticks)) per run and 10-tick window, usable mask per run and window: envelope >= ``floor``
+    and no |V_j| at ``v_max``) over [t_from, t_to]; ValueError below two windows."""
     runs, ticks = a.shape
     k0, k1 = round(t_from / ts), round(t_to / ts)
     starts = np.arange(k0, k1 - 9, 10)
@@ -161,8 +177,8 @@ def _growth_windows(
         env = np.stack([a[:, s : s + 10].max(axis=1) for s in starts], axis=1)
     ok = env >= floor
     if v_max is not None:
-        lim = np.asarray(v_max, dtype=float) * (1.0 - 1e-9)
-        sat = np.any(np.abs(V.reshape(runs, ticks, -1)) >= lim, axis=2)
+        lim = _per_joint_limit(v_max) * (1.0 - 1e-9)
+        sat = np.any(np.abs(V) >= lim, axis=1)
         if whole:
             ok &= ~sat[:, span].reshape(runs, len(starts), 10).any(axis=2)
         else:
@@ -195,7 +211,7 @@ def alternating_growth(
     rho < 1 that it decays. NaN -- the estimate says nothing -- with fewer than
     :data:`ALTERNATING_MIN_WINDOWS` such windows. What the reports state is this estimate over
     the whole run: :func:`z_minus_one_mode`."""
-    V = np.asarray(V, dtype=float)[None]
+    V = _ticks_last(np.asarray(V, dtype=float)[None])
     starts, env, ok = _growth_windows(V, _envelope(_alternating(V)), ts, t_from, t_to, floor, v_max)
     return _growth(starts, env[0], ok[0], floor)
 
@@ -253,8 +269,8 @@ def alternating_summaries(
     that of the run alone, bit for bit."""
     from robotfmu.design.jury import verdict_from_poles
 
-    V = np.asarray(V, dtype=float)
-    runs, ticks = V.shape[0], V.shape[1]
+    V = _ticks_last(V)  # (runs, joints, ticks)
+    runs, ticks = V.shape[0], V.shape[2]
     a = _envelope(_alternating(V))
     try:
         starts, env, ok = _growth_windows(V, a, ts, t_from, t_to, ALTERNATING_FLOOR_V, v_max)
@@ -287,13 +303,12 @@ def alternating_summaries(
 def _saturated(
     V: np.ndarray, ts: float, t_from: float, t_to: float, v_max: float | np.ndarray | None
 ) -> list[bool]:
-    """Per run (runs, ticks[, joints]): whether some |V_j| reaches ``v_max`` in [t_from, t_to]."""
+    """Per run (runs, joints, ticks): whether some |V_j| reaches ``v_max`` in [t_from, t_to]."""
     if v_max is None:
         return [False] * V.shape[0]
     k0, k1 = round(t_from / ts), round(t_to / ts) + 1
-    lim = np.asarray(v_max, dtype=float) * (1.0 - 1e-9)
-    window = V.reshape(V.shape[0], V.shape[1], -1)[:, k0:k1]
-    return np.any(np.abs(window) >= lim, axis=(1, 2)).tolist()
+    lim = _per_joint_limit(v_max) * (1.0 - 1e-9)
+    return np.any(np.abs(V[..., k0:k1]) >= lim, axis=(1, 2)).tolist()
 
 
 #: the verdicts that state a measured z = -1 growth (the others say nothing about the mode)

@@ -57,12 +57,14 @@ def energy_drawn(V: np.ndarray, i: np.ndarray, resistance: np.ndarray, ts: float
 
 def _energies(V: np.ndarray, i: np.ndarray, resistance: np.ndarray, ts: float) -> list[float]:
     """:func:`energy_drawn` of runs (runs, ticks, joints): the products at once, each run's
-    sum its own (numpy's pairwise sum over the run's ticks x joints, as for the run alone)."""
+    sum its own (numpy's pairwise sum along each run's contiguous ticks x joints, as for the
+    run alone)."""
+    runs = V.shape[0]
     if V.shape[1] < 2:
-        return [0.0] * V.shape[0]
+        return [0.0] * runs
     i_end = i[:, 1:] - (V[:, 1:] - V[:, :-1]) / np.asarray(resistance, dtype=float)
     power = V[:, :-1] * 0.5 * (i[:, :-1] + i_end)
-    return [float(np.sum(p) * ts) for p in power]
+    return (power.reshape(runs, -1).sum(axis=1) * ts).tolist()
 
 
 def run_metrics(
