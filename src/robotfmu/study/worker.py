@@ -134,18 +134,23 @@ class FmuRunner:
         self._session = session
         return session
 
-    def simulate(self, scen: Scenario) -> tuple[dict[str, np.ndarray], str]:
+    def simulate(
+        self, scen: Scenario, start_values: dict[str, dict[str, Any]] | None = None
+    ) -> tuple[dict[str, np.ndarray], str]:
         """Co-simulate ``scen`` through :mod:`robotfmu.master` (its fastest engine): the arrays
-        "t", "e", "V", "i" (ticks x joints) and the engine that ran. Raises the master's
+        "t", "e", "V", "i" (ticks x joints) and the engine that ran. ``start_values``:
+        :meth:`changed` of the scenario's, if already worked out. Raises the master's
         CoSimulationError if an FMU fails (the session stays usable)."""
         from robotfmu.master import CoSimulationWarning
 
+        if start_values is None:
+            start_values = self.changed(scen.start_values)
         session = self._session or self._open(scen)
         with warnings.catch_warnings():
             # the controller's external-reference inputs stay unconnected on purpose
             warnings.simplefilter("ignore", CoSimulationWarning)
             res = session.run(
-                start_values=self.changed(scen.start_values),
+                start_values=start_values,
                 step_size=scen.ts,
                 stop_time=scen.t_end,
                 record=self.record,
@@ -194,29 +199,39 @@ def simulate_values(runner: FmuRunner, spec: StudySpec, values: dict[str, Any]) 
 def simulate_many(
     runner: FmuRunner, spec: StudySpec, runs: Sequence[dict[str, Any]]
 ) -> list[dict[str, Any]]:
-    """:func:`simulate_values` of several runs: each co-simulated in turn, then the metrics of
-    the runs that share their settings (T_s, limits, R, tick count) at once
+    """:func:`simulate_values` of several runs: every run's scenario and changed start values
+    first, then each co-simulated in turn, then the metrics of the runs that share their
+    settings (T_s, limits, R, tick count) at once
     (:func:`~robotfmu.study.metrics.run_metrics_batch`: each row that of the run alone); each
     out dict's "wall_time_s" is the run's own time plus its share of its group's metrics."""
-    outs: list[dict[str, Any]] = []
-    groups: dict[tuple, list[tuple[int, dict[str, np.ndarray], Scenario]]] = {}
+    outs: list[dict[str, Any]] = [{} for _ in runs]
+    # every run's scenario and the start values it changes first, in one pass: the parts it
+    # reads stay in the CPU's caches (a co-simulation between two runs' would evict them)
+    prepared: list[tuple[int, Scenario, dict[str, dict[str, Any]]]] = []
     for k, values in enumerate(runs):
         t0 = time.perf_counter()
-        out: dict[str, Any] = {}
         try:
             scen = scenario(spec.robot, values)
-            arrays, out["engine"] = runner.simulate(scen)
+            prepared.append((k, scen, runner.changed(scen.start_values)))
+        except Exception as exc:  # a value the models refuse: the row says so
+            outs[k].update(status="error", error=one_line(exc), engine="")
+        outs[k]["wall_time_s"] = time.perf_counter() - t0
+    groups: dict[tuple, list[tuple[int, dict[str, np.ndarray], Scenario]]] = {}
+    for k, scen, start in prepared:
+        t0 = time.perf_counter()
+        out = outs[k]
+        try:
+            arrays, out["engine"] = runner.simulate(scen, start)
             key = (
                 scen.ts,
                 len(arrays["t"]),
                 *(np.asarray(x, dtype=float).tobytes() for x in _limits(scen)),
             )
             groups.setdefault(key, []).append((k, arrays, scen))
-        except Exception as exc:  # an FMU error or a value the models refuse: the row says so
+        except Exception as exc:  # an FMU error: the row says so
             out["status"], out["error"] = "error", one_line(exc)
             out.setdefault("engine", "")
-        out["wall_time_s"] = time.perf_counter() - t0
-        outs.append(out)
+        out["wall_time_s"] += time.perf_counter() - t0
     for members in groups.values():
         t0 = time.perf_counter()
         scen = members[0][2]
