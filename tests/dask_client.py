@@ -1,4 +1,6 @@
-"""The study tests' local Dask client: worker processes with one thread each, no dashboard."""
+"""The study tests' local Dask client: the study's own LocalCluster
+(:func:`robotfmu.study.scheduler.local_cluster`: worker processes of one thread each, its Dask
+configuration), so the tests run the workers a study runs on."""
 
 from __future__ import annotations
 
@@ -10,14 +12,11 @@ from collections.abc import Iterator
 @contextlib.contextmanager
 def local_client(n_workers: int) -> Iterator:
     """A ``distributed.Client`` of a new LocalCluster of ``n_workers`` processes, closed after."""
-    from distributed import Client, LocalCluster
+    from robotfmu.study.scheduler import local_cluster
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the cluster's start-up chatter (ports, memory)
-        cluster = LocalCluster(
-            n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None
-        )
-    client = Client(cluster)
+        client, cluster = local_cluster(n_workers)
     try:
         yield client
     finally:

@@ -87,6 +87,37 @@ def _numbers(rows):
     return [{k: ("nan" if v != v else v) for k, v in r.items() if k != "wall_time_s"} for r in rows]
 
 
+def test_the_local_workers_run_with_the_study_configuration(client):
+    """Each worker process of the study's LocalCluster holds WORKER_CONFIG (handed on by its
+    nanny) and glibc's heap settings in its environment, and the scheduler its tick."""
+    import os
+
+    import dask
+
+    def seen():
+        keys = ("distributed.worker.profile.enabled", "distributed.admin.tick.interval",
+                "distributed.worker.memory.monitor-interval")  # fmt: skip
+        env = ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_")
+        return {k: dask.config.get(k) for k in keys}, {k: os.environ.get(k) for k in env}
+
+    per_worker = client.run(seen)
+    assert len(per_worker) == 2
+    for config, env in per_worker.values():
+        assert config == {
+            "distributed.worker.profile.enabled": False,
+            "distributed.admin.tick.interval": "500ms",
+            "distributed.worker.memory.monitor-interval": "500ms",
+        }
+        assert env == {"MALLOC_TRIM_THRESHOLD_": str(64 * 2**20),
+                       "MALLOC_MMAP_THRESHOLD_": str(16 * 2**20)}  # fmt: skip
+    monitor = client.run(
+        lambda dask_worker: dask_worker.periodic_callbacks["monitor"].callback_time
+    )
+    assert set(monitor.values()) == {2000.0}  # [ms]
+    tick = client.run_on_scheduler(lambda dask_scheduler: dask_scheduler._tick_interval)
+    assert tick == 0.5
+
+
 def test_study_equals_runs_one_by_one_through_the_master(spec, study, fmu_dir):
     from robotfmu.master import cosimulate
     from robotfmu.study.metrics import run_metrics

@@ -5,9 +5,8 @@ that name the option and no library warnings on the way.
   malformed address or an unreachable scheduler is a :class:`SchedulerError` naming the option
   and the value, raised before anything is written or printed;
 - :func:`local_cluster`: ``--workers N`` processes of one thread each, no dashboard port
-  contention ("Port 8787 is already in use"), worker logs below errors silenced, and no
-  statistical profiler in the workers (:data:`WORKER_CONFIG`: it samples every thread's stack
-  every 10 ms, time a run would otherwise have).
+  contention ("Port 8787 is already in use"), worker logs below errors silenced, and Dask's
+  housekeeping cut to what a study of short runs needs (:data:`WORKER_CONFIG`).
 """
 
 from __future__ import annotations
@@ -26,9 +25,27 @@ __all__ = [
 #: how long to try an existing scheduler [s] before saying it is unreachable
 CONNECT_TIMEOUT_S = 10.0
 
-#: the Dask configuration the local workers start with (the nanny hands it to each worker
-#: process; its default already sets OMP/MKL/OPENBLAS_NUM_THREADS=1 there)
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+#: the Dask configuration the local cluster starts with (the scheduler and the nannies in this
+#: process; each nanny hands it to its worker process, whose threads its default already sets
+#: OMP/MKL/OPENBLAS_NUM_THREADS=1 for):
+#:
+#: - no statistical profiler in the workers (it samples every thread's stack every 10 ms);
+#: - the event loops' responsiveness tick every 500 ms, not 20 ms, the system monitor's
+#:   samples every 2 s, not 0.5 s, the nannies' memory checks every 0.5 s, not 0.1 s: idle,
+#:   this process's loop otherwise took 5.4 % of a core and each worker 2.5 % (1.7 % and
+#:   0.7 % with these), time the two cores' runs would not have;
+#: - glibc's heap in the workers kept from one run to the next: Dask's MALLOC_TRIM_THRESHOLD_
+#:   of 64 KiB (which also fixes the mmap threshold at 128 KiB) gave every array of a batch
+#:   fresh pages, 40-70 page faults per run; here arrays below 16 MiB come from the heap and
+#:   it is trimmed above 64 MiB free (a worker's batch needs a few MiB)
+WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "500ms",
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 64 * 2**20,
+    "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": 16 * 2**20,
+}
 
 _ADDRESS = re.compile(r"^(?:(tcp|tls|ws|wss|inproc|ucx)://)?([^\s:/]+|\[[0-9a-fA-F:]+\]):(\d+)$")
 
