@@ -15,9 +15,13 @@ controller's link masses drawn per run (normal, 1 %), so no two runs are the sam
    session run in this process, then the same study runs (the study's task, ``run_batch``,
    in tasks of the study's automatic size for one worker: at most 100 runs, submitted at
    once as a study does) on a 1-worker cluster, the two taking turns so both see the same machine
-   load; the ratio of the means (target <= 1.15): the task's wall time on the worker per run
-   (run points, scenarios, co-simulations, the batch's metrics: everything ``run_batch``
-   does) against the bare ``Session.run`` of the same scenarios;
+   load, and on the same core: each round pins this process's main thread and every thread of
+   the worker process to one CPU (the rounds go round the CPUs; this process's other threads,
+   the scheduler's, to the others), since on a shared virtual machine one CPU can run at half
+   the speed of another for seconds; the ratio of the means (target <= 1.15): the task's wall
+   time on the worker per run (run points, scenarios, co-simulations, the batch's metrics:
+   everything ``run_batch`` does) against the bare ``Session.run`` of the same scenarios, and
+   per CPU;
 3. 1 worker: ``--runs-1`` runs on a LocalCluster of 1 worker process (1 thread);
 4. 2 workers: ``--runs`` runs on a LocalCluster of 2 worker processes (1 thread each) --
    target: 10,000 runs in <= 50 s wall, and the 1 -> 2 workers speed-up (rate on 2 workers /
@@ -155,9 +159,25 @@ def _timed(task, *args):
     return out, time.perf_counter() - t0, time.thread_time() - c0
 
 
+def _pin_threads(cpus: set[int], main: set[int] | None = None) -> None:
+    """Pin this process's threads to ``cpus`` (its main thread to ``main`` if given)."""
+    import os
+    import threading
+
+    me = threading.main_thread().native_id
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), main if main is not None and int(tid) == me else cpus)
+        except OSError:  # a thread that ended meanwhile
+            pass
+
+
 def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
     """Rounds of ``runs`` bare session runs here, then the same runs as study runs on a
-    1-worker cluster (the study's task), taking turns; the means of both [s]."""
+    1-worker cluster (the study's task), taking turns, both on one CPU per round (this
+    process's main thread and the worker's threads); the means of both [s], and per CPU."""
+    import os
+
     from robotfmu.study.runs import run_point
     from robotfmu.study.scenario import scenario
     from robotfmu.study.scheduler import local_cluster
@@ -170,11 +190,18 @@ def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
         client, cluster = local_cluster(1)
     here = there = here_cpu = there_cpu = 0.0
     n = 0
+    every = sorted(os.sched_getaffinity(0))
+    per_cpu: dict[int, list[float]] = {c: [0.0, 0.0] for c in every}  # cpu -> [here, there]
     try:
         remote = FmuPlugin(plugin.fmus)
         client.register_plugin(remote, name=remote.name)
         client.submit(run_batch, spec, list(range(runs)), remote.name, pure=False).result()
         for r in range(rounds):
+            cpu = every[r % len(every)]
+            others = set(every) - {cpu} or {cpu}
+            _pin_threads(others, main={cpu})
+            client.run(_pin_threads, {cpu})
+            h0, w0 = here, there
             idx = list(range(r * runs, (r + 1) * runs))
             scens = [scenario(spec.robot, run_point(spec, i).values) for i in idx]
             for sc in scens:
@@ -188,8 +215,11 @@ def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
             for task, (rows, wall, used) in zip(tasks, client.gather(futures), strict=True):
                 assert len(rows) == len(task)
                 there, there_cpu = there + wall, there_cpu + used
+            per_cpu[cpu][0] += here - h0
+            per_cpu[cpu][1] += there - w0
             n += runs
     finally:
+        _pin_threads(set(every))
         client.close()
         cluster.close()
         plugin.teardown()
@@ -199,6 +229,7 @@ def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
         "session_cpu": here_cpu / n,
         "worker_cpu": there_cpu / n,
         "runs": n,
+        "per_cpu": {c: w / h for c, (h, w) in per_cpu.items() if h > 0},
     }
 
 
@@ -287,7 +318,8 @@ def main() -> None:
             f"{1e3 * w['worker']:.2f} ms / {1e3 * w['session']:.2f} ms = "
             f"{w['worker'] / w['session']:.3f} (target <= 1.15); by the threads' CPU time "
             f"{1e3 * w['worker_cpu']:.2f} ms / {1e3 * w['session_cpu']:.2f} ms = "
-            f"{w['worker_cpu'] / w['session_cpu']:.3f}"
+            f"{w['worker_cpu'] / w['session_cpu']:.3f}; per CPU "
+            + ", ".join(f"{c}: {x:.3f}" for c, x in w["per_cpu"].items())
         )
         print(f"  {uptime()}")
     rate1 = None
