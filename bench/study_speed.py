@@ -1,7 +1,8 @@
 """Benchmark of ``robotfmu.study`` on Dask: many runs of the 3 s paper scenario.
 
     python bench/study_speed.py [--runs 10000] [--runs-1 2000] [--serial 200] [--batch N]
-                                [--fmu-dir DIR] [--tasks-1 400] [--rounds 6]
+                                [--fmu-dir DIR] [--tasks-1 400] [--rounds 6] [--turns 4]
+                                [--turn-runs 1000]
 
 The paper scenario (PUMA 560, default backward-difference controller, every joint 0 -> 1 rad
 in 2 s, T_s = 0.01 s, 3 s, FMI 3.0 pair through robotfmu.master's fastest engine) with the
@@ -26,7 +27,11 @@ controller's link masses drawn per run (normal, 1 %), so no two runs are the sam
 4. 2 workers: ``--runs`` runs on a LocalCluster of 2 worker processes (1 thread each) --
    target: 10,000 runs in <= 50 s wall, and the 1 -> 2 workers speed-up (rate on 2 workers /
    rate on 1) >= 1.9;
-5. per run, the time inside the runs on the workers (their ``wall_time_s`` column, summed) and
+5. the speed-up by turns: ``--turns`` rounds, each ``--turn-runs`` runs on a new 1-worker
+   cluster, then twice as many on a new 2-worker cluster (each started before its clock), so
+   both see the machine's load of the same minute (a shared VM's speed drifts from one
+   minute to the next); the speed-up is the ratio of the summed rates, printed per turn too;
+6. per run, the time inside the runs on the workers (their ``wall_time_s`` column, summed) and
    the scheduler's overhead: (wall x workers - that sum) / runs, with the automatic task size
    and with one run per task (``--tasks-1`` runs); and the worker processes' CPU time per run
    (if it stays while the time inside the runs grows with 2 workers, the workers did not get a
@@ -268,6 +273,21 @@ def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) 
     }
 
 
+def speedup_by_turns(spec, fmu_dir: Path, turns: int, runs: int, batch: int | None) -> dict:
+    """``turns`` rounds of ``runs`` runs on 1 worker, then ``2 runs`` on 2 workers (new
+    clusters each, started before the clock): the summed walls and the speed-up per turn."""
+    walls = {1: 0.0, 2: 0.0}
+    per_turn = []
+    for _ in range(turns):
+        one = on_cluster(spec, fmu_dir, 1, runs, batch)
+        two = on_cluster(spec, fmu_dir, 2, 2 * runs, batch)
+        assert one["failed"] == two["failed"] == 0
+        walls[1], walls[2] = walls[1] + one["wall"], walls[2] + two["wall"]
+        per_turn.append((two["done"] / two["wall"]) / (one["done"] / one["wall"]))
+    return {"speedup": (2 * runs * turns / walls[2]) / (runs * turns / walls[1]),
+            "per_turn": per_turn, "wall_1": walls[1], "wall_2": walls[2]}  # fmt: skip
+
+
 def _quiet(*_args, **_kwargs) -> None:
     """No progress line (its redraws would cost the client time the workers compete for)."""
 
@@ -292,12 +312,15 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=6, help="worker/session rounds (6)")
     ap.add_argument("--tasks-1", type=int, default=400, help="runs with one run per task (400)")
     ap.add_argument("--batch", type=int, default=None, help="runs per task (default: automatic)")
+    ap.add_argument("--turns", type=int, default=4, help="1/2-worker turns for the speed-up (4)")
+    ap.add_argument("--turn-runs", type=int, default=1000, help="runs per 1-worker turn (1000)")
     ap.add_argument("--fmu-dir", default=None, help="FMU folder (default: a temporary one)")
     args = ap.parse_args()
     print(f"before: {uptime()}")
     tmp = tempfile.TemporaryDirectory()
     fmu_dir = Path(args.fmu_dir or tmp.name)
-    need = max(args.runs, args.runs_1, args.serial * max(1, args.rounds), args.tasks_1)
+    need = max(args.runs, args.runs_1, args.serial * max(1, args.rounds), args.tasks_1,
+               2 * args.turn_runs)  # fmt: skip
     spec = spec_for(need)
     if args.serial > 0:
         s = serial(spec, fmu_dir, args.serial)
@@ -348,6 +371,15 @@ def main() -> None:
                 f"speed-up 1 -> 2 workers: {rate2 / rate1:.2f} (target >= 1.9); from the "
                 f"workers' CPU time per run (each worker on a core of its own): {cpu_rate:.2f}"
             )
+        print(f"  {uptime()}")
+    if args.turns > 0 and args.turn_runs > 0:
+        t = speedup_by_turns(spec, fmu_dir, args.turns, args.turn_runs, args.batch)
+        print(
+            f"speed-up 1 -> 2 workers by turns ({args.turns} x {args.turn_runs} runs on 1 worker "
+            f"in {t['wall_1']:.1f} s, then {2 * args.turn_runs} on 2 in {t['wall_2']:.1f} s): "
+            f"{t['speedup']:.2f} (target >= 1.9); per turn "
+            + ", ".join(f"{x:.2f}" for x in t["per_turn"])
+        )
         print(f"  {uptime()}")
     if args.tasks_1 > 0:
         single = on_cluster(spec, fmu_dir, 1, args.tasks_1, 1)
