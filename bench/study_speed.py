@@ -46,6 +46,7 @@ start-up is printed apart). Run by hand, not in CI; numbers depend on the machin
 from __future__ import annotations
 
 import argparse
+import statistics
 import subprocess
 import tempfile
 import time
@@ -197,6 +198,7 @@ def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
     n = 0
     every = sorted(os.sched_getaffinity(0))
     per_cpu: dict[int, list[float]] = {c: [0.0, 0.0] for c in every}  # cpu -> [here, there]
+    per_round: list[float] = []
     try:
         remote = FmuPlugin(plugin.fmus)
         client.register_plugin(remote, name=remote.name)
@@ -222,6 +224,7 @@ def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
                 there, there_cpu = there + wall, there_cpu + used
             per_cpu[cpu][0] += here - h0
             per_cpu[cpu][1] += there - w0
+            per_round.append((there - w0) / (here - h0))
             n += runs
     finally:
         _pin_threads(set(every))
@@ -235,6 +238,7 @@ def worker_ratio(spec, fmu_dir: Path, runs: int, rounds: int) -> dict:
         "worker_cpu": there_cpu / n,
         "runs": n,
         "per_cpu": {c: w / h for c, (h, w) in per_cpu.items() if h > 0},
+        "per_round": per_round,
     }
 
 
@@ -343,6 +347,8 @@ def main() -> None:
             f"{1e3 * w['worker_cpu']:.2f} ms / {1e3 * w['session_cpu']:.2f} ms = "
             f"{w['worker_cpu'] / w['session_cpu']:.3f}; per CPU "
             + ", ".join(f"{c}: {x:.3f}" for c, x in w["per_cpu"].items())
+            + f"; the rounds' median {statistics.median(w['per_round']):.3f} (range "
+            f"{min(w['per_round']):.3f}-{max(w['per_round']):.3f})"
         )
         print(f"  {uptime()}")
     rate1 = None
