@@ -31,6 +31,9 @@ controller's link masses drawn per run (normal, 1 %), so no two runs are the sam
    cluster, then twice as many on a new 2-worker cluster (each started before its clock), so
    both see the machine's load of the same minute (a shared VM's speed drifts from one
    minute to the next); the speed-up is the ratio of the summed rates, printed per turn too;
+   each turn then measures the machine's own ceiling in the same minute: the same runs
+   (``execute_runs``, no Dask) in one plain process, then in two at once (a warm process
+   pool of two);
 6. per run, the time inside the runs on the workers (their ``wall_time_s`` column, summed) and
    the scheduler's overhead: (wall x workers - that sum) / runs, with the automatic task size
    and with one run per task (``--tasks-1`` runs); and the worker processes' CPU time per run
@@ -277,19 +280,53 @@ def on_cluster(spec, fmu_dir: Path, workers: int, runs: int, batch: int | None) 
     }
 
 
+_PLAIN: dict = {}  # the plain process's runner (machine_ceiling's pool)
+
+
+def _plain_init(spec, fmu_dir: Path) -> None:
+    _PLAIN["spec"] = spec
+    _PLAIN["plugin"], _PLAIN["runner"] = _local_runner(spec, fmu_dir)
+
+
+def _plain_runs(indices: list[int]) -> float:
+    """The rows of ``indices`` in this plain process, in tasks of 100: the wall time [s]."""
+    from robotfmu.study.worker import execute_runs
+
+    t0 = time.perf_counter()
+    for k in range(0, len(indices), 100):
+        execute_runs(_PLAIN["runner"], _PLAIN["spec"], indices[k : k + 100])
+    return time.perf_counter() - t0
+
+
 def speedup_by_turns(spec, fmu_dir: Path, turns: int, runs: int, batch: int | None) -> dict:
     """``turns`` rounds of ``runs`` runs on 1 worker, then ``2 runs`` on 2 workers (new
-    clusters each, started before the clock): the summed walls and the speed-up per turn."""
-    walls = {1: 0.0, 2: 0.0}
-    per_turn = []
-    for _ in range(turns):
-        one = on_cluster(spec, fmu_dir, 1, runs, batch)
-        two = on_cluster(spec, fmu_dir, 2, 2 * runs, batch)
-        assert one["failed"] == two["failed"] == 0
-        walls[1], walls[2] = walls[1] + one["wall"], walls[2] + two["wall"]
-        per_turn.append((two["done"] / two["wall"]) / (one["done"] / one["wall"]))
+    clusters each, started before the clock), then the machine's ceiling: ``runs`` runs in one
+    plain process, then ``runs`` in each of two at once; the summed walls and the speed-ups."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    walls = {1: 0.0, 2: 0.0, "alone": 0.0, "together": 0.0}
+    per_turn, ceiling = [], []
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(2, mp_context=ctx, initializer=_plain_init,
+                             initargs=(spec, fmu_dir)) as pool:  # fmt: skip
+        list(pool.map(_plain_runs, [[0], [1]]))  # both processes up and warm
+        for _ in range(turns):
+            one = on_cluster(spec, fmu_dir, 1, runs, batch)
+            two = on_cluster(spec, fmu_dir, 2, 2 * runs, batch)
+            assert one["failed"] == two["failed"] == 0
+            walls[1], walls[2] = walls[1] + one["wall"], walls[2] + two["wall"]
+            per_turn.append((two["done"] / two["wall"]) / (one["done"] / one["wall"]))
+            alone = pool.submit(_plain_runs, list(range(runs))).result()
+            t0 = time.perf_counter()
+            list(pool.map(_plain_runs, [list(range(runs)), list(range(runs, 2 * runs))]))
+            together = time.perf_counter() - t0
+            walls["alone"], walls["together"] = walls["alone"] + alone, walls["together"] + together
+            ceiling.append(2 * alone / together)
     return {"speedup": (2 * runs * turns / walls[2]) / (runs * turns / walls[1]),
-            "per_turn": per_turn, "wall_1": walls[1], "wall_2": walls[2]}  # fmt: skip
+            "per_turn": per_turn, "wall_1": walls[1], "wall_2": walls[2],
+            "ceiling": 2 * walls["alone"] / walls["together"],
+            "ceiling_per_turn": ceiling}  # fmt: skip
 
 
 def _quiet(*_args, **_kwargs) -> None:
@@ -385,6 +422,8 @@ def main() -> None:
             f"in {t['wall_1']:.1f} s, then {2 * args.turn_runs} on 2 in {t['wall_2']:.1f} s): "
             f"{t['speedup']:.2f} (target >= 1.9); per turn "
             + ", ".join(f"{x:.2f}" for x in t["per_turn"])
+            + f"; the machine's own (two plain processes at once against one): "
+            f"{t['ceiling']:.2f}, per turn " + ", ".join(f"{x:.2f}" for x in t["ceiling_per_turn"])
         )
         print(f"  {uptime()}")
     if args.tasks_1 > 0:
