@@ -88,6 +88,53 @@ def test_a_batch_of_metrics_is_each_run_alone(ticks):
     assert run_metrics_batch([], **kw) == []
 
 
+def test_batch_metrics_against_the_formulas_joint_by_joint():
+    """The batch's per-joint numbers (the runs' reductions along contiguous ticks, joints and
+    runs transposed inside) against the definitions written out joint by joint and tick by
+    tick in plain Python: a mixed-up axis or joint gives another run's or joint's number."""
+    rng = np.random.default_rng(5)
+    runs = [_run(rng, 301, kind) for kind in ("plain", "growing", "saturated", "decaying")]
+    for k, r in enumerate(runs):  # every joint and run its own scale
+        r["e"] = r["e"] * (1.0 + np.arange(N) + 10 * k)
+    kw = {"ts": TS, "voltage_limit": LIMIT, "amplifier_limit": LIMIT, "resistance": R}
+    rows = run_metrics_batch(runs, **kw)
+    for r, row in zip(runs, rows, strict=True):
+        e, V, i = (r[key].tolist() for key in ("e", "V", "i"))
+        for j in range(N):
+            ej = [x[j] for x in e]
+            vj = [x[j] for x in V]
+            assert row[f"max_error_j{j + 1}_rad"] == max(abs(x) for x in ej)
+            rms = math.sqrt(math.fsum(x * x for x in ej) / len(ej))
+            assert row[f"rms_error_j{j + 1}_rad"] == pytest.approx(rms, rel=1e-14)
+            assert row[f"peak_voltage_j{j + 1}_V"] == max(abs(x) for x in vj)
+            sat = sum(abs(x) >= LIMIT[j] - 1e-9 for x in vj) * TS
+            assert row[f"saturation_time_j{j + 1}_s"] == pytest.approx(sat, rel=1e-15)
+        energy = 0.0
+        for k in range(len(V) - 1):
+            for j in range(N):
+                v0 = min(max(V[k][j], -LIMIT[j]), LIMIT[j])
+                v1 = min(max(V[k + 1][j], -LIMIT[j]), LIMIT[j])
+                i_end = i[k + 1][j] - (v1 - v0) / R[j]
+                energy += v0 * 0.5 * (i[k][j] + i_end) * TS
+        assert row["energy_J"] == pytest.approx(energy, rel=1e-12)
+    # the alternating component per tick: (-1)^k (V_k - 4 V_k-1 + 6 V_k-2 - 4 V_k-3 + V_k-4) / 16
+    from robotfmu.analysis import alternating_component
+
+    V = runs[1]["V"]
+    a = alternating_component(V)
+    assert a.shape == V.shape and a.flags.c_contiguous
+    for k in (0, 3, 4, 5, 150, 300):
+        for j in (0, 5):
+            want = (
+                0.0
+                if k < 4
+                else (-1.0) ** k
+                * (V[k, j] - 4 * V[k - 1, j] + 6 * V[k - 2, j] - 4 * V[k - 3, j] + V[k - 4, j])
+                / 16
+            )
+            assert a[k, j] == pytest.approx(want, rel=1e-12, abs=1e-15)
+
+
 def _plugin(built_fmus):
     from robotfmu.study.worker import FmuPair, FmuPlugin
 
