@@ -90,8 +90,6 @@ def _numbers(rows):
 def test_the_local_workers_run_with_the_study_configuration(client):
     """Each worker process of the study's LocalCluster holds WORKER_CONFIG (handed on by its
     nanny) and glibc's heap settings in its environment, and the scheduler its tick."""
-    import os
-
     import dask
 
     def seen():
@@ -116,6 +114,48 @@ def test_the_local_workers_run_with_the_study_configuration(client):
     assert set(monitor.values()) == {2000.0}  # [ms]
     tick = client.run_on_scheduler(lambda dask_scheduler: dask_scheduler._tick_interval)
     assert tick == 0.5
+
+
+def test_a_worker_started_by_hand_takes_the_study_configuration_from_its_yaml(tmp_path):
+    """``python -m robotfmu.study.scheduler`` writes WORKER_CONFIG as Dask YAML; a ``dask
+    worker`` started with it (DASK_CONFIG) holds the same settings and environment as the
+    local cluster's workers."""
+    import subprocess
+    import sys
+
+    import dask
+    from distributed import Client, LocalCluster
+
+    from robotfmu.study.scheduler import WORKER_CONFIG
+
+    text = subprocess.run([sys.executable, "-m", "robotfmu.study.scheduler"], check=True,
+                          capture_output=True, text=True).stdout  # fmt: skip
+    (tmp_path / "robotfmu.yaml").write_text(text)
+    collected = dask.config.collect(paths=[str(tmp_path)], env={})
+    for key, value in WORKER_CONFIG.items():
+        assert dask.config.get(key, config=collected) == value, key
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cluster = LocalCluster(n_workers=0, processes=True, dashboard_address=None)
+    env = {**os.environ, "DASK_CONFIG": str(tmp_path)}
+    worker = subprocess.Popen(
+        [sys.executable, "-m", "dask", "worker", cluster.scheduler_address, "--nthreads", "1"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        with Client(cluster) as client:
+            client.wait_for_workers(1, timeout=60)
+            seen = client.run(
+                lambda: (
+                    dask.config.get("distributed.admin.tick.interval"),
+                    os.environ.get("MALLOC_MMAP_THRESHOLD_"),
+                )  # fmt: skip
+            )
+        assert list(seen.values()) == [("500ms", str(16 * 2**20))]
+    finally:
+        worker.terminate()
+        worker.wait(timeout=30)
+        cluster.close()
 
 
 def test_study_equals_runs_one_by_one_through_the_master(spec, study, fmu_dir):

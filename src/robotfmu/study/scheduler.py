@@ -6,7 +6,9 @@ that name the option and no library warnings on the way.
   and the value, raised before anything is written or printed;
 - :func:`local_cluster`: ``--workers N`` processes of one thread each, no dashboard port
   contention ("Port 8787 is already in use"), worker logs below errors silenced, and Dask's
-  housekeeping cut to what a study of short runs needs (:data:`WORKER_CONFIG`).
+  housekeeping cut to what a study of short runs needs (:data:`WORKER_CONFIG`);
+- :func:`worker_config_yaml`: the same configuration as a Dask YAML file for workers started
+  by hand (``python -m robotfmu.study.scheduler > ~/.config/dask/robotfmu.yaml``).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ __all__ = [
     "SchedulerError",
     "connect_scheduler",
     "local_cluster",
+    "worker_config_yaml",
 ]
 
 #: how long to try an existing scheduler [s] before saying it is unreachable
@@ -99,3 +102,25 @@ def local_cluster(n: int):
             silence_logs=logging.ERROR,
         )
     return Client(cluster), cluster
+
+
+def worker_config_yaml() -> str:
+    """:data:`WORKER_CONFIG` as a Dask YAML configuration file: for workers started by hand
+    (``dask worker``), saved in ``~/.config/dask/`` or in a folder ``DASK_CONFIG`` names, on
+    every machine that starts workers (a nanny hands its configuration to its workers)."""
+    import yaml
+
+    nested: dict = {}
+    for key, value in WORKER_CONFIG.items():
+        *path, last = key.split(".")
+        level = nested
+        for part in path:
+            level = level.setdefault(part, {})
+        level[last] = value
+    head = ("# robotfmu's Dask configuration for study workers "
+            "(robotfmu.study.scheduler.WORKER_CONFIG)\n")  # fmt: skip
+    return head + yaml.safe_dump(nested, sort_keys=False)
+
+
+if __name__ == "__main__":
+    print(worker_config_yaml(), end="")
