@@ -39,7 +39,7 @@ CONNECT_TIMEOUT_S = 10.0
 #:   0.7 % with these), time the two cores' runs would not have;
 #: - glibc's heap in the workers kept from one run to the next: Dask's MALLOC_TRIM_THRESHOLD_
 #:   of 64 KiB (which also fixes the mmap threshold at 128 KiB) gave every array of a batch
-#:   fresh pages, 40-70 page faults per run; here arrays below 16 MiB come from the heap and
+#:   fresh pages, 14-73 page faults per run; here arrays below 16 MiB come from the heap and
 #:   it is trimmed above 64 MiB free (a worker's batch needs a few MiB)
 WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
