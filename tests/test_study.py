@@ -116,6 +116,26 @@ def test_the_local_workers_run_with_the_study_configuration(client):
     assert tick == 0.5
 
 
+def test_the_local_cluster_leaves_this_process_environment_as_it_was(monkeypatch):
+    """The nannies put the workers' MALLOC_* variables into the spawning process's environment;
+    local_cluster takes them out again (a value there before stays)."""
+    from robotfmu.study.scheduler import local_cluster
+
+    monkeypatch.delenv("MALLOC_MMAP_THRESHOLD_", raising=False)
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "12345")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        client, cluster = local_cluster(1)
+    try:
+        assert "MALLOC_MMAP_THRESHOLD_" not in os.environ
+        assert os.environ["MALLOC_TRIM_THRESHOLD_"] == "12345"
+        got = client.run(lambda: os.environ.get("MALLOC_MMAP_THRESHOLD_"))
+        assert list(got.values()) == [str(16 * 2**20)]
+    finally:
+        client.close()
+        cluster.close()
+
+
 def test_a_worker_started_by_hand_takes_the_study_configuration_from_its_yaml(tmp_path):
     """``python -m robotfmu.study.scheduler`` writes WORKER_CONFIG as Dask YAML; a ``dask
     worker`` started with it (DASK_CONFIG) holds the same settings and environment as the

@@ -89,18 +89,30 @@ def connect_scheduler(address: str, timeout: float | None = None):
 
 def local_cluster(n: int):
     """(client, cluster): a LocalCluster of ``n`` worker processes, one thread each, with
-    :data:`WORKER_CONFIG`."""
+    :data:`WORKER_CONFIG`; this process's environment is left as it was (the nannies set the
+    workers' MALLOC_* variables in it before spawning them, and again for a restarted one)."""
+    import os
+
     import dask
     from distributed import Client, LocalCluster
 
     with dask.config.set(WORKER_CONFIG):
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",  # a free port: no "8787 is already in use" warning
-            silence_logs=logging.ERROR,
-        )
+        spawn_env = dask.config.get("distributed.nanny.pre-spawn-environ")
+        before = {k: os.environ.get(k) for k in spawn_env}
+        try:
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=":0",  # a free port: no "8787 is already in use" warning
+                silence_logs=logging.ERROR,
+            )
+        finally:  # a nanny sets the workers' variables in this process too: not ours to keep
+            for k, v in before.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
     return Client(cluster), cluster
 
 
