@@ -123,7 +123,7 @@ def alternating_component(V: np.ndarray) -> np.ndarray:
     mode the Tustin compensator leaves on the unit circle)."""
     V = np.asarray(V, dtype=float)
     a = _alternating(_ticks_last(V[None]))[0]  # (joints, ticks)
-    return a.T.reshape(V.shape).copy()
+    return np.ascontiguousarray(a.T.reshape(V.shape))
 
 
 def _alternating(V: np.ndarray) -> np.ndarray:

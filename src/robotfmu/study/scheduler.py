@@ -34,13 +34,13 @@ CONNECT_TIMEOUT_S = 10.0
 #:
 #: - no statistical profiler in the workers (it samples every thread's stack every 10 ms);
 #: - the event loops' responsiveness tick every 500 ms, not 20 ms, the system monitor's
-#:   samples every 2 s, not 0.5 s, the nannies' memory checks every 0.5 s, not 0.1 s: idle,
-#:   this process's loop otherwise took 5.4 % of a core and each worker 2.5 % (1.7 % and
-#:   0.7 % with these), time the two cores' runs would not have;
+#:   samples every 2 s, not 0.5 s, the nannies' memory checks every 0.5 s, not 0.1 s: at rest
+#:   this process otherwise took 5.3 % of a core and each worker 3.5 % (1.2 % and 0.5 % with
+#:   these; bench/cluster_idle.py), time the two cores' runs would not have;
 #: - glibc's heap in the workers kept from one run to the next: Dask's MALLOC_TRIM_THRESHOLD_
 #:   of 64 KiB (which also fixes the mmap threshold at 128 KiB) gave every array of a batch
-#:   fresh pages, 14-73 page faults per run; here arrays below 16 MiB come from the heap and
-#:   it is trimmed above 64 MiB free (a worker's batch needs a few MiB)
+#:   fresh pages, 88 minor page faults per run (3.5 with these); here arrays below 16 MiB
+#:   come from the heap and it is trimmed above 64 MiB free (a worker's batch needs a few MiB)
 WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "500ms",
